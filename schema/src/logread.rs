@@ -1,0 +1,407 @@
+//! A streaming, damage-tolerant reader of MCAP run logs.
+//!
+//! Reads any `Read` source record by record (memory bounded by the largest chunk), tracks byte
+//! offsets, and treats each chunk as all-or-nothing: a chunk whose CRC does not match or that is
+//! cut off yields none of its records. A file cut off at any byte therefore yields exactly the
+//! records of its completed chunks (and the non-chunk records before the cut). Problems are
+//! reported with their byte offset instead of aborting.
+
+use crate::log::{self, ChannelKind, InvocationEnd, InvocationKind, InvocationStart, RunEvent};
+use mcap::records::{op, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use std::collections::{BTreeMap, HashMap};
+use std::io::Read;
+use std::path::Path;
+use std::sync::Arc;
+
+/// A channel as declared in the file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelInfo {
+    /// Channel id.
+    pub id: u16,
+    /// Topic.
+    pub topic: String,
+    /// Schema name ("" when the channel has no schema).
+    pub schema_name: String,
+    /// Schema encoding.
+    pub schema_encoding: String,
+    /// Schema bytes.
+    pub schema_data: Vec<u8>,
+    /// Message encoding.
+    pub message_encoding: String,
+    /// The log-format-v1 kind, if this is a skillbase channel.
+    pub kind: Option<ChannelKind>,
+}
+
+/// One item of a log, in file order.
+#[derive(Debug)]
+pub enum LogItem<'a> {
+    /// A Metadata record.
+    Metadata {
+        /// Record name.
+        name: &'a str,
+        /// Key/value pairs.
+        map: &'a BTreeMap<String, String>,
+    },
+    /// An Attachment record.
+    Attachment {
+        /// Attachment name.
+        name: &'a str,
+        /// Media type.
+        media_type: &'a str,
+        /// Contents.
+        data: &'a [u8],
+    },
+    /// A Message record.
+    Message {
+        /// Its channel.
+        channel: &'a Arc<ChannelInfo>,
+        /// Log time (ns).
+        log_time: u64,
+        /// Payload.
+        data: &'a [u8],
+    },
+}
+
+/// A problem found while reading, with the byte offset of the record it concerns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadProblem {
+    /// Byte offset of the record (or of the cut).
+    pub offset: u64,
+    /// What went wrong.
+    pub message: String,
+}
+
+/// How reading ended.
+#[derive(Debug, Clone, Default)]
+pub struct ReadReport {
+    /// Bytes consumed from the source.
+    pub bytes: u64,
+    /// The footer and closing magic were reached.
+    pub complete: bool,
+    /// The file ended early (cut off); `truncated_at` is where the last whole record ended.
+    pub truncated: bool,
+    /// Offset just past the last whole record read.
+    pub valid_until: u64,
+    /// Corruption found (bad CRC, bad record, unknown channel, …).
+    pub problems: Vec<ReadProblem>,
+    /// Chunks read whole.
+    pub chunks: u64,
+}
+
+/// Reads `src` to the end, calling `visit` for every item of every intact record.
+pub fn read_log<R: Read>(mut src: R, mut visit: impl FnMut(LogItem<'_>)) -> ReadReport {
+    let mut report = ReadReport::default();
+    let mut reader =
+        LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
+    let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
+    let mut channels: HashMap<u16, Arc<ChannelInfo>> = HashMap::new();
+    let mut offset: u64 = 8; // after the leading magic
+    let mut eof = false;
+    while let Some(ev) = reader.next_event() {
+        match ev {
+            Err(e) => {
+                if eof || matches!(e, mcap::McapError::UnexpectedEof) {
+                    report.truncated = true;
+                } else {
+                    let at = if report.bytes < 8 { 0 } else { offset };
+                    report.problems.push(ReadProblem {
+                        offset: at,
+                        message: format!("unreadable record: {e}"),
+                    });
+                }
+                break;
+            }
+            Ok(LinearReadEvent::ReadRequest(n)) => {
+                let buf = reader.insert(n);
+                let got = loop {
+                    match src.read(buf) {
+                        Ok(g) => break g,
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                        Err(e) => {
+                            report.problems.push(ReadProblem {
+                                offset: report.bytes,
+                                message: format!("read error: {e}"),
+                            });
+                            break 0;
+                        }
+                    }
+                };
+                if got == 0 {
+                    eof = true;
+                }
+                report.bytes += got as u64;
+                reader.notify_read(got);
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                let rec_offset = offset;
+                offset += 9 + data.len() as u64;
+                let record = match mcap::parse_record(opcode, data) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        report.problems.push(ReadProblem {
+                            offset: rec_offset,
+                            message: format!("bad record (opcode 0x{opcode:02x}): {e}"),
+                        });
+                        continue;
+                    }
+                };
+                match record {
+                    Record::Chunk { header, data } => {
+                        let inner: Result<Vec<Record<'_>>, _> =
+                            match mcap::read::ChunkReader::new(header, &data) {
+                                Ok(r) => r.collect(),
+                                Err(e) => Err(e),
+                            };
+                        match inner {
+                            Ok(records) => {
+                                report.chunks += 1;
+                                for r in records {
+                                    handle(
+                                        r,
+                                        rec_offset,
+                                        &mut schemas,
+                                        &mut channels,
+                                        &mut report,
+                                        &mut visit,
+                                    );
+                                }
+                            }
+                            Err(e) => report.problems.push(ReadProblem {
+                                offset: rec_offset,
+                                message: format!("corrupt chunk skipped: {e}"),
+                            }),
+                        }
+                    }
+                    Record::Footer(_) => {
+                        report.complete = true;
+                    }
+                    other => handle(
+                        other,
+                        rec_offset,
+                        &mut schemas,
+                        &mut channels,
+                        &mut report,
+                        &mut visit,
+                    ),
+                }
+                report.valid_until = offset;
+            }
+        }
+    }
+    if report.complete {
+        report.valid_until = report.bytes;
+    } else if !report.truncated && report.problems.is_empty() {
+        report.truncated = true;
+    }
+    let _ = op::FOOTER;
+    report
+}
+
+fn handle(
+    r: Record<'_>,
+    at: u64,
+    schemas: &mut HashMap<u16, (String, String, Vec<u8>)>,
+    channels: &mut HashMap<u16, Arc<ChannelInfo>>,
+    report: &mut ReadReport,
+    visit: &mut impl FnMut(LogItem<'_>),
+) {
+    match r {
+        Record::Schema { header, data } => {
+            schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
+        }
+        Record::Channel(c) => {
+            let (schema_name, schema_encoding, schema_data) = if c.schema_id == 0 {
+                (String::new(), String::new(), vec![])
+            } else {
+                match schemas.get(&c.schema_id) {
+                    Some(s) => s.clone(),
+                    None => {
+                        report.problems.push(ReadProblem {
+                            offset: at,
+                            message: format!(
+                                "channel {} ({}) refers to unknown schema {}",
+                                c.id, c.topic, c.schema_id
+                            ),
+                        });
+                        return;
+                    }
+                }
+            };
+            let kind = log::kind_of(&c.topic, &schema_name);
+            channels.insert(
+                c.id,
+                Arc::new(ChannelInfo {
+                    id: c.id,
+                    topic: c.topic,
+                    schema_name,
+                    schema_encoding,
+                    schema_data,
+                    message_encoding: c.message_encoding,
+                    kind,
+                }),
+            );
+        }
+        Record::Message { header, data } => match channels.get(&header.channel_id) {
+            Some(ch) => visit(LogItem::Message {
+                channel: ch,
+                log_time: header.log_time,
+                data: &data,
+            }),
+            None => report.problems.push(ReadProblem {
+                offset: at,
+                message: format!("message on unknown channel {}", header.channel_id),
+            }),
+        },
+        Record::Metadata(m) => visit(LogItem::Metadata {
+            name: &m.name,
+            map: &m.metadata,
+        }),
+        Record::Attachment { header, data, .. } => visit(LogItem::Attachment {
+            name: &header.name,
+            media_type: &header.media_type,
+            data: &data,
+        }),
+        _ => {}
+    }
+}
+
+/// Per-channel statistics of a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelStats {
+    /// Topic.
+    pub topic: String,
+    /// Schema name.
+    pub schema_name: String,
+    /// Message encoding.
+    pub message_encoding: String,
+    /// Messages read.
+    pub messages: u64,
+}
+
+/// What `skillbase inspect` shows about one run log.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    /// File size in bytes.
+    pub file_bytes: u64,
+    /// How reading went.
+    pub report: ReadReport,
+    /// The `skillbase.run` metadata (empty for foreign files).
+    pub run: BTreeMap<String, String>,
+    /// The `skillbase.run_end` metadata, if written.
+    pub run_end: BTreeMap<String, String>,
+    /// Attachments: (name, media type, bytes).
+    pub attachments: Vec<(String, String, usize)>,
+    /// Channels by id order.
+    pub channels: Vec<ChannelStats>,
+    /// Invocation start events read.
+    pub started: u64,
+    /// Invocation end events by (kind, outcome).
+    pub ended: BTreeMap<(String, String), u64>,
+    /// The run end event, if read.
+    pub run_end_event: Option<RunEvent>,
+    /// First and last message log time (ns).
+    pub time_range: Option<(u64, u64)>,
+    /// Payloads that do not parse as their schema's type: (topic, log time, error).
+    pub bad_payloads: Vec<(String, u64, String)>,
+}
+
+impl RunSummary {
+    /// Invocation end events of atomic skills.
+    pub fn atomic_ended(&self) -> u64 {
+        self.ended
+            .iter()
+            .filter(|((k, _), _)| k == "atomic")
+            .map(|(_, n)| n)
+            .sum()
+    }
+}
+
+/// Reads a log file and summarizes it.
+pub fn summarize(path: &Path) -> std::io::Result<RunSummary> {
+    let f = std::fs::File::open(path)?;
+    let file_bytes = f.metadata()?.len();
+    let mut s = RunSummary {
+        file_bytes,
+        ..Default::default()
+    };
+    let mut order: Vec<u16> = vec![];
+    let mut counts: HashMap<u16, ChannelStats> = HashMap::new();
+    let report = read_log(
+        std::io::BufReader::with_capacity(1 << 20, f),
+        |item| match item {
+            LogItem::Metadata { name, map } => {
+                if name == log::RUN_METADATA {
+                    s.run = map.clone();
+                } else if name == log::RUN_END_METADATA {
+                    s.run_end = map.clone();
+                }
+            }
+            LogItem::Attachment {
+                name,
+                media_type,
+                data,
+            } => s
+                .attachments
+                .push((name.to_string(), media_type.to_string(), data.len())),
+            LogItem::Message {
+                channel,
+                log_time,
+                data,
+            } => {
+                let st = counts.entry(channel.id).or_insert_with(|| {
+                    order.push(channel.id);
+                    ChannelStats {
+                        topic: channel.topic.clone(),
+                        schema_name: channel.schema_name.clone(),
+                        message_encoding: channel.message_encoding.clone(),
+                        messages: 0,
+                    }
+                });
+                st.messages += 1;
+                s.time_range = Some(match s.time_range {
+                    None => (log_time, log_time),
+                    Some((a, b)) => (a.min(log_time), b.max(log_time)),
+                });
+                let mut bad = |e: serde_json::Error| {
+                    s.bad_payloads
+                        .push((channel.topic.clone(), log_time, e.to_string()))
+                };
+                match channel.kind {
+                    Some(ChannelKind::InvocationStart) => {
+                        match serde_json::from_slice::<InvocationStart>(data) {
+                            Ok(_) => s.started += 1,
+                            Err(e) => bad(e),
+                        }
+                    }
+                    Some(ChannelKind::InvocationEnd) => {
+                        match serde_json::from_slice::<InvocationEnd>(data) {
+                            Ok(ev) => {
+                                let k = match ev.info.kind {
+                                    InvocationKind::Atomic => "atomic",
+                                    InvocationKind::Meta => "meta",
+                                };
+                                *s.ended
+                                    .entry((k.to_string(), ev.outcome.as_str().to_string()))
+                                    .or_default() += 1;
+                            }
+                            Err(e) => bad(e),
+                        }
+                    }
+                    Some(ChannelKind::Run) => match serde_json::from_slice::<RunEvent>(data) {
+                        Ok(ev) if ev.event == log::RunEventKind::End => s.run_end_event = Some(ev),
+                        Ok(_) => {}
+                        Err(e) => bad(e),
+                    },
+                    _ => {}
+                }
+            }
+        },
+    );
+    s.report = report;
+    s.channels = order
+        .into_iter()
+        .filter_map(|id| counts.remove(&id))
+        .collect();
+    Ok(s)
+}
