@@ -16,6 +16,7 @@ pub mod cell;
 pub mod condition;
 pub mod design;
 pub mod diag;
+pub mod example;
 pub mod format;
 pub mod graph;
 pub mod jv;
