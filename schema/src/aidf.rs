@@ -8,14 +8,12 @@
 
 use crate::cell::{parse_dh, parse_transform, Cell, RobotModel};
 use crate::design::{
-    parse_brick_name, AssemblyStep, AssemblyTask, Design, EnvSetup, Manipulation, PressPose,
-    Station, StorageBrick, SupportPose,
+    parse_brick_name, AssemblyStep, AssemblyTask, Design, EnvSetup, Manipulation, PressPose, Station, StorageBrick,
+    SupportPose,
 };
 use crate::diag::{index_segment, key_segment, Diagnostics};
 use crate::format::{validate_cell, validate_design, validate_graph, DesignPaths};
-use crate::graph::{
-    MetaKind, MetaSkill, MetaStep, Nouns, ObjectType, Policy, Robot, Skill, SkillGraph, ROLE_NAMES,
-};
+use crate::graph::{MetaKind, MetaSkill, MetaStep, Nouns, ObjectType, Policy, Robot, Skill, SkillGraph, ROLE_NAMES};
 use crate::jv::{as_float, short, Obj};
 use crate::lego::{BrickType, LegoLibrary, Plate};
 use serde_json::Value;
@@ -39,16 +37,7 @@ pub fn read_json(path: &Path, diags: &mut Diagnostics) -> Option<Value> {
     match serde_json::from_str(&text) {
         Ok(v) => Some(v),
         Err(e) => {
-            diags.error(
-                &name,
-                "",
-                "",
-                format!(
-                    "invalid JSON at line {} column {}: {e}",
-                    e.line(),
-                    e.column()
-                ),
-            );
+            diags.error(&name, "", "", format!("invalid JSON at line {} column {}: {e}", e.line(), e.column()));
             None
         }
     }
@@ -75,24 +64,11 @@ pub fn parse_lego_library(file: &str, v: &Value, diags: &mut Diagnostics) -> Leg
         let weight = o.float("weight", Some(0.0), diags).unwrap_or(0.0);
         if let (Some(h), Some(w)) = (h, w) {
             if h < 1 || w < 1 {
-                diags.error(
-                    file,
-                    &o.field_path("height"),
-                    format!("{h}x{w}"),
-                    "brick dimensions must be ≥ 1 stud",
-                );
+                diags.error(file, &o.field_path("height"), format!("{h}x{w}"), "brick dimensions must be ≥ 1 stud");
                 continue;
             }
-            lib.types.insert(
-                id,
-                BrickType {
-                    id,
-                    height: h as u32,
-                    width: w as u32,
-                    inventory: inv.max(0) as u64,
-                    weight,
-                },
-            );
+            lib.types
+                .insert(id, BrickType { id, height: h as u32, width: w as u32, inventory: inv.max(0) as u64, weight });
         }
     }
     lib
@@ -108,28 +84,12 @@ pub fn parse_plates(file: &str, v: &Value, diags: &mut Diagnostics) -> Vec<Plate
         let Some(o) = Obj::new(file, key_segment("", k), entry, diags) else {
             continue;
         };
-        let f = |key: &str, d: Option<f64>, diags: &mut Diagnostics| {
-            o.float(key, d, diags).unwrap_or(0.0)
-        };
-        let xyz = [
-            f("x", None, diags),
-            f("y", None, diags),
-            f("z", None, diags),
-        ];
-        let rpy = [
-            f("roll", Some(0.0), diags),
-            f("pitch", Some(0.0), diags),
-            f("yaw", Some(0.0), diags),
-        ];
+        let f = |key: &str, d: Option<f64>, diags: &mut Diagnostics| o.float(key, d, diags).unwrap_or(0.0);
+        let xyz = [f("x", None, diags), f("y", None, diags), f("z", None, diags)];
+        let rpy = [f("roll", Some(0.0), diags), f("pitch", Some(0.0), diags), f("yaw", Some(0.0), diags)];
         let width = o.int("width", Some(48), diags).unwrap_or(48).max(1) as u32;
         let height = o.int("height", Some(48), diags).unwrap_or(48).max(1) as u32;
-        plates.push(Plate {
-            name: k.clone(),
-            xyz,
-            rpy,
-            width,
-            height,
-        });
+        plates.push(Plate { name: k.clone(), xyz, rpy, width, height });
     }
     plates
 }
@@ -141,12 +101,7 @@ pub fn parse_task(file: &str, name: &str, v: &Value, diags: &mut Diagnostics) ->
         for (k, entry) in root.map {
             let path = key_segment("", k);
             let Ok(index) = k.trim().parse::<u32>() else {
-                diags.error(
-                    file,
-                    &path,
-                    "",
-                    "step keys must be integers (\"1\", \"2\", …)",
-                );
+                diags.error(file, &path, "", "step keys must be integers (\"1\", \"2\", …)");
                 continue;
             };
             let Some(o) = Obj::new(file, path, entry, diags) else {
@@ -184,35 +139,18 @@ pub fn parse_task(file: &str, name: &str, v: &Value, diags: &mut Diagnostics) ->
             let support = if sx == -1 || sy == -1 || sz == -1 || o.get("support_x").is_none() {
                 None
             } else {
-                Some(SupportPose {
-                    x: sx,
-                    y: sy,
-                    z: sz,
-                    ori: so.clamp(0, 255) as u8,
-                })
+                Some(SupportPose { x: sx, y: sy, z: sz, ori: so.clamp(0, 255) as u8 })
             };
             let press = PressPose {
                 x: o.int("press_x", Some(x), diags).unwrap_or(x),
                 y: o.int("press_y", Some(y), diags).unwrap_or(y),
                 z: o.int("press_z", Some(z + 1), diags).unwrap_or(z + 1),
-                ori: o
-                    .int("press_ori", Some(ori), diags)
-                    .unwrap_or(ori)
-                    .clamp(0, 255) as u8,
-                side: o
-                    .int("press_side", Some(1), diags)
-                    .unwrap_or(1)
-                    .clamp(0, 255) as u8,
+                ori: o.int("press_ori", Some(ori), diags).unwrap_or(ori).clamp(0, 255) as u8,
+                side: o.int("press_side", Some(1), diags).unwrap_or(1).clamp(0, 255) as u8,
                 offset: o.int("press_offset", Some(0), diags).unwrap_or(0),
             };
-            let attack_dir = o
-                .int("attack_dir", Some(0), diags)
-                .unwrap_or(0)
-                .clamp(-128, 127) as i8;
-            let brick_seq = o
-                .int("brick_seq", Some(0), diags)
-                .filter(|s| *s > 0)
-                .map(|s| s as u32);
+            let attack_dir = o.int("attack_dir", Some(0), diags).unwrap_or(0).clamp(-128, 127) as i8;
+            let brick_seq = o.int("brick_seq", Some(0), diags).filter(|s| *s > 0).map(|s| s as u32);
             steps.push(AssemblyStep {
                 index,
                 brick_type: bid.max(0) as u32,
@@ -235,28 +173,15 @@ pub fn parse_task(file: &str, name: &str, v: &Value, diags: &mut Diagnostics) ->
                 file,
                 &key_segment("", &w[1].index.to_string()),
                 "",
-                format!(
-                    "step numbers jump from {} to {} (position {})",
-                    w[0].index,
-                    w[1].index,
-                    i + 2
-                ),
+                format!("step numbers jump from {} to {} (position {})", w[0].index, w[1].index, i + 2),
             );
         }
     }
-    AssemblyTask {
-        name: name.to_string(),
-        steps,
-    }
+    AssemblyTask { name: name.to_string(), steps }
 }
 
 /// Parses an AIDF env setup: `b{type}_{k}` bricks and `b{type}_station{k}` dispensers.
-pub fn parse_env(
-    file: &str,
-    v: &Value,
-    library: &LegoLibrary,
-    diags: &mut Diagnostics,
-) -> EnvSetup {
+pub fn parse_env(file: &str, v: &Value, library: &LegoLibrary, diags: &mut Diagnostics) -> EnvSetup {
     let mut env = EnvSetup::default();
     let Some(root) = Obj::new(file, String::new(), v, diags) else {
         return env;
@@ -267,12 +192,7 @@ pub fn parse_env(
             continue;
         };
         let Some((ty, inst)) = parse_brick_name(k) else {
-            diags.error(
-                file,
-                &path,
-                "",
-                "expected a brick name b{type}_{k} or a station name b{type}_station{k}",
-            );
+            diags.error(file, &path, "", "expected a brick name b{type}_{k} or a station name b{type}_station{k}");
             continue;
         };
         let (Some(x), Some(y)) = (o.int("x", None, diags), o.int("y", None, diags)) else {
@@ -283,27 +203,11 @@ pub fn parse_env(
         match inst {
             Some(_) => {
                 let fixed = o.bool("fixed", false, diags);
-                env.bricks.push(StorageBrick {
-                    name: k.clone(),
-                    brick_type: ty,
-                    x,
-                    y,
-                    z,
-                    ori,
-                    fixed,
-                });
+                env.bricks.push(StorageBrick { name: k.clone(), brick_type: ty, x, y, z, ori, fixed });
             }
             None => {
                 let capacity = library.get(ty).map(|b| b.inventory).unwrap_or(0);
-                env.stations.push(Station {
-                    name: k.clone(),
-                    brick_type: ty,
-                    x,
-                    y,
-                    z,
-                    ori,
-                    capacity,
-                });
+                env.stations.push(Station { name: k.clone(), brick_type: ty, x, y, z, ori, capacity });
             }
         }
     }
@@ -342,31 +246,19 @@ pub struct AidfTree {
 impl AidfTree {
     /// The tree of an AIDF checkout at `root`.
     pub fn from_root(root: &Path) -> Self {
-        AidfTree {
-            root: root.to_path_buf(),
-            lego_tasks: root.join("config").join("lego_tasks"),
-        }
+        AidfTree { root: root.to_path_buf(), lego_tasks: root.join("config").join("lego_tasks") }
     }
 
     /// The tree containing the given `skillgraph.json`: its root is inferred from a
     /// `…/config/lego_tasks/` location, else the file's own directory (flat layout).
     pub fn from_skillgraph(path: &Path, root: Option<&Path>) -> Self {
-        let dir = path
-            .parent()
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from("."));
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
         let inferred = if dir.ends_with("config/lego_tasks") {
             dir.parent().and_then(Path::parent).map(Path::to_path_buf)
         } else {
             None
         };
-        AidfTree {
-            root: root
-                .map(Path::to_path_buf)
-                .or(inferred)
-                .unwrap_or_else(|| dir.clone()),
-            lego_tasks: dir,
-        }
+        AidfTree { root: root.map(Path::to_path_buf).or(inferred).unwrap_or_else(|| dir.clone()), lego_tasks: dir }
     }
 
     /// Resolves a reference from `skillgraph.json`: expands `${AIDF_PROJECT_ROOT}`, then tries the
@@ -375,32 +267,20 @@ impl AidfTree {
     /// root-relative candidate.
     pub fn resolve(&self, reference: &str) -> PathBuf {
         let root = self.root.to_string_lossy();
-        let expanded = reference
-            .replace("${AIDF_PROJECT_ROOT}", &root)
-            .replace("$AIDF_PROJECT_ROOT", &root);
+        let expanded = reference.replace("${AIDF_PROJECT_ROOT}", &root).replace("$AIDF_PROJECT_ROOT", &root);
         let p = PathBuf::from(&expanded);
         if p.is_absolute() {
             return p;
         }
         let rel = expanded.trim_start_matches("./");
         let stripped = rel.strip_prefix("config/lego_tasks/").unwrap_or(rel);
-        let candidates = [
-            self.root.join(rel),
-            self.lego_tasks.join(rel),
-            self.lego_tasks.join(stripped),
-        ];
-        candidates
-            .iter()
-            .find(|c| c.exists())
-            .cloned()
-            .unwrap_or_else(|| candidates[0].clone())
+        let candidates = [self.root.join(rel), self.lego_tasks.join(rel), self.lego_tasks.join(stripped)];
+        candidates.iter().find(|c| c.exists()).cloned().unwrap_or_else(|| candidates[0].clone())
     }
 
     /// `assembly_tasks/NAME.json` in this tree.
     pub fn task_path(&self, name: &str) -> PathBuf {
-        self.lego_tasks
-            .join("assembly_tasks")
-            .join(format!("{name}.json"))
+        self.lego_tasks.join("assembly_tasks").join(format!("{name}.json"))
     }
 
     /// `env_setup/env_setup_NAME.json` in this tree; if absent and exactly one
@@ -418,9 +298,7 @@ impl AidfTree {
             .flatten()
             .map(|e| e.path())
             .filter(|p| {
-                p.file_name()
-                    .and_then(|f| f.to_str())
-                    .is_some_and(|f| f.starts_with(&prefix) && f.ends_with(".json"))
+                p.file_name().and_then(|f| f.to_str()).is_some_and(|f| f.starts_with(&prefix) && f.ends_with(".json"))
             })
             .collect();
         found.sort();
@@ -429,11 +307,7 @@ impl AidfTree {
                 file_for_diag,
                 "",
                 "",
-                format!(
-                    "{} does not exist; using {}",
-                    display(&exact),
-                    display(&found[0])
-                ),
+                format!("{} does not exist; using {}", display(&exact), display(&found[0])),
             );
             return found.remove(0);
         }
@@ -475,16 +349,9 @@ pub fn import(
             .flatten()
             .map(|n| n.as_str().unwrap_or_default().to_string())
             .collect();
-        let n = r
-            .int("numRobot", Some(names.len() as i64), diags)
-            .unwrap_or(0) as usize;
+        let n = r.int("numRobot", Some(names.len() as i64), diags).unwrap_or(0) as usize;
         if n != names.len() {
-            diags.error(
-                &file,
-                &r.field_path("numRobot"),
-                n,
-                format!("but robots.names lists {}", names.len()),
-            );
+            diags.error(&file, &r.field_path("numRobot"), n, format!("but robots.names lists {}", names.len()));
         }
         let strs = |key: &str, diags: &mut Diagnostics| -> Vec<String> {
             r.array(key, false, diags)
@@ -496,10 +363,7 @@ pub fn import(
         let types = strs("type", diags);
         let grippers = strs("gripperTypes", diags);
         let sensors = strs("sensorTypes", diags);
-        let homes = r
-            .array("homePoses", false, diags)
-            .cloned()
-            .unwrap_or_default();
+        let homes = r.array("homePoses", false, diags).cloned().unwrap_or_default();
         for (i, name) in names.iter().enumerate() {
             let home: Vec<f64> = homes
                 .get(i)
@@ -525,11 +389,7 @@ pub fn import(
             };
             for (name, def) in per.map {
                 let path = key_segment(&per.path, name);
-                let params = def
-                    .get("default_params")
-                    .and_then(Value::as_object)
-                    .cloned()
-                    .unwrap_or_default();
+                let params = def.get("default_params").and_then(Value::as_object).cloned().unwrap_or_default();
                 if let Some(existing) = skills.iter_mut().find(|k| &k.name == name) {
                     if !existing.nouns.robot_types.contains(rtype) {
                         existing.nouns.robot_types.push(rtype.clone());
@@ -549,19 +409,17 @@ pub fn import(
                         k
                     }
                     None => {
-                        diags.warn(&file, &path, "", "skill not in skillbase's vocabulary: imported without pre/post-conditions");
+                        diags.warn(
+                            &file,
+                            &path,
+                            "",
+                            "skill not in skillbase's vocabulary: imported without pre/post-conditions",
+                        );
                         Skill {
                             name: name.clone(),
                             verb: name.to_ascii_lowercase(),
-                            nouns: Nouns {
-                                robot_types: vec![rtype.clone()],
-                                grippers: vec![],
-                                objects: vec![],
-                            },
-                            policies: vec![Policy {
-                                id: "default".into(),
-                                params,
-                            }],
+                            nouns: Nouns { robot_types: vec![rtype.clone()], grippers: vec![], objects: vec![] },
+                            policies: vec![Policy { id: "default".into(), params }],
                             pre: vec![],
                             post: vec![],
                             evaluator: "beta_binomial".into(),
@@ -599,20 +457,14 @@ pub fn import(
                     _ => MetaKind::Temporal,
                 };
                 let n = o.int("numRobot", Some(1), diags).unwrap_or(1).max(1) as usize;
-                let atoms: Vec<Value> = o
-                    .array("atomicSkills", true, diags)
-                    .cloned()
-                    .unwrap_or_default();
+                let atoms: Vec<Value> = o.array("atomicSkills", true, diags).cloned().unwrap_or_default();
                 let ids: Vec<Value> = o.array("robotId", true, diags).cloned().unwrap_or_default();
                 if atoms.len() != ids.len() {
                     diags.error(
                         &file,
                         &o.field_path("robotId"),
                         ids.len(),
-                        format!(
-                            "robotId must have one entry per atomic skill ({})",
-                            atoms.len()
-                        ),
+                        format!("robotId must have one entry per atomic skill ({})", atoms.len()),
                     );
                 }
                 let mut steps = vec![];
@@ -645,27 +497,12 @@ pub fn import(
                         );
                         continue;
                     }
-                    steps.push(MetaStep {
-                        skill: sk.to_string(),
-                        role: role as usize,
-                    });
+                    steps.push(MetaStep { skill: sk.to_string(), role: role as usize });
                 }
                 let roles = (0..n)
-                    .map(|i| {
-                        ROLE_NAMES
-                            .get(i)
-                            .map(|s| s.to_string())
-                            .unwrap_or_else(|| format!("role{i}"))
-                    })
+                    .map(|i| ROLE_NAMES.get(i).map(|s| s.to_string()).unwrap_or_else(|| format!("role{i}")))
                     .collect();
-                metas.push(MetaSkill {
-                    name: name.clone(),
-                    kind,
-                    roles,
-                    steps,
-                    pre: vec![],
-                    post: vec![],
-                });
+                metas.push(MetaSkill { name: name.clone(), kind, roles, steps, pre: vec![], post: vec![] });
             }
         }
     }
@@ -676,10 +513,7 @@ pub fn import(
     let mut graph = SkillGraph {
         name: gname,
         robots,
-        objects: vec![ObjectType {
-            name: "lego_brick".into(),
-            description: "LEGO brick".into(),
-        }],
+        objects: vec![ObjectType { name: "lego_brick".into(), description: "LEGO brick".into() }],
         skills,
         meta_skills: metas,
     };
@@ -687,12 +521,8 @@ pub fn import(
 
     // cell: calibration, library
     let env = root.obj("environment", true, diags);
-    let mut cell = Cell {
-        robots: vec![],
-        plates: vec![],
-        library: LegoLibrary::default(),
-        world_base: crate::lego::IDENTITY,
-    };
+    let mut cell =
+        Cell { robots: vec![], plates: vec![], library: LegoLibrary::default(), world_base: crate::lego::IDENTITY };
     let mut env_ref = None;
     if let Some(env) = &env {
         if let Some(lib_ref) = env.string("lego_library", true, diags) {
@@ -705,10 +535,7 @@ pub fn import(
         if let Some(cal) = env.obj("calibration", true, diags) {
             if let Some(w) = cal.string("world", false, diags) {
                 let p = tree.resolve(&w);
-                match std::fs::read_to_string(&p)
-                    .map_err(|e| e.to_string())
-                    .and_then(|t| parse_transform(&t))
-                {
+                match std::fs::read_to_string(&p).map_err(|e| e.to_string()).and_then(|t| parse_transform(&t)) {
                     Ok(t) => cell.world_base = t,
                     Err(e) => diags.error(&display(&p), "", "", e),
                 }
@@ -782,41 +609,21 @@ pub fn import(
 
     // design
     let (task_path, env_path, dname) = match design {
-        Some(name) => (
-            tree.task_path(name),
-            tree.env_path(name, &file, diags),
-            name.to_string(),
-        ),
+        Some(name) => (tree.task_path(name), tree.env_path(name, &file, diags), name.to_string()),
         None => {
-            let t = root
-                .obj("tasks", false, diags)
-                .and_then(|t| t.string("assembly_seq", false, diags));
+            let t = root.obj("tasks", false, diags).and_then(|t| t.string("assembly_seq", false, diags));
             match (t, env_ref) {
                 (Some(t), Some(e)) => {
                     let tp = tree.resolve(&t);
-                    let name = tp
-                        .file_stem()
-                        .and_then(|s| s.to_str())
-                        .unwrap_or("design")
-                        .to_string();
+                    let name = tp.file_stem().and_then(|s| s.to_str()).unwrap_or("design").to_string();
                     (tp, tree.resolve(&e), name)
                 }
-                _ => {
-                    return Some(AidfImport {
-                        graph,
-                        cell,
-                        design: None,
-                    })
-                }
+                _ => return Some(AidfImport { graph, cell, design: None }),
             }
         }
     };
     let design = load_design_files(&task_path, &env_path, &dname, &cell.library, diags);
-    Some(AidfImport {
-        graph,
-        cell,
-        design,
-    })
+    Some(AidfImport { graph, cell, design })
 }
 
 /// Loads and validates an AIDF task + env setup pair.
@@ -832,12 +639,7 @@ pub fn load_design_files(
     let (tf, ef) = (display(task_path), display(env_path));
     let task = parse_task(&tf, name, &tv?, diags);
     let env = parse_env(&ef, &ev?, library, diags);
-    let d = Design {
-        name: name.to_string(),
-        description: format!("AIDF design {name}"),
-        task,
-        env,
-    };
+    let d = Design { name: name.to_string(), description: format!("AIDF design {name}"), task, env };
     validate_aidf_design(&tf, &ef, &d, library, diags);
     Some(d)
 }

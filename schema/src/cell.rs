@@ -77,14 +77,8 @@ pub fn parse_number_rows(text: &str) -> Result<Vec<Vec<f64>>, String> {
             continue;
         }
         let mut row = vec![];
-        for tok in line
-            .split(|c: char| c.is_whitespace() || c == ',')
-            .filter(|t| !t.is_empty())
-        {
-            row.push(
-                tok.parse::<f64>()
-                    .map_err(|_| format!("line {}: {tok:?} is not a number", i + 1))?,
-            );
+        for tok in line.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty()) {
+            row.push(tok.parse::<f64>().map_err(|_| format!("line {}: {tok:?} is not a number", i + 1))?);
         }
         rows.push(row);
     }
@@ -101,18 +95,9 @@ pub fn parse_dh(text: &str) -> Result<Vec<DhRow>, String> {
         .enumerate()
         .map(|(i, r)| {
             if r.len() != 4 {
-                Err(format!(
-                    "row {}: expected 4 columns (theta d a alpha), got {}",
-                    i + 1,
-                    r.len()
-                ))
+                Err(format!("row {}: expected 4 columns (theta d a alpha), got {}", i + 1, r.len()))
             } else {
-                Ok(DhRow {
-                    theta: r[0],
-                    d: r[1],
-                    a: r[2],
-                    alpha: r[3],
-                })
+                Ok(DhRow { theta: r[0], d: r[1], a: r[2], alpha: r[3] })
             }
         })
         .collect()
@@ -122,10 +107,7 @@ pub fn parse_dh(text: &str) -> Result<Vec<DhRow>, String> {
 pub fn parse_transform(text: &str) -> Result<Transform, String> {
     let rows = parse_number_rows(text)?;
     if rows.len() != 4 || rows.iter().any(|r| r.len() != 4) {
-        return Err(format!(
-            "expected 4 rows of 4 numbers, got {} row(s)",
-            rows.len()
-        ));
+        return Err(format!("expected 4 rows of 4 numbers, got {} row(s)", rows.len()));
     }
     let mut t = [[0.0; 4]; 4];
     for (i, r) in rows.iter().enumerate() {

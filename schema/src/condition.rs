@@ -39,16 +39,48 @@ use ArgKind::*;
 pub const PREDICATES: &[PredicateDef] = &[
     PredicateDef { name: "gripper_empty", args: &[Robot], doc: "the robot's gripper holds nothing" },
     PredicateDef { name: "holding", args: &[Robot, Brick], doc: "the robot's gripper holds the brick" },
-    PredicateDef { name: "in_storage", args: &[Brick], doc: "the brick is in storage (or at a station) and free to pick" },
+    PredicateDef {
+        name: "in_storage",
+        args: &[Brick],
+        doc: "the brick is in storage (or at a station) and free to pick",
+    },
     PredicateDef { name: "at", args: &[Robot, Pose], doc: "the robot's tool is at the pose" },
     PredicateDef { name: "at_home", args: &[Robot], doc: "the robot is at its home pose" },
-    PredicateDef { name: "reachable", args: &[Robot, Pose], doc: "the pose has an IK solution within joint limits for the robot" },
-    PredicateDef { name: "placed", args: &[Step], doc: "the step's brick is pressed onto the structure at its target pose" },
-    PredicateDef { name: "supported", args: &[Step], doc: "a support robot holds the structure under (or over) the step's target" },
-    PredicateDef { name: "stable", args: &[Step], doc: "the step's target connects to the plate or placed bricks through at least one stud, or is supported" },
-    PredicateDef { name: "verified_pick", args: &[Robot, Brick], doc: "perception confirmed the brick sits correctly in the gripper" },
-    PredicateDef { name: "verified_place", args: &[Step], doc: "perception confirmed the step's brick is placed correctly" },
-    PredicateDef { name: "no_anomaly", args: &[Step], doc: "the anomaly check found the structure intact after the step" },
+    PredicateDef {
+        name: "reachable",
+        args: &[Robot, Pose],
+        doc: "the pose has an IK solution within joint limits for the robot",
+    },
+    PredicateDef {
+        name: "placed",
+        args: &[Step],
+        doc: "the step's brick is pressed onto the structure at its target pose",
+    },
+    PredicateDef {
+        name: "supported",
+        args: &[Step],
+        doc: "a support robot holds the structure under (or over) the step's target",
+    },
+    PredicateDef {
+        name: "stable",
+        args: &[Step],
+        doc: "the step's target connects to the plate or placed bricks through at least one stud, or is supported",
+    },
+    PredicateDef {
+        name: "verified_pick",
+        args: &[Robot, Brick],
+        doc: "perception confirmed the brick sits correctly in the gripper",
+    },
+    PredicateDef {
+        name: "verified_place",
+        args: &[Step],
+        doc: "perception confirmed the step's brick is placed correctly",
+    },
+    PredicateDef {
+        name: "no_anomaly",
+        args: &[Step],
+        doc: "the anomaly check found the structure intact after the step",
+    },
 ];
 
 /// Looks a predicate up by name.
@@ -106,39 +138,21 @@ impl Condition {
             return Err(ConditionError::Syntax);
         }
         let inner = rest[open + 1..close].trim();
-        let args: Vec<String> = if inner.is_empty() {
-            vec![]
-        } else {
-            inner.split(',').map(|a| a.trim().to_string()).collect()
-        };
-        if args
-            .iter()
-            .any(|a| a.is_empty() || !a.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'))
-        {
+        let args: Vec<String> =
+            if inner.is_empty() { vec![] } else { inner.split(',').map(|a| a.trim().to_string()).collect() };
+        if args.iter().any(|a| a.is_empty() || !a.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')) {
             return Err(ConditionError::Syntax);
         }
         let def = predicate(name).ok_or_else(|| {
             ConditionError::UnknownPredicate(
                 name.to_string(),
-                PREDICATES
-                    .iter()
-                    .map(|p| p.name)
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                PREDICATES.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
             )
         })?;
         if def.args.len() != args.len() {
-            return Err(ConditionError::Arity {
-                name: name.to_string(),
-                expected: def.args.len(),
-                got: args.len(),
-            });
+            return Err(ConditionError::Arity { name: name.to_string(), expected: def.args.len(), got: args.len() });
         }
-        Ok(Condition {
-            negated,
-            predicate: name.to_string(),
-            args,
-        })
+        Ok(Condition { negated, predicate: name.to_string(), args })
     }
 
     /// The vocabulary entry of this condition's predicate (always present for parsed conditions).
@@ -150,20 +164,12 @@ impl Condition {
     /// all other arguments are free variables that unify with anything.
     pub fn robot_args(&self) -> Vec<&str> {
         let Some(def) = self.def() else { return vec![] };
-        self.args
-            .iter()
-            .zip(def.args)
-            .filter(|(_, k)| **k == ArgKind::Robot)
-            .map(|(a, _)| a.as_str())
-            .collect()
+        self.args.iter().zip(def.args).filter(|(_, k)| **k == ArgKind::Robot).map(|(a, _)| a.as_str()).collect()
     }
 
     /// The identity used when composing effects: predicate plus robot arguments.
     pub fn key(&self) -> (String, Vec<String>) {
-        (
-            self.predicate.clone(),
-            self.robot_args().into_iter().map(String::from).collect(),
-        )
+        (self.predicate.clone(), self.robot_args().into_iter().map(String::from).collect())
     }
 
     /// True when this (post-condition) literal makes `pre` true: same predicate and polarity,
@@ -184,19 +190,12 @@ impl Condition {
                 _ => a.clone(),
             })
             .collect();
-        Condition {
-            negated: self.negated,
-            predicate: self.predicate.clone(),
-            args,
-        }
+        Condition { negated: self.negated, predicate: self.predicate.clone(), args }
     }
 
     /// The same literal with the opposite polarity.
     pub fn negate(&self) -> Condition {
-        Condition {
-            negated: !self.negated,
-            ..self.clone()
-        }
+        Condition { negated: !self.negated, ..self.clone() }
     }
 }
 
@@ -236,18 +235,9 @@ mod tests {
 
     #[test]
     fn rejects_unknown_and_bad_arity() {
-        assert!(matches!(
-            Condition::parse("flying(robot)"),
-            Err(ConditionError::UnknownPredicate(..))
-        ));
-        assert!(matches!(
-            Condition::parse("holding(robot)"),
-            Err(ConditionError::Arity { .. })
-        ));
-        assert_eq!(
-            Condition::parse("holding robot"),
-            Err(ConditionError::Syntax)
-        );
+        assert!(matches!(Condition::parse("flying(robot)"), Err(ConditionError::UnknownPredicate(..))));
+        assert!(matches!(Condition::parse("holding(robot)"), Err(ConditionError::Arity { .. })));
+        assert_eq!(Condition::parse("holding robot"), Err(ConditionError::Syntax));
     }
 
     #[test]

@@ -141,17 +141,8 @@ pub struct EnvSetup {
 impl EnvSetup {
     /// How many bricks of `brick_type` can be picked in total (free storage + station supply).
     pub fn supply(&self, brick_type: u32) -> u64 {
-        let free = self
-            .bricks
-            .iter()
-            .filter(|b| b.brick_type == brick_type && !b.fixed)
-            .count() as u64;
-        let st: u64 = self
-            .stations
-            .iter()
-            .filter(|s| s.brick_type == brick_type)
-            .map(|s| s.capacity)
-            .sum();
+        let free = self.bricks.iter().filter(|b| b.brick_type == brick_type && !b.fixed).count() as u64;
+        let st: u64 = self.stations.iter().filter(|s| s.brick_type == brick_type).map(|s| s.capacity).sum();
         free.saturating_add(st)
     }
 }

@@ -56,47 +56,17 @@ impl Diagnostics {
     }
 
     /// Records an error about `value` at `path` in `file`.
-    pub fn error(
-        &mut self,
-        file: &str,
-        path: &str,
-        value: impl fmt::Display,
-        message: impl Into<String>,
-    ) {
-        self.push(
-            Severity::Error,
-            file,
-            path,
-            value.to_string(),
-            message.into(),
-        );
+    pub fn error(&mut self, file: &str, path: &str, value: impl fmt::Display, message: impl Into<String>) {
+        self.push(Severity::Error, file, path, value.to_string(), message.into());
     }
 
     /// Records a warning about `value` at `path` in `file`.
-    pub fn warn(
-        &mut self,
-        file: &str,
-        path: &str,
-        value: impl fmt::Display,
-        message: impl Into<String>,
-    ) {
-        self.push(
-            Severity::Warning,
-            file,
-            path,
-            value.to_string(),
-            message.into(),
-        );
+    pub fn warn(&mut self, file: &str, path: &str, value: impl fmt::Display, message: impl Into<String>) {
+        self.push(Severity::Warning, file, path, value.to_string(), message.into());
     }
 
     fn push(&mut self, severity: Severity, file: &str, path: &str, value: String, message: String) {
-        self.items.push(Diagnostic {
-            severity,
-            file: file.to_string(),
-            path: path.to_string(),
-            value,
-            message,
-        });
+        self.items.push(Diagnostic { severity, file: file.to_string(), path: path.to_string(), value, message });
     }
 
     /// Appends all findings of `other`.
@@ -106,18 +76,12 @@ impl Diagnostics {
 
     /// Number of errors.
     pub fn error_count(&self) -> usize {
-        self.items
-            .iter()
-            .filter(|d| d.severity == Severity::Error)
-            .count()
+        self.items.iter().filter(|d| d.severity == Severity::Error).count()
     }
 
     /// Number of warnings.
     pub fn warning_count(&self) -> usize {
-        self.items
-            .iter()
-            .filter(|d| d.severity == Severity::Warning)
-            .count()
+        self.items.iter().filter(|d| d.severity == Severity::Warning).count()
     }
 
     /// True when at least one error was found.
@@ -158,11 +122,7 @@ pub fn key_segment(parent: &str, key: &str) -> String {
     let bare = !key.is_empty()
         && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
         && !key.chars().next().unwrap().is_ascii_digit();
-    let seg = if bare {
-        key.to_string()
-    } else {
-        format!("{key:?}")
-    };
+    let seg = if bare { key.to_string() } else { format!("{key:?}") };
     if parent.is_empty() {
         seg
     } else {

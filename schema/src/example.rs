@@ -6,8 +6,8 @@
 use crate::design::Design;
 use crate::graph::SkillGraph;
 use crate::log::{
-    ConditionResult, InvocationInfo, InvocationKind, JointCommand, JointState, JointStates,
-    LogLevel, Outcome, Perception, Timestamp, Vector3, Wrench,
+    ConditionResult, InvocationInfo, InvocationKind, JointCommand, JointState, JointStates, LogLevel, Outcome,
+    Perception, Timestamp, Vector3, Wrench,
 };
 use crate::recorder::{Recorder, RecorderError, RecorderOptions, RunAttachments, RunEnd, RunInfo};
 use serde_json::{json, Map};
@@ -92,9 +92,7 @@ pub fn write_example<W: Write + Seek>(
         start_time_ns: opts.start_ns,
         robots: robots.clone(),
         evaluator_version: String::new(),
-        tags: [("source".to_string(), "scripted example".to_string())]
-            .into_iter()
-            .collect(),
+        tags: [("source".to_string(), "scripted example".to_string())].into_iter().collect(),
     };
     let att = RunAttachments {
         skill_graph: Some(serde_json::to_value(graph)?),
@@ -105,11 +103,8 @@ pub fn write_example<W: Write + Seek>(
     stats.messages += 1;
     let dt = 1_000_000_000 / opts.rate_hz.max(1) as u64;
     let mut t = opts.start_ns;
-    let mut q: Vec<Vec<f64>> = graph
-        .robots
-        .iter()
-        .map(|r| r.home_deg.iter().map(|d| d.to_radians()).collect())
-        .collect();
+    let mut q: Vec<Vec<f64>> =
+        graph.robots.iter().map(|r| r.home_deg.iter().map(|d| d.to_radians()).collect()).collect();
     let mut placed = 0u32;
     let mut ended_early = false;
     for step in &design.task.steps {
@@ -117,19 +112,12 @@ pub fn write_example<W: Write + Seek>(
         let Some(meta) = graph.meta_skill(meta_name) else {
             continue;
         };
-        let role_robot =
-            |role: usize| -> usize { (role + (step.index as usize)) % robots.len().max(1) };
-        let brick = format!(
-            "b{}_{}",
-            step.brick_type,
-            step.brick_seq.unwrap_or(step.index)
-        );
+        let role_robot = |role: usize| -> usize { (role + (step.index as usize)) % robots.len().max(1) };
+        let brick = format!("b{}_{}", step.brick_type, step.brick_seq.unwrap_or(step.index));
         let mut ctx = Map::new();
         ctx.insert("layer".into(), json!(step.z));
         ctx.insert("supported".into(), json!(step.support.is_some()));
-        let meta_robots: Vec<String> = (0..meta.roles.len())
-            .map(|r| robots[role_robot(r)].clone())
-            .collect();
+        let meta_robots: Vec<String> = (0..meta.roles.len()).map(|r| robots[role_robot(r)].clone()).collect();
         let meta_id = rec.begin_invocation(
             t,
             InvocationInfo {
@@ -149,14 +137,7 @@ pub fn write_example<W: Write + Seek>(
                 predicted_p_fail: Some(0.05),
                 context: ctx.clone(),
             },
-            meta.pre
-                .iter()
-                .map(|c| ConditionResult {
-                    name: c.to_string(),
-                    passed: true,
-                    value: None,
-                })
-                .collect(),
+            meta.pre.iter().map(|c| ConditionResult { name: c.to_string(), passed: true, value: None }).collect(),
         )?;
         stats.messages += 1;
         let mut meta_outcome = Outcome::Success;
@@ -180,11 +161,7 @@ pub fn write_example<W: Write + Seek>(
                     meta_skill: Some(meta.name.clone()),
                     robots: vec![robot.clone()],
                     object: skill.nouns.objects.first().cloned(),
-                    brick: if skill.nouns.objects.is_empty() {
-                        None
-                    } else {
-                        Some(brick.clone())
-                    },
+                    brick: if skill.nouns.objects.is_empty() { None } else { Some(brick.clone()) },
                     policy: policy.as_ref().map(|p| p.id.clone()),
                     params: policy.map(|p| p.params).unwrap_or_default(),
                     predicted_p_fail: Some(0.01),
@@ -203,11 +180,7 @@ pub fn write_example<W: Write + Seek>(
             stats.messages += 1;
             // a smooth joint-space move for transits, a short contact phase otherwise
             let contact = !skill.name.starts_with("Transit");
-            let samples = if contact {
-                opts.rate_hz / 2
-            } else {
-                opts.rate_hz
-            } as usize;
+            let samples = if contact { opts.rate_hz / 2 } else { opts.rate_hz } as usize;
             let goal: Vec<f64> = q[ri].iter().map(|v| v + rng.noise(0.4)).collect();
             let start = q[ri].clone();
             rec.command(
@@ -218,11 +191,7 @@ pub fn write_example<W: Write + Seek>(
                     names: JOINTS.iter().map(|s| s.to_string()).collect(),
                     positions: goal.clone(),
                     velocities: vec![],
-                    mode: if contact {
-                        "compliant".into()
-                    } else {
-                        "position".into()
-                    },
+                    mode: if contact { "compliant".into() } else { "position".into() },
                     invocation_id: Some(id),
                 },
             )?;
@@ -248,11 +217,7 @@ pub fn write_example<W: Write + Seek>(
                 rec.joint_states(
                     t,
                     &robot,
-                    &JointStates {
-                        timestamp: Timestamp::from_ns(t),
-                        joints,
-                        invocation_id: Some(id),
-                    },
+                    &JointStates { timestamp: Timestamp::from_ns(t), joints, invocation_id: Some(id) },
                 )?;
                 stats.messages += 1;
                 if contact {
@@ -264,16 +229,8 @@ pub fn write_example<W: Write + Seek>(
                         &Wrench {
                             timestamp: Timestamp::from_ns(t),
                             frame_id: format!("{robot}_fts"),
-                            force: Vector3 {
-                                x: rng.noise(0.3),
-                                y: rng.noise(0.3),
-                                z: fz,
-                            },
-                            torque: Vector3 {
-                                x: rng.noise(0.02),
-                                y: rng.noise(0.02),
-                                z: rng.noise(0.02),
-                            },
+                            force: Vector3 { x: rng.noise(0.3), y: rng.noise(0.3), z: fz },
+                            torque: Vector3 { x: rng.noise(0.02), y: rng.noise(0.02), z: rng.noise(0.02) },
                             invocation_id: Some(id),
                         },
                     )?;
@@ -290,11 +247,7 @@ pub fn write_example<W: Write + Seek>(
                         timestamp: Timestamp::from_ns(t),
                         sensor: "wrist_camera".into(),
                         kind: "tool_offset".into(),
-                        offset: Some(Vector3 {
-                            x: rng.noise(0.0005),
-                            y: rng.noise(0.0005),
-                            z: 0.0,
-                        }),
+                        offset: Some(Vector3 { x: rng.noise(0.0005), y: rng.noise(0.0005), z: 0.0 }),
                         score: None,
                         label: None,
                         invocation_id: Some(id),
@@ -302,11 +255,8 @@ pub fn write_example<W: Write + Seek>(
                 )?;
                 stats.messages += 1;
             }
-            let (outcome, mode) = if fails {
-                (Outcome::Failure, Some("misaligned".to_string()))
-            } else {
-                (Outcome::Success, None)
-            };
+            let (outcome, mode) =
+                if fails { (Outcome::Failure, Some("misaligned".to_string())) } else { (Outcome::Success, None) };
             let post = skill
                 .post
                 .iter()
@@ -316,14 +266,7 @@ pub fn write_example<W: Write + Seek>(
                     value: None,
                 })
                 .collect();
-            rec.end_invocation(
-                t,
-                id,
-                outcome,
-                mode,
-                if fails { Some(false) } else { None },
-                post,
-            )?;
+            rec.end_invocation(t, id, outcome, mode, if fails { Some(false) } else { None }, post)?;
             stats.messages += 1;
             stats.atomic += 1;
             if fails {
@@ -346,38 +289,22 @@ pub fn write_example<W: Write + Seek>(
                 t,
                 LogLevel::Error,
                 "executor",
-                &format!(
-                    "step {}: undetected misalignment, structure collapsed",
-                    step.index
-                ),
+                &format!("step {}: undetected misalignment, structure collapsed", step.index),
             )?;
             stats.messages += 1;
             ended_early = true;
             break;
         }
         placed += 1;
-        rec.log(
-            t,
-            LogLevel::Info,
-            "executor",
-            &format!("step {} placed ({brick})", step.index),
-        )?;
+        rec.log(t, LogLevel::Info, "executor", &format!("step {} placed ({brick})", step.index))?;
         stats.messages += 1;
     }
     let total = design.task.steps.len() as u32;
     let end = RunEnd {
-        outcome: if ended_early {
-            Outcome::Failure
-        } else {
-            Outcome::Success
-        },
+        outcome: if ended_early { Outcome::Failure } else { Outcome::Success },
         survival_length: placed,
         steps_total: total,
-        reason: if ended_early {
-            "collapse".into()
-        } else {
-            "completed".into()
-        },
+        reason: if ended_early { "collapse".into() } else { "completed".into() },
     };
     rec.end_run(t, &end)?;
     stats.messages += 1;

@@ -4,13 +4,11 @@
 use crate::cell::{Cell, DhRow, RobotModel};
 use crate::condition::Condition;
 use crate::design::{
-    parse_brick_name, AssemblyStep, AssemblyTask, Design, EnvSetup, Manipulation, PressPose,
-    Station, StorageBrick, SupportPose,
+    parse_brick_name, AssemblyStep, AssemblyTask, Design, EnvSetup, Manipulation, PressPose, Station, StorageBrick,
+    SupportPose,
 };
 use crate::diag::{index_segment, key_segment, Diagnostics};
-use crate::graph::{
-    MetaKind, MetaSkill, MetaStep, Nouns, ObjectType, Policy, Robot, Skill, SkillGraph,
-};
+use crate::graph::{MetaKind, MetaSkill, MetaStep, Nouns, ObjectType, Policy, Robot, Skill, SkillGraph};
 use crate::jv::{short, Obj};
 use crate::lego::{footprint, BrickType, LegoLibrary, Plate, Transform, PLATE_STUDS};
 use serde::Deserialize;
@@ -24,25 +22,14 @@ pub const DESIGN_FORMAT: &str = "skillbase.design";
 pub const FORMAT_VERSION: u64 = 1;
 
 /// The bundled default skill graph (two GP4 arms, LEGO tools).
-pub const BUNDLED_GRAPH: (&str, &str) = (
-    "lego_dual_gp4.skillgraph.json",
-    include_str!("../data/lego_dual_gp4.skillgraph.json"),
-);
+pub const BUNDLED_GRAPH: (&str, &str) =
+    ("lego_dual_gp4.skillgraph.json", include_str!("../data/lego_dual_gp4.skillgraph.json"));
 
 /// The bundled designs: (file name, contents).
 pub const BUNDLED_DESIGNS: &[(&str, &str)] = &[
-    (
-        "tower.design.json",
-        include_str!("../data/designs/tower.design.json"),
-    ),
-    (
-        "overhang.design.json",
-        include_str!("../data/designs/overhang.design.json"),
-    ),
-    (
-        "hanger.design.json",
-        include_str!("../data/designs/hanger.design.json"),
-    ),
+    ("tower.design.json", include_str!("../data/designs/tower.design.json")),
+    ("overhang.design.json", include_str!("../data/designs/overhang.design.json")),
+    ("hanger.design.json", include_str!("../data/designs/hanger.design.json")),
 ];
 
 #[derive(Deserialize)]
@@ -124,22 +111,11 @@ struct RawRobotModel {
 }
 
 fn dh_rows(rows: &[[f64; 4]]) -> Vec<DhRow> {
-    rows.iter()
-        .map(|r| DhRow {
-            theta: r[0],
-            d: r[1],
-            a: r[2],
-            alpha: r[3],
-        })
-        .collect()
+    rows.iter().map(|r| DhRow { theta: r[0], d: r[1], a: r[2], alpha: r[3] }).collect()
 }
 
 /// Parses a `skillbase.skillgraph` file. Returns the graph and its cell (if the file has one).
-pub fn parse_skillgraph(
-    file: &str,
-    text: &str,
-    diags: &mut Diagnostics,
-) -> Option<(SkillGraph, Option<Cell>)> {
+pub fn parse_skillgraph(file: &str, text: &str, diags: &mut Diagnostics) -> Option<(SkillGraph, Option<Cell>)> {
     let de = &mut serde_json::Deserializer::from_str(text);
     let raw: RawGraph = match serde_path_to_error::deserialize(de) {
         Ok(r) => r,
@@ -151,12 +127,7 @@ pub fn parse_skillgraph(
         }
     };
     if raw.format != SKILLGRAPH_FORMAT {
-        diags.error(
-            file,
-            "format",
-            format!("{:?}", raw.format),
-            format!("expected {SKILLGRAPH_FORMAT:?}"),
-        );
+        diags.error(file, "format", format!("{:?}", raw.format), format!("expected {SKILLGRAPH_FORMAT:?}"));
     }
     if raw.version != FORMAT_VERSION {
         diags.error(
@@ -187,12 +158,7 @@ pub fn parse_skillgraph(
         let pre = conds(s.pre, "pre", diags);
         let post = conds(s.post, "post", diags);
         if s.policies.is_empty() {
-            diags.error(
-                file,
-                &key_segment(&base, "policies"),
-                "[]",
-                "a skill needs at least one policy",
-            );
+            diags.error(file, &key_segment(&base, "policies"), "[]", "a skill needs at least one policy");
         }
         skills.push(Skill {
             name: s.name,
@@ -227,22 +193,9 @@ pub fn parse_skillgraph(
         };
         let pre = parse_list(m.pre, "pre");
         let post = parse_list(m.post, "post");
-        metas.push(MetaSkill {
-            name: m.name,
-            kind: m.kind,
-            roles: m.roles,
-            steps: m.steps,
-            pre,
-            post,
-        });
+        metas.push(MetaSkill { name: m.name, kind: m.kind, roles: m.roles, steps: m.steps, pre, post });
     }
-    let mut graph = SkillGraph {
-        name: raw.name,
-        robots: raw.robots,
-        objects: raw.objects,
-        skills,
-        meta_skills: metas,
-    };
+    let mut graph = SkillGraph { name: raw.name, robots: raw.robots, objects: raw.objects, skills, meta_skills: metas };
     validate_graph(file, &mut graph, diags);
     let cell = raw.cell.map(|c| Cell {
         world_base: c.world_base,
@@ -252,20 +205,14 @@ pub fn parse_skillgraph(
             .map(|r| RobotModel {
                 name: r.name,
                 dh: dh_rows(&r.dh),
-                tools: r
-                    .tools
-                    .iter()
-                    .map(|(k, v)| (k.clone(), dh_rows(v)))
-                    .collect(),
+                tools: r.tools.iter().map(|(k, v)| (k.clone(), dh_rows(v))).collect(),
                 base: r.base,
                 joint_limits_deg: r.joint_limits_deg,
                 max_speed_deg_s: r.max_speed_deg_s,
             })
             .collect(),
         plates: c.plates,
-        library: LegoLibrary {
-            types: c.library.into_iter().map(|b| (b.id, b)).collect(),
-        },
+        library: LegoLibrary { types: c.library.into_iter().map(|b| (b.id, b)).collect() },
     });
     if let Some(cell) = &cell {
         validate_cell(file, &graph, cell, "cell.", diags);
@@ -293,13 +240,7 @@ pub fn validate_graph(file: &str, graph: &mut SkillGraph, diags: &mut Diagnostic
             if !robot_types.contains(&t.as_str()) {
                 diags.warn(
                     file,
-                    &index_segment(
-                        &key_segment(
-                            &key_segment(&index_segment("skills", i), "nouns"),
-                            "robot_types",
-                        ),
-                        j,
-                    ),
+                    &index_segment(&key_segment(&key_segment(&index_segment("skills", i), "nouns"), "robot_types"), j),
                     format!("{t:?}"),
                     "no robot of this type in the graph",
                 );
@@ -309,12 +250,7 @@ pub fn validate_graph(file: &str, graph: &mut SkillGraph, diags: &mut Diagnostic
     for (i, m) in graph.meta_skills.iter().enumerate() {
         let base = index_segment("meta_skills", i);
         if m.roles.is_empty() {
-            diags.error(
-                file,
-                &key_segment(&base, "roles"),
-                "[]",
-                "a meta skill needs at least one robot role",
-            );
+            diags.error(file, &key_segment(&base, "roles"), "[]", "a meta skill needs at least one robot role");
         }
         for (k, st) in m.steps.iter().enumerate() {
             let p = index_segment(&key_segment(&base, "steps"), k);
@@ -344,13 +280,7 @@ pub fn validate_graph(file: &str, graph: &mut SkillGraph, diags: &mut Diagnostic
 }
 
 /// Checks a cell against its graph: one kinematic model per robot, sane DH tables and plates.
-pub fn validate_cell(
-    file: &str,
-    graph: &SkillGraph,
-    cell: &Cell,
-    prefix: &str,
-    diags: &mut Diagnostics,
-) {
+pub fn validate_cell(file: &str, graph: &SkillGraph, cell: &Cell, prefix: &str, diags: &mut Diagnostics) {
     for r in &graph.robots {
         match cell.robot(&r.name) {
             None => diags.error(
@@ -365,11 +295,7 @@ pub fn validate_cell(
                         file,
                         &format!("{prefix}robots"),
                         format!("{:?}", r.name),
-                        format!(
-                            "DH table has {} joints but the home pose has {}",
-                            m.dh.len(),
-                            r.home_deg.len()
-                        ),
+                        format!("DH table has {} joints but the home pose has {}", m.dh.len(), r.home_deg.len()),
                     );
                 }
                 if !m.joint_limits_deg.is_empty() && m.joint_limits_deg.len() != m.dh.len() {
@@ -384,55 +310,26 @@ pub fn validate_cell(
         }
     }
     if cell.plate("assemble_plate").is_none() {
-        diags.error(
-            file,
-            &format!("{prefix}plates"),
-            "",
-            "no plate named \"assemble_plate\"",
-        );
+        diags.error(file, &format!("{prefix}plates"), "", "no plate named \"assemble_plate\"");
     }
     if cell.library.types.is_empty() {
-        diags.error(
-            file,
-            &format!("{prefix}library"),
-            "[]",
-            "the brick library is empty",
-        );
+        diags.error(file, &format!("{prefix}library"), "[]", "the brick library is empty");
     }
 }
 
 /// Parses a `skillbase.design` file against a brick library.
-pub fn parse_design(
-    file: &str,
-    text: &str,
-    library: &LegoLibrary,
-    diags: &mut Diagnostics,
-) -> Option<Design> {
+pub fn parse_design(file: &str, text: &str, library: &LegoLibrary, diags: &mut Diagnostics) -> Option<Design> {
     let value: Value = match serde_json::from_str(text) {
         Ok(v) => v,
         Err(e) => {
-            diags.error(
-                file,
-                "",
-                "",
-                format!(
-                    "invalid JSON at line {} column {}: {e}",
-                    e.line(),
-                    e.column()
-                ),
-            );
+            diags.error(file, "", "", format!("invalid JSON at line {} column {}: {e}", e.line(), e.column()));
             return None;
         }
     };
     let root = Obj::new(file, String::new(), &value, diags)?;
     let fmt = root.string("format", true, diags);
     if fmt.as_deref().is_some_and(|f| f != DESIGN_FORMAT) {
-        diags.error(
-            file,
-            "format",
-            short(root.get("format").unwrap()),
-            format!("expected {DESIGN_FORMAT:?}"),
-        );
+        diags.error(file, "format", short(root.get("format").unwrap()), format!("expected {DESIGN_FORMAT:?}"));
     }
     if let Some(v) = root.int("version", None, diags) {
         if v as u64 != FORMAT_VERSION {
@@ -445,29 +342,14 @@ pub fn parse_design(
         }
     }
     for k in root.map.keys() {
-        if ![
-            "format",
-            "version",
-            "name",
-            "description",
-            "steps",
-            "storage",
-            "stations",
-        ]
-        .contains(&k.as_str())
-        {
+        if !["format", "version", "name", "description", "steps", "storage", "stations"].contains(&k.as_str()) {
             diags.error(file, &key_segment("", k), "", "unknown field");
         }
     }
     let name = root.string("name", true, diags).unwrap_or_default();
     let description = root.string("description", false, diags).unwrap_or_default();
     let mut steps = vec![];
-    for (i, v) in root
-        .array("steps", true, diags)
-        .into_iter()
-        .flatten()
-        .enumerate()
-    {
+    for (i, v) in root.array("steps", true, diags).into_iter().flatten().enumerate() {
         let Some(o) = Obj::new(file, index_segment("steps", i), v, diags) else {
             continue;
         };
@@ -503,35 +385,14 @@ pub fn parse_design(
             continue;
         };
         let press = PressPose {
-            x: press_o
-                .as_ref()
-                .and_then(|p| p.int("x", Some(x), diags))
-                .unwrap_or(x),
-            y: press_o
-                .as_ref()
-                .and_then(|p| p.int("y", Some(y), diags))
-                .unwrap_or(y),
-            z: press_o
-                .as_ref()
-                .and_then(|p| p.int("z", Some(z + 1), diags))
-                .unwrap_or(z + 1),
-            ori: press_o
-                .as_ref()
-                .and_then(|p| p.int("ori", Some(ori), diags))
-                .unwrap_or(ori) as u8,
-            side: press_o
-                .as_ref()
-                .and_then(|p| p.int("side", Some(1), diags))
-                .unwrap_or(1) as u8,
-            offset: press_o
-                .as_ref()
-                .and_then(|p| p.int("offset", Some(0), diags))
-                .unwrap_or(0),
+            x: press_o.as_ref().and_then(|p| p.int("x", Some(x), diags)).unwrap_or(x),
+            y: press_o.as_ref().and_then(|p| p.int("y", Some(y), diags)).unwrap_or(y),
+            z: press_o.as_ref().and_then(|p| p.int("z", Some(z + 1), diags)).unwrap_or(z + 1),
+            ori: press_o.as_ref().and_then(|p| p.int("ori", Some(ori), diags)).unwrap_or(ori) as u8,
+            side: press_o.as_ref().and_then(|p| p.int("side", Some(1), diags)).unwrap_or(1) as u8,
+            offset: press_o.as_ref().and_then(|p| p.int("offset", Some(0), diags)).unwrap_or(0),
         };
-        let brick_seq = o
-            .int("brick_seq", Some(-1), diags)
-            .filter(|s| *s > 0)
-            .map(|s| s as u32);
+        let brick_seq = o.int("brick_seq", Some(-1), diags).filter(|s| *s > 0).map(|s| s as u32);
         steps.push((
             o.path.clone(),
             AssemblyStep {
@@ -550,12 +411,7 @@ pub fn parse_design(
         ));
     }
     let mut env = EnvSetup::default();
-    for (i, v) in root
-        .array("storage", false, diags)
-        .into_iter()
-        .flatten()
-        .enumerate()
-    {
+    for (i, v) in root.array("storage", false, diags).into_iter().flatten().enumerate() {
         let Some(o) = Obj::new(file, index_segment("storage", i), v, diags) else {
             continue;
         };
@@ -563,12 +419,7 @@ pub fn parse_design(
             continue;
         };
         let Some((ty, Some(_))) = parse_brick_name(&name) else {
-            diags.error(
-                file,
-                &o.field_path("name"),
-                format!("{name:?}"),
-                "expected an instance name b{type}_{k}",
-            );
+            diags.error(file, &o.field_path("name"), format!("{name:?}"), "expected an instance name b{type}_{k}");
             continue;
         };
         let (Some(x), Some(y)) = (o.int("x", None, diags), o.int("y", None, diags)) else {
@@ -577,22 +428,9 @@ pub fn parse_design(
         let z = o.int("z", Some(1), diags).unwrap_or(1);
         let ori = o.int("ori", Some(0), diags).unwrap_or(0) as u8;
         let fixed = o.bool("fixed", false, diags);
-        env.bricks.push(StorageBrick {
-            name,
-            brick_type: ty,
-            x,
-            y,
-            z,
-            ori,
-            fixed,
-        });
+        env.bricks.push(StorageBrick { name, brick_type: ty, x, y, z, ori, fixed });
     }
-    for (i, v) in root
-        .array("stations", false, diags)
-        .into_iter()
-        .flatten()
-        .enumerate()
-    {
+    for (i, v) in root.array("stations", false, diags).into_iter().flatten().enumerate() {
         let Some(o) = Obj::new(file, index_segment("stations", i), v, diags) else {
             continue;
         };
@@ -600,12 +438,7 @@ pub fn parse_design(
             continue;
         };
         let Some((ty, None)) = parse_brick_name(&name) else {
-            diags.error(
-                file,
-                &o.field_path("name"),
-                format!("{name:?}"),
-                "expected a station name b{type}_station{k}",
-            );
+            diags.error(file, &o.field_path("name"), format!("{name:?}"), "expected a station name b{type}_station{k}");
             continue;
         };
         let (Some(x), Some(y)) = (o.int("x", None, diags), o.int("y", None, diags)) else {
@@ -614,24 +447,11 @@ pub fn parse_design(
         let z = o.int("z", Some(1), diags).unwrap_or(1);
         let ori = o.int("ori", Some(0), diags).unwrap_or(0) as u8;
         let capacity = library.get(ty).map(|b| b.inventory).unwrap_or(0);
-        env.stations.push(Station {
-            name,
-            brick_type: ty,
-            x,
-            y,
-            z,
-            ori,
-            capacity,
-        });
+        env.stations.push(Station { name, brick_type: ty, x, y, z, ori, capacity });
     }
     let step_paths: Vec<String> = steps.iter().map(|(p, _)| p.clone()).collect();
     let steps: Vec<AssemblyStep> = steps.into_iter().map(|(_, s)| s).collect();
-    let design = Design {
-        name: name.clone(),
-        description,
-        task: AssemblyTask { name, steps },
-        env,
-    };
+    let design = Design { name: name.clone(), description, task: AssemblyTask { name, steps }, env };
     let names = DesignPaths {
         step: &|i, f| key_segment(&step_paths[i], f),
         storage: &|i, f| key_segment(&index_segment("storage", i), f),
@@ -673,31 +493,16 @@ pub fn validate_design(
                 s.brick_type,
                 format!(
                     "no such brick type in {lib_name} (known: {})",
-                    library
-                        .types
-                        .keys()
-                        .map(|k| k.to_string())
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    library.types.keys().map(|k| k.to_string()).collect::<Vec<_>>().join(", ")
                 ),
             );
             continue;
         };
         if s.ori > 1 {
-            diags.error(
-                task_file,
-                &(p.step)(i, "ori"),
-                s.ori,
-                "orientation must be 0 or 1",
-            );
+            diags.error(task_file, &(p.step)(i, "ori"), s.ori, "orientation must be 0 or 1");
         }
         if s.z < 1 {
-            diags.error(
-                task_file,
-                &(p.step)(i, "z"),
-                s.z,
-                "layer must be ≥ 1 (1 = on the plate)",
-            );
+            diags.error(task_file, &(p.step)(i, "z"), s.z, "layer must be ≥ 1 (1 = on the plate)");
         }
         for (field, v) in [("x", s.x), ("y", s.y)] {
             if v < 0 || v >= PLATE_STUDS {
@@ -711,38 +516,20 @@ pub fn validate_design(
         }
         if s.x >= 0
             && s.y >= 0
-            && footprint(bt, s.x, s.y, s.ori.min(1))
-                .iter()
-                .any(|(x, y)| *x >= PLATE_STUDS || *y >= PLATE_STUDS)
+            && footprint(bt, s.x, s.y, s.ori.min(1)).iter().any(|(x, y)| *x >= PLATE_STUDS || *y >= PLATE_STUDS)
         {
             diags.error(
                 task_file,
                 &(p.step)(i, "x"),
                 s.x,
-                format!(
-                    "a {} brick at ({}, {}) ori {} extends past the plate edge",
-                    bt.label(),
-                    s.x,
-                    s.y,
-                    s.ori
-                ),
+                format!("a {} brick at ({}, {}) ori {} extends past the plate edge", bt.label(), s.x, s.y, s.ori),
             );
         }
         if !(1..=4).contains(&s.press.side) {
-            diags.error(
-                task_file,
-                &(p.step)(i, "press_side"),
-                s.press.side,
-                "press side must be 1–4",
-            );
+            diags.error(task_file, &(p.step)(i, "press_side"), s.press.side, "press side must be 1–4");
         }
         if !(-1..=1).contains(&s.attack_dir) {
-            diags.error(
-                task_file,
-                &(p.step)(i, "attack_dir"),
-                s.attack_dir,
-                "attack direction must be -1, 0 or 1",
-            );
+            diags.error(task_file, &(p.step)(i, "attack_dir"), s.attack_dir, "attack direction must be -1, 0 or 1");
         }
         if let Some(sp) = s.support {
             if sp.x < 0 || sp.x >= PLATE_STUDS || sp.y < 0 || sp.y >= PLATE_STUDS {
@@ -758,12 +545,7 @@ pub fn validate_design(
     let mut names = std::collections::BTreeSet::new();
     for (i, b) in d.env.bricks.iter().enumerate() {
         if !names.insert(b.name.clone()) {
-            diags.error(
-                env_file,
-                &(p.storage)(i, "name"),
-                format!("{:?}", b.name),
-                "duplicate brick name",
-            );
+            diags.error(env_file, &(p.storage)(i, "name"), format!("{:?}", b.name), "duplicate brick name");
         }
         if library.get(b.brick_type).is_none() {
             diags.error(
@@ -774,20 +556,10 @@ pub fn validate_design(
             );
         }
         if b.x < 0 || b.x >= PLATE_STUDS || b.y < 0 || b.y >= PLATE_STUDS {
-            diags.error(
-                env_file,
-                &(p.storage)(i, "x"),
-                format!("[{}, {}]", b.x, b.y),
-                "outside the storage plate",
-            );
+            diags.error(env_file, &(p.storage)(i, "x"), format!("[{}, {}]", b.x, b.y), "outside the storage plate");
         }
         if b.ori > 1 {
-            diags.error(
-                env_file,
-                &(p.storage)(i, "ori"),
-                b.ori,
-                "orientation must be 0 or 1",
-            );
+            diags.error(env_file, &(p.storage)(i, "ori"), b.ori, "orientation must be 0 or 1");
         }
     }
     for (i, s) in d.env.stations.iter().enumerate() {
@@ -800,12 +572,7 @@ pub fn validate_design(
             );
         }
         if s.x < 0 || s.x >= PLATE_STUDS || s.y < 0 || s.y >= PLATE_STUDS {
-            diags.error(
-                env_file,
-                &(p.station)(i, "x"),
-                format!("[{}, {}]", s.x, s.y),
-                "outside the storage plate",
-            );
+            diags.error(env_file, &(p.station)(i, "x"), format!("[{}, {}]", s.x, s.y), "outside the storage plate");
         }
     }
     let mut need = std::collections::BTreeMap::<u32, u64>::new();
@@ -823,17 +590,14 @@ pub fn validate_design(
 /// Loads the bundled default graph and cell (always valid; tested).
 pub fn bundled_graph() -> (SkillGraph, Cell) {
     let mut d = Diagnostics::new();
-    let (g, c) =
-        parse_skillgraph(BUNDLED_GRAPH.0, BUNDLED_GRAPH.1, &mut d).expect("bundled graph parses");
+    let (g, c) = parse_skillgraph(BUNDLED_GRAPH.0, BUNDLED_GRAPH.1, &mut d).expect("bundled graph parses");
     assert!(!d.has_errors(), "bundled graph is invalid: {d:?}");
     (g, c.expect("bundled graph has a cell"))
 }
 
 /// Loads a bundled design by name (`tower`, `overhang`, `hanger`).
 pub fn bundled_design(name: &str, library: &LegoLibrary) -> Option<Design> {
-    let (file, text) = BUNDLED_DESIGNS
-        .iter()
-        .find(|(f, _)| f.trim_end_matches(".design.json") == name)?;
+    let (file, text) = BUNDLED_DESIGNS.iter().find(|(f, _)| f.trim_end_matches(".design.json") == name)?;
     let mut d = Diagnostics::new();
     parse_design(file, text, library, &mut d)
 }

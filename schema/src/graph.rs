@@ -182,11 +182,7 @@ impl SkillGraph {
 
     /// Atomic-level edges: s_i → s_j where a post of s_i establishes a pre of s_j.
     pub fn edges(&self) -> Vec<Edge> {
-        edges_between(
-            self.skills
-                .iter()
-                .map(|s| (s.name.as_str(), &s.pre[..], &s.post[..])),
-        )
+        edges_between(self.skills.iter().map(|s| (s.name.as_str(), &s.pre[..], &s.post[..])))
     }
 
     /// Meta-level edges, with role variables wildcarded (roles bind to different robots).
@@ -195,19 +191,9 @@ impl SkillGraph {
         let owned: Vec<(String, Vec<Condition>, Vec<Condition>)> = self
             .meta_skills
             .iter()
-            .map(|m| {
-                (
-                    m.name.clone(),
-                    m.pre.iter().map(unrole).collect(),
-                    m.post.iter().map(unrole).collect(),
-                )
-            })
+            .map(|m| (m.name.clone(), m.pre.iter().map(unrole).collect(), m.post.iter().map(unrole).collect()))
             .collect();
-        edges_between(
-            owned
-                .iter()
-                .map(|(n, pre, post)| (n.as_str(), &pre[..], &post[..])),
-        )
+        edges_between(owned.iter().map(|(n, pre, post)| (n.as_str(), &pre[..], &post[..])))
     }
 
     /// Fills in the pre/post of every meta skill that has none, by composing its steps.
@@ -254,18 +240,10 @@ impl SkillGraph {
             ));
         }
         for e in self.edges() {
-            out.push_str(&format!(
-                "  {:?} -> {:?} [label={:?}];\n",
-                e.from,
-                e.to,
-                e.via.join("\\n")
-            ));
+            out.push_str(&format!("  {:?} -> {:?} [label={:?}];\n", e.from, e.to, e.via.join("\\n")));
         }
         for (i, m) in self.meta_skills.iter().enumerate() {
-            out.push_str(&format!(
-                "  subgraph cluster_{i} {{\n    label={:?};\n    style=dashed;\n",
-                m.name
-            ));
+            out.push_str(&format!("  subgraph cluster_{i} {{\n    label={:?};\n    style=dashed;\n", m.name));
             for (k, st) in m.steps.iter().enumerate() {
                 let role = m.roles.get(st.role).map(String::as_str).unwrap_or("?");
                 out.push_str(&format!(
@@ -274,12 +252,7 @@ impl SkillGraph {
                     format!("{k}: {} [{role}]", st.skill)
                 ));
                 if k > 0 {
-                    out.push_str(&format!(
-                        "    \"{}#{}\" -> \"{}#{k}\" [style=dotted];\n",
-                        m.name,
-                        k - 1,
-                        m.name
-                    ));
+                    out.push_str(&format!("    \"{}#{}\" -> \"{}#{k}\" [style=dotted];\n", m.name, k - 1, m.name));
                 }
             }
             out.push_str("  }\n");
@@ -289,23 +262,14 @@ impl SkillGraph {
     }
 }
 
-fn edges_between<'a>(
-    items: impl Iterator<Item = (&'a str, &'a [Condition], &'a [Condition])> + Clone,
-) -> Vec<Edge> {
+fn edges_between<'a>(items: impl Iterator<Item = (&'a str, &'a [Condition], &'a [Condition])> + Clone) -> Vec<Edge> {
     let mut edges = vec![];
     for (from, _, post) in items.clone() {
         for (to, pre, _) in items.clone() {
-            let via: Vec<String> = pre
-                .iter()
-                .filter(|p| post.iter().any(|q| q.establishes(p)))
-                .map(|p| p.to_string())
-                .collect();
+            let via: Vec<String> =
+                pre.iter().filter(|p| post.iter().any(|q| q.establishes(p))).map(|p| p.to_string()).collect();
             if !via.is_empty() {
-                edges.push(Edge {
-                    from: from.to_string(),
-                    to: to.to_string(),
-                    via,
-                });
+                edges.push(Edge { from: from.to_string(), to: to.to_string(), via });
             }
         }
     }
@@ -317,21 +281,15 @@ fn edges_between<'a>(
 /// Each atomic step's `robot` variable is bound to its role name and `peer` to the other role.
 /// A step's pre-condition not established by an earlier step becomes a meta pre-condition; one that
 /// an earlier step made false is an inconsistency. The post-conditions are the net effect.
-pub fn compose(
-    graph: &SkillGraph,
-    meta: &MetaSkill,
-) -> Result<(Vec<Condition>, Vec<Condition>), String> {
+pub fn compose(graph: &SkillGraph, meta: &MetaSkill) -> Result<(Vec<Condition>, Vec<Condition>), String> {
     let mut pre: Vec<Condition> = vec![];
     // net effect keyed by (predicate, robot args) → literal, in first-touched order
     let mut effect: BTreeMap<(String, Vec<String>), (usize, Condition)> = BTreeMap::new();
     let mut order = 0usize;
     for (k, step) in meta.steps.iter().enumerate() {
-        let skill = graph.skill(&step.skill).ok_or_else(|| {
-            format!(
-                "meta skill {}: step {k} uses unknown skill {}",
-                meta.name, step.skill
-            )
-        })?;
+        let skill = graph
+            .skill(&step.skill)
+            .ok_or_else(|| format!("meta skill {}: step {k} uses unknown skill {}", meta.name, step.skill))?;
         let role = meta
             .roles
             .get(step.role)

@@ -19,12 +19,7 @@ pub struct Obj<'a> {
 
 impl<'a> Obj<'a> {
     /// Wraps `value` as an object, recording an error if it is not one.
-    pub fn new(
-        file: &'a str,
-        path: String,
-        value: &'a Value,
-        diags: &mut Diagnostics,
-    ) -> Option<Self> {
+    pub fn new(file: &'a str, path: String, value: &'a Value, diags: &mut Diagnostics) -> Option<Self> {
         match value.as_object() {
             Some(map) => Some(Obj { file, path, map }),
             None => {
@@ -49,24 +44,14 @@ impl<'a> Obj<'a> {
         match self.get(key) {
             None => {
                 if default.is_none() {
-                    diags.error(
-                        self.file,
-                        &self.field_path(key),
-                        "",
-                        "required integer field is missing",
-                    );
+                    diags.error(self.file, &self.field_path(key), "", "required integer field is missing");
                 }
                 default
             }
             Some(v) => match as_int(v) {
                 Some(i) => Some(i),
                 None => {
-                    diags.error(
-                        self.file,
-                        &self.field_path(key),
-                        short(v),
-                        "expected an integer",
-                    );
+                    diags.error(self.file, &self.field_path(key), short(v), "expected an integer");
                     default
                 }
             },
@@ -78,24 +63,14 @@ impl<'a> Obj<'a> {
         match self.get(key) {
             None => {
                 if default.is_none() {
-                    diags.error(
-                        self.file,
-                        &self.field_path(key),
-                        "",
-                        "required number field is missing",
-                    );
+                    diags.error(self.file, &self.field_path(key), "", "required number field is missing");
                 }
                 default
             }
             Some(v) => match as_float(v) {
                 Some(f) => Some(f),
                 None => {
-                    diags.error(
-                        self.file,
-                        &self.field_path(key),
-                        short(v),
-                        "expected a number",
-                    );
+                    diags.error(self.file, &self.field_path(key), short(v), "expected a number");
                     default
                 }
             },
@@ -109,12 +84,7 @@ impl<'a> Obj<'a> {
             Some(v) => match as_bool(v) {
                 Some(b) => b,
                 None => {
-                    diags.error(
-                        self.file,
-                        &self.field_path(key),
-                        short(v),
-                        "expected a boolean",
-                    );
+                    diags.error(self.file, &self.field_path(key), short(v), "expected a boolean");
                     default
                 }
             },
@@ -126,23 +96,13 @@ impl<'a> Obj<'a> {
         match self.get(key) {
             None => {
                 if required {
-                    diags.error(
-                        self.file,
-                        &self.field_path(key),
-                        "",
-                        "required string field is missing",
-                    );
+                    diags.error(self.file, &self.field_path(key), "", "required string field is missing");
                 }
                 None
             }
             Some(Value::String(s)) => Some(s.clone()),
             Some(v) => {
-                diags.error(
-                    self.file,
-                    &self.field_path(key),
-                    short(v),
-                    "expected a string",
-                );
+                diags.error(self.file, &self.field_path(key), short(v), "expected a string");
                 None
             }
         }
@@ -153,12 +113,7 @@ impl<'a> Obj<'a> {
         match self.get(key) {
             None => {
                 if required {
-                    diags.error(
-                        self.file,
-                        &self.field_path(key),
-                        "",
-                        "required object field is missing",
-                    );
+                    diags.error(self.file, &self.field_path(key), "", "required object field is missing");
                 }
                 None
             }
@@ -167,32 +122,17 @@ impl<'a> Obj<'a> {
     }
 
     /// An array field.
-    pub fn array(
-        &self,
-        key: &str,
-        required: bool,
-        diags: &mut Diagnostics,
-    ) -> Option<&'a Vec<Value>> {
+    pub fn array(&self, key: &str, required: bool, diags: &mut Diagnostics) -> Option<&'a Vec<Value>> {
         match self.get(key) {
             None => {
                 if required {
-                    diags.error(
-                        self.file,
-                        &self.field_path(key),
-                        "",
-                        "required array field is missing",
-                    );
+                    diags.error(self.file, &self.field_path(key), "", "required array field is missing");
                 }
                 None
             }
             Some(Value::Array(a)) => Some(a),
             Some(v) => {
-                diags.error(
-                    self.file,
-                    &self.field_path(key),
-                    short(v),
-                    "expected an array",
-                );
+                diags.error(self.file, &self.field_path(key), short(v), "expected an array");
                 None
             }
         }
@@ -202,11 +142,9 @@ impl<'a> Obj<'a> {
 /// Integer from an integer, an integral float or a numeric string.
 pub fn as_int(v: &Value) -> Option<i64> {
     match v {
-        Value::Number(n) => n.as_i64().or_else(|| {
-            n.as_f64()
-                .filter(|f| f.fract() == 0.0 && f.abs() < 9e15)
-                .map(|f| f as i64)
-        }),
+        Value::Number(n) => {
+            n.as_i64().or_else(|| n.as_f64().filter(|f| f.fract() == 0.0 && f.abs() < 9e15).map(|f| f as i64))
+        }
         Value::String(s) => s.trim().parse::<i64>().ok(),
         _ => None,
     }

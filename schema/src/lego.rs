@@ -16,12 +16,8 @@ pub const PLATE_STUDS: i64 = 48;
 pub type Transform = [[f64; 4]; 4];
 
 /// The identity transform.
-pub const IDENTITY: Transform = [
-    [1.0, 0.0, 0.0, 0.0],
-    [0.0, 1.0, 0.0, 0.0],
-    [0.0, 0.0, 1.0, 0.0],
-    [0.0, 0.0, 0.0, 1.0],
-];
+pub const IDENTITY: Transform =
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
 
 /// Matrix product `a · b`.
 pub fn mul(a: &Transform, b: &Transform) -> Transform {
@@ -121,42 +117,23 @@ impl Plate {
     /// following AIDF's convention (see docs/skill-graph-format.md).
     pub fn brick_pose(&self, brick: &BrickType, x: i64, y: i64, z: i64, ori: u8) -> Transform {
         let p = STUD_PITCH;
-        let mut t = mul(
-            &self.pose(),
-            &translation(
-                -(self.width as f64) * p / 2.0,
-                -(self.height as f64) * p / 2.0,
-                0.0,
-            ),
-        );
-        t = mul(
-            &t,
-            &translation(x as f64 * p, y as f64 * p, z as f64 * BRICK_HEIGHT),
-        );
+        let mut t =
+            mul(&self.pose(), &translation(-(self.width as f64) * p / 2.0, -(self.height as f64) * p / 2.0, 0.0));
+        t = mul(&t, &translation(x as f64 * p, y as f64 * p, z as f64 * BRICK_HEIGHT));
         let sign = if ori == 1 {
             t = mul(&t, &rpy(0.0, 0.0, std::f64::consts::FRAC_PI_2));
             -1.0
         } else {
             1.0
         };
-        mul(
-            &t,
-            &translation(
-                brick.height as f64 * p / 2.0,
-                sign * brick.width as f64 * p / 2.0,
-                0.0,
-            ),
-        )
+        mul(&t, &translation(brick.height as f64 * p / 2.0, sign * brick.width as f64 * p / 2.0, 0.0))
     }
 }
 
 /// The studs (plate cells) a brick covers at (x, y) with orientation `ori`.
 pub fn footprint(brick: &BrickType, x: i64, y: i64, ori: u8) -> Vec<(i64, i64)> {
-    let (dx, dy) = if ori == 1 {
-        (brick.width as i64, brick.height as i64)
-    } else {
-        (brick.height as i64, brick.width as i64)
-    };
+    let (dx, dy) =
+        if ori == 1 { (brick.width as i64, brick.height as i64) } else { (brick.height as i64, brick.width as i64) };
     let mut cells = Vec::with_capacity((dx * dy) as usize);
     for i in 0..dx {
         for j in 0..dy {
@@ -172,20 +149,8 @@ mod tests {
 
     #[test]
     fn brick_pose_follows_convention() {
-        let plate = Plate {
-            name: "p".into(),
-            xyz: [0.4, 0.0, 0.2],
-            rpy: [0.0, 0.0, 0.0],
-            width: 48,
-            height: 48,
-        };
-        let b = BrickType {
-            id: 2,
-            height: 2,
-            width: 4,
-            inventory: 10,
-            weight: 0.0022,
-        };
+        let plate = Plate { name: "p".into(), xyz: [0.4, 0.0, 0.2], rpy: [0.0, 0.0, 0.0], width: 48, height: 48 };
+        let b = BrickType { id: 2, height: 2, width: 4, inventory: 10, weight: 0.0022 };
         let t = plate.brick_pose(&b, 24, 24, 1, 0);
         // plate centre + (24·P − 24·P) + half the brick
         assert!((t[0][3] - (0.4 + 0.008)).abs() < 1e-12);

@@ -38,29 +38,19 @@ pub struct Loaded {
 
 /// Names of the bundled designs.
 pub fn bundled_design_names() -> Vec<&'static str> {
-    format::BUNDLED_DESIGNS
-        .iter()
-        .map(|(f, _)| f.trim_end_matches(".design.json"))
-        .collect()
+    format::BUNDLED_DESIGNS.iter().map(|(f, _)| f.trim_end_matches(".design.json")).collect()
 }
 
 /// Resolves `spec` into a graph, a cell and (optionally) a design.
 pub fn load(spec: &InputSpec) -> Result<Loaded, LoadError> {
     let mut diags = Diagnostics::new();
     let (vocab, bundled_cell) = format::bundled_graph();
-    let graph_path = spec.graph.clone().or_else(|| {
-        spec.aidf_root
-            .as_ref()
-            .map(|r| AidfTree::from_root(r).lego_tasks.join("skillgraph.json"))
-    });
+    let graph_path = spec
+        .graph
+        .clone()
+        .or_else(|| spec.aidf_root.as_ref().map(|r| AidfTree::from_root(r).lego_tasks.join("skillgraph.json")));
     let (graph, cell, mut design, source, tree) = match &graph_path {
-        None => (
-            vocab.clone(),
-            bundled_cell,
-            None,
-            format!("bundled {}", format::BUNDLED_GRAPH.0),
-            None,
-        ),
+        None => (vocab.clone(), bundled_cell, None, format!("bundled {}", format::BUNDLED_GRAPH.0), None),
         Some(p) => {
             let name = display(p);
             let Some(v) = aidf::read_json(p, &mut diags) else {
@@ -83,7 +73,12 @@ pub fn load(spec: &InputSpec) -> Result<Loaded, LoadError> {
                     (imp.graph, imp.cell, imp.design, name, Some(tree))
                 }
                 _ => {
-                    diags.error(&name, "", "", "not a skill graph (expected a skillbase.skillgraph file or an AIDF skillgraph.json)");
+                    diags.error(
+                        &name,
+                        "",
+                        "",
+                        "not a skill graph (expected a skillbase.skillgraph file or an AIDF skillgraph.json)",
+                    );
                     return Err(LoadError { diagnostics: diags });
                 }
             }
@@ -100,37 +95,26 @@ pub fn load(spec: &InputSpec) -> Result<Loaded, LoadError> {
                     d,
                     "",
                     "",
-                    format!("no such design: not a file, no --aidf-root given, and not a bundled design (bundled: {})", bundled_design_names().join(", ")),
+                    format!(
+                        "no such design: not a file, no --aidf-root given, and not a bundled design (bundled: {})",
+                        bundled_design_names().join(", ")
+                    ),
                 ),
             }
         }
     }
-    diags.into_result(()).map(|(_, warnings)| Loaded {
-        graph,
-        cell,
-        design,
-        graph_source: source,
-        warnings,
-    })
+    diags.into_result(()).map(|(_, warnings)| Loaded { graph, cell, design, graph_source: source, warnings })
 }
 
 /// Loads a design from a file: own format, or an AIDF assembly task with its env setup found
 /// beside it (`../env_setup/env_setup_NAME.json` or `env_setup_NAME.json`).
-pub fn load_design_file(
-    path: &Path,
-    library: &LegoLibrary,
-    diags: &mut Diagnostics,
-) -> Option<Design> {
+pub fn load_design_file(path: &Path, library: &LegoLibrary, diags: &mut Diagnostics) -> Option<Design> {
     let name = display(path);
     let v = aidf::read_json(path, diags)?;
     match detect_kind(&v) {
         Some(FileKind::OwnDesign) => format::parse_design(&name, &v.to_string(), library, diags),
         Some(FileKind::AidfTask) => {
-            let stem = path
-                .file_stem()
-                .and_then(|s| s.to_str())
-                .unwrap_or("design")
-                .to_string();
+            let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("design").to_string();
             match find_env_for_task(path, &stem) {
                 Some(env) => aidf::load_design_files(path, &env, &stem, library, diags),
                 None => {
@@ -140,12 +124,7 @@ pub fn load_design_file(
             }
         }
         _ => {
-            diags.error(
-                &name,
-                "",
-                "",
-                "not a design (expected a skillbase.design file or an AIDF assembly task)",
-            );
+            diags.error(&name, "", "", "not a design (expected a skillbase.design file or an AIDF assembly task)");
             None
         }
     }
@@ -154,11 +133,7 @@ pub fn load_design_file(
 fn find_env_for_task(task: &Path, stem: &str) -> Option<PathBuf> {
     let dir = task.parent()?;
     let file = format!("env_setup_{stem}.json");
-    let cands = [
-        dir.join("../env_setup").join(&file),
-        dir.join("env_setup").join(&file),
-        dir.join(&file),
-    ];
+    let cands = [dir.join("../env_setup").join(&file), dir.join("env_setup").join(&file), dir.join(&file)];
     if let Some(c) = cands.iter().find(|c| c.is_file()) {
         return Some(c.clone());
     }
@@ -166,17 +141,9 @@ fn find_env_for_task(task: &Path, stem: &str) -> Option<PathBuf> {
     let prefix = format!("env_setup_{stem}_");
     let mut found: Vec<PathBuf> = [dir.join("../env_setup"), dir.to_path_buf()]
         .iter()
-        .flat_map(|d| {
-            std::fs::read_dir(d)
-                .into_iter()
-                .flatten()
-                .flatten()
-                .map(|e| e.path())
-        })
+        .flat_map(|d| std::fs::read_dir(d).into_iter().flatten().flatten().map(|e| e.path()))
         .filter(|p| {
-            p.file_name()
-                .and_then(|f| f.to_str())
-                .is_some_and(|f| f.starts_with(&prefix) && f.ends_with(".json"))
+            p.file_name().and_then(|f| f.to_str()).is_some_and(|f| f.starts_with(&prefix) && f.ends_with(".json"))
         })
         .collect();
     found.dedup();
@@ -189,12 +156,7 @@ fn find_env_for_task(task: &Path, stem: &str) -> Option<PathBuf> {
 
 fn find_library_near(path: &Path) -> Option<PathBuf> {
     let dir = path.parent()?;
-    [
-        dir.join("lego_library.json"),
-        dir.join("../lego_library.json"),
-    ]
-    .into_iter()
-    .find(|p| p.is_file())
+    [dir.join("lego_library.json"), dir.join("../lego_library.json")].into_iter().find(|p| p.is_file())
 }
 
 /// What `graph validate` found in one file.
@@ -214,11 +176,7 @@ pub fn validate_file(path: &Path, aidf_root: Option<&Path>) -> FileReport {
     let mut diags = Diagnostics::new();
     let (vocab, bundled_cell) = format::bundled_graph();
     let Some(v) = aidf::read_json(path, &mut diags) else {
-        return FileReport {
-            file,
-            summary: "unreadable".into(),
-            diagnostics: diags,
-        };
+        return FileReport { file, summary: "unreadable".into(), diagnostics: diags };
     };
     let library_for = |diags: &mut Diagnostics| -> LegoLibrary {
         match find_library_near(path) {
@@ -230,19 +188,17 @@ pub fn validate_file(path: &Path, aidf_root: Option<&Path>) -> FileReport {
         }
     };
     let summary = match detect_kind(&v) {
-        Some(FileKind::OwnSkillGraph) => {
-            match format::parse_skillgraph(&file, &v.to_string(), &mut diags) {
-                Some((g, c)) => format!(
-                    "skill graph {:?}: {} robots, {} skills, {} meta skills{}",
-                    g.name,
-                    g.robots.len(),
-                    g.skills.len(),
-                    g.meta_skills.len(),
-                    if c.is_some() { ", with cell" } else { "" }
-                ),
-                None => "skill graph (unparseable)".into(),
-            }
-        }
+        Some(FileKind::OwnSkillGraph) => match format::parse_skillgraph(&file, &v.to_string(), &mut diags) {
+            Some((g, c)) => format!(
+                "skill graph {:?}: {} robots, {} skills, {} meta skills{}",
+                g.name,
+                g.robots.len(),
+                g.skills.len(),
+                g.meta_skills.len(),
+                if c.is_some() { ", with cell" } else { "" }
+            ),
+            None => "skill graph (unparseable)".into(),
+        },
         Some(FileKind::OwnDesign) => {
             match format::parse_design(&file, &v.to_string(), &bundled_cell.library, &mut diags) {
                 Some(d) => design_summary("design", &d),
@@ -258,49 +214,28 @@ pub fn validate_file(path: &Path, aidf_root: Option<&Path>) -> FileReport {
                     imp.graph.skills.len(),
                     imp.graph.meta_skills.len(),
                     imp.cell.library.types.len(),
-                    imp.design
-                        .as_ref()
-                        .map(|d| format!("; {}", design_summary("task", d)))
-                        .unwrap_or_default()
+                    imp.design.as_ref().map(|d| format!("; {}", design_summary("task", d))).unwrap_or_default()
                 ),
                 None => "AIDF skill graph (unparseable)".into(),
             }
         }
         Some(FileKind::AidfTask) => {
-            let stem = path
-                .file_stem()
-                .and_then(|s| s.to_str())
-                .unwrap_or("design")
-                .to_string();
+            let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("design").to_string();
             let lib = library_for(&mut diags);
             match find_env_for_task(path, &stem) {
                 Some(env) => match aidf::load_design_files(path, &env, &stem, &lib, &mut diags) {
-                    Some(d) => format!(
-                        "AIDF {} (env setup {})",
-                        design_summary("assembly task", &d),
-                        display(&env)
-                    ),
+                    Some(d) => format!("AIDF {} (env setup {})", design_summary("assembly task", &d), display(&env)),
                     None => "AIDF assembly task".into(),
                 },
                 None => {
                     let task = aidf::parse_task(&file, &stem, &v, &mut diags);
-                    let d = Design {
-                        name: stem.clone(),
-                        description: String::new(),
-                        task,
-                        env: Default::default(),
-                    };
+                    let d = Design { name: stem.clone(), description: String::new(), task, env: Default::default() };
                     let mut tmp = Diagnostics::new();
                     aidf::validate_aidf_design(&file, &file, &d, &lib, &mut tmp);
                     // Without an env setup, supply warnings are meaningless.
                     tmp.items.retain(|x| !x.message.contains("supply"));
                     diags.extend(tmp);
-                    diags.warn(
-                        &file,
-                        "",
-                        "",
-                        format!("no env_setup_{stem}.json found nearby: storage not checked"),
-                    );
+                    diags.warn(&file, "", "", format!("no env_setup_{stem}.json found nearby: storage not checked"));
                     format!("AIDF assembly task {stem}: {} steps", d.task.steps.len())
                 }
             }
@@ -311,10 +246,7 @@ pub fn validate_file(path: &Path, aidf_root: Option<&Path>) -> FileReport {
             let d = Design {
                 name: String::new(),
                 description: String::new(),
-                task: crate::design::AssemblyTask {
-                    name: String::new(),
-                    steps: vec![],
-                },
+                task: crate::design::AssemblyTask { name: String::new(), steps: vec![] },
                 env,
             };
             aidf::validate_aidf_design(&file, &file, &d, &lib, &mut diags);
@@ -334,11 +266,7 @@ pub fn validate_file(path: &Path, aidf_root: Option<&Path>) -> FileReport {
             format!("AIDF plate calibration: {} plates", plates.len())
         }
         Some(FileKind::AidfSkillPlan) => {
-            let n = v
-                .get("actions")
-                .and_then(|a| a.as_array())
-                .map(|a| a.len())
-                .unwrap_or(0);
+            let n = v.get("actions").and_then(|a| a.as_array()).map(|a| a.len()).unwrap_or(0);
             format!("AIDF skill plan: {n} actions (structure checked by `skillbase execute`)")
         }
         None => {
@@ -346,20 +274,12 @@ pub fn validate_file(path: &Path, aidf_root: Option<&Path>) -> FileReport {
             "unknown".into()
         }
     };
-    FileReport {
-        file,
-        summary,
-        diagnostics: diags,
-    }
+    FileReport { file, summary, diagnostics: diags }
 }
 
 fn design_summary(what: &str, d: &Design) -> String {
-    let handovers = d
-        .task
-        .steps
-        .iter()
-        .filter(|s| s.manipulation == crate::design::Manipulation::HandoverPlaceUp)
-        .count();
+    let handovers =
+        d.task.steps.iter().filter(|s| s.manipulation == crate::design::Manipulation::HandoverPlaceUp).count();
     let supports = d.task.steps.iter().filter(|s| s.support.is_some()).count();
     format!(
         "{what} {:?}: {} steps ({} with support, {} handovers); storage {} bricks ({} fixed), {} stations",

@@ -67,22 +67,54 @@ pub struct ChannelDef {
 
 /// Every channel of log format v1.
 pub const CHANNELS: &[ChannelDef] = &[
-    ChannelDef { kind: ChannelKind::Run, topic: "/skillbase/run", schema_name: "skillbase.RunEvent", doc: "run start and end events (outcome, survival length)" },
-    ChannelDef { kind: ChannelKind::InvocationStart, topic: "/skillbase/invocation/start", schema_name: "skillbase.InvocationStart", doc: "a skill invocation begins: identity, policy, parameters, pre-condition results, predicted p_fail" },
-    ChannelDef { kind: ChannelKind::InvocationEnd, topic: "/skillbase/invocation/end", schema_name: "skillbase.InvocationEnd", doc: "a skill invocation ends: identity again, outcome, failure mode, post-condition results, timing" },
-    ChannelDef { kind: ChannelKind::JointStates, topic: "/robot/{robot}/joint_states", schema_name: "foxglove.JointStates", doc: "joint positions (rad), velocities (rad/s), efforts (N·m) of one arm" },
-    ChannelDef { kind: ChannelKind::Wrench, topic: "/robot/{robot}/wrench", schema_name: "skillbase.Wrench", doc: "force (N) and torque (N·m) at the arm's force-torque sensor" },
-    ChannelDef { kind: ChannelKind::Command, topic: "/robot/{robot}/command", schema_name: "skillbase.JointCommand", doc: "joint targets sent to the arm's controller" },
-    ChannelDef { kind: ChannelKind::Perception, topic: "/robot/{robot}/perception", schema_name: "skillbase.Perception", doc: "perception outputs: tool offset estimates, pick/place classifier scores, anomaly scores" },
+    ChannelDef {
+        kind: ChannelKind::Run,
+        topic: "/skillbase/run",
+        schema_name: "skillbase.RunEvent",
+        doc: "run start and end events (outcome, survival length)",
+    },
+    ChannelDef {
+        kind: ChannelKind::InvocationStart,
+        topic: "/skillbase/invocation/start",
+        schema_name: "skillbase.InvocationStart",
+        doc: "a skill invocation begins: identity, policy, parameters, pre-condition results, predicted p_fail",
+    },
+    ChannelDef {
+        kind: ChannelKind::InvocationEnd,
+        topic: "/skillbase/invocation/end",
+        schema_name: "skillbase.InvocationEnd",
+        doc: "a skill invocation ends: identity again, outcome, failure mode, post-condition results, timing",
+    },
+    ChannelDef {
+        kind: ChannelKind::JointStates,
+        topic: "/robot/{robot}/joint_states",
+        schema_name: "foxglove.JointStates",
+        doc: "joint positions (rad), velocities (rad/s), efforts (N·m) of one arm",
+    },
+    ChannelDef {
+        kind: ChannelKind::Wrench,
+        topic: "/robot/{robot}/wrench",
+        schema_name: "skillbase.Wrench",
+        doc: "force (N) and torque (N·m) at the arm's force-torque sensor",
+    },
+    ChannelDef {
+        kind: ChannelKind::Command,
+        topic: "/robot/{robot}/command",
+        schema_name: "skillbase.JointCommand",
+        doc: "joint targets sent to the arm's controller",
+    },
+    ChannelDef {
+        kind: ChannelKind::Perception,
+        topic: "/robot/{robot}/perception",
+        schema_name: "skillbase.Perception",
+        doc: "perception outputs: tool offset estimates, pick/place classifier scores, anomaly scores",
+    },
     ChannelDef { kind: ChannelKind::Log, topic: "/log", schema_name: "foxglove.Log", doc: "human-readable log lines" },
 ];
 
 /// The definition of a channel kind.
 pub fn channel(kind: ChannelKind) -> &'static ChannelDef {
-    CHANNELS
-        .iter()
-        .find(|c| c.kind == kind)
-        .expect("every kind is defined")
+    CHANNELS.iter().find(|c| c.kind == kind).expect("every kind is defined")
 }
 
 /// The concrete topic of a channel kind for a robot (ignored for robot-independent channels).
@@ -92,10 +124,7 @@ pub fn topic(kind: ChannelKind, robot: &str) -> String {
 
 /// Identifies the channel kind of a topic/schema pair read from a file.
 pub fn kind_of(topic: &str, schema_name: &str) -> Option<ChannelKind> {
-    CHANNELS
-        .iter()
-        .find(|c| c.schema_name == schema_name && topic_matches(c.topic, topic))
-        .map(|c| c.kind)
+    CHANNELS.iter().find(|c| c.schema_name == schema_name && topic_matches(c.topic, topic)).map(|c| c.kind)
 }
 
 fn topic_matches(pattern: &str, topic: &str) -> bool {
@@ -128,10 +157,7 @@ pub struct Timestamp {
 impl Timestamp {
     /// From nanoseconds since the epoch.
     pub fn from_ns(ns: u64) -> Self {
-        Timestamp {
-            sec: ns / 1_000_000_000,
-            nsec: (ns % 1_000_000_000) as u32,
-        }
+        Timestamp { sec: ns / 1_000_000_000, nsec: (ns % 1_000_000_000) as u32 }
     }
 
     /// To nanoseconds since the epoch.
@@ -533,24 +559,13 @@ pub fn json_schema(kind: ChannelKind) -> Value {
             for k in ["start_ns", "end_ns", "duration_ns"] {
                 p.insert(k.into(), json!({"type": "integer", "minimum": 0}));
             }
-            p.insert(
-                "outcome".into(),
-                json!({"enum": ["success", "failure", "aborted"]}),
-            );
+            p.insert("outcome".into(), json!({"enum": ["success", "failure", "aborted"]}));
             p.insert("failure_mode".into(), opt("string"));
             p.insert("detected".into(), opt("boolean"));
             p.insert("pre".into(), condition_results());
             p.insert("post".into(), condition_results());
             let mut req: Vec<&str> = INFO_REQUIRED.to_vec();
-            req.extend([
-                "start_ns",
-                "end_ns",
-                "duration_ns",
-                "outcome",
-                "failure_mode",
-                "pre",
-                "post",
-            ]);
+            req.extend(["start_ns", "end_ns", "duration_ns", "outcome", "failure_mode", "pre", "post"]);
             json!({"type": "object", "properties": p, "required": req})
         }
         ChannelKind::JointStates => json!({
@@ -611,10 +626,7 @@ pub fn json_schema(kind: ChannelKind) -> Value {
     };
     let o = schema.as_object_mut().unwrap();
     let mut out = Map::new();
-    out.insert(
-        "$schema".into(),
-        json!("https://json-schema.org/draft/2020-12/schema"),
-    );
+    out.insert("$schema".into(), json!("https://json-schema.org/draft/2020-12/schema"));
     out.insert("title".into(), json!(def.schema_name));
     for (k, v) in std::mem::take(o) {
         out.insert(k, v);
@@ -627,22 +639,13 @@ pub const RUN_METADATA_KEYS: &[(&str, &str)] = &[
     ("log_format_version", "log format version (\"1\")"),
     ("run_id", "unique run id"),
     ("design", "design name"),
-    (
-        "skill_graph_hash",
-        "sha256 of the skill graph's canonical JSON",
-    ),
+    ("skill_graph_hash", "sha256 of the skill graph's canonical JSON"),
     ("plan_id", "id of the executed plan"),
     ("seed", "random seed of the run (decimal)"),
     ("software_version", "skillbase version that wrote the file"),
-    (
-        "start_time_ns",
-        "run start, ns since the Unix epoch (decimal)",
-    ),
+    ("start_time_ns", "run start, ns since the Unix epoch (decimal)"),
     ("robots", "comma-separated robot names"),
-    (
-        "evaluator_version",
-        "evaluator registry version the plan was made with (empty if none)",
-    ),
+    ("evaluator_version", "evaluator registry version the plan was made with (empty if none)"),
     ("tags", "free-form tags as a JSON object"),
 ];
 
@@ -650,10 +653,7 @@ pub const RUN_METADATA_KEYS: &[(&str, &str)] = &[
 pub fn channel_table_markdown() -> String {
     let mut s = String::from("| topic | schema (jsonschema) | meaning |\n|---|---|---|\n");
     for c in CHANNELS {
-        s.push_str(&format!(
-            "| `{}` | `{}` | {} |\n",
-            c.topic, c.schema_name, c.doc
-        ));
+        s.push_str(&format!("| `{}` | `{}` | {} |\n", c.topic, c.schema_name, c.doc));
     }
     s
 }

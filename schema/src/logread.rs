@@ -10,7 +10,7 @@ use crate::log::{self, ChannelKind, InvocationEnd, InvocationKind, InvocationSta
 use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::{BTreeMap, HashMap};
-use std::io::Read;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -89,13 +89,67 @@ pub struct ReadReport {
     pub chunks: u64,
 }
 
+/// Schemas and channels declared in a file, keyed by id.
+#[derive(Debug, Clone, Default)]
+pub struct Declarations {
+    schemas: HashMap<u16, (String, String, Vec<u8>)>,
+    channels: HashMap<u16, Arc<ChannelInfo>>,
+}
+
+/// Reads the schemas and channels of a complete file's summary section, so messages stay
+/// readable after a chunk that first declared their channel is lost. `None` when the file has
+/// no readable footer/summary (e.g. it was cut off). Leaves `src` at offset 0.
+pub fn read_summary_declarations<R: Read + Seek>(src: &mut R) -> Option<Declarations> {
+    let result = (|| {
+        let len = src.seek(SeekFrom::End(0)).ok()?;
+        if len < 8 + 37 {
+            return None;
+        }
+        let mut tail = [0u8; 37];
+        src.seek(SeekFrom::Start(len - 37)).ok()?;
+        src.read_exact(&mut tail).ok()?;
+        if tail[0] != op::FOOTER || &tail[29..] != mcap::MAGIC {
+            return None;
+        }
+        let summary_start = u64::from_le_bytes(tail[9..17].try_into().ok()?);
+        let footer_at = len - 37;
+        if summary_start < 8 || summary_start > footer_at {
+            return None;
+        }
+        let mut buf = vec![0u8; (footer_at - summary_start) as usize];
+        src.seek(SeekFrom::Start(summary_start)).ok()?;
+        src.read_exact(&mut buf).ok()?;
+        let mut decl = Declarations::default();
+        let mut dummy = ReadReport::default();
+        let mut pos = 0usize;
+        while pos + 9 <= buf.len() {
+            let opcode = buf[pos];
+            let n = u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().ok()?) as usize;
+            let body = buf.get(pos + 9..pos + 9 + n)?;
+            if let Ok(r) = mcap::parse_record(opcode, body) {
+                if matches!(r, Record::Schema { .. } | Record::Channel(_)) {
+                    handle(r, 0, &mut decl, &mut dummy, &mut |_| {});
+                }
+            }
+            pos += 9 + n;
+        }
+        Some(decl)
+    })();
+    let _ = src.seek(SeekFrom::Start(0));
+    result
+}
+
 /// Reads `src` to the end, calling `visit` for every item of every intact record.
-pub fn read_log<R: Read>(mut src: R, mut visit: impl FnMut(LogItem<'_>)) -> ReadReport {
+pub fn read_log<R: Read>(src: R, visit: impl FnMut(LogItem<'_>)) -> ReadReport {
+    read_log_with(src, Declarations::default(), visit)
+}
+
+/// Like [`read_log`], with schemas and channels known in advance (see
+/// [`read_summary_declarations`]).
+pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: impl FnMut(LogItem<'_>)) -> ReadReport {
     let mut report = ReadReport::default();
-    let mut reader =
-        LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
-    let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
-    let mut channels: HashMap<u16, Arc<ChannelInfo>> = HashMap::new();
+    let mut reader = LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
+    let mut decl = preloaded;
     let mut offset: u64 = 8; // after the leading magic
     let mut eof = false;
     while let Some(ev) = reader.next_event() {
@@ -105,10 +159,7 @@ pub fn read_log<R: Read>(mut src: R, mut visit: impl FnMut(LogItem<'_>)) -> Read
                     report.truncated = true;
                 } else {
                     let at = if report.bytes < 8 { 0 } else { offset };
-                    report.problems.push(ReadProblem {
-                        offset: at,
-                        message: format!("unreadable record: {e}"),
-                    });
+                    report.problems.push(ReadProblem { offset: at, message: format!("unreadable record: {e}") });
                 }
                 break;
             }
@@ -119,10 +170,9 @@ pub fn read_log<R: Read>(mut src: R, mut visit: impl FnMut(LogItem<'_>)) -> Read
                         Ok(g) => break g,
                         Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                         Err(e) => {
-                            report.problems.push(ReadProblem {
-                                offset: report.bytes,
-                                message: format!("read error: {e}"),
-                            });
+                            report
+                                .problems
+                                .push(ReadProblem { offset: report.bytes, message: format!("read error: {e}") });
                             break 0;
                         }
                     }
@@ -148,23 +198,15 @@ pub fn read_log<R: Read>(mut src: R, mut visit: impl FnMut(LogItem<'_>)) -> Read
                 };
                 match record {
                     Record::Chunk { header, data } => {
-                        let inner: Result<Vec<Record<'_>>, _> =
-                            match mcap::read::ChunkReader::new(header, &data) {
-                                Ok(r) => r.collect(),
-                                Err(e) => Err(e),
-                            };
+                        let inner: Result<Vec<Record<'_>>, _> = match mcap::read::ChunkReader::new(header, &data) {
+                            Ok(r) => r.collect(),
+                            Err(e) => Err(e),
+                        };
                         match inner {
                             Ok(records) => {
                                 report.chunks += 1;
                                 for r in records {
-                                    handle(
-                                        r,
-                                        rec_offset,
-                                        &mut schemas,
-                                        &mut channels,
-                                        &mut report,
-                                        &mut visit,
-                                    );
+                                    handle(r, rec_offset, &mut decl, &mut report, &mut visit);
                                 }
                             }
                             Err(e) => report.problems.push(ReadProblem {
@@ -176,14 +218,7 @@ pub fn read_log<R: Read>(mut src: R, mut visit: impl FnMut(LogItem<'_>)) -> Read
                     Record::Footer(_) => {
                         report.complete = true;
                     }
-                    other => handle(
-                        other,
-                        rec_offset,
-                        &mut schemas,
-                        &mut channels,
-                        &mut report,
-                        &mut visit,
-                    ),
+                    other => handle(other, rec_offset, &mut decl, &mut report, &mut visit),
                 }
                 report.valid_until = offset;
             }
@@ -201,11 +236,11 @@ pub fn read_log<R: Read>(mut src: R, mut visit: impl FnMut(LogItem<'_>)) -> Read
 fn handle(
     r: Record<'_>,
     at: u64,
-    schemas: &mut HashMap<u16, (String, String, Vec<u8>)>,
-    channels: &mut HashMap<u16, Arc<ChannelInfo>>,
+    decl: &mut Declarations,
     report: &mut ReadReport,
     visit: &mut impl FnMut(LogItem<'_>),
 ) {
+    let Declarations { schemas, channels } = decl;
     match r {
         Record::Schema { header, data } => {
             schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
@@ -219,10 +254,7 @@ fn handle(
                     None => {
                         report.problems.push(ReadProblem {
                             offset: at,
-                            message: format!(
-                                "channel {} ({}) refers to unknown schema {}",
-                                c.id, c.topic, c.schema_id
-                            ),
+                            message: format!("channel {} ({}) refers to unknown schema {}", c.id, c.topic, c.schema_id),
                         });
                         return;
                     }
@@ -243,25 +275,18 @@ fn handle(
             );
         }
         Record::Message { header, data } => match channels.get(&header.channel_id) {
-            Some(ch) => visit(LogItem::Message {
-                channel: ch,
-                log_time: header.log_time,
-                data: &data,
-            }),
-            None => report.problems.push(ReadProblem {
-                offset: at,
-                message: format!("message on unknown channel {}", header.channel_id),
-            }),
+            Some(ch) => visit(LogItem::Message { channel: ch, log_time: header.log_time, data: &data }),
+            None => {
+                let message = format!("message on unknown channel {}", header.channel_id);
+                if !report.problems.iter().any(|p| p.message == message) {
+                    report.problems.push(ReadProblem { offset: at, message });
+                }
+            }
         },
-        Record::Metadata(m) => visit(LogItem::Metadata {
-            name: &m.name,
-            map: &m.metadata,
-        }),
-        Record::Attachment { header, data, .. } => visit(LogItem::Attachment {
-            name: &header.name,
-            media_type: &header.media_type,
-            data: &data,
-        }),
+        Record::Metadata(m) => visit(LogItem::Metadata { name: &m.name, map: &m.metadata }),
+        Record::Attachment { header, data, .. } => {
+            visit(LogItem::Attachment { name: &header.name, media_type: &header.media_type, data: &data })
+        }
         _ => {}
     }
 }
@@ -309,99 +334,70 @@ pub struct RunSummary {
 impl RunSummary {
     /// Invocation end events of atomic skills.
     pub fn atomic_ended(&self) -> u64 {
-        self.ended
-            .iter()
-            .filter(|((k, _), _)| k == "atomic")
-            .map(|(_, n)| n)
-            .sum()
+        self.ended.iter().filter(|((k, _), _)| k == "atomic").map(|(_, n)| n).sum()
     }
 }
 
 /// Reads a log file and summarizes it.
 pub fn summarize(path: &Path) -> std::io::Result<RunSummary> {
-    let f = std::fs::File::open(path)?;
+    let mut f = std::fs::File::open(path)?;
     let file_bytes = f.metadata()?.len();
-    let mut s = RunSummary {
-        file_bytes,
-        ..Default::default()
-    };
+    let decl = read_summary_declarations(&mut f).unwrap_or_default();
+    let mut s = RunSummary { file_bytes, ..Default::default() };
     let mut order: Vec<u16> = vec![];
     let mut counts: HashMap<u16, ChannelStats> = HashMap::new();
-    let report = read_log(
-        std::io::BufReader::with_capacity(1 << 20, f),
-        |item| match item {
-            LogItem::Metadata { name, map } => {
-                if name == log::RUN_METADATA {
-                    s.run = map.clone();
-                } else if name == log::RUN_END_METADATA {
-                    s.run_end = map.clone();
-                }
+    let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, f), decl, |item| match item {
+        LogItem::Metadata { name, map } => {
+            if name == log::RUN_METADATA {
+                s.run = map.clone();
+            } else if name == log::RUN_END_METADATA {
+                s.run_end = map.clone();
             }
-            LogItem::Attachment {
-                name,
-                media_type,
-                data,
-            } => s
-                .attachments
-                .push((name.to_string(), media_type.to_string(), data.len())),
-            LogItem::Message {
-                channel,
-                log_time,
-                data,
-            } => {
-                let st = counts.entry(channel.id).or_insert_with(|| {
-                    order.push(channel.id);
-                    ChannelStats {
-                        topic: channel.topic.clone(),
-                        schema_name: channel.schema_name.clone(),
-                        message_encoding: channel.message_encoding.clone(),
-                        messages: 0,
-                    }
-                });
-                st.messages += 1;
-                s.time_range = Some(match s.time_range {
-                    None => (log_time, log_time),
-                    Some((a, b)) => (a.min(log_time), b.max(log_time)),
-                });
-                let mut bad = |e: serde_json::Error| {
-                    s.bad_payloads
-                        .push((channel.topic.clone(), log_time, e.to_string()))
-                };
-                match channel.kind {
-                    Some(ChannelKind::InvocationStart) => {
-                        match serde_json::from_slice::<InvocationStart>(data) {
-                            Ok(_) => s.started += 1,
-                            Err(e) => bad(e),
-                        }
-                    }
-                    Some(ChannelKind::InvocationEnd) => {
-                        match serde_json::from_slice::<InvocationEnd>(data) {
-                            Ok(ev) => {
-                                let k = match ev.info.kind {
-                                    InvocationKind::Atomic => "atomic",
-                                    InvocationKind::Meta => "meta",
-                                };
-                                *s.ended
-                                    .entry((k.to_string(), ev.outcome.as_str().to_string()))
-                                    .or_default() += 1;
-                            }
-                            Err(e) => bad(e),
-                        }
-                    }
-                    Some(ChannelKind::Run) => match serde_json::from_slice::<RunEvent>(data) {
-                        Ok(ev) if ev.event == log::RunEventKind::End => s.run_end_event = Some(ev),
-                        Ok(_) => {}
-                        Err(e) => bad(e),
-                    },
-                    _ => {}
+        }
+        LogItem::Attachment { name, media_type, data } => {
+            s.attachments.push((name.to_string(), media_type.to_string(), data.len()))
+        }
+        LogItem::Message { channel, log_time, data } => {
+            let st = counts.entry(channel.id).or_insert_with(|| {
+                order.push(channel.id);
+                ChannelStats {
+                    topic: channel.topic.clone(),
+                    schema_name: channel.schema_name.clone(),
+                    message_encoding: channel.message_encoding.clone(),
+                    messages: 0,
                 }
+            });
+            st.messages += 1;
+            s.time_range = Some(match s.time_range {
+                None => (log_time, log_time),
+                Some((a, b)) => (a.min(log_time), b.max(log_time)),
+            });
+            let mut bad = |e: serde_json::Error| s.bad_payloads.push((channel.topic.clone(), log_time, e.to_string()));
+            match channel.kind {
+                Some(ChannelKind::InvocationStart) => match serde_json::from_slice::<InvocationStart>(data) {
+                    Ok(_) => s.started += 1,
+                    Err(e) => bad(e),
+                },
+                Some(ChannelKind::InvocationEnd) => match serde_json::from_slice::<InvocationEnd>(data) {
+                    Ok(ev) => {
+                        let k = match ev.info.kind {
+                            InvocationKind::Atomic => "atomic",
+                            InvocationKind::Meta => "meta",
+                        };
+                        *s.ended.entry((k.to_string(), ev.outcome.as_str().to_string())).or_default() += 1;
+                    }
+                    Err(e) => bad(e),
+                },
+                Some(ChannelKind::Run) => match serde_json::from_slice::<RunEvent>(data) {
+                    Ok(ev) if ev.event == log::RunEventKind::End => s.run_end_event = Some(ev),
+                    Ok(_) => {}
+                    Err(e) => bad(e),
+                },
+                _ => {}
             }
-        },
-    );
+        }
+    });
     s.report = report;
-    s.channels = order
-        .into_iter()
-        .filter_map(|id| counts.remove(&id))
-        .collect();
+    s.channels = order.into_iter().filter_map(|id| counts.remove(&id)).collect();
     Ok(s)
 }

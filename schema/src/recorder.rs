@@ -6,8 +6,8 @@
 //! a streaming reader, every invocation whose end event lies in a completed chunk.
 
 use crate::log::{
-    self, ChannelKind, ConditionResult, InvocationEnd, InvocationInfo, InvocationStart, Outcome,
-    RunEvent, RunEventKind, Timestamp,
+    self, ChannelKind, ConditionResult, InvocationEnd, InvocationInfo, InvocationStart, Outcome, RunEvent,
+    RunEventKind, Timestamp,
 };
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
@@ -53,11 +53,7 @@ pub struct RecorderOptions {
 
 impl Default for RecorderOptions {
     fn default() -> Self {
-        RecorderOptions {
-            chunk_size: 1024 * 1024,
-            compression_level: 0,
-            flush_on_invocation_end: true,
-        }
+        RecorderOptions { chunk_size: 1024 * 1024, compression_level: 0, flush_on_invocation_end: true }
     }
 }
 
@@ -130,10 +126,7 @@ pub struct Recorder<W: Write + Seek> {
 impl Recorder<BufWriter<File>> {
     /// Creates (truncates) `path` and starts an MCAP file there.
     pub fn create(path: &Path, opts: RecorderOptions) -> Result<Self, RecorderError> {
-        let f = File::create(path).map_err(|source| RecorderError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let f = File::create(path).map_err(|source| RecorderError::Io { path: path.display().to_string(), source })?;
         Recorder::new(BufWriter::new(f), opts)
     }
 }
@@ -163,14 +156,7 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     fn channel_id(&mut self, kind: ChannelKind, robot: &str) -> Result<u16, RecorderError> {
-        let key = (
-            kind,
-            if log::channel(kind).topic.contains("{robot}") {
-                robot.to_string()
-            } else {
-                String::new()
-            },
-        );
+        let key = (kind, if log::channel(kind).topic.contains("{robot}") { robot.to_string() } else { String::new() });
         if let Some(id) = self.channels.get(&key) {
             return Ok(*id);
         }
@@ -178,11 +164,7 @@ impl<W: Write + Seek> Recorder<W> {
             Some(id) => *id,
             None => {
                 let data = serde_json::to_vec(&log::json_schema(kind))?;
-                let id = self.writer.add_schema(
-                    log::channel(kind).schema_name,
-                    log::SCHEMA_ENCODING,
-                    &data,
-                )?;
+                let id = self.writer.add_schema(log::channel(kind).schema_name, log::SCHEMA_ENCODING, &data)?;
                 self.schemas.insert(kind, id);
                 id
             }
@@ -191,12 +173,7 @@ impl<W: Write + Seek> Recorder<W> {
         if !key.1.is_empty() {
             meta.insert("robot".to_string(), key.1.clone());
         }
-        let id = self.writer.add_channel(
-            schema_id,
-            &log::topic(kind, robot),
-            log::MESSAGE_ENCODING,
-            &meta,
-        )?;
+        let id = self.writer.add_channel(schema_id, &log::topic(kind, robot), log::MESSAGE_ENCODING, &meta)?;
         self.channels.insert(key, id);
         Ok(id)
     }
@@ -219,48 +196,30 @@ impl<W: Write + Seek> Recorder<W> {
         *seq += 1;
         let data = serde_json::to_vec(payload)?;
         self.writer.write_to_known_channel(
-            &MessageHeader {
-                channel_id,
-                sequence: *seq,
-                log_time: t_ns,
-                publish_time: t_ns,
-            },
+            &MessageHeader { channel_id, sequence: *seq, log_time: t_ns, publish_time: t_ns },
             &data,
         )?;
         Ok(())
     }
 
     /// Writes the run metadata, attachments and the run start event.
-    pub fn begin_run(
-        &mut self,
-        info: &RunInfo,
-        attachments: &RunAttachments,
-    ) -> Result<(), RecorderError> {
+    pub fn begin_run(&mut self, info: &RunInfo, attachments: &RunAttachments) -> Result<(), RecorderError> {
         if self.run_id.is_some() {
             return Err(RecorderError::Misuse("begin_run called twice".into()));
         }
         let mut md = BTreeMap::new();
-        md.insert(
-            "log_format_version".to_string(),
-            log::LOG_FORMAT_VERSION.to_string(),
-        );
+        md.insert("log_format_version".to_string(), log::LOG_FORMAT_VERSION.to_string());
         md.insert("run_id".into(), info.run_id.clone());
         md.insert("design".into(), info.design.clone());
         md.insert("skill_graph_hash".into(), info.skill_graph_hash.clone());
         md.insert("plan_id".into(), info.plan_id.clone());
         md.insert("seed".into(), info.seed.to_string());
-        md.insert(
-            "software_version".into(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        );
+        md.insert("software_version".into(), env!("CARGO_PKG_VERSION").to_string());
         md.insert("start_time_ns".into(), info.start_time_ns.to_string());
         md.insert("robots".into(), info.robots.join(","));
         md.insert("evaluator_version".into(), info.evaluator_version.clone());
         md.insert("tags".into(), serde_json::to_string(&info.tags)?);
-        self.writer.write_metadata(&Metadata {
-            name: log::RUN_METADATA.to_string(),
-            metadata: md,
-        })?;
+        self.writer.write_metadata(&Metadata { name: log::RUN_METADATA.to_string(), metadata: md })?;
         for (name, doc) in [
             (log::ATTACH_SKILL_GRAPH, &attachments.skill_graph),
             (log::ATTACH_TASK, &attachments.task),
@@ -305,40 +264,22 @@ impl<W: Write + Seek> Recorder<W> {
         mut info: InvocationInfo,
         pre: Vec<ConditionResult>,
     ) -> Result<u64, RecorderError> {
-        let run_id = self
-            .run_id
-            .clone()
-            .ok_or_else(|| RecorderError::Misuse("begin_run must come first".into()))?;
+        let run_id = self.run_id.clone().ok_or_else(|| RecorderError::Misuse("begin_run must come first".into()))?;
         if let Some(p) = info.parent_id {
             if !self.open.contains_key(&p) {
-                return Err(RecorderError::Misuse(format!(
-                    "parent invocation {p} is not open"
-                )));
+                return Err(RecorderError::Misuse(format!("parent invocation {p} is not open")));
             }
         }
         if info.robots.is_empty() {
-            return Err(RecorderError::Misuse(
-                "an invocation needs at least one robot".into(),
-            ));
+            return Err(RecorderError::Misuse("an invocation needs at least one robot".into()));
         }
         let id = self.next_invocation;
         self.next_invocation += 1;
         info.invocation_id = id;
         info.run_id = run_id;
-        let ev = InvocationStart {
-            start_ns: t_ns,
-            info: info.clone(),
-            pre: pre.clone(),
-        };
+        let ev = InvocationStart { start_ns: t_ns, info: info.clone(), pre: pre.clone() };
         self.write(ChannelKind::InvocationStart, "", t_ns, &ev)?;
-        self.open.insert(
-            id,
-            Open {
-                start_ns: t_ns,
-                info,
-                pre,
-            },
-        );
+        self.open.insert(id, Open { start_ns: t_ns, info, pre });
         Ok(id)
     }
 
@@ -353,14 +294,10 @@ impl<W: Write + Seek> Recorder<W> {
         post: Vec<ConditionResult>,
     ) -> Result<(), RecorderError> {
         if self.open.values().any(|o| o.info.parent_id == Some(id)) {
-            return Err(RecorderError::Misuse(format!(
-                "invocation {id} still has open children"
-            )));
+            return Err(RecorderError::Misuse(format!("invocation {id} still has open children")));
         }
-        let open = self
-            .open
-            .remove(&id)
-            .ok_or_else(|| RecorderError::Misuse(format!("invocation {id} is not open")))?;
+        let open =
+            self.open.remove(&id).ok_or_else(|| RecorderError::Misuse(format!("invocation {id} is not open")))?;
         if t_ns < open.start_ns {
             return Err(RecorderError::Misuse(format!(
                 "invocation {id} ends at {t_ns} before it started at {}",
@@ -386,53 +323,27 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// Writes joint states of `robot`.
-    pub fn joint_states(
-        &mut self,
-        t_ns: u64,
-        robot: &str,
-        msg: &log::JointStates,
-    ) -> Result<(), RecorderError> {
+    pub fn joint_states(&mut self, t_ns: u64, robot: &str, msg: &log::JointStates) -> Result<(), RecorderError> {
         self.write(ChannelKind::JointStates, robot, t_ns, msg)
     }
 
     /// Writes a wrench sample of `robot`.
-    pub fn wrench(
-        &mut self,
-        t_ns: u64,
-        robot: &str,
-        msg: &log::Wrench,
-    ) -> Result<(), RecorderError> {
+    pub fn wrench(&mut self, t_ns: u64, robot: &str, msg: &log::Wrench) -> Result<(), RecorderError> {
         self.write(ChannelKind::Wrench, robot, t_ns, msg)
     }
 
     /// Writes a controller command to `robot`.
-    pub fn command(
-        &mut self,
-        t_ns: u64,
-        robot: &str,
-        msg: &log::JointCommand,
-    ) -> Result<(), RecorderError> {
+    pub fn command(&mut self, t_ns: u64, robot: &str, msg: &log::JointCommand) -> Result<(), RecorderError> {
         self.write(ChannelKind::Command, robot, t_ns, msg)
     }
 
     /// Writes a perception output of `robot`'s sensors.
-    pub fn perception(
-        &mut self,
-        t_ns: u64,
-        robot: &str,
-        msg: &log::Perception,
-    ) -> Result<(), RecorderError> {
+    pub fn perception(&mut self, t_ns: u64, robot: &str, msg: &log::Perception) -> Result<(), RecorderError> {
         self.write(ChannelKind::Perception, robot, t_ns, msg)
     }
 
     /// Writes a log line.
-    pub fn log(
-        &mut self,
-        t_ns: u64,
-        level: log::LogLevel,
-        name: &str,
-        message: &str,
-    ) -> Result<(), RecorderError> {
+    pub fn log(&mut self, t_ns: u64, level: log::LogLevel, name: &str, message: &str) -> Result<(), RecorderError> {
         let msg = log::Log {
             timestamp: Timestamp::from_ns(t_ns),
             level,
@@ -447,24 +358,11 @@ impl<W: Write + Seek> Recorder<W> {
     /// Aborts every open invocation (innermost first), writes the run end event and metadata,
     /// and finishes the file (summary, indexes, footer).
     pub fn end_run(&mut self, t_ns: u64, end: &RunEnd) -> Result<(), RecorderError> {
-        let run_id = self
-            .run_id
-            .clone()
-            .ok_or_else(|| RecorderError::Misuse("begin_run must come first".into()))?;
-        while let Some(&id) = self
-            .open
-            .keys()
-            .rev()
-            .find(|id| !self.open.values().any(|o| o.info.parent_id == Some(**id)))
+        let run_id = self.run_id.clone().ok_or_else(|| RecorderError::Misuse("begin_run must come first".into()))?;
+        while let Some(&id) =
+            self.open.keys().rev().find(|id| !self.open.values().any(|o| o.info.parent_id == Some(**id)))
         {
-            self.end_invocation(
-                t_ns,
-                id,
-                Outcome::Aborted,
-                Some("run_ended".into()),
-                None,
-                vec![],
-            )?;
+            self.end_invocation(t_ns, id, Outcome::Aborted, Some("run_ended".into()), None, vec![])?;
         }
         let ev = RunEvent {
             event: RunEventKind::End,
@@ -483,10 +381,7 @@ impl<W: Write + Seek> Recorder<W> {
         md.insert("survival_length".into(), end.survival_length.to_string());
         md.insert("steps_total".into(), end.steps_total.to_string());
         md.insert("reason".into(), end.reason.clone());
-        self.writer.write_metadata(&Metadata {
-            name: log::RUN_END_METADATA.to_string(),
-            metadata: md,
-        })?;
+        self.writer.write_metadata(&Metadata { name: log::RUN_END_METADATA.to_string(), metadata: md })?;
         self.ended = true;
         self.writer.finish()?;
         Ok(())

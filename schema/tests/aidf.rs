@@ -45,48 +45,24 @@ fn imports_every_shared_design_through_an_aidf_root() {
     let Some((_tmp, root)) = aidf_tree() else {
         return;
     };
-    let expect = [
-        ("faucet", 14usize, 1usize, 3usize),
-        ("fish_high", 29, 6, 12),
-        ("stairs", 10, 0, 0),
-        ("bridge", 38, 0, 18),
-    ];
+    let expect =
+        [("faucet", 14usize, 1usize, 3usize), ("fish_high", 29, 6, 12), ("stairs", 10, 0, 0), ("bridge", 38, 0, 18)];
     for (name, steps, handovers, supports) in expect {
-        let spec = InputSpec {
-            aidf_root: Some(root.clone()),
-            graph: None,
-            design: Some(name.into()),
-        };
+        let spec = InputSpec { aidf_root: Some(root.clone()), graph: None, design: Some(name.into()) };
         let loaded = load::load(&spec).unwrap_or_else(|e| panic!("{name}: {e}"));
         let d = loaded.design.expect("design loaded");
         assert_eq!(d.task.steps.len(), steps, "{name}");
         assert_eq!(
-            d.task
-                .steps
-                .iter()
-                .filter(|s| s.default_meta_skill() == "PickHandoverAndPlace")
-                .count(),
+            d.task.steps.iter().filter(|s| s.default_meta_skill() == "PickHandoverAndPlace").count(),
             handovers,
             "{name}"
         );
-        assert_eq!(
-            d.task.steps.iter().filter(|s| s.support.is_some()).count(),
-            supports,
-            "{name}"
-        );
+        assert_eq!(d.task.steps.iter().filter(|s| s.support.is_some()).count(), supports, "{name}");
         assert_eq!(loaded.graph.robots.len(), 2);
         assert_eq!(loaded.cell.robots[1].base[0][3], 0.88128092);
         assert_eq!(loaded.cell.robots[0].dh.len(), 6);
         assert!(loaded.cell.robots[0].tools.contains_key("tool_assemble"));
-        assert!(
-            loaded
-                .graph
-                .meta_skill("PickHandoverAndPlace")
-                .unwrap()
-                .steps
-                .len()
-                == 13
-        );
+        assert!(loaded.graph.meta_skill("PickHandoverAndPlace").unwrap().steps.len() == 13);
     }
 }
 
@@ -95,24 +71,19 @@ fn skillgraph_params_and_defaults_are_applied() {
     let Some((_tmp, root)) = aidf_tree() else {
         return;
     };
-    let spec = InputSpec {
-        aidf_root: Some(root),
-        graph: None,
-        design: Some("stairs".into()),
-    };
+    let spec = InputSpec { aidf_root: Some(root), graph: None, design: Some("stairs".into()) };
     let loaded = load::load(&spec).unwrap();
     let pick = loaded.graph.skill("Pick").unwrap();
     assert_eq!(pick.default_policy().unwrap().params["twist_deg"], 15);
     assert!(!pick.pre.is_empty(), "vocabulary conditions attached");
-    assert!(
-        loaded.graph.skill("Translate").is_some(),
-        "AIDF-only skills are imported"
-    );
+    assert!(loaded.graph.skill("Translate").is_some(), "AIDF-only skills are imported");
     // stairs omits manipulate_type, brick_seq and support_*: AIDF defaults apply
     let d = loaded.design.unwrap();
-    assert!(d.task.steps.iter().all(|s| s.support.is_none()
-        && s.brick_seq.is_none()
-        && s.default_meta_skill() == "PickAndPlace"));
+    assert!(d
+        .task
+        .steps
+        .iter()
+        .all(|s| s.support.is_none() && s.brick_seq.is_none() && s.default_meta_skill() == "PickAndPlace"));
     assert_eq!(d.task.steps[0].press.z, d.task.steps[0].z + 1);
 }
 
@@ -144,12 +115,7 @@ fn validate_file_accepts_every_shared_file() {
     }
     for f in files {
         let r = load::validate_file(&f, None);
-        assert!(
-            !r.diagnostics.has_errors(),
-            "{}: {:?}",
-            r.file,
-            r.diagnostics.items
-        );
+        assert!(!r.diagnostics.has_errors(), "{}: {:?}", r.file, r.diagnostics.items);
         assert_ne!(r.summary, "unknown");
     }
 }
@@ -160,8 +126,7 @@ fn broken_task_reports_file_path_and_value_for_every_problem() {
         return;
     };
     let task = root.join("config/lego_tasks/assembly_tasks/faucet.json");
-    let mut v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&task).unwrap()).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&task).unwrap()).unwrap();
     v["7"]["brick_id"] = 99.into();
     v["3"]["manipulate_type"] = 4.into();
     v["5"]["x"] = "left".into();
@@ -176,20 +141,14 @@ fn broken_task_reports_file_path_and_value_for_every_problem() {
     let msgs: Vec<String> = r.diagnostics.items.iter().map(|d| d.to_string()).collect();
     let name = bad.display().to_string();
     assert!(
-        msgs.iter().any(|m| m.starts_with(&format!(
-            "error: {name}: \"7\".brick_id = 99: no such brick type in the brick library"
-        ))),
-        "{msgs:#?}"
-    );
-    assert!(
         msgs.iter()
-            .any(|m| m.starts_with(&format!("error: {name}: \"3\".manipulate_type = 4:"))),
+            .any(|m| m
+                .starts_with(&format!("error: {name}: \"7\".brick_id = 99: no such brick type in the brick library"))),
         "{msgs:#?}"
     );
+    assert!(msgs.iter().any(|m| m.starts_with(&format!("error: {name}: \"3\".manipulate_type = 4:"))), "{msgs:#?}");
     assert!(
-        msgs.iter().any(|m| m.starts_with(&format!(
-            "error: {name}: \"5\".x = \"left\": expected an integer"
-        ))),
+        msgs.iter().any(|m| m.starts_with(&format!("error: {name}: \"5\".x = \"left\": expected an integer"))),
         "{msgs:#?}"
     );
     assert_eq!(r.diagnostics.error_count(), 3, "{msgs:#?}");
@@ -210,27 +169,11 @@ fn stations_and_null_fields_are_modeled() {
     )
     .unwrap();
     std::fs::write(lego.join("env_setup/env_setup_mini.json"), r#"{"b2_station1": {"x": 0, "y": 0, "z": 1, "ori": 0}, "b9_1": {"x": 5, "y": 0, "z": 1, "ori": 0, "fixed": "false"}}"#).unwrap();
-    let loaded = load::load(&InputSpec {
-        aidf_root: Some(root),
-        graph: None,
-        design: Some("mini".into()),
-    })
-    .unwrap();
+    let loaded = load::load(&InputSpec { aidf_root: Some(root), graph: None, design: Some("mini".into()) }).unwrap();
     let d = loaded.design.unwrap();
-    assert_eq!(
-        d.task.steps.iter().map(|s| s.index).collect::<Vec<_>>(),
-        vec![1, 2, 10],
-        "numeric order"
-    );
+    assert_eq!(d.task.steps.iter().map(|s| s.index).collect::<Vec<_>>(), vec![1, 2, 10], "numeric order");
     assert_eq!(d.env.stations.len(), 1);
-    assert_eq!(
-        d.env.stations[0].capacity, 10000,
-        "station supply from lego_library inventory"
-    );
+    assert_eq!(d.env.stations[0].capacity, 10000, "station supply from lego_library inventory");
     assert_eq!(d.env.supply(2), 10000);
-    assert!(loaded
-        .warnings
-        .items
-        .iter()
-        .any(|w| w.message.contains("jump from 2 to 10")));
+    assert!(loaded.warnings.items.iter().any(|w| w.message.contains("jump from 2 to 10")));
 }
