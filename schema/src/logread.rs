@@ -158,7 +158,11 @@ pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: im
                 if eof || matches!(e, mcap::McapError::UnexpectedEof) {
                     report.truncated = true;
                 } else {
-                    let at = if report.bytes < 8 { 0 } else { offset };
+                    let at = if report.bytes < 8 || (offset == 8 && matches!(e, mcap::McapError::BadMagic)) {
+                        0
+                    } else {
+                        offset
+                    };
                     report.problems.push(ReadProblem { offset: at, message: format!("unreadable record: {e}") });
                 }
                 break;

@@ -1,0 +1,35 @@
+//! The design input every design-taking command accepts: `--aidf-root`, `--graph`, `--design`.
+
+use clap::Args;
+use schema::load::{self, InputSpec, Loaded};
+use std::path::PathBuf;
+
+/// Where the skill graph and design come from.
+#[derive(Debug, Clone, Args)]
+pub struct DesignInput {
+    /// An AIDF checkout: loads DIR/config/lego_tasks/skillgraph.json and resolves
+    /// ${AIDF_PROJECT_ROOT} against DIR.
+    #[arg(long, value_name = "DIR", env = "AIDF_PROJECT_ROOT")]
+    pub aidf_root: Option<PathBuf>,
+    /// A skill graph file (skillbase.skillgraph or AIDF skillgraph.json); default: the bundled
+    /// graph, or the AIDF root's.
+    #[arg(long, value_name = "FILE")]
+    pub graph: Option<PathBuf>,
+    /// A design: a name in the AIDF tree (assembly_tasks/NAME.json + env_setup/env_setup_NAME.json),
+    /// a bundled design (tower, overhang, hanger) or a design file.
+    #[arg(long, value_name = "NAME|FILE")]
+    pub design: Option<String>,
+}
+
+impl DesignInput {
+    /// Resolves the input, printing warnings to stderr.
+    pub fn load(&self) -> anyhow::Result<Loaded> {
+        let spec =
+            InputSpec { aidf_root: self.aidf_root.clone(), graph: self.graph.clone(), design: self.design.clone() };
+        let loaded = load::load(&spec).map_err(|e| anyhow::anyhow!("{e}"))?;
+        for w in &loaded.warnings.items {
+            eprintln!("{w}");
+        }
+        Ok(loaded)
+    }
+}

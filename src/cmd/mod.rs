@@ -1,0 +1,40 @@
+//! Subcommands, one module each. Flags are defined here with their documentation; help text
+//! derives from it.
+
+pub mod demo;
+pub mod graph;
+pub mod input;
+pub mod inspect;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Data backbone and analytics pipeline for Skill-Graph robotic assembly.
+#[derive(Debug, Parser)]
+#[command(name = "skillbase", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Validate, show or draw skill graphs and designs (own format or AIDF).
+    #[command(subcommand)]
+    Graph(graph::GraphCommand),
+    /// Summarize MCAP run logs: run metadata, channels, invocations by outcome (works on truncated files).
+    Inspect(inspect::InspectArgs),
+    /// Validate the bundled skill graph and designs, record a small example run and inspect it.
+    Demo(demo::DemoArgs),
+}
+
+/// Runs the parsed command; the exit code is 0 on success, 1 when the input was rejected.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Graph(c) => graph::run(c),
+        Command::Inspect(a) => inspect::run(a),
+        Command::Demo(a) => demo::run(a),
+    }
+}

@@ -1,0 +1,167 @@
+//! End-to-end tests of the `skillbase` binary.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn skillbase(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_skillbase"))
+        .args(args)
+        .env_remove("AIDF_PROJECT_ROOT")
+        .output()
+        .expect("run skillbase")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn shared_aidf() -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/aidf");
+    if p.join("skillgraph.json").is_file() {
+        Some(p)
+    } else {
+        eprintln!("NOTICE: ../shared/aidf not found; AIDF CLI tests skipped");
+        None
+    }
+}
+
+fn demo(dir: &Path, design: &str) -> PathBuf {
+    let o = skillbase(&["demo", "--out", dir.to_str().unwrap(), "--design", design, "--rate-hz", "50"]);
+    assert!(o.status.success(), "{}", text(&o));
+    dir.join(format!("example-{design}-seed1.mcap"))
+}
+
+#[test]
+fn validate_bundled_graph_and_designs() {
+    let o = skillbase(&["graph", "validate"]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("bundled design \"hanger\""), "{t}");
+}
+
+#[test]
+fn validate_rejects_a_broken_design_naming_file_path_and_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.design.json");
+    let src =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("schema/data/designs/tower.design.json"))
+            .unwrap();
+    std::fs::write(&bad, src.replacen("\"brick\": 2", "\"brick\": 99", 1).replacen("\"z\": 2", "\"z\": 0", 1)).unwrap();
+    let o = skillbase(&["graph", "validate", bad.to_str().unwrap()]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    let name = bad.display().to_string();
+    assert!(t.contains(&format!("error: {name}: steps[0].brick = 99: no such brick type")), "{t}");
+    assert!(t.contains(&format!("error: {name}: steps[1].z = 0: layer must be")), "{t}");
+    assert!(t.contains("1 failed; 2 error(s)"), "{t}");
+}
+
+#[test]
+fn validate_accepts_every_shared_aidf_file_and_root() {
+    let Some(aidf) = shared_aidf() else { return };
+    let mut args: Vec<String> = vec!["graph".into(), "validate".into()];
+    for dir in ["assembly_tasks", "env_setup"] {
+        for e in std::fs::read_dir(aidf.join(dir)).unwrap() {
+            args.push(e.unwrap().path().display().to_string());
+        }
+    }
+    args.push(aidf.join("skillgraph.json").display().to_string());
+    let o = skillbase(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", text(&o));
+    // the same files laid out as an AIDF checkout, validated through --aidf-root
+    let tmp = tempfile::tempdir().unwrap();
+    let lego = tmp.path().join("config/lego_tasks");
+    copy_dir(&aidf, &lego);
+    let o = skillbase(&["graph", "validate", "--aidf-root", tmp.path().to_str().unwrap()]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("5 file(s): 5 ok"), "{t}");
+    let o = skillbase(&["graph", "show", "--aidf-root", tmp.path().to_str().unwrap(), "--design", "fish_high"]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("design \"fish_high\": 29 steps"), "{t}");
+    assert!(t.contains("PickHandoverAndPlace"), "{t}");
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+#[test]
+fn show_and_dot_print_the_graph() {
+    let o = skillbase(&["graph", "show", "--design", "overhang"]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("Pick            → Place-Down      via holding(robot, brick)"), "{t}");
+    assert!(t.contains("PickAndPlaceWithSupport"), "{t}");
+    let o = skillbase(&["graph", "dot"]);
+    let t = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(t.starts_with("digraph") && t.contains("\"Pick\" -> \"Place-Down\""), "{t}");
+}
+
+#[test]
+fn inspect_reports_complete_and_truncated_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = demo(dir.path(), "tower");
+    let o = skillbase(&["inspect", run.to_str().unwrap()]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("complete") && t.contains("outcome success  survival 4 / 4 bricks"), "{t}");
+    assert!(t.contains("foxglove.JointStates"), "{t}");
+    assert!(t.contains("atomic  success      20"), "{t}");
+    let bytes = std::fs::read(&run).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let o = skillbase(&["inspect", cut.to_str().unwrap()]);
+    let t = text(&o);
+    assert!(o.status.success(), "a truncated file is summarized, not an error: {t}");
+    assert!(t.contains("TRUNCATED"), "{t}");
+    assert!(t.contains("run end not recorded"), "{t}");
+    let garbage = dir.path().join("garbage.mcap");
+    std::fs::write(&garbage, b"this is not an mcap file at all").unwrap();
+    let o = skillbase(&["inspect", garbage.to_str().unwrap()]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(t.contains("CORRUPT at byte 0"), "{t}");
+}
+
+/// The independent Python `mcap` reader opens a recorded file, every channel has its schema and
+/// every payload validates against it. Needs a Python with `mcap` and `jsonschema`: set
+/// SKILLBASE_PYTHON (CI does, see .ci/run); SKILLBASE_REQUIRE_PYTHON=1 turns a skip into a failure.
+#[test]
+fn python_mcap_reader_validates_every_payload() {
+    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let probe = Command::new(&python).args(["-c", "import mcap, jsonschema"]).output();
+    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
+        assert!(
+            std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
+            "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks mcap/jsonschema"
+        );
+        eprintln!("NOTICE: {python} lacks the mcap/jsonschema packages; Python reader test skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let run = demo(dir.path(), "hanger");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/check_mcap.py");
+    let o = Command::new(&python).arg(&script).arg(&run).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{}{}", out, String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["profile"], "skillbase");
+    let schemas: Vec<String> =
+        v["schemas"].as_array().unwrap().iter().map(|s| s.as_str().unwrap().to_string()).collect();
+    for s in schema::log::CHANNELS {
+        assert!(schemas.contains(&s.schema_name.to_string()), "{} missing from {schemas:?}", s.schema_name);
+    }
+    assert_eq!(v["counts"]["/skillbase/invocation/end"], 42);
+    assert_eq!(v["metadata"]["skillbase.run"]["design"], "hanger");
+    assert_eq!(v["attachments"], serde_json::json!(["skill_graph.json", "task.json"]));
+}
