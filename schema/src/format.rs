@@ -505,7 +505,7 @@ pub fn validate_design(
             diags.error(task_file, &(p.step)(i, "z"), s.z, "layer must be ≥ 1 (1 = on the plate)");
         }
         for (field, v) in [("x", s.x), ("y", s.y)] {
-            if v < 0 || v >= PLATE_STUDS {
+            if !(0..PLATE_STUDS).contains(&v) {
                 diags.error(
                     task_file,
                     &(p.step)(i, field),
