@@ -438,8 +438,15 @@ pub fn import(
         }
     }
 
-    // meta skills
-    let mut metas = vec![];
+    // meta skills: first collect them raw (a step may name another meta skill), then flatten
+    struct RawMeta {
+        name: String,
+        path: String,
+        kind: MetaKind,
+        n: usize,
+        steps: Vec<(String, usize, String)>,
+    }
+    let mut raws: Vec<RawMeta> = vec![];
     if let Some(m) = root.obj("metaskills", false, diags) {
         for (rtype, per) in m.map {
             let Some(per) = Obj::new(&file, key_segment("metaskills", rtype), per, diags) else {
@@ -449,33 +456,37 @@ pub fn import(
                 let Some(o) = Obj::new(&file, key_segment(&per.path, name), def, diags) else {
                     continue;
                 };
-                if metas.iter().any(|x: &MetaSkill| &x.name == name) {
+                if raws.iter().any(|x| &x.name == name) {
                     continue;
                 }
                 let kind = match o.string("type", false, diags).as_deref() {
                     Some("spatial") => MetaKind::Spatial,
+                    Some("functional") => MetaKind::Functional,
                     _ => MetaKind::Temporal,
                 };
                 let n = o.int("numRobot", Some(1), diags).unwrap_or(1).max(1) as usize;
                 let atoms: Vec<Value> = o.array("atomicSkills", true, diags).cloned().unwrap_or_default();
                 let ids: Vec<Value> = o.array("robotId", true, diags).cloned().unwrap_or_default();
-                if atoms.len() != ids.len() {
+                if ids.len() < atoms.len() {
                     diags.error(
                         &file,
                         &o.field_path("robotId"),
                         ids.len(),
                         format!("robotId must have one entry per atomic skill ({})", atoms.len()),
                     );
+                } else if ids.len() > atoms.len() {
+                    diags.warn(
+                        &file,
+                        &o.field_path("robotId"),
+                        ids.len(),
+                        format!("more entries than atomicSkills ({}); the extra ones are ignored", atoms.len()),
+                    );
                 }
                 let mut steps = vec![];
                 for (k, a) in atoms.iter().enumerate() {
+                    let path = index_segment(&o.field_path("atomicSkills"), k);
                     let Some(sk) = a.as_str() else {
-                        diags.error(
-                            &file,
-                            &index_segment(&o.field_path("atomicSkills"), k),
-                            short(a),
-                            "expected a skill name",
-                        );
+                        diags.error(&file, &path, short(a), "expected a skill name");
                         continue;
                     };
                     let role = ids.get(k).and_then(crate::jv::as_int).unwrap_or(0);
@@ -488,23 +499,74 @@ pub fn import(
                         );
                         continue;
                     }
-                    if !skills.iter().any(|s| s.name == sk) {
-                        diags.error(
-                            &file,
-                            &index_segment(&o.field_path("atomicSkills"), k),
-                            format!("{sk:?}"),
-                            "no such skill in \"skills\"",
-                        );
-                        continue;
-                    }
-                    steps.push(MetaStep { skill: sk.to_string(), role: role as usize });
+                    steps.push((sk.to_string(), role as usize, path));
                 }
-                let roles = (0..n)
-                    .map(|i| ROLE_NAMES.get(i).map(|s| s.to_string()).unwrap_or_else(|| format!("role{i}")))
-                    .collect();
-                metas.push(MetaSkill { name: name.clone(), kind, roles, steps, pre: vec![], post: vec![] });
+                raws.push(RawMeta { name: name.clone(), path: o.path.clone(), kind, n, steps });
             }
         }
+    }
+    // Flattens a meta skill's steps, expanding nested meta skills (role k of the nested skill is
+    // played by outer role (role + k) mod n).
+    fn flatten(
+        i: usize,
+        raws: &[RawMeta],
+        skills: &[Skill],
+        stack: &mut Vec<usize>,
+        file: &str,
+        diags: &mut Diagnostics,
+    ) -> Option<Vec<MetaStep>> {
+        if stack.contains(&i) {
+            diags.error(file, &raws[i].path, "", format!("meta skill {} contains itself", raws[i].name));
+            return None;
+        }
+        stack.push(i);
+        let mut out = vec![];
+        let mut ok = true;
+        for (sk, role, path) in &raws[i].steps {
+            if skills.iter().any(|s| &s.name == sk) {
+                out.push(MetaStep { skill: sk.clone(), role: *role });
+            } else if let Some(j) = raws.iter().position(|r| &r.name == sk) {
+                match flatten(j, raws, skills, stack, file, diags) {
+                    Some(inner) => out.extend(
+                        inner.into_iter().map(|st| MetaStep { skill: st.skill, role: (role + st.role) % raws[i].n }),
+                    ),
+                    None => ok = false,
+                }
+            } else {
+                diags.error(
+                    file,
+                    path,
+                    format!("{sk:?}"),
+                    "no such skill in \"skills\" or meta skill in \"metaskills\"",
+                );
+                ok = false;
+            }
+        }
+        stack.pop();
+        ok.then_some(out)
+    }
+    let mut metas = vec![];
+    for i in 0..raws.len() {
+        let mut flat_diags = Diagnostics::new();
+        let steps = flatten(i, &raws, &skills, &mut vec![], &file, &mut flat_diags);
+        // report each problem once (nested skills are visited from every parent)
+        for d in flat_diags.items {
+            if !diags.items.contains(&d) {
+                diags.items.push(d);
+            }
+        }
+        let Some(steps) = steps else { continue };
+        let roles = (0..raws[i].n)
+            .map(|k| ROLE_NAMES.get(k).map(|s| s.to_string()).unwrap_or_else(|| format!("role{k}")))
+            .collect();
+        metas.push(MetaSkill {
+            name: raws[i].name.clone(),
+            kind: raws[i].kind,
+            roles,
+            steps,
+            pre: vec![],
+            post: vec![],
+        });
     }
     let gname = root
         .obj("environment", false, diags)

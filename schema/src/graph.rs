@@ -104,6 +104,8 @@ pub enum MetaKind {
     Temporal,
     /// Composed in space (e.g. translate with rotation).
     Spatial,
+    /// A closed-loop composition of a state estimator and an action executor (AIDF "functional").
+    Functional,
 }
 
 /// One atomic step of a meta skill.

@@ -177,3 +177,34 @@ fn stations_and_null_fields_are_modeled() {
     assert_eq!(d.env.supply(2), 10000);
     assert!(loaded.warnings.items.iter().any(|w| w.message.contains("jump from 2 to 10")));
 }
+
+#[test]
+fn nested_and_functional_meta_skills_import() {
+    let Some((_tmp, root)) = aidf_tree() else { return };
+    let sg = root.join("config/lego_tasks/skillgraph.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&sg).unwrap()).unwrap();
+    // older AIDF graphs: perception skills, "functional" meta skills, robotId longer than
+    // atomicSkills, and meta skills built from other meta skills
+    v["skills"]["gp4"]["Detection"] = serde_json::json!({"default_params": {"confidence_threshold": 0.5}});
+    v["metaskills"]["gp4"]["DetectAndTransit"] = serde_json::json!({"type": "functional", "numRobot": 1, "atomicSkills": ["Detection", "Transit"], "robotId": [0, 0, 0]});
+    v["metaskills"]["gp4"]["DetectAndPlace"] = serde_json::json!({"type": "temporal", "numRobot": 1, "atomicSkills": ["DetectAndTransit", "Place-Down"], "robotId": [0, 0]});
+    std::fs::write(&sg, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let loaded = load::load(&InputSpec { aidf_root: Some(root.clone()), graph: None, design: None }).unwrap();
+    let m = loaded.graph.meta_skill("DetectAndPlace").unwrap();
+    let steps: Vec<&str> = m.steps.iter().map(|s| s.skill.as_str()).collect();
+    assert_eq!(steps, vec!["Detection", "Transit", "Place-Down"]);
+    assert_eq!(loaded.graph.meta_skill("DetectAndTransit").unwrap().kind, schema::graph::MetaKind::Functional);
+    assert!(m.pre.iter().any(|c| c.to_string() == "holding(primary, brick)"), "{:?}", m.pre);
+    assert!(
+        loaded.warnings.items.iter().any(|w| w.path.ends_with("DetectAndTransit.robotId")),
+        "{:?}",
+        loaded.warnings.items
+    );
+    // a cycle and an unknown name are errors naming the path
+    v["metaskills"]["gp4"]["DetectAndTransit"]["atomicSkills"] = serde_json::json!(["DetectAndPlace", "Teleport"]);
+    std::fs::write(&sg, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let err = load::load(&InputSpec { aidf_root: Some(root), graph: None, design: None }).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("contains itself"), "{msg}");
+    assert!(msg.contains("metaskills.gp4.DetectAndTransit.atomicSkills[1] = \"Teleport\": no such skill"), "{msg}");
+}
