@@ -45,7 +45,9 @@ pub fn read_json(path: &Path, diags: &mut Diagnostics) -> Option<Value> {
 
 /// Parses `lego_library.json`.
 pub fn parse_lego_library(file: &str, v: &Value, diags: &mut Diagnostics) -> LegoLibrary {
-    let mut lib = LegoLibrary::default();
+    let source =
+        Path::new(file).file_name().map(|f| f.to_string_lossy().to_string()).unwrap_or_else(|| file.to_string());
+    let mut lib = LegoLibrary { types: Default::default(), source };
     let Some(root) = Obj::new(file, String::new(), v, diags) else {
         return lib;
     };

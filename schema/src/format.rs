@@ -212,7 +212,10 @@ pub fn parse_skillgraph(file: &str, text: &str, diags: &mut Diagnostics) -> Opti
             })
             .collect(),
         plates: c.plates,
-        library: LegoLibrary { types: c.library.into_iter().map(|b| (b.id, b)).collect() },
+        library: LegoLibrary {
+            types: c.library.into_iter().map(|b| (b.id, b)).collect(),
+            source: format!("the brick library of {file}"),
+        },
     });
     if let Some(cell) = &cell {
         validate_cell(file, &graph, cell, "cell.", diags);
@@ -484,7 +487,7 @@ pub fn validate_design(
     p: &DesignPaths,
     diags: &mut Diagnostics,
 ) {
-    let lib_name = "the brick library";
+    let lib_name = if library.source.is_empty() { "the brick library" } else { library.source.as_str() };
     for (i, s) in d.task.steps.iter().enumerate() {
         let Some(bt) = library.get(s.brick_type) else {
             diags.error(

@@ -79,6 +79,9 @@ impl BrickType {
 pub struct LegoLibrary {
     /// Brick types by id.
     pub types: BTreeMap<u32, BrickType>,
+    /// Where the library came from, for messages (e.g. `lego_library.json`).
+    #[serde(skip)]
+    pub source: String,
 }
 
 impl LegoLibrary {

@@ -143,7 +143,7 @@ fn broken_task_reports_file_path_and_value_for_every_problem() {
     assert!(
         msgs.iter()
             .any(|m| m
-                .starts_with(&format!("error: {name}: \"7\".brick_id = 99: no such brick type in the brick library"))),
+                .starts_with(&format!("error: {name}: \"7\".brick_id = 99: no such brick type in lego_library.json"))),
         "{msgs:#?}"
     );
     assert!(msgs.iter().any(|m| m.starts_with(&format!("error: {name}: \"3\".manipulate_type = 4:"))), "{msgs:#?}");
