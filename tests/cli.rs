@@ -20,7 +20,7 @@ fn shared_aidf() -> Option<PathBuf> {
     if p.join("skillgraph.json").is_file() {
         Some(p)
     } else {
-        eprintln!("NOTICE: ../shared/aidf not found; AIDF CLI tests skipped");
+        notice("../shared/aidf not found; AIDF CLI tests skipped");
         None
     }
 }
@@ -145,7 +145,7 @@ fn python_mcap_reader_validates_every_payload() {
             std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
             "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks mcap/jsonschema"
         );
-        eprintln!("NOTICE: {python} lacks the mcap/jsonschema packages; Python reader test skipped");
+        notice(&format!("{python} lacks the mcap/jsonschema packages; Python reader test skipped"));
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -164,4 +164,10 @@ fn python_mcap_reader_validates_every_payload() {
     assert_eq!(v["counts"]["/skillbase/invocation/end"], 42);
     assert_eq!(v["metadata"]["skillbase.run"]["design"], "hanger");
     assert_eq!(v["attachments"], serde_json::json!(["skill_graph.json", "task.json"]));
+}
+
+/// Prints a skip notice past the test harness's output capture (so it shows in CI logs).
+fn notice(msg: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "NOTICE: {msg}");
 }

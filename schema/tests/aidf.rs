@@ -12,7 +12,7 @@ fn shared_aidf() -> Option<PathBuf> {
     if p.join("skillgraph.json").is_file() {
         Some(p)
     } else {
-        eprintln!("NOTICE: ../shared/aidf not found; AIDF import tests skipped");
+        notice("../shared/aidf not found; AIDF import tests skipped");
         None
     }
 }
@@ -207,4 +207,10 @@ fn nested_and_functional_meta_skills_import() {
     let msg = err.to_string();
     assert!(msg.contains("contains itself"), "{msg}");
     assert!(msg.contains("metaskills.gp4.DetectAndTransit.atomicSkills[1] = \"Teleport\": no such skill"), "{msg}");
+}
+
+/// Prints a skip notice past the test harness's output capture (so it shows in CI logs).
+fn notice(msg: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "NOTICE: {msg}");
 }
