@@ -24,6 +24,7 @@ pub mod lego;
 pub mod load;
 pub mod log;
 pub mod logread;
+pub mod plan;
 pub mod recorder;
 
 pub use diag::{Diagnostic, Diagnostics, LoadError, Severity};

@@ -1,0 +1,194 @@
+//! Plan and Temporal Plan Graph types: what the planner produces and the executors consume.
+//! Documented in `docs/plan-format.md`.
+
+use crate::design::SupportPose;
+use serde::{Deserialize, Serialize};
+
+/// `format` tag of a plan file.
+pub const PLAN_FORMAT: &str = "skillbase.plan";
+/// Plan format version.
+pub const PLAN_VERSION: u32 = 1;
+
+/// Where a step's brick comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum BrickSource {
+    /// A brick lying in storage.
+    Storage {
+        /// Stud cell x on the storage plate.
+        x: i64,
+        /// Stud cell y.
+        y: i64,
+        /// Layer.
+        z: i64,
+        /// Orientation 0/1.
+        ori: u8,
+    },
+    /// A fresh brick from a refilling station.
+    Station {
+        /// Station name `b{type}_station{k}`.
+        station: String,
+        /// Stud cell x of the station.
+        x: i64,
+        /// Stud cell y.
+        y: i64,
+        /// How many bricks this station had dispensed before this one.
+        serial: u32,
+    },
+}
+
+/// The target pose of a step on the assembly plate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Target {
+    /// Stud cell x.
+    pub x: i64,
+    /// Stud cell y.
+    pub y: i64,
+    /// Layer (1 = on the plate).
+    pub z: i64,
+    /// Orientation 0/1.
+    pub ori: u8,
+}
+
+/// One atomic action of a plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanAction {
+    /// Index in `Plan::actions`.
+    pub id: usize,
+    /// Assembly step served (1-based).
+    pub step_index: u32,
+    /// Meta skill this action belongs to.
+    pub meta_skill: String,
+    /// Position within the meta skill's steps (inserted perception actions repeat the index of
+    /// the action they verify).
+    pub index_in_meta: usize,
+    /// Atomic skill name.
+    pub skill: String,
+    /// Executing robot.
+    pub robot: String,
+    /// Role of the robot in the meta skill (`primary`, `helper`).
+    pub role: String,
+    /// Policy id.
+    pub policy: String,
+    /// Brick instance handled, if any.
+    pub brick: Option<String>,
+    /// What the goal is (`pick_approach`, `pick`, `place_approach`, `place`, `support`, `handover`,
+    /// `receive`, `home`, …).
+    pub goal: String,
+    /// Goal joint positions (rad), from inverse kinematics.
+    pub goal_joints: Vec<f64>,
+    /// Goal tool position in the world frame (m), when the goal is a Cartesian pose.
+    pub goal_xyz: Option<[f64; 3]>,
+    /// Expected duration (s) from the cost model.
+    pub expected_duration_s: f64,
+    /// Failure probability from the cost model.
+    pub p_fail: f64,
+    /// True for perception checks inserted by the verification hook.
+    #[serde(default)]
+    pub inserted: bool,
+}
+
+/// One grounded assembly step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanStep {
+    /// 1-based step index of the design.
+    pub step_index: u32,
+    /// Meta skill chosen.
+    pub meta_skill: String,
+    /// Brick type id.
+    pub brick_type: u32,
+    /// Brick instance name (`b2_3`, or `b2_station1#4` for a station brick).
+    pub brick: String,
+    /// Where the brick comes from.
+    pub source: BrickSource,
+    /// Target pose.
+    pub target: Target,
+    /// Robot per role, in role order (`[primary, helper]`).
+    pub robots: Vec<String>,
+    /// Support pose used, if any.
+    pub support: Option<SupportPose>,
+    /// True when the design gave no support but the stability check required one.
+    pub support_chosen_by_planner: bool,
+    /// Indices of this step's actions in `Plan::actions`, in execution order.
+    pub actions: Vec<usize>,
+    /// Expected duration of the step's actions run one after another (s).
+    pub expected_duration_s: f64,
+    /// Probability that some action of the step fails.
+    pub p_fail: f64,
+}
+
+/// Kind of a TPG edge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TpgEdgeKind {
+    /// Consecutive actions of one robot.
+    IntraRobot,
+    /// Order inside a two-robot meta skill (handover, support coupling).
+    Coupling,
+    /// A step builds on a brick the other arm placed.
+    Dependency,
+    /// Both arms would work over the same plate region.
+    Workspace,
+}
+
+/// A TPG edge: `to` may start only after `from` has finished.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TpgEdge {
+    /// Action id.
+    pub from: usize,
+    /// Action id.
+    pub to: usize,
+    /// Why the edge exists.
+    pub kind: TpgEdgeKind,
+    /// Human-readable reason (always set for inter-robot edges).
+    pub reason: String,
+}
+
+/// Temporal Plan Graph: nodes are the plan's actions; edges order them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Tpg {
+    /// Edges (nodes are `Plan::actions` by id).
+    pub edges: Vec<TpgEdge>,
+    /// Earliest start time of each action (s), from the longest path.
+    pub start_s: Vec<f64>,
+    /// Makespan of asynchronous execution (s).
+    pub makespan_s: f64,
+    /// Makespan of sequential execution (s): the sum of all durations.
+    pub sequential_s: f64,
+}
+
+/// A grounded skill plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Always [`PLAN_FORMAT`].
+    pub format: String,
+    /// Always [`PLAN_VERSION`].
+    pub version: u32,
+    /// Plan id (hash of the content).
+    pub plan_id: String,
+    /// Design name.
+    pub design: String,
+    /// Hash of the skill graph planned with.
+    pub skill_graph_hash: String,
+    /// Cost model name and version.
+    pub cost_model: String,
+    /// Risk weight λ in node cost = time + λ·(−ln(1−p_fail)).
+    pub lambda: f64,
+    /// Verification threshold used (None = no perception checks inserted).
+    pub verify_threshold: Option<f64>,
+    /// Steps in design order.
+    pub steps: Vec<PlanStep>,
+    /// All atomic actions in sequential execution order.
+    pub actions: Vec<PlanAction>,
+    /// The TPG, when built.
+    pub tpg: Option<Tpg>,
+    /// Search statistics and remarks (e.g. supports the planner added).
+    pub notes: Vec<String>,
+}
+
+impl Plan {
+    /// Sum of all action durations (sequential execution).
+    pub fn sequential_s(&self) -> f64 {
+        self.actions.iter().map(|a| a.expected_duration_s).sum()
+    }
+}
