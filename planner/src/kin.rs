@@ -1,7 +1,7 @@
 //! Kinematics of the arms: forward kinematics from standard DH rows and a damped-least-squares
 //! inverse kinematics, with joint limits.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Rotation3, Vector3};
+use nalgebra::{DMatrix, Matrix3, Matrix4, Matrix6, Rotation3, Vector3, Vector6};
 use schema::cell::{DhRow, RobotModel};
 
 /// Default joint limits (degrees) when the cell does not give any: ±180° per joint.
@@ -115,32 +115,57 @@ impl Arm {
         let pt: Vector3<f64> = target.fixed_view::<3, 1>(0, 3).into_owned();
         let rt: Matrix3<f64> = target.fixed_view::<3, 3>(0, 0).into_owned();
         let lambda2 = 0.05f64.powi(2);
+        // no configuration reaches farther than the sum of all link lengths and offsets
+        let reach: f64 = self.dh.iter().map(|r| r.a.abs() + r.d.abs()).sum();
+        let origin: Vector3<f64> = self.base.fixed_view::<3, 1>(0, 3).into_owned();
+        if (pt - origin).norm() > reach {
+            return None;
+        }
+        let n = self.dof();
+        let mut cols: Vec<Vector6<f64>> = vec![Vector6::zeros(); n];
+        let mut frames: Vec<Matrix4<f64>> = vec![Matrix4::identity(); n + 1];
         for seed in seeds {
             let mut q = seed.clone();
-            for _ in 0..150 {
-                let t = self.fk(&q);
+            for it in 0..200 {
+                // frames once per iteration: pose and Jacobian from the same pass
+                frames[0] = self.base;
+                for (i, (row, qi)) in self.dh.iter().zip(&q).enumerate() {
+                    frames[i + 1] = frames[i] * dh_matrix(qi + row.theta, row.d, row.a, row.alpha);
+                }
+                let t = &frames[n];
                 let p: Vector3<f64> = t.fixed_view::<3, 1>(0, 3).into_owned();
                 let r: Matrix3<f64> = t.fixed_view::<3, 3>(0, 0).into_owned();
                 let ep = pt - p;
-                let er = Rotation3::from_matrix_unchecked(rt * r.transpose()).scaled_axis();
+                // orientation error as ½ Σ cᵢ × dᵢ over the frame axes: robust to slightly
+                // non-orthonormal calibration matrices (a rotation log would give NaN there)
+                let er = (r.column(0).cross(&rt.column(0))
+                    + r.column(1).cross(&rt.column(1))
+                    + r.column(2).cross(&rt.column(2)))
+                    * 0.5;
                 if ep.norm() < 1e-4 && er.norm() < 1.7e-3 {
-                    let q = self.wrap_into_limits(q)?;
-                    return Some(q);
+                    match self.wrap_into_limits(q) {
+                        Some(q) => return Some(q),
+                        None => break,
+                    }
                 }
-                let mut e = DVector::zeros(6);
-                // limit the step so linearization holds
+                if it >= 40 && ep.norm() > 0.005 {
+                    break; // this seed is stuck away from the target: try the next
+                }
                 let s = (0.05 / ep.norm().max(1e-12)).min(1.0);
                 let sr = (0.3 / er.norm().max(1e-12)).min(1.0);
-                for k in 0..3 {
-                    e[k] = ep[k] * s;
-                    e[k + 3] = er[k] * sr;
+                let e = Vector6::new(ep[0] * s, ep[1] * s, ep[2] * s, er[0] * sr, er[1] * sr, er[2] * sr);
+                let pe = p;
+                let mut jjt = Matrix6::identity() * lambda2;
+                for i in 0..n {
+                    let z: Vector3<f64> = frames[i].fixed_view::<3, 1>(0, 2).into_owned();
+                    let pi: Vector3<f64> = frames[i].fixed_view::<3, 1>(0, 3).into_owned();
+                    let lin = z.cross(&(pe - pi));
+                    cols[i] = Vector6::new(lin[0], lin[1], lin[2], z[0], z[1], z[2]);
+                    jjt += cols[i] * cols[i].transpose();
                 }
-                let j = self.jacobian(&q);
-                let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * lambda2;
-                let Some(inv) = jjt.try_inverse() else { break };
-                let dq = j.transpose() * inv * e;
-                for (qi, d) in q.iter_mut().zip(dq.iter()) {
-                    *qi += d;
+                let Some(y) = jjt.lu().solve(&e) else { break };
+                for (qi, c) in q.iter_mut().zip(&cols) {
+                    *qi += c.dot(&y);
                 }
             }
         }
@@ -164,22 +189,30 @@ impl Arm {
         }
     }
 
-    /// Seeds for IK toward a target: home, and home with the base joint turned toward the target.
+    /// Seeds for IK toward a target: home with the base joint turned toward the target and the
+    /// last joint at four quarter turns (so the wrist never starts half a turn away), then home.
     pub fn seeds_toward(&self, target: &Matrix4<f64>) -> Vec<Vec<f64>> {
         let inv = self.base.try_inverse().unwrap_or_else(Matrix4::identity);
         let local = inv * target;
         let yaw = local[(1, 3)].atan2(local[(0, 3)]);
-        let mut a = self.home.clone();
         let mut out = vec![];
-        if !a.is_empty() {
-            a[0] = yaw;
-            out.push(a.clone());
-            let mut b = a.clone();
-            if b.len() > 2 {
-                b[1] += 0.5;
-                b[2] += 0.3;
+        let n = self.home.len();
+        if n > 0 {
+            let elbows: [Option<(f64, f64)>; 3] = [None, Some((0.6, 0.35)), Some((0.3, -0.2))];
+            for elbow in elbows {
+                for quarter in [0.0, 2.0, 1.0, -1.0] {
+                    let mut a = self.home.clone();
+                    a[0] = yaw;
+                    if let (Some((l, u)), true) = (elbow, n > 2) {
+                        a[1] = l;
+                        a[2] = u;
+                    }
+                    if n > 5 {
+                        a[n - 1] += quarter * std::f64::consts::FRAC_PI_2;
+                    }
+                    out.push(a);
+                }
             }
-            out.push(b);
         }
         out.push(self.home.clone());
         out

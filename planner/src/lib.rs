@@ -9,4 +9,73 @@
 //! post-processed into a Temporal Plan Graph (TPG) for asynchronous two-robot execution and can be
 //! exported to AIDF's `skillplan.json`.
 
+pub mod aidf_export;
+pub mod assemble;
+pub mod cost;
+pub mod coupling;
 pub mod kin;
+pub mod problem;
+pub mod search;
+pub mod tpg;
+
+pub use cost::{CostModel, SkillContext, StaticCostModel};
+pub use search::{PlanError, SearchOptions};
+
+use schema::cell::Cell;
+use schema::design::Design;
+use schema::graph::SkillGraph;
+use schema::plan::Plan;
+
+/// Planner settings.
+#[derive(Debug, Clone, Default)]
+pub struct PlannerOptions {
+    /// Search settings (λ, heuristic weight, budget).
+    pub search: SearchOptions,
+    /// Insert perception checks after Pick/Place-* whose p_fail exceeds this (off when None).
+    pub verify_threshold: Option<f64>,
+}
+
+/// What planning cost.
+#[derive(Debug, Clone)]
+pub struct PlanStats {
+    /// Nodes expanded.
+    pub expansions: usize,
+    /// True when the search budget ran out and the plan was completed greedily.
+    pub greedy: bool,
+    /// Estimated makespan of the search's schedule model (s).
+    pub search_makespan_s: f64,
+    /// Time spent on kinematics and groundings (ms).
+    pub problem_ms: f64,
+    /// Time spent searching (ms).
+    pub search_ms: f64,
+}
+
+/// Plans `design` on `graph` and `cell` with `cost`; the returned plan carries its TPG.
+pub fn plan(
+    graph: &SkillGraph,
+    cell: &Cell,
+    design: &Design,
+    cost: &dyn CostModel,
+    opts: &PlannerOptions,
+) -> Result<(Plan, PlanStats), PlanError> {
+    if design.task.steps.is_empty() {
+        return Err(PlanError::Setup(format!("design {} has no steps", design.name)));
+    }
+    let t0 = std::time::Instant::now();
+    let problem = problem::Problem::new(graph, cell, design, cost).map_err(PlanError::Setup)?;
+    let t1 = std::time::Instant::now();
+    let result = search::search(&problem, &opts.search)?;
+    let t2 = std::time::Instant::now();
+    let mut plan = assemble::assemble(&problem, &result, cost, opts.search.lambda, opts.verify_threshold);
+    plan.tpg = Some(tpg::build(&plan, graph, &cell.library));
+    Ok((
+        plan,
+        PlanStats {
+            expansions: result.expansions,
+            greedy: result.greedy,
+            search_makespan_s: result.makespan_s,
+            problem_ms: (t1 - t0).as_secs_f64() * 1e3,
+            search_ms: (t2 - t1).as_secs_f64() * 1e3,
+        },
+    ))
+}

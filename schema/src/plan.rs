@@ -131,12 +131,30 @@ pub enum TpgEdgeKind {
     Workspace,
 }
 
-/// A TPG edge: `to` may start only after `from` has finished.
+/// A TPG node: an action, or one segment of a transit split where it enters or leaves the
+/// region over the structure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TpgNode {
+    /// Node id (index in `Tpg::nodes`).
+    pub id: usize,
+    /// The plan action it belongs to.
+    pub action: usize,
+    /// `whole`, or for split transits `approach`/`enter` (moving in) or `leave`/`depart` (moving out).
+    pub segment: String,
+    /// Robot.
+    pub robot: String,
+    /// Duration (s).
+    pub duration_s: f64,
+    /// True when the robot works over the structure during this node.
+    pub in_zone: bool,
+}
+
+/// A TPG edge: node `to` may start only after node `from` has finished.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TpgEdge {
-    /// Action id.
+    /// Node id.
     pub from: usize,
-    /// Action id.
+    /// Node id.
     pub to: usize,
     /// Why the edge exists.
     pub kind: TpgEdgeKind,
@@ -144,12 +162,15 @@ pub struct TpgEdge {
     pub reason: String,
 }
 
-/// Temporal Plan Graph: nodes are the plan's actions; edges order them.
+/// Temporal Plan Graph: nodes are the plan's actions (transits split where they cross into or
+/// out of the structure's region); edges order them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Tpg {
-    /// Edges (nodes are `Plan::actions` by id).
+    /// Nodes.
+    pub nodes: Vec<TpgNode>,
+    /// Edges.
     pub edges: Vec<TpgEdge>,
-    /// Earliest start time of each action (s), from the longest path.
+    /// Earliest start time of each node (s), from the longest path.
     pub start_s: Vec<f64>,
     /// Makespan of asynchronous execution (s).
     pub makespan_s: f64,

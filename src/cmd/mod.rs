@@ -5,6 +5,7 @@ pub mod demo;
 pub mod graph;
 pub mod input;
 pub mod inspect;
+pub mod plan;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -26,6 +27,8 @@ pub enum Command {
     Graph(graph::GraphCommand),
     /// Summarize MCAP run logs: run metadata, channels, invocations by outcome (works on truncated files).
     Inspect(inspect::InspectArgs),
+    /// Ground a design into a skill plan (best-first search with kinematic checks) and its TPG.
+    Plan(plan::PlanArgs),
     /// Validate the bundled skill graph and designs, record a small example run and inspect it.
     Demo(demo::DemoArgs),
 }
@@ -36,5 +39,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Graph(c) => graph::run(c),
         Command::Inspect(a) => inspect::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Plan(a) => plan::run(a),
     }
 }

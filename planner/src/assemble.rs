@@ -1,0 +1,149 @@
+//! Turns a search result into a [`Plan`]: names bricks, lays out actions, inserts perception
+//! checks where the predicted failure probability exceeds a threshold.
+
+use crate::cost::{CostModel, SkillContext};
+use crate::problem::Problem;
+use crate::search::SearchResult;
+use schema::plan::{BrickSource, Plan, PlanAction, PlanStep, PLAN_FORMAT, PLAN_VERSION};
+use sha2::{Digest, Sha256};
+
+/// Builds the plan of `result`; `verify` inserts DetectPick/DetectPlace after Pick/Place-*
+/// actions whose p_fail exceeds the threshold.
+pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda: f64, verify: Option<f64>) -> Plan {
+    let mut steps = vec![];
+    let mut actions: Vec<PlanAction> = vec![];
+    let mut station_serial = vec![0u32; p.bricks.len()];
+    let mut notes = vec![];
+    for (k, &choice) in result.choices.iter().enumerate() {
+        let info = &p.steps[k];
+        let g = &info.groundings[choice];
+        let b = &p.bricks[g.brick];
+        let (brick, source) = if b.station {
+            station_serial[g.brick] += 1;
+            let serial = station_serial[g.brick];
+            let BrickSource::Station { station, x, y, .. } = &b.source else { unreachable!() };
+            (
+                format!("{}#{serial}", b.name),
+                BrickSource::Station { station: station.clone(), x: *x, y: *y, serial: serial - 1 },
+            )
+        } else {
+            (b.name.clone(), b.source.clone())
+        };
+        if let Some(n) = &info.note {
+            notes.push(n.clone());
+        }
+        let meta = p.graph.meta_skill(&g.meta);
+        let roles: Vec<String> = meta.map(|m| m.roles.clone()).unwrap_or_default();
+        let mut ids = vec![];
+        let mut p_ok = 1.0;
+        let mut dur = 0.0;
+        for a in &g.actions {
+            let robot = p.arms[a.arm].name.clone();
+            let id = actions.len();
+            actions.push(PlanAction {
+                id,
+                step_index: info.index,
+                meta_skill: g.meta.clone(),
+                index_in_meta: a.index_in_meta,
+                skill: a.skill.clone(),
+                robot: robot.clone(),
+                role: roles.get(a.role).cloned().unwrap_or_default(),
+                policy: a.policy.clone(),
+                brick: a.handles_brick.then(|| brick.clone()),
+                goal: a.goal.clone(),
+                goal_joints: a.q.clone(),
+                goal_xyz: a.xyz,
+                expected_duration_s: a.duration_s,
+                p_fail: a.p_fail,
+                inserted: false,
+            });
+            ids.push(id);
+            p_ok *= 1.0 - a.p_fail;
+            dur += a.duration_s;
+            let check = match a.skill.as_str() {
+                "Pick" => Some("DetectPick"),
+                "Place-Down" | "Place-Up" => Some("DetectPlace"),
+                _ => None,
+            };
+            if let (Some(th), Some(check)) = (verify, check) {
+                if a.p_fail > th && p.graph.skill(check).is_some() {
+                    let policy =
+                        p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
+                    let ctx = SkillContext {
+                        skill: check,
+                        meta_skill: &g.meta,
+                        robot: &robot,
+                        policy: &policy,
+                        brick: Some(&brick),
+                        brick_type: info.brick_type,
+                        brick_uses: 0,
+                        layer: info.target.z,
+                        supported: g.support.is_some(),
+                        step_index: info.index,
+                        motion_s: 0.0,
+                    };
+                    let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
+                    let id = actions.len();
+                    actions.push(PlanAction {
+                        id,
+                        step_index: info.index,
+                        meta_skill: g.meta.clone(),
+                        index_in_meta: a.index_in_meta,
+                        skill: check.to_string(),
+                        robot: robot.clone(),
+                        role: roles.get(a.role).cloned().unwrap_or_default(),
+                        policy,
+                        brick: Some(brick.clone()),
+                        goal: "inspect".into(),
+                        goal_joints: a.q.clone(),
+                        goal_xyz: a.xyz,
+                        expected_duration_s: d,
+                        p_fail: pf,
+                        inserted: true,
+                    });
+                    ids.push(id);
+                    dur += d;
+                    p_ok *= 1.0 - pf;
+                }
+            }
+        }
+        steps.push(PlanStep {
+            step_index: info.index,
+            meta_skill: g.meta.clone(),
+            brick_type: info.brick_type,
+            brick,
+            source,
+            target: info.target,
+            robots: g.arms.iter().map(|a| p.arms[*a].name.clone()).collect(),
+            support: g.support,
+            support_chosen_by_planner: g.support_by_planner,
+            actions: ids,
+            expected_duration_s: dur,
+            p_fail: 1.0 - p_ok,
+        });
+    }
+    notes.push(format!(
+        "search: {} expansions, {} generated, {} duplicate states skipped{}",
+        result.expansions,
+        result.generated,
+        result.duplicates,
+        if result.greedy { "; expansion budget reached, completed greedily (best child first)" } else { "" }
+    ));
+    let mut plan = Plan {
+        format: PLAN_FORMAT.into(),
+        version: PLAN_VERSION,
+        plan_id: String::new(),
+        design: p.design.name.clone(),
+        skill_graph_hash: p.graph.content_hash(),
+        cost_model: cost.name(),
+        lambda,
+        verify_threshold: verify,
+        steps,
+        actions,
+        tpg: None,
+        notes,
+    };
+    let digest = Sha256::digest(serde_json::to_vec(&plan).expect("plan serializes"));
+    plan.plan_id = format!("plan-{}-{}", plan.design, &hex::encode(digest)[..12]);
+    plan
+}

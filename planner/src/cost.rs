@@ -1,0 +1,101 @@
+//! The cost model seam: expected duration and failure probability of a grounded skill.
+//!
+//! The planner knows only [`CostModel`]; [`StaticCostModel`] ships here (durations from the
+//! kinematic distance at the configured joint speed, constant failure probabilities), and the
+//! evaluators' fitted models implement the same trait.
+
+/// Everything known about a grounded atomic skill when it is costed.
+#[derive(Debug, Clone)]
+pub struct SkillContext<'a> {
+    /// Atomic skill name (`Transit`, `Pick`, …).
+    pub skill: &'a str,
+    /// Enclosing meta skill.
+    pub meta_skill: &'a str,
+    /// Executing robot.
+    pub robot: &'a str,
+    /// Policy id.
+    pub policy: &'a str,
+    /// Brick instance, if the skill handles one.
+    pub brick: Option<&'a str>,
+    /// Brick type id.
+    pub brick_type: u32,
+    /// How often this brick instance has been used before (wear).
+    pub brick_uses: u32,
+    /// Layer of the step's target (1 = on the plate).
+    pub layer: i64,
+    /// Whether the step is supported by the other arm.
+    pub supported: bool,
+    /// 1-based step index.
+    pub step_index: u32,
+    /// Pure motion time of the skill's joint-space move at full speed (s), from kinematics.
+    pub motion_s: f64,
+}
+
+/// Expected duration and failure probability of grounded skills.
+pub trait CostModel: Send + Sync {
+    /// Name and version, recorded in the plan.
+    fn name(&self) -> String;
+    /// Expected duration (s).
+    fn duration_s(&self, ctx: &SkillContext) -> f64;
+    /// Probability of failure in [0, 1).
+    fn p_fail(&self, ctx: &SkillContext) -> f64;
+}
+
+/// Risk of a failure probability: −ln(1 − p).
+pub fn risk(p_fail: f64) -> f64 {
+    -(1.0 - p_fail.clamp(0.0, 0.999_999)).ln()
+}
+
+/// The static default: motion time for transits (plus a settle time), fixed durations for
+/// contact and perception skills, one constant failure probability per skill kind.
+#[derive(Debug, Clone)]
+pub struct StaticCostModel {
+    /// Multiplier on joint speed limits (AIDF `speed` parameter).
+    pub speed_factor: f64,
+    /// Settle time added to every transit (s).
+    pub settle_s: f64,
+    /// Constant failure probability of contact skills.
+    pub p_fail_contact: f64,
+    /// Constant failure probability of transits.
+    pub p_fail_transit: f64,
+}
+
+impl Default for StaticCostModel {
+    fn default() -> Self {
+        StaticCostModel { speed_factor: 1.0, settle_s: 0.3, p_fail_contact: 0.02, p_fail_transit: 0.005 }
+    }
+}
+
+/// Fixed durations (s) of non-transit skills in the static model.
+pub fn fixed_duration_s(skill: &str) -> f64 {
+    match skill {
+        "Pick" => 2.5,
+        "Place-Down" => 3.0,
+        "Place-Up" => 3.5,
+        "Support-Top" | "Support-Bottom" => 1.5,
+        "Handover" => 3.0,
+        "DetectPick" | "DetectPlace" | "AnomalyCheck" => 1.0,
+        _ => 1.0,
+    }
+}
+
+impl CostModel for StaticCostModel {
+    fn name(&self) -> String {
+        "static/1".into()
+    }
+
+    fn duration_s(&self, ctx: &SkillContext) -> f64 {
+        match ctx.skill {
+            "Transit" | "Translate" | "Rotate" => ctx.motion_s / self.speed_factor.max(1e-3) + self.settle_s,
+            other => fixed_duration_s(other) + ctx.motion_s,
+        }
+    }
+
+    fn p_fail(&self, ctx: &SkillContext) -> f64 {
+        match ctx.skill {
+            "Transit" | "Translate" | "Rotate" => self.p_fail_transit,
+            "DetectPick" | "DetectPlace" | "AnomalyCheck" => 0.0,
+            _ => self.p_fail_contact,
+        }
+    }
+}

@@ -1,0 +1,153 @@
+//! `skillbase plan`: ground a design into a skill plan and its TPG.
+
+use super::input::DesignInput;
+use clap::Args;
+use planner::{plan, PlannerOptions, SearchOptions, StaticCostModel};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `plan`.
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// The design input (a design is required: --design NAME|FILE).
+    #[command(flatten)]
+    pub input: DesignInput,
+    /// Write the plan (skillbase.plan JSON, with its TPG) here.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// Print the TPG's inter-robot edges with their reasons.
+    #[arg(long)]
+    pub tpg: bool,
+    /// Write the TPG as Graphviz DOT here.
+    #[arg(long, value_name = "FILE")]
+    pub tpg_dot: Option<PathBuf>,
+    /// Write the plan in AIDF's skillplan.json shape here.
+    #[arg(long, value_name = "FILE")]
+    pub aidf_out: Option<PathBuf>,
+    /// Risk weight λ: node cost = expected time + λ·(−ln(1 − p_fail)).
+    #[arg(long, default_value_t = 10.0)]
+    pub lambda: f64,
+    /// Insert DetectPick/DetectPlace after Pick/Place-* whose p_fail exceeds this.
+    #[arg(long, value_name = "P")]
+    pub verify_threshold: Option<f64>,
+    /// Heuristic weight (1 = A*).
+    #[arg(long, default_value_t = 1.0)]
+    pub weight: f64,
+    /// Expansions before the search completes greedily.
+    #[arg(long, default_value_t = 20_000)]
+    pub max_expansions: usize,
+    /// Storage bricks tried per robot assignment at each step (nearest first).
+    #[arg(long, default_value_t = 1)]
+    pub bricks_per_assignment: usize,
+}
+
+/// Runs `plan`.
+pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
+    let loaded = a.input.load()?;
+    let design = loaded.design.as_ref().ok_or_else(|| {
+        anyhow::anyhow!(
+            "no design given: use --design NAME|FILE (bundled: {})",
+            schema::load::bundled_design_names().join(", ")
+        )
+    })?;
+    let opts = PlannerOptions {
+        search: SearchOptions {
+            lambda: a.lambda,
+            weight: a.weight,
+            max_expansions: a.max_expansions,
+            bricks_per_assignment: a.bricks_per_assignment,
+            ..Default::default()
+        },
+        verify_threshold: a.verify_threshold,
+    };
+    let cost = StaticCostModel::default();
+    let t0 = std::time::Instant::now();
+    let (plan, stats) = match plan(&loaded.graph, &loaded.cell, design, &cost, &opts) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("{e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let elapsed = t0.elapsed();
+    println!(
+        "plan {} for design {:?} ({} steps, {} actions), cost model {}, planned in {:.1} ms (kinematics {:.1} ms, search {:.1} ms)",
+        plan.plan_id,
+        plan.design,
+        plan.steps.len(),
+        plan.actions.len(),
+        plan.cost_model,
+        elapsed.as_secs_f64() * 1e3,
+        stats.problem_ms,
+        stats.search_ms
+    );
+    println!(
+        "{:>4}  {:<24} {:<22} {:<14} {:>8} {:>7}  support",
+        "step", "meta skill", "robot(s)", "brick", "time s", "p_fail"
+    );
+    for s in &plan.steps {
+        let sup = match (s.support, s.support_chosen_by_planner) {
+            (Some(p), true) => format!("({}, {}, {}) added by planner", p.x, p.y, p.z),
+            (Some(p), false) => format!("({}, {}, {})", p.x, p.y, p.z),
+            (None, _) => "-".into(),
+        };
+        println!(
+            "{:>4}  {:<24} {:<22} {:<14} {:>8.1} {:>7.3}  {sup}",
+            s.step_index,
+            s.meta_skill,
+            s.robots.join("+"),
+            s.brick,
+            s.expected_duration_s,
+            s.p_fail
+        );
+    }
+    let tpg = plan.tpg.as_ref().expect("planner builds the TPG");
+    println!(
+        "makespan: sequential {:.1} s, TPG {:.1} s ({:.2}x); search: {} expansions, schedule estimate {:.1} s{}",
+        tpg.sequential_s,
+        tpg.makespan_s,
+        tpg.makespan_s / tpg.sequential_s,
+        stats.expansions,
+        stats.search_makespan_s,
+        if stats.greedy { " (budget reached: completed greedily)" } else { "" }
+    );
+    for n in &plan.notes[..plan.notes.len().saturating_sub(1)] {
+        println!("note: {n}");
+    }
+    if a.tpg {
+        let cp = planner::tpg::critical_path(tpg);
+        let mut by_step: Vec<(u32, String, f64)> = vec![];
+        for &n in &cp {
+            let node = &tpg.nodes[n];
+            let act = &plan.actions[node.action];
+            match by_step.last_mut() {
+                Some((s, r, d)) if *s == act.step_index && *r == node.robot => *d += node.duration_s,
+                _ => by_step.push((act.step_index, node.robot.clone(), node.duration_s)),
+            }
+        }
+        println!("TPG critical path ({} nodes):", cp.len());
+        for (s, r, d) in &by_step {
+            println!("  step {s:>3} {r:<12} {d:>6.1} s");
+        }
+        println!("TPG inter-robot edges:");
+        for e in tpg.edges.iter().filter(|e| e.kind != schema::plan::TpgEdgeKind::IntraRobot) {
+            let (f, t) = (&tpg.nodes[e.from], &tpg.nodes[e.to]);
+            println!("  {:>4} → {:<4} {:<10} {}", f.action, t.action, format!("{:?}", e.kind).to_lowercase(), e.reason);
+        }
+    }
+    let write = |path: &PathBuf, text: String| -> anyhow::Result<()> {
+        std::fs::write(path, text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        println!("wrote {}", path.display());
+        Ok(())
+    };
+    if let Some(p) = &a.out {
+        write(p, serde_json::to_string_pretty(&plan)?)?;
+    }
+    if let Some(p) = &a.tpg_dot {
+        write(p, planner::tpg::to_dot(&plan, tpg))?;
+    }
+    if let Some(p) = &a.aidf_out {
+        write(p, serde_json::to_string_pretty(&planner::aidf_export::export(&plan, &loaded.graph, design))?)?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
