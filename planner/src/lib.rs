@@ -11,6 +11,7 @@
 
 pub mod aidf_export;
 pub mod assemble;
+pub mod bench;
 pub mod cost;
 pub mod coupling;
 pub mod kin;

@@ -85,7 +85,8 @@ struct Node {
     used: Vec<u64>,
     stations: Vec<u32>,
     t: Vec<f64>,
-    /// When each grounded step's robots left the region over the structure.
+    /// When the last [`EXIT_WINDOW`] grounded steps' robots left the region over the structure
+    /// (older steps are long gone by the time a conflicting step arrives).
     exits: Vec<f64>,
     risk: f64,
 }
@@ -94,6 +95,16 @@ impl Node {
     fn makespan(&self) -> f64 {
         self.t.iter().copied().fold(0.0, f64::max)
     }
+}
+
+/// How many recent steps' exit times a node keeps.
+const EXIT_WINDOW: usize = 32;
+
+/// The earliest time step `nd.k` may enter its region: when every earlier conflicting step
+/// within the exit window has left it.
+fn gate(p: &Problem, nd: &Node) -> f64 {
+    let base = nd.k - nd.exits.len();
+    p.conflicts[nd.k].iter().filter(|&&i| i >= base).map(|&i| nd.exits[i - base]).fold(0.0, f64::max)
 }
 
 #[derive(PartialEq)]
@@ -152,17 +163,13 @@ pub fn search(p: &Problem, opts: &SearchOptions) -> Result<SearchResult, PlanErr
         used: vec![0; words],
         stations: vec![0; p.bricks.len() - p.n_storage],
         t: vec![0.0; n_arms],
-        exits: Vec::with_capacity(n),
+        exits: Vec::with_capacity(EXIT_WINDOW),
         risk: 0.0,
     };
     let h = |nd: &Node| -> f64 {
         let m = nd.makespan();
         // the next step cannot press before the earlier steps sharing its region have left
-        let h1 = if nd.k < n {
-            p.conflicts[nd.k].iter().map(|&i| nd.exits[i]).fold(0.0, f64::max) + b.zone[nd.k] - b.zone[nd.k + 1] - m
-        } else {
-            0.0
-        };
+        let h1 = if nd.k < n { gate(p, nd) + b.zone[nd.k] - b.zone[nd.k + 1] - m } else { 0.0 };
         let h2 = (nd.t.iter().sum::<f64>() + b.work[nd.k]) / n_arms as f64 - m;
         h1.max(h2).max(0.0) + opts.lambda * b.risk[nd.k]
     };
@@ -231,7 +238,7 @@ fn apply(nd: &Node, gr: &Grounding, choice: usize, parent: usize, p: &Problem) -
     let f = crate::tpg::ZONE_FRACTION;
     let mut end = vec![0.0f64; gr.actions.len()];
     // entry waits for every earlier conflicting step's robots to have left
-    let gate = p.conflicts[nd.k].iter().map(|&i| nd.exits[i]).fold(0.0, f64::max);
+    let gate = gate(p, nd);
     let mut exit = 0.0f64;
     for (i, a) in gr.actions.iter().enumerate() {
         let mut s = c.t[a.arm];
@@ -252,6 +259,9 @@ fn apply(nd: &Node, gr: &Grounding, choice: usize, parent: usize, p: &Problem) -
         } else if a.leaving {
             exit = exit.max(s + f * a.duration_s);
         }
+    }
+    if c.exits.len() == EXIT_WINDOW {
+        c.exits.remove(0);
     }
     c.exits.push(exit);
     c.risk += gr.risk;

@@ -160,3 +160,215 @@ fn shared_aidf_designs_plan_and_validate() {
         summary(name, &p);
     }
 }
+
+#[test]
+fn large_station_fed_design_plans() {
+    let (g, cell) = bundled_graph();
+    let d = planner::bench::synthetic_block(258, &cell.library);
+    assert_eq!(d.task.steps.len(), 258);
+    let (p, stats) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    let l = Loaded {
+        graph: g.clone(),
+        cell: cell.clone(),
+        design: Some(d.clone()),
+        graph_source: String::new(),
+        warnings: Default::default(),
+    };
+    validate(&p, &d, &l);
+    assert!(p.steps.iter().all(|s| matches!(s.source, BrickSource::Station { .. })));
+    summary("block258", &p);
+    notice(&format!("block258: kinematics {:.0} ms, search {:.0} ms (debug build)", stats.problem_ms, stats.search_ms));
+}
+
+#[test]
+fn faucet_aidf_export_matches_aidf_action_counts() {
+    let Some((_tmp, root)) = shared_root() else { return };
+    let l = aidf(&root, "faucet");
+    let d = l.design.clone().unwrap();
+    let (p, _) = plan(&l.graph, &l.cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    let v = planner::aidf_export::export(&p, &l.graph, &d);
+    assert_eq!(v["schema"], "aidf.skillplan");
+    let actions = v["actions"].as_array().unwrap();
+    assert_eq!(v["summary"]["num_meta_skills"], 14);
+    assert_eq!(actions.len(), 86, "AIDF's planner produces 86 actions for faucet");
+    let mut per_meta: HashMap<String, HashSet<u64>> = HashMap::new();
+    let mut per_meta_actions: HashMap<String, usize> = HashMap::new();
+    for a in actions {
+        let m = a["meta_skill"]["name"].as_str().unwrap().to_string();
+        per_meta.entry(m.clone()).or_default().insert(a["meta_skill"]["index"].as_u64().unwrap());
+        *per_meta_actions.entry(m).or_default() += 1;
+        assert_eq!(a["goal"]["joint_positions"].as_array().unwrap().len(), 7, "6 joints + AIDF's dummy gripper DOF");
+    }
+    assert_eq!(per_meta["PickAndPlace"].len(), 11);
+    assert_eq!(per_meta["PickAndPlaceWithSupport"].len(), 2);
+    assert_eq!(per_meta["PickHandoverAndPlace"].len(), 1);
+    assert_eq!(per_meta_actions["PickAndPlace"], 55);
+    assert_eq!(per_meta_actions["PickAndPlaceWithSupport"], 18);
+    assert_eq!(per_meta_actions["PickHandoverAndPlace"], 13);
+    // depends_on is AIDF's sequential chain
+    assert_eq!(actions[1]["depends_on"][0], actions[0]["id"]);
+    // and the key format follows AIDF's
+    assert_eq!(actions[0]["key"].as_str().unwrap().split('_').next(), Some("t001"));
+}
+
+#[test]
+fn faucet_and_fish_high_tpg_is_at_most_0_7_of_sequential() {
+    let Some((_tmp, root)) = shared_root() else { return };
+    for name in ["faucet", "fish_high"] {
+        let l = aidf(&root, name);
+        let (p, _) = plan(
+            &l.graph,
+            &l.cell,
+            l.design.as_ref().unwrap(),
+            &StaticCostModel::default(),
+            &PlannerOptions::default(),
+        )
+        .unwrap();
+        let t = p.tpg.unwrap();
+        let ratio = t.makespan_s / t.sequential_s;
+        assert!(
+            ratio <= 0.7,
+            "{name}: TPG makespan {:.1} s is {ratio:.3} of sequential {:.1} s",
+            t.makespan_s,
+            t.sequential_s
+        );
+        // both arms take part
+        let arms: HashSet<&str> = p.actions.iter().map(|a| a.robot.as_str()).collect();
+        assert_eq!(arms.len(), 2, "{name}");
+    }
+}
+
+#[test]
+fn aidf_sample_goals_reproduce_brick_poses_with_our_kinematics() {
+    // The exported AIDF plan's first Transit goal (the pick approach) lies on b12_1's storage pose:
+    // our FK of AIDF's joint vector must land on the brick computed from the plate calibration.
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/aidf/skillplan_sample.json");
+    let Some((_tmp, root)) = shared_root() else { return };
+    let l = aidf(&root, "faucet");
+    let sample: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
+    let a0 = &sample["actions"][0];
+    let q: Vec<f64> =
+        a0["goal"]["joint_positions"].as_array().unwrap().iter().take(6).map(|v| v.as_f64().unwrap()).collect();
+    let arm = planner::kin::Arm::new(&l.cell.robots[0], &l.graph.robots[0].home_deg, Some("tool"));
+    let t = arm.fk(&q);
+    let plate = l.cell.plate("storage_plate").unwrap();
+    let bt = l.cell.library.get(12).unwrap();
+    let c = &a0["constraints"];
+    let b = plate.brick_pose(
+        bt,
+        c["pick_x"].as_i64().unwrap(),
+        c["pick_y"].as_i64().unwrap(),
+        c["pick_z"].as_i64().unwrap(),
+        0,
+    );
+    let d = ((t[(0, 3)] - b[0][3]).powi(2) + (t[(1, 3)] - b[1][3]).powi(2)).sqrt();
+    assert!(d < 0.01, "FK of AIDF's pick approach is {d:.4} m from the brick in the plane");
+    assert!((t[(2, 3)] - b[2][3]).abs() < 0.01, "and at the brick's height: {} vs {}", t[(2, 3)], b[2][3]);
+    assert!(t[(2, 2)] < -0.99, "tool pointing down");
+}
+
+/// A cost model that makes picks risky, to exercise the verification hook.
+struct RiskyPicks;
+
+impl planner::CostModel for RiskyPicks {
+    fn name(&self) -> String {
+        "risky-picks/test".into()
+    }
+    fn duration_s(&self, ctx: &planner::SkillContext) -> f64 {
+        StaticCostModel::default().duration_s(ctx)
+    }
+    fn p_fail(&self, ctx: &planner::SkillContext) -> f64 {
+        if ctx.skill == "Pick" {
+            0.3
+        } else {
+            0.01
+        }
+    }
+}
+
+#[test]
+fn verification_hook_inserts_checks_only_above_threshold() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let (base, _) = plan(&g, &cell, &d, &RiskyPicks, &PlannerOptions::default()).unwrap();
+    assert!(base.actions.iter().all(|a| !a.inserted), "off by default");
+    let opts = PlannerOptions { verify_threshold: Some(0.1), ..Default::default() };
+    let (p, _) = plan(&g, &cell, &d, &RiskyPicks, &opts).unwrap();
+    let inserted: Vec<_> = p.actions.iter().filter(|a| a.inserted).collect();
+    assert_eq!(inserted.len(), 4, "one DetectPick per step (Pick p_fail 0.3 > 0.1), no DetectPlace (0.01)");
+    assert!(inserted.iter().all(|a| a.skill == "DetectPick"));
+    for a in &inserted {
+        assert_eq!(p.actions[a.id - 1].skill, "Pick", "inserted right after the Pick it verifies");
+    }
+    assert!(p.sequential_s() > base.sequential_s(), "each insertion adds its duration");
+    let (low, _) =
+        plan(&g, &cell, &d, &RiskyPicks, &PlannerOptions { verify_threshold: Some(0.005), ..Default::default() })
+            .unwrap();
+    assert!(low.actions.iter().any(|a| a.skill == "DetectPlace"));
+}
+
+fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {
+    (1..=n)
+        .map(|z| schema::design::StorageBrick {
+            name: format!("b12_{z}"),
+            brick_type: 12,
+            x: 24,
+            y: 24,
+            z,
+            ori: 0,
+            fixed: true,
+        })
+        .collect()
+}
+
+#[test]
+fn no_plan_errors_name_the_step_and_the_reason() {
+    let (g, cell) = bundled_graph();
+    let mut d = bundled_design("tower", &cell.library).unwrap();
+    // five 2x4 steps, four 2x4 bricks
+    d.env.bricks.truncate(4);
+    let mut extra = d.task.steps[3].clone();
+    extra.index = 5;
+    extra.z = 5;
+    extra.ori = 0;
+    d.task.steps.push(extra);
+    let e = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap_err();
+    assert_eq!(e.to_string(), "no plan: step 5: no 2x4 brick left in storage (earlier steps used every one a robot able to place it can reach)");
+    // a brick at layer 3 with nothing under it
+    let mut f = bundled_design("tower", &cell.library).unwrap();
+    f.task.steps[1].x = 40;
+    let e = plan(&g, &cell, &f, &StaticCostModel::default(), &PlannerOptions::default()).unwrap_err();
+    assert!(e.to_string().starts_with("no plan: step 2: the 2x4 brick would float"), "{e}");
+    // on top of a 40-layer pillar: out of both arms' reach
+    let mut h = bundled_design("tower", &cell.library).unwrap();
+    h.env.bricks.extend(fixed_pillar(40));
+    h.task.steps.truncate(1);
+    h.task.steps[0].brick_type = 12;
+    (h.task.steps[0].x, h.task.steps[0].y, h.task.steps[0].z) = (24, 24, 41);
+    h.env.bricks.push(schema::design::StorageBrick {
+        name: "b12_99".into(),
+        brick_type: 12,
+        x: 2,
+        y: 40,
+        z: 1,
+        ori: 0,
+        fixed: false,
+    });
+    let e = plan(&g, &cell, &h, &StaticCostModel::default(), &PlannerOptions::default()).unwrap_err();
+    assert_eq!(e.to_string(), "no plan: step 1: target unreachable for left_arm and right_arm");
+}
+
+#[test]
+fn overhanging_press_gets_a_support_chosen_by_the_planner() {
+    let (g, cell) = bundled_graph();
+    let mut d = bundled_design("overhang", &cell.library).unwrap();
+    // drop the design's support and press on the overhanging end
+    d.task.steps[2].support = None;
+    d.task.steps[2].press.y = 23;
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    let s = &p.steps[2];
+    assert_eq!(s.meta_skill, "PickAndPlaceWithSupport");
+    assert!(s.support_chosen_by_planner);
+    assert_eq!(s.support.map(|x| (x.x, x.y, x.z)), Some((20, 23, 2)));
+    assert!(p.notes.iter().any(|n| n.contains("added a support")));
+}
