@@ -117,6 +117,7 @@ fn inspect_reports_complete_and_truncated_files() {
     assert!(t.contains("complete") && t.contains("outcome success  survival 4 / 4 bricks"), "{t}");
     assert!(t.contains("foxglove.JointStates"), "{t}");
     assert!(t.contains("atomic  success      20"), "{t}");
+    assert!(t.contains("plan.json"), "the plan is attached: {t}");
     let bytes = std::fs::read(&run).unwrap();
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
@@ -161,13 +162,63 @@ fn python_mcap_reader_validates_every_payload() {
     for s in schema::log::CHANNELS {
         assert!(schemas.contains(&s.schema_name.to_string()), "{} missing from {schemas:?}", s.schema_name);
     }
-    assert_eq!(v["counts"]["/skillbase/invocation/end"], 42);
+    // the independent reader counts exactly what ours counts, channel by channel
+    let ours = schema::logread::summarize(&run).unwrap();
+    for c in &ours.channels {
+        assert_eq!(v["counts"][&c.topic], c.messages, "{}", c.topic);
+    }
+    assert_eq!(v["counts"].as_object().unwrap().len(), ours.channels.len());
     assert_eq!(v["metadata"]["skillbase.run"]["design"], "hanger");
-    assert_eq!(v["attachments"], serde_json::json!(["skill_graph.json", "task.json"]));
+    assert_eq!(v["attachments"], serde_json::json!(["plan.json", "skill_graph.json", "task.json"]));
 }
 
 /// Prints a skip notice past the test harness's output capture (so it shows in CI logs).
 fn notice(msg: &str) {
     use std::io::Write;
     let _ = writeln!(std::io::stderr(), "NOTICE: {msg}");
+}
+
+#[test]
+fn plan_prints_the_table_and_writes_plan_tpg_and_aidf_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plan, aidf, dot) =
+        (dir.path().join("plan.json"), dir.path().join("skillplan.json"), dir.path().join("tpg.dot"));
+    let o = skillbase(&[
+        "plan",
+        "--design",
+        "hanger",
+        "--out",
+        plan.to_str().unwrap(),
+        "--aidf-out",
+        aidf.to_str().unwrap(),
+        "--tpg-dot",
+        dot.to_str().unwrap(),
+        "--tpg",
+    ]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("PickHandoverAndPlace") && t.contains("makespan: sequential"), "{t}");
+    assert!(
+        t.contains("coupling") && t.contains("establishes holding(right_arm, brick)")
+            || t.contains("establishes holding(left_arm, brick)"),
+        "{t}"
+    );
+    let p: schema::plan::Plan = serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    assert_eq!(p.steps.len(), 4);
+    let a: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&aidf).unwrap()).unwrap();
+    assert_eq!(a["actions"].as_array().unwrap().len(), p.actions.len());
+    assert!(std::fs::read_to_string(&dot).unwrap().starts_with("digraph"));
+    // a design that cannot be planned: exit 1 and the reason
+    let bad = dir.path().join("float.design.json");
+    let src =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("schema/data/designs/tower.design.json"))
+            .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&src).unwrap();
+    let mut v = v.clone();
+    v["steps"][1]["x"] = 40.into();
+    std::fs::write(&bad, v.to_string()).unwrap();
+    let o = skillbase(&["plan", "--design", bad.to_str().unwrap()]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(t.contains("no plan: step 2: the 2x4 brick would float"), "{t}");
 }

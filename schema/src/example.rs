@@ -26,6 +26,8 @@ pub struct ExampleOptions {
     pub fail_at: Option<u32>,
     /// Recorder settings.
     pub recorder: RecorderOptions,
+    /// The plan to attach (and whose id to log), if one was made.
+    pub plan: Option<(String, serde_json::Value)>,
 }
 
 impl Default for ExampleOptions {
@@ -36,6 +38,7 @@ impl Default for ExampleOptions {
             start_ns: 1_765_000_000_000_000_000,
             fail_at: None,
             recorder: RecorderOptions::default(),
+            plan: None,
         }
     }
 }
@@ -87,7 +90,7 @@ pub fn write_example<W: Write + Seek>(
         run_id: run_id.clone(),
         design: design.name.clone(),
         skill_graph_hash: graph.content_hash(),
-        plan_id: format!("scripted-{}", design.name),
+        plan_id: opts.plan.as_ref().map(|p| p.0.clone()).unwrap_or_else(|| format!("scripted-{}", design.name)),
         seed: opts.seed,
         start_time_ns: opts.start_ns,
         robots: robots.clone(),
@@ -97,7 +100,7 @@ pub fn write_example<W: Write + Seek>(
     let att = RunAttachments {
         skill_graph: Some(serde_json::to_value(graph)?),
         task: Some(serde_json::to_value(design)?),
-        plan: None,
+        plan: opts.plan.as_ref().map(|p| p.1.clone()),
     };
     rec.begin_run(&info, &att)?;
     stats.messages += 1;

@@ -1,6 +1,6 @@
-//! `skillbase demo`: the main job on the embedded default. Until the planner, simulator and
-//! lake land, it validates the bundled skill graph and designs, records a scripted example run
-//! through the recorder and inspects it.
+//! `skillbase demo`: the main job on the embedded default. Until the simulator and lake land,
+//! it validates the bundled skill graph, plans the design, records a scripted example run (with
+//! the plan attached) through the recorder and inspects it.
 
 use super::inspect::{self, InspectArgs};
 use clap::Args;
@@ -46,7 +46,29 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&a.out).map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
     let path = a.out.join(format!("example-{}-seed{}.mcap", design.name, a.seed));
     let f = std::fs::File::create(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let opts = ExampleOptions { seed: a.seed, rate_hz: a.rate_hz, ..Default::default() };
+    let (plan, _) = planner::plan(
+        &graph,
+        &cell,
+        &design,
+        &planner::StaticCostModel::default(),
+        &planner::PlannerOptions::default(),
+    )?;
+    let tpg = plan.tpg.as_ref().expect("planner builds the TPG");
+    println!(
+        "planned {:?}: {} steps, {} actions, makespan sequential {:.1} s, TPG {:.1} s ({})",
+        design.name,
+        plan.steps.len(),
+        plan.actions.len(),
+        tpg.sequential_s,
+        tpg.makespan_s,
+        plan.plan_id
+    );
+    let opts = ExampleOptions {
+        seed: a.seed,
+        rate_hz: a.rate_hz,
+        plan: Some((plan.plan_id.clone(), serde_json::to_value(&plan)?)),
+        ..Default::default()
+    };
     let stats = write_example(std::io::BufWriter::new(f), &graph, &design, &opts)?;
     println!(
         "recorded a scripted example run of {:?} ({} steps): {} meta + {} atomic invocations, {} messages → {}",

@@ -1,6 +1,7 @@
 //! Subcommands, one module each. Flags are defined here with their documentation; help text
 //! derives from it.
 
+pub mod bench;
 pub mod demo;
 pub mod graph;
 pub mod input;
@@ -29,7 +30,10 @@ pub enum Command {
     Inspect(inspect::InspectArgs),
     /// Ground a design into a skill plan (best-first search with kinematic checks) and its TPG.
     Plan(plan::PlanArgs),
-    /// Validate the bundled skill graph and designs, record a small example run and inspect it.
+    /// Benchmarks (planning time, …); build with --release.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+    /// Validate the bundled skill graph, plan a bundled design, record a small example run and inspect it.
     Demo(demo::DemoArgs),
 }
 
@@ -40,5 +44,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(a) => inspect::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Plan(a) => plan::run(a),
+        Command::Bench(c) => bench::run(c),
     }
 }
