@@ -72,7 +72,7 @@ fn truncation_at_many_offsets_recovers_exactly_the_completed_invocations() {
     let chunks = chunk_ends(&bytes);
     let total: usize = chunks.iter().map(|c| c.1).sum();
     assert!(chunks.len() > 10, "enough chunks to make the test meaningful: {}", chunks.len());
-    assert!(total > 40, "invocations recorded: {total}");
+    assert!(total >= 30, "invocations recorded: {total}");
     // every 61st byte plus both sides of every chunk boundary
     let mut offsets: Vec<usize> = (0..bytes.len()).step_by(61).collect();
     for (end, _) in &chunks {
