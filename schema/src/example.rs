@@ -101,6 +101,7 @@ pub fn write_example<W: Write + Seek>(
         skill_graph: Some(serde_json::to_value(graph)?),
         task: Some(serde_json::to_value(design)?),
         plan: opts.plan.as_ref().map(|p| p.1.clone()),
+        extra: vec![],
     };
     rec.begin_run(&info, &att)?;
     stats.messages += 1;

@@ -25,6 +25,8 @@ pub const ATTACH_SKILL_GRAPH: &str = "skill_graph.json";
 pub const ATTACH_TASK: &str = "task.json";
 /// Attachment name of the plan JSON.
 pub const ATTACH_PLAN: &str = "plan.json";
+/// Attachment name of the simulator's world configuration (simulated runs only).
+pub const ATTACH_WORLD: &str = "world.json";
 
 /// MCAP library string: `skillbase/<version>`.
 pub fn library() -> String {

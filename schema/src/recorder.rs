@@ -89,6 +89,8 @@ pub struct RunAttachments {
     pub task: Option<Value>,
     /// The plan.
     pub plan: Option<Value>,
+    /// Further JSON documents by attachment name (e.g. the simulator's `world.json`).
+    pub extra: Vec<(String, Value)>,
 }
 
 /// How the run ended.
@@ -220,11 +222,13 @@ impl<W: Write + Seek> Recorder<W> {
         md.insert("evaluator_version".into(), info.evaluator_version.clone());
         md.insert("tags".into(), serde_json::to_string(&info.tags)?);
         self.writer.write_metadata(&Metadata { name: log::RUN_METADATA.to_string(), metadata: md })?;
-        for (name, doc) in [
-            (log::ATTACH_SKILL_GRAPH, &attachments.skill_graph),
-            (log::ATTACH_TASK, &attachments.task),
-            (log::ATTACH_PLAN, &attachments.plan),
-        ] {
+        let fixed = [
+            (log::ATTACH_SKILL_GRAPH, attachments.skill_graph.as_ref()),
+            (log::ATTACH_TASK, attachments.task.as_ref()),
+            (log::ATTACH_PLAN, attachments.plan.as_ref()),
+        ];
+        let extra = attachments.extra.iter().map(|(n, v)| (n.as_str(), Some(v)));
+        for (name, doc) in fixed.into_iter().chain(extra) {
             if let Some(doc) = doc {
                 let data = serde_json::to_vec_pretty(doc)?;
                 self.writer.attach(&Attachment {

@@ -1,0 +1,922 @@
+//! Execution of a plan on the simulated cell, logged through the recorder.
+//!
+//! Two passes. The *outcome pass* walks the plan in order (a valid linearization of its TPG):
+//! for every action it samples the actual duration (per motion planner and context for
+//! transits), draws success from the hidden failure model (wear, calibration drift, height,
+//! handover), decides whether the failure is noticed (force checks, perception skills), retries
+//! or aborts, lets undetected defects collapse the structure later, and evaluates pre- and
+//! post-conditions on the simulated state. The *schedule pass* places the attempts in time —
+//! one after another (sequential) or by the TPG's longest path with the actual durations —
+//! and the signals (joint states, wrenches, commands, perception) are generated on that
+//! timeline at the configured rate and written in time order.
+
+use crate::world::{MotionContext, WorldConfig};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, LogNormal, Normal};
+use schema::design::Design;
+use schema::graph::SkillGraph;
+use schema::log::{
+    self, ConditionResult, InvocationInfo, InvocationKind, JointCommand, JointState, JointStates, LogLevel, Outcome,
+    Perception, Timestamp, Vector3, Wrench,
+};
+use schema::plan::{Plan, PlanAction};
+use schema::recorder::{Recorder, RecorderError, RecorderOptions, RunAttachments, RunEnd, RunInfo};
+use serde_json::{json, Map};
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::io::{Seek, Write};
+
+/// How the plan is executed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// One robot active at a time, actions in plan order.
+    Sequential,
+    /// Both arms concurrently, respecting the plan's TPG edges.
+    Tpg,
+}
+
+impl Mode {
+    /// Name as logged (`seq`, `tpg`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Sequential => "seq",
+            Mode::Tpg => "tpg",
+        }
+    }
+
+    /// Parses `seq` or `tpg`.
+    pub fn parse(s: &str) -> Option<Mode> {
+        match s {
+            "seq" | "sequential" => Some(Mode::Sequential),
+            "tpg" => Some(Mode::Tpg),
+            _ => None,
+        }
+    }
+}
+
+/// One run to simulate.
+#[derive(Debug, Clone)]
+pub struct RunSpec {
+    /// Seed of this run.
+    pub seed: u64,
+    /// Index of the run within its world (wear and calibration drift accumulate over runs).
+    pub run_index: u32,
+    /// Executor.
+    pub mode: Mode,
+}
+
+/// What happened in a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    /// Run id.
+    pub run_id: String,
+    /// Success, or failure.
+    pub outcome: Outcome,
+    /// Bricks correctly placed before the run ended.
+    pub survival_length: u32,
+    /// Steps in the task.
+    pub steps_total: u32,
+    /// Why the run ended.
+    pub reason: String,
+    /// Simulated duration (s).
+    pub makespan_s: f64,
+    /// Atomic invocations (attempts) executed.
+    pub attempts: u32,
+    /// Failed attempts.
+    pub failures: u32,
+    /// Messages written.
+    pub messages: u64,
+}
+
+/// Errors of a simulation.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The recorder failed.
+    #[error(transparent)]
+    Recorder(#[from] RecorderError),
+    /// The plan cannot be executed as given.
+    #[error("{0}")]
+    Plan(String),
+}
+
+#[derive(Debug, Clone)]
+struct Attempt {
+    action: usize,
+    attempt: u32,
+    duration_s: f64,
+    outcome: Outcome,
+    failure_mode: Option<String>,
+    detected: Option<bool>,
+    pre: Vec<ConditionResult>,
+    post: Vec<ConditionResult>,
+    offset_mm: [f64; 2],
+    brick_uses: u32,
+    cluttered: bool,
+    // filled by the schedule pass
+    start_s: f64,
+}
+
+#[derive(Default)]
+struct State {
+    holding: HashMap<String, String>,
+    picked: HashSet<String>,
+    placed: HashSet<u32>,
+    supported: HashSet<u32>,
+    at: HashMap<String, String>,
+    defects: u32,
+}
+
+impl State {
+    fn eval(&self, c: &schema::condition::Condition) -> bool {
+        let a = |i: usize| c.args.get(i).map(String::as_str).unwrap_or("");
+        let v = match c.predicate.as_str() {
+            "gripper_empty" => !self.holding.contains_key(a(0)),
+            "holding" => self.holding.get(a(0)).is_some_and(|b| b == a(1)),
+            "in_storage" => !self.picked.contains(a(0)),
+            "at" => self.at.contains_key(a(0)),
+            "at_home" => self.at.get(a(0)).is_none_or(|g| g == "home"),
+            "placed" => a(0).parse().is_ok_and(|s| self.placed.contains(&s)),
+            "supported" => a(0).parse().is_ok_and(|s| self.supported.contains(&s)),
+            "no_anomaly" => self.defects == 0,
+            _ => true, // reachable, stable, verified_*: established by planning or by the check itself
+        };
+        v != c.negated
+    }
+
+    fn apply(&mut self, c: &schema::condition::Condition, goal: &str) {
+        let a = |i: usize| c.args.get(i).cloned().unwrap_or_default();
+        match (c.predicate.as_str(), c.negated) {
+            ("holding", false) => {
+                self.holding.insert(a(0), a(1));
+            }
+            ("holding", true) if self.holding.get(&a(0)) == Some(&a(1)) => {
+                self.holding.remove(&a(0));
+            }
+            ("gripper_empty", false) => {
+                self.holding.remove(&a(0));
+            }
+            ("in_storage", true) => {
+                self.picked.insert(a(0));
+            }
+            ("placed", false) => {
+                if let Ok(s) = a(0).parse() {
+                    self.placed.insert(s);
+                }
+            }
+            ("supported", false) => {
+                if let Ok(s) = a(0).parse() {
+                    self.supported.insert(s);
+                }
+            }
+            ("at", false) => {
+                self.at.insert(a(0), goal.to_string());
+            }
+            _ => {}
+        }
+    }
+}
+
+fn lognormal(rng: &mut ChaCha8Rng, mean: f64, cv: f64) -> f64 {
+    if cv <= 0.0 {
+        return mean;
+    }
+    let s2 = (1.0 + cv * cv).ln();
+    let mu = mean.ln() - s2 / 2.0;
+    LogNormal::new(mu, s2.sqrt()).map(|d| d.sample(rng)).unwrap_or(mean)
+}
+
+fn normal(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
+    if sigma <= 0.0 {
+        return 0.0;
+    }
+    Normal::new(0.0, sigma).map(|d| d.sample(rng)).unwrap_or(0.0)
+}
+
+/// Persistent state of the world at the start of run `run_index`: initial brick wear and
+/// per-robot calibration offsets (mm), from the world seed.
+fn world_state(
+    world: &WorldConfig,
+    design: &Design,
+    robots: &[String],
+    run_index: u32,
+) -> (HashMap<String, u32>, Vec<[f64; 2]>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(world.world_seed);
+    let mut names: Vec<&str> = design.env.bricks.iter().map(|b| b.name.as_str()).collect();
+    names.sort();
+    let wear =
+        names.iter().map(|n| (n.to_string(), rng.random_range(0..=world.wear.max_initial_uses) + run_index)).collect();
+    let mut offsets: Vec<[f64; 2]> = robots
+        .iter()
+        .map(|_| {
+            [normal(&mut rng, world.calibration.initial_sigma_mm), normal(&mut rng, world.calibration.initial_sigma_mm)]
+        })
+        .collect();
+    for _ in 0..run_index {
+        for o in offsets.iter_mut() {
+            o[0] += normal(&mut rng, world.calibration.drift_per_run_mm);
+            o[1] += normal(&mut rng, world.calibration.drift_per_run_mm);
+        }
+    }
+    (wear, offsets)
+}
+
+fn is_contact(skill: &str) -> bool {
+    matches!(skill, "Pick" | "Place-Down" | "Place-Up" | "Support-Top" | "Support-Bottom" | "Handover")
+}
+
+/// Simulates `plan` and writes its log to `w`. Deterministic in (world, plan, spec).
+pub fn simulate<W: Write + Seek>(
+    w: W,
+    graph: &SkillGraph,
+    design: &Design,
+    plan: &Plan,
+    world: &WorldConfig,
+    spec: &RunSpec,
+) -> Result<RunResult, SimError> {
+    if spec.mode == Mode::Tpg && plan.tpg.is_none() {
+        return Err(SimError::Plan(
+            "the plan has no TPG: plan it with `skillbase plan` (which builds one) or use --mode seq".into(),
+        ));
+    }
+    let robots: Vec<String> = graph.robots.iter().map(|r| r.name.clone()).collect();
+    let robot_index = |name: &str| robots.iter().position(|r| r == name);
+    for a in &plan.actions {
+        if robot_index(&a.robot).is_none() {
+            return Err(SimError::Plan(format!(
+                "action {} ({}) names robot {:?}, which is not in the skill graph",
+                a.id, a.skill, a.robot
+            )));
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed ^ 0x5ee1_b0a5_0000_0000 ^ u64::from(spec.run_index));
+    let (wear, mut offsets) = world_state(world, design, &robots, spec.run_index);
+    let f = &world.failure;
+    let d = &world.detection;
+
+    // ---- outcome pass ----
+    let mut state = State::default();
+    let mut attempts: Vec<Attempt> = vec![];
+    let mut step_ok: BTreeMap<u32, bool> = BTreeMap::new();
+    let mut ended: Option<String> = None;
+    let mut uses_this_run: HashMap<String, u32> = HashMap::new();
+    'steps: for step in &plan.steps {
+        let mut ok = true;
+        let target_z = step.target.z;
+        let peer_of = |r: &str| step.robots.iter().find(|x| *x != r).cloned().unwrap_or_else(|| r.to_string());
+        let mut i = 0;
+        while i < step.actions.len() {
+            let act: &PlanAction = &plan.actions[step.actions[i]];
+            // a perception check right after this action verifies it
+            let check = step.actions.get(i + 1).map(|&n| &plan.actions[n]).filter(|n| n.inserted);
+            let skill = graph.skill(&act.skill);
+            let ri = robot_index(&act.robot).unwrap();
+            let me = act.robot.clone();
+            let peer = peer_of(&me);
+            let bind = |c: &schema::condition::Condition| {
+                let (me, peer, brick, st) = (me.clone(), peer.clone(), step.brick.clone(), step.step_index.to_string());
+                let mut c = c.rename_robots(&|v| if v == "peer" { peer.clone() } else { me.clone() });
+                for a in c.args.iter_mut() {
+                    if a == "brick" {
+                        *a = brick.clone();
+                    } else if a == "step" {
+                        *a = st.clone();
+                    }
+                }
+                c
+            };
+            let prev_goal = if i > 0 { plan.actions[step.actions[i - 1]].goal.clone() } else { String::new() };
+            let cluttered = target_z >= 3
+                && (act.goal.starts_with("place")
+                    || act.goal.starts_with("support")
+                    || prev_goal.starts_with("place")
+                    || prev_goal.starts_with("support"));
+            let mut attempt = 0u32;
+            loop {
+                let pre: Vec<ConditionResult> = skill
+                    .map(|s| {
+                        s.pre
+                            .iter()
+                            .map(|c| {
+                                let b = bind(c);
+                                ConditionResult { name: b.to_string(), passed: state.eval(&b), value: None }
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                let uses = act
+                    .brick
+                    .as_ref()
+                    .map(|b| wear.get(b).copied().unwrap_or(0) + uses_this_run.get(b).copied().unwrap_or(0))
+                    .unwrap_or(0);
+                let off = offsets[ri];
+                let off_mm = (off[0] * off[0] + off[1] * off[1]).sqrt();
+                // duration and true failure probability
+                let (dur, p, modes): (f64, f64, Vec<(&str, f64)>) = match act.skill.as_str() {
+                    "Transit" => {
+                        let algo =
+                            if act.policy == "bit_star" { &world.transit.bit_star } else { &world.transit.rrt_connect };
+                        let mc: &MotionContext = if cluttered { &algo.cluttered } else { &algo.free };
+                        (
+                            act.expected_duration_s * lognormal(&mut rng, mc.duration_factor, mc.cv),
+                            mc.p_fail,
+                            vec![("planning_failed", mc.p_fail)],
+                        )
+                    }
+                    "Pick" => {
+                        let wear_p = f.pick.per_use * uses as f64;
+                        (
+                            act.expected_duration_s * lognormal(&mut rng, 1.0, 0.08),
+                            f.pick.base + wear_p,
+                            vec![("grasp_failed", f.pick.base), ("worn_brick", wear_p)],
+                        )
+                    }
+                    "Place-Down" => {
+                        let mis = f.place_down.per_mm_offset * off_mm;
+                        let h = if step.support.is_none() {
+                            f.place_down.per_layer_unsupported * (target_z - f.place_down.layer_free).max(0) as f64
+                        } else {
+                            0.0
+                        };
+                        (
+                            act.expected_duration_s * lognormal(&mut rng, 1.0, 0.08),
+                            f.place_down.base + mis + h,
+                            vec![
+                                ("press_failed", f.place_down.base),
+                                ("misaligned", mis),
+                                ("unsupported_deflection", h),
+                            ],
+                        )
+                    }
+                    "Place-Up" => {
+                        let mis = f.place_up.per_mm_offset * off_mm;
+                        (
+                            act.expected_duration_s * lognormal(&mut rng, 1.0, 0.08),
+                            f.place_up.base + mis,
+                            vec![("press_failed", f.place_up.base), ("misaligned", mis)],
+                        )
+                    }
+                    "Support-Top" | "Support-Bottom" => (
+                        act.expected_duration_s * lognormal(&mut rng, 1.0, 0.05),
+                        f.support.base,
+                        vec![("support_slipped", f.support.base)],
+                    ),
+                    "Handover" => (
+                        act.expected_duration_s * lognormal(&mut rng, 1.0, 0.1),
+                        f.handover.base,
+                        vec![("handover_dropped", f.handover.base)],
+                    ),
+                    _ => (act.expected_duration_s, 0.0, vec![]),
+                };
+                let p = p.clamp(0.0, 0.95);
+                let failed = rng.random::<f64>() < p;
+                // who notices
+                let detected = if act.inserted {
+                    None
+                } else if failed {
+                    Some(match (act.skill.as_str(), check) {
+                        ("Transit", _) => true,
+                        (_, Some(_)) => rng.random::<f64>() < d.perception_tpr,
+                        ("Pick", None) => rng.random::<f64>() < d.pick_force_check,
+                        ("Handover", None) => rng.random::<f64>() < d.handover_force_check,
+                        _ => false,
+                    })
+                } else {
+                    None
+                };
+                let false_alarm = !failed && check.is_some() && !act.inserted && rng.random::<f64>() < d.perception_fpr;
+                let mode = failed.then(|| {
+                    let total: f64 = modes.iter().map(|m| m.1).sum();
+                    let mut x = rng.random::<f64>() * total.max(1e-12);
+                    modes
+                        .iter()
+                        .find(|m| {
+                            x -= m.1;
+                            x <= 0.0
+                        })
+                        .or(modes.last())
+                        .map(|m| m.0.to_string())
+                        .unwrap_or_else(|| "failed".into())
+                });
+                // drift over the attempt's duration
+                for o in offsets.iter_mut() {
+                    o[0] += normal(&mut rng, world.calibration.drift_mm_per_sqrt_s * dur.sqrt());
+                    o[1] += normal(&mut rng, world.calibration.drift_mm_per_sqrt_s * dur.sqrt());
+                }
+                let undetected = failed && detected == Some(false);
+                if !failed || undetected {
+                    if let Some(s) = skill {
+                        for c in &s.post {
+                            state.apply(&bind(c), &act.goal);
+                        }
+                    }
+                    if act.skill == "Pick" {
+                        if let Some(b) = &act.brick {
+                            *uses_this_run.entry(b.clone()).or_default() += 1;
+                        }
+                    }
+                }
+                if undetected {
+                    state.defects += 1;
+                    ok = false;
+                }
+                let post: Vec<ConditionResult> = skill
+                    .map(|s| {
+                        s.post
+                            .iter()
+                            .map(|c| {
+                                let b = bind(c);
+                                // the simulator knows the truth: an undetected failure leaves the post-condition false
+                                ConditionResult { name: b.to_string(), passed: state.eval(&b) && !failed, value: None }
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                attempts.push(Attempt {
+                    action: act.id,
+                    attempt,
+                    duration_s: dur.max(0.05),
+                    outcome: if failed { Outcome::Failure } else { Outcome::Success },
+                    failure_mode: mode,
+                    detected,
+                    pre,
+                    post,
+                    offset_mm: off,
+                    brick_uses: uses,
+                    cluttered,
+                    start_s: 0.0,
+                });
+                if (failed && detected == Some(true)) || false_alarm {
+                    if attempt >= world.max_retries {
+                        ended = Some("aborted_after_retries".into());
+                        break 'steps;
+                    }
+                    attempt += 1;
+                    continue;
+                }
+                break;
+            }
+            i += 1;
+        }
+        step_ok.insert(step.step_index, ok);
+        if state.defects > 0 && rng.random::<f64>() < f.collapse_per_step_after_defect {
+            ended = Some("collapse".into());
+            break;
+        }
+    }
+    let survival = step_ok.values().filter(|v| **v).count() as u32;
+    let steps_total = plan.steps.len() as u32;
+    let all_ok = ended.is_none() && step_ok.len() == plan.steps.len() && step_ok.values().all(|v| *v);
+    let reason =
+        ended.clone().unwrap_or_else(|| if all_ok { "completed".into() } else { "completed_with_defects".into() });
+
+    // ---- schedule pass ----
+    let mut by_action: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for (k, a) in attempts.iter().enumerate() {
+        by_action.entry(a.action).or_default().push(k);
+    }
+    match spec.mode {
+        Mode::Sequential => {
+            let mut t = 0.0;
+            for a in attempts.iter_mut() {
+                a.start_s = t;
+                t += a.duration_s;
+            }
+        }
+        Mode::Tpg => {
+            let tpg = plan.tpg.as_ref().unwrap();
+            let actual: HashMap<usize, f64> =
+                by_action.iter().map(|(act, ks)| (*act, ks.iter().map(|&k| attempts[k].duration_s).sum())).collect();
+            let durs: Vec<f64> = tpg
+                .nodes
+                .iter()
+                .map(|n| {
+                    let planned = plan.actions[n.action].expected_duration_s.max(1e-9);
+                    actual.get(&n.action).map(|a| n.duration_s / planned * a).unwrap_or(0.0)
+                })
+                .collect();
+            let mut preds: Vec<Vec<usize>> = vec![vec![]; tpg.nodes.len()];
+            for e in &tpg.edges {
+                preds[e.to].push(e.from);
+            }
+            let mut start = vec![0.0f64; tpg.nodes.len()];
+            for v in 0..tpg.nodes.len() {
+                start[v] = preds[v].iter().map(|&u| start[u] + durs[u]).fold(0.0, f64::max);
+            }
+            let mut action_start: HashMap<usize, f64> = HashMap::new();
+            for n in &tpg.nodes {
+                action_start.entry(n.action).or_insert(start[n.id]);
+            }
+            for (act, ks) in &by_action {
+                let mut t = action_start.get(act).copied().unwrap_or(0.0);
+                for &k in ks {
+                    attempts[k].start_s = t;
+                    t += attempts[k].duration_s;
+                }
+            }
+        }
+    }
+    let makespan_s = attempts.iter().map(|a| a.start_s + a.duration_s).fold(0.0, f64::max);
+
+    // ---- emission ----
+    let run_id = format!("{}-{}-s{}-r{}", design.name, spec.mode.as_str(), spec.seed, spec.run_index);
+    let t0 = world.epoch_ns + u64::from(spec.run_index) * 3_600_000_000_000;
+    let ns = |s: f64| t0 + (s * 1e9).round() as u64;
+    let mut rec = Recorder::new(w, RecorderOptions::default())?;
+    let mut tags = BTreeMap::new();
+    tags.insert("source".to_string(), "simulated".to_string());
+    tags.insert("mode".to_string(), spec.mode.as_str().to_string());
+    tags.insert("run_index".to_string(), spec.run_index.to_string());
+    tags.insert("cost_model".to_string(), plan.cost_model.clone());
+    let info = RunInfo {
+        run_id: run_id.clone(),
+        design: design.name.clone(),
+        skill_graph_hash: graph.content_hash(),
+        plan_id: plan.plan_id.clone(),
+        seed: spec.seed,
+        start_time_ns: t0,
+        robots: robots.clone(),
+        evaluator_version: String::new(),
+        tags,
+    };
+    let to_json = |v: serde_json::Result<serde_json::Value>| v.map_err(RecorderError::Json);
+    let att = RunAttachments {
+        skill_graph: Some(to_json(serde_json::to_value(graph))?),
+        task: Some(to_json(serde_json::to_value(design))?),
+        plan: Some(to_json(serde_json::to_value(plan))?),
+        extra: vec![(log::ATTACH_WORLD.to_string(), to_json(serde_json::to_value(world))?)],
+    };
+    rec.begin_run(&info, &att)?;
+    let mut messages = 1u64;
+
+    // events in time order: (time ns, priority, kind)
+    #[derive(Clone, Copy)]
+    enum Ev {
+        MetaStart(usize),
+        Start(usize),
+        End(usize),
+        MetaEnd(usize),
+        Sample(usize),
+    }
+    let step_of: HashMap<u32, usize> = plan.steps.iter().enumerate().map(|(i, s)| (s.step_index, i)).collect();
+    let mut meta_span: BTreeMap<usize, (f64, f64)> = BTreeMap::new();
+    for a in &attempts {
+        let si = step_of[&plan.actions[a.action].step_index];
+        let e = meta_span.entry(si).or_insert((f64::INFINITY, 0.0));
+        e.0 = e.0.min(a.start_s);
+        e.1 = e.1.max(a.start_s + a.duration_s);
+    }
+    let mut events: Vec<(u64, u8, usize, Ev)> = vec![];
+    for (si, (s, e)) in &meta_span {
+        events.push((ns(*s), 0, *si, Ev::MetaStart(*si)));
+        events.push((ns(*e), 6, *si, Ev::MetaEnd(*si)));
+    }
+    for (k, a) in attempts.iter().enumerate() {
+        events.push((ns(a.start_s), 1, k, Ev::Start(k)));
+        events.push((ns(a.start_s + a.duration_s), 5, k, Ev::End(k)));
+    }
+    let rate = world.signal_rate_hz as f64;
+    let n_samples = (makespan_s * rate).floor() as usize + 1;
+    for i in 0..n_samples {
+        events.push((ns(i as f64 / rate), 3, i, Ev::Sample(i)));
+    }
+    events.sort_by_key(|e| (e.0, e.1, e.2));
+
+    // per-robot attempt intervals for signal generation
+    let mut lanes: Vec<Vec<usize>> = vec![vec![]; robots.len()];
+    for (k, a) in attempts.iter().enumerate() {
+        lanes[robot_index(&plan.actions[a.action].robot).unwrap()].push(k);
+    }
+    for l in lanes.iter_mut() {
+        l.sort_by(|&x, &y| attempts[x].start_s.total_cmp(&attempts[y].start_s));
+    }
+    let homes: Vec<Vec<f64>> =
+        graph.robots.iter().map(|r| r.home_deg.iter().map(|d| d.to_radians()).collect()).collect();
+    // start configuration of each attempt = the robot's previous goal
+    let mut q_from: Vec<Vec<f64>> = vec![vec![]; attempts.len()];
+    for (ri, lane) in lanes.iter().enumerate() {
+        let mut q = homes[ri].clone();
+        for &k in lane {
+            q_from[k] = q.clone();
+            let g = &plan.actions[attempts[k].action].goal_joints;
+            if attempts[k].outcome == Outcome::Success || attempts[k].detected != Some(true) {
+                q = g.clone();
+            }
+        }
+    }
+    let mut lane_pos = vec![0usize; robots.len()];
+    let mut sig_rng = ChaCha8Rng::seed_from_u64(spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x51_6e_a1);
+    let mut inv_id: HashMap<usize, u64> = HashMap::new();
+    let mut meta_id: HashMap<usize, u64> = HashMap::new();
+    let sg = &world.signals;
+    for (t, _, _, ev) in events {
+        match ev {
+            Ev::MetaStart(si) => {
+                let s = &plan.steps[si];
+                let mut ctx = Map::new();
+                ctx.insert("layer".into(), json!(s.target.z));
+                ctx.insert("supported".into(), json!(s.support.is_some()));
+                ctx.insert("brick_type".into(), json!(s.brick_type));
+                let id = rec.begin_invocation(
+                    t,
+                    InvocationInfo {
+                        run_id: String::new(),
+                        invocation_id: 0,
+                        parent_id: None,
+                        step_index: Some(s.step_index),
+                        kind: InvocationKind::Meta,
+                        skill: s.meta_skill.clone(),
+                        verb: "assemble".into(),
+                        meta_skill: Some(s.meta_skill.clone()),
+                        robots: s.robots.clone(),
+                        object: Some("lego_brick".into()),
+                        brick: Some(s.brick.clone()),
+                        policy: None,
+                        params: Map::new(),
+                        predicted_p_fail: Some(s.p_fail),
+                        context: ctx,
+                    },
+                    vec![],
+                )?;
+                meta_id.insert(si, id);
+                messages += 1;
+            }
+            Ev::MetaEnd(si) => {
+                let s = &plan.steps[si];
+                let ok = step_ok.get(&s.step_index).copied().unwrap_or(false);
+                let aborted = !step_ok.contains_key(&s.step_index);
+                let outcome = if aborted {
+                    Outcome::Aborted
+                } else if ok {
+                    Outcome::Success
+                } else {
+                    Outcome::Failure
+                };
+                let mode = (!ok).then(|| if aborted { "aborted".to_string() } else { "defect".to_string() });
+                rec.end_invocation(
+                    t,
+                    meta_id[&si],
+                    outcome,
+                    mode,
+                    None,
+                    vec![ConditionResult { name: format!("placed({})", s.step_index), passed: ok, value: None }],
+                )?;
+                messages += 1;
+                let msg = if ok {
+                    format!("step {} placed ({})", s.step_index, s.brick)
+                } else {
+                    format!(
+                        "step {}: {} ({})",
+                        s.step_index,
+                        if aborted { "aborted" } else { "placed with an undetected defect" },
+                        s.brick
+                    )
+                };
+                rec.log(t, if ok { LogLevel::Info } else { LogLevel::Warning }, "executor", &msg)?;
+                messages += 1;
+            }
+            Ev::Start(k) => {
+                let a = &attempts[k];
+                let act = &plan.actions[a.action];
+                let si = step_of[&act.step_index];
+                let mut ctx = Map::new();
+                ctx.insert("layer".into(), json!(plan.steps[si].target.z));
+                ctx.insert("supported".into(), json!(plan.steps[si].support.is_some()));
+                ctx.insert("brick_uses".into(), json!(a.brick_uses));
+                ctx.insert("cluttered".into(), json!(a.cluttered));
+                ctx.insert("attempt".into(), json!(a.attempt));
+                ctx.insert("goal".into(), json!(act.goal));
+                ctx.insert("calibration_offset_mm".into(), json!(a.offset_mm));
+                let params = graph
+                    .skill(&act.skill)
+                    .and_then(|s| s.policies.iter().find(|p| p.id == act.policy).or(s.policies.first()))
+                    .map(|p| p.params.clone())
+                    .unwrap_or_default();
+                let id = rec.begin_invocation(
+                    t,
+                    InvocationInfo {
+                        run_id: String::new(),
+                        invocation_id: 0,
+                        parent_id: meta_id.get(&si).copied(),
+                        step_index: Some(act.step_index),
+                        kind: InvocationKind::Atomic,
+                        skill: act.skill.clone(),
+                        verb: graph.skill(&act.skill).map(|s| s.verb.clone()).unwrap_or_default(),
+                        meta_skill: Some(act.meta_skill.clone()),
+                        robots: vec![act.robot.clone()],
+                        object: act.brick.as_ref().map(|_| "lego_brick".to_string()),
+                        brick: act.brick.clone(),
+                        policy: Some(act.policy.clone()),
+                        params,
+                        predicted_p_fail: Some(act.p_fail),
+                        context: ctx,
+                    },
+                    a.pre.clone(),
+                )?;
+                inv_id.insert(k, id);
+                messages += 1;
+                rec.command(
+                    t,
+                    &act.robot,
+                    &JointCommand {
+                        timestamp: Timestamp::from_ns(t),
+                        names: joint_names(act.goal_joints.len()),
+                        positions: act.goal_joints.clone(),
+                        velocities: vec![],
+                        mode: if is_contact(&act.skill) { "compliant".into() } else { "position".into() },
+                        invocation_id: Some(id),
+                    },
+                )?;
+                messages += 1;
+            }
+            Ev::End(k) => {
+                let a = &attempts[k];
+                let act = &plan.actions[a.action];
+                if act.skill == "Pick" {
+                    let est = Vector3 {
+                        x: (a.offset_mm[0] + normal(&mut sig_rng, sg.tool_offset_noise_mm)) / 1000.0,
+                        y: (a.offset_mm[1] + normal(&mut sig_rng, sg.tool_offset_noise_mm)) / 1000.0,
+                        z: 0.0,
+                    };
+                    rec.perception(
+                        t,
+                        &act.robot,
+                        &Perception {
+                            timestamp: Timestamp::from_ns(t),
+                            sensor: "wrist_camera".into(),
+                            kind: "tool_offset".into(),
+                            offset: Some(est),
+                            score: None,
+                            label: None,
+                            invocation_id: Some(inv_id[&k]),
+                        },
+                    )?;
+                    messages += 1;
+                }
+                if act.inserted {
+                    // the verified action is the previous attempt of this robot's lane
+                    let verified_failed = attempts[..k]
+                        .iter()
+                        .rev()
+                        .find(|x| !plan.actions[x.action].inserted)
+                        .is_some_and(|x| x.outcome == Outcome::Failure);
+                    let score = if verified_failed {
+                        sig_rng.random_range(0.02..0.45)
+                    } else {
+                        sig_rng.random_range(0.55..0.99)
+                    };
+                    let kind = if act.skill == "DetectPick" { "pick_classifier" } else { "place_classifier" };
+                    rec.perception(
+                        t,
+                        &act.robot,
+                        &Perception {
+                            timestamp: Timestamp::from_ns(t),
+                            sensor: "wrist_camera".into(),
+                            kind: kind.into(),
+                            offset: None,
+                            score: Some(score),
+                            label: Some(score >= 0.5),
+                            invocation_id: Some(inv_id[&k]),
+                        },
+                    )?;
+                    messages += 1;
+                }
+                rec.end_invocation(t, inv_id[&k], a.outcome, a.failure_mode.clone(), a.detected, a.post.clone())?;
+                messages += 1;
+                if a.outcome == Outcome::Failure {
+                    let how = match a.detected {
+                        Some(true) => "detected, retrying",
+                        Some(false) => "not detected",
+                        None => "",
+                    };
+                    rec.log(
+                        t,
+                        LogLevel::Warning,
+                        &act.robot,
+                        &format!(
+                            "{} failed at step {} ({}): {how}",
+                            act.skill,
+                            act.step_index,
+                            a.failure_mode.as_deref().unwrap_or("?")
+                        ),
+                    )?;
+                    messages += 1;
+                }
+            }
+            Ev::Sample(i) => {
+                let ts = i as f64 / rate;
+                for (ri, lane) in lanes.iter().enumerate() {
+                    while lane_pos[ri] + 1 < lane.len() && attempts[lane[lane_pos[ri] + 1]].start_s <= ts {
+                        lane_pos[ri] += 1;
+                    }
+                    let cur = lane.get(lane_pos[ri]).copied().filter(|&k| attempts[k].start_s <= ts);
+                    let (q, qd, active, contact_phase, failed) = match cur {
+                        Some(k) => {
+                            let a = &attempts[k];
+                            let act = &plan.actions[a.action];
+                            let goal = &act.goal_joints;
+                            let from = &q_from[k];
+                            let u = ((ts - a.start_s) / a.duration_s).clamp(0.0, 1.0);
+                            let in_att = ts < a.start_s + a.duration_s;
+                            // transits move the whole attempt; contact skills move in the first 40%
+                            let span = if is_contact(&act.skill) { 0.4 } else { 1.0 };
+                            let v = (u / span).min(1.0);
+                            let blend = v * v * (3.0 - 2.0 * v);
+                            let dblend =
+                                if v < 1.0 && in_att { 6.0 * v * (1.0 - v) / (span * a.duration_s) } else { 0.0 };
+                            let reach_goal = a.outcome == Outcome::Success || a.detected != Some(true) || !in_att;
+                            let q: Vec<f64> = from
+                                .iter()
+                                .zip(goal.iter())
+                                .map(|(x, g)| if reach_goal || u < 0.9 { x + (g - x) * blend } else { *x })
+                                .collect();
+                            let qd: Vec<f64> = from.iter().zip(goal.iter()).map(|(x, g)| (g - x) * dblend).collect();
+                            let contact = in_att && is_contact(&act.skill) && (0.4..0.9).contains(&u);
+                            (
+                                q,
+                                qd,
+                                in_att.then(|| inv_id.get(&k).copied()).flatten(),
+                                contact.then_some((u - 0.4) / 0.5),
+                                a.outcome == Outcome::Failure,
+                            )
+                        }
+                        None => (homes[ri].clone(), vec![0.0; homes[ri].len()], None, None, false),
+                    };
+                    let joints = q
+                        .iter()
+                        .zip(&qd)
+                        .enumerate()
+                        .map(|(j, (p, v))| JointState {
+                            name: format!("{}_joint_{}", robots[ri], j + 1),
+                            position: *p,
+                            velocity: *v,
+                            effort: gravity_effort(j, &q) + normal(&mut sig_rng, sg.effort_noise),
+                        })
+                        .collect();
+                    rec.joint_states(
+                        t,
+                        &robots[ri],
+                        &JointStates { timestamp: Timestamp::from_ns(t), joints, invocation_id: active },
+                    )?;
+                    let (fz, fx) = match contact_phase {
+                        Some(phase) => {
+                            let peak = if failed { sg.failed_contact_peak_n } else { sg.contact_peak_n };
+                            let shape = (std::f64::consts::PI * phase).sin();
+                            (-peak * shape, if failed { 0.4 * peak * shape } else { 0.0 })
+                        }
+                        None => (0.0, 0.0),
+                    };
+                    let n = sg.force_noise_n;
+                    rec.wrench(
+                        t,
+                        &robots[ri],
+                        &Wrench {
+                            timestamp: Timestamp::from_ns(t),
+                            frame_id: format!("{}_fts", robots[ri]),
+                            force: Vector3 {
+                                x: fx + normal(&mut sig_rng, n),
+                                y: normal(&mut sig_rng, n),
+                                z: fz + normal(&mut sig_rng, n),
+                            },
+                            torque: Vector3 {
+                                x: normal(&mut sig_rng, n * 0.02),
+                                y: normal(&mut sig_rng, n * 0.02),
+                                z: normal(&mut sig_rng, n * 0.02),
+                            },
+                            invocation_id: active,
+                        },
+                    )?;
+                    messages += 2;
+                }
+            }
+        }
+    }
+    let outcome = if all_ok { Outcome::Success } else { Outcome::Failure };
+    rec.end_run(ns(makespan_s), &RunEnd { outcome, survival_length: survival, steps_total, reason: reason.clone() })?;
+    messages += 1;
+    let failures = attempts.iter().filter(|a| a.outcome == Outcome::Failure).count() as u32;
+    Ok(RunResult {
+        run_id,
+        outcome,
+        survival_length: survival,
+        steps_total,
+        reason,
+        makespan_s,
+        attempts: attempts.len() as u32,
+        failures,
+        messages,
+    })
+}
+
+fn joint_names(n: usize) -> Vec<String> {
+    (1..=n).map(|j| format!("joint_{j}")).collect()
+}
+
+/// A plausible gravity load on the shoulder and elbow joints (N·m).
+fn gravity_effort(j: usize, q: &[f64]) -> f64 {
+    match j {
+        1 => 9.0 * q.get(1).copied().unwrap_or(0.0).cos(),
+        2 => 4.0 * (q.get(1).copied().unwrap_or(0.0) + q.get(2).copied().unwrap_or(0.0)).cos(),
+        4 => 0.6 * q.get(4).copied().unwrap_or(0.0).sin(),
+        _ => 0.0,
+    }
+}

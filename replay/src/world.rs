@@ -1,0 +1,207 @@
+//! World configuration: the simulated cell's hidden ground truth (failure model, calibration
+//! drift, brick wear, motion-planner behaviour, perception quality, signal settings).
+//! Documented in `docs/world-config.md`; the bundled default is `replay/data/world.json`.
+
+use serde::{Deserialize, Serialize};
+
+/// `format` tag of a world file.
+pub const WORLD_FORMAT: &str = "skillbase.world";
+
+/// The bundled default world.
+pub const DEFAULT_WORLD: &str = include_str!("../data/world.json");
+
+/// Pick failure model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PickModel {
+    /// Base failure probability.
+    pub base: f64,
+    /// Added per previous use of the brick instance (wear).
+    pub per_use: f64,
+}
+
+/// Place-Down failure model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaceDownModel {
+    /// Base failure probability.
+    pub base: f64,
+    /// Added per mm of uncorrected calibration offset (misalignment).
+    pub per_mm_offset: f64,
+    /// Added per layer above `layer_free` when the step is not supported.
+    pub per_layer_unsupported: f64,
+    /// Layers up to which height adds nothing.
+    pub layer_free: i64,
+}
+
+/// Place-Up failure model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaceUpModel {
+    /// Base failure probability.
+    pub base: f64,
+    /// Added per mm of uncorrected calibration offset.
+    pub per_mm_offset: f64,
+}
+
+/// A constant failure probability.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseModel {
+    /// Failure probability.
+    pub base: f64,
+}
+
+/// All failure probabilities.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FailureModel {
+    /// Pick.
+    pub pick: PickModel,
+    /// Place-Down.
+    pub place_down: PlaceDownModel,
+    /// Place-Up.
+    pub place_up: PlaceUpModel,
+    /// Support-Top / Support-Bottom.
+    pub support: BaseModel,
+    /// Handover.
+    pub handover: BaseModel,
+    /// Probability per following step that a structure with an undetected defect collapses.
+    pub collapse_per_step_after_defect: f64,
+}
+
+/// How failures are noticed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectionModel {
+    /// Probability that the pick's force check notices a failed pick.
+    pub pick_force_check: f64,
+    /// Probability that the handover's force check notices a failed handover.
+    pub handover_force_check: f64,
+    /// Perception skills (DetectPick, DetectPlace) true positive rate.
+    pub perception_tpr: f64,
+    /// Perception skills false positive rate (a false alarm repeats the checked action).
+    pub perception_fpr: f64,
+}
+
+/// Calibration drift of each arm's tool offset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationModel {
+    /// Standard deviation of the initial offset per axis (mm).
+    pub initial_sigma_mm: f64,
+    /// Random-walk standard deviation per √s of simulated time (mm).
+    pub drift_mm_per_sqrt_s: f64,
+    /// Random-walk standard deviation per run (mm), across runs of one world.
+    pub drift_per_run_mm: f64,
+}
+
+/// Brick wear.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WearModel {
+    /// Each storage brick starts with a use count drawn uniformly from 0..=this (world seed).
+    pub max_initial_uses: u32,
+}
+
+/// One motion planner's behaviour in one context.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionContext {
+    /// Mean duration relative to the plan's expected duration.
+    pub duration_factor: f64,
+    /// Coefficient of variation of the duration (log-normal).
+    pub cv: f64,
+    /// Failure probability (always detected: the planner reports it; the transit is retried).
+    pub p_fail: f64,
+}
+
+/// A motion planner in free and cluttered space.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionPlanner {
+    /// Away from the structure.
+    pub free: MotionContext,
+    /// Into or out of the region over the structure, at layer ≥ 3.
+    pub cluttered: MotionContext,
+}
+
+/// Transit behaviour per algorithm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransitModel {
+    /// RRT-Connect.
+    pub rrt_connect: MotionPlanner,
+    /// BIT*.
+    pub bit_star: MotionPlanner,
+}
+
+/// Signal generation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SignalModel {
+    /// Joint effort noise (N·m).
+    pub effort_noise: f64,
+    /// Force noise (N).
+    pub force_noise_n: f64,
+    /// Peak contact force of a successful press or pick (N).
+    pub contact_peak_n: f64,
+    /// Peak contact force of a failed one (N).
+    pub failed_contact_peak_n: f64,
+    /// Noise of the tool-offset estimate (mm).
+    pub tool_offset_noise_mm: f64,
+}
+
+/// The world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    /// Always [`WORLD_FORMAT`].
+    pub format: String,
+    /// Always 1.
+    pub version: u32,
+    /// Joint state / wrench rate (Hz).
+    pub signal_rate_hz: u32,
+    /// Retries of a detected failure before the run aborts.
+    pub max_retries: u32,
+    /// Simulated wall-clock start of run 0 (ns since the epoch); run k starts k hours later.
+    pub epoch_ns: u64,
+    /// Seed of the world's persistent state (initial wear, initial calibration).
+    pub world_seed: u64,
+    /// Failure model.
+    pub failure: FailureModel,
+    /// Detection model.
+    pub detection: DetectionModel,
+    /// Calibration drift.
+    pub calibration: CalibrationModel,
+    /// Brick wear.
+    pub wear: WearModel,
+    /// Transit algorithms.
+    pub transit: TransitModel,
+    /// Signals.
+    pub signals: SignalModel,
+}
+
+impl WorldConfig {
+    /// The bundled default.
+    pub fn default_world() -> WorldConfig {
+        WorldConfig::parse("world.json (bundled)", DEFAULT_WORLD).expect("bundled world parses")
+    }
+
+    /// Parses a world file; errors name the file and JSON path.
+    pub fn parse(file: &str, text: &str) -> Result<WorldConfig, String> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let w: WorldConfig =
+            serde_path_to_error::deserialize(de).map_err(|e| format!("{file}: {}: {}", e.path(), e.inner()))?;
+        if w.format != WORLD_FORMAT {
+            return Err(format!("{file}: format = {:?}: expected {WORLD_FORMAT:?}", w.format));
+        }
+        if w.version != 1 {
+            return Err(format!("{file}: version = {}: this skillbase reads version 1", w.version));
+        }
+        if w.signal_rate_hz == 0 || w.signal_rate_hz > 10_000 {
+            return Err(format!("{file}: signal_rate_hz = {}: must be 1–10000", w.signal_rate_hz));
+        }
+        Ok(w)
+    }
+}
