@@ -222,3 +222,89 @@ fn plan_prints_the_table_and_writes_plan_tpg_and_aidf_files() {
     assert_eq!(o.status.code(), Some(1), "{t}");
     assert!(t.contains("no plan: step 2: the 2x4 brick would float"), "{t}");
 }
+
+#[test]
+fn simulate_then_replay_passes_and_a_modified_log_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("runs");
+    let o = skillbase(&["simulate", "--design", "tower", "--runs", "3", "--seed", "5", "--out", out.to_str().unwrap()]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("summary: 3 runs"), "{t}");
+    let files: Vec<PathBuf> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(files.len(), 3, "{files:?}");
+    assert!(files.iter().all(|f| f.extension().unwrap() == "mcap"), "no .partial left behind: {files:?}");
+    let args: Vec<&str> = std::iter::once("replay").chain(files.iter().map(|f| f.to_str().unwrap())).collect();
+    let o = skillbase(&args);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert_eq!(t.matches("(byte-identical)").count(), 3, "{t}");
+    // same seed again: byte-identical files
+    let out2 = dir.path().join("again");
+    assert!(skillbase(&[
+        "simulate",
+        "--design",
+        "tower",
+        "--runs",
+        "3",
+        "--seed",
+        "5",
+        "--out",
+        out2.to_str().unwrap()
+    ])
+    .status
+    .success());
+    for f in &files {
+        assert_eq!(
+            std::fs::read(f).unwrap(),
+            std::fs::read(out2.join(f.file_name().unwrap())).unwrap(),
+            "{}",
+            f.display()
+        );
+    }
+    // a modified log fails the replay
+    let mut bytes = std::fs::read(&files[0]).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x20;
+    let bad = dir.path().join("modified.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let o = skillbase(&["replay", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("FAIL"), "{}", text(&o));
+}
+
+#[test]
+fn python_mcap_reader_validates_a_simulated_run() {
+    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let probe = Command::new(&python).args(["-c", "import mcap, jsonschema"]).output();
+    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
+        assert!(
+            std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
+            "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks mcap/jsonschema"
+        );
+        notice(&format!("{python} lacks the mcap/jsonschema packages; Python reader test skipped"));
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let o = skillbase(&[
+        "simulate",
+        "--design",
+        "hanger",
+        "--runs",
+        "1",
+        "--seed",
+        "3",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let run = std::fs::read_dir(dir.path()).unwrap().next().unwrap().unwrap().path();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/check_mcap.py");
+    let o = Command::new(&python).arg(&script).arg(&run).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{}{}", out, String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert!(v["schemas"].as_array().unwrap().iter().any(|s| s == "foxglove.JointStates"));
+    assert!(v["counts"]["/robot/left_arm/joint_states"].as_u64().unwrap() > 100);
+    assert!(v["attachments"].as_array().unwrap().iter().any(|a| a == "world.json"));
+}

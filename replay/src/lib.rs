@@ -7,6 +7,7 @@
 //! `schema::recorder`, exactly as a real cell integration would log it.
 
 pub mod sim;
+pub mod verify;
 pub mod world;
 
 pub use sim::{simulate, Mode, RunResult, RunSpec, SimError};

@@ -248,7 +248,7 @@ pub fn simulate<W: Write + Seek>(
             )));
         }
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed ^ 0x5ee1_b0a5_0000_0000 ^ u64::from(spec.run_index));
+    let mut rng = ChaCha8Rng::seed_from_u64(mix(mix(spec.seed) ^ u64::from(spec.run_index)));
     let (wear, mut offsets) = world_state(world, design, &robots, spec.run_index);
     let f = &world.failure;
     let d = &world.detection;
@@ -604,7 +604,7 @@ pub fn simulate<W: Write + Seek>(
         }
     }
     let mut lane_pos = vec![0usize; robots.len()];
-    let mut sig_rng = ChaCha8Rng::seed_from_u64(spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x51_6e_a1);
+    let mut sig_rng = ChaCha8Rng::seed_from_u64(mix(mix(spec.seed ^ 0x5167_a15e) ^ u64::from(spec.run_index)));
     let mut inv_id: HashMap<usize, u64> = HashMap::new();
     let mut meta_id: HashMap<usize, u64> = HashMap::new();
     let sg = &world.signals;
@@ -905,6 +905,14 @@ pub fn simulate<W: Write + Seek>(
         failures,
         messages,
     })
+}
+
+/// SplitMix64 finalizer: decorrelates nearby seeds.
+fn mix(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 fn joint_names(n: usize) -> Vec<String> {

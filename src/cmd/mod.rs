@@ -7,6 +7,8 @@ pub mod graph;
 pub mod input;
 pub mod inspect;
 pub mod plan;
+pub mod replay;
+pub mod simulate;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -30,6 +32,10 @@ pub enum Command {
     Inspect(inspect::InspectArgs),
     /// Ground a design into a skill plan (best-first search with kinematic checks) and its TPG.
     Plan(plan::PlanArgs),
+    /// Execute a plan on the simulated dual-arm cell: one MCAP per run, runs in parallel.
+    Simulate(simulate::SimulateArgs),
+    /// Re-execute simulated runs from their logs and check the new logs match (determinism).
+    Replay(replay::ReplayArgs),
     /// Benchmarks (planning time, …); build with --release.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -45,5 +51,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Demo(a) => demo::run(a),
         Command::Plan(a) => plan::run(a),
         Command::Bench(c) => bench::run(c),
+        Command::Simulate(a) => simulate::run(a),
+        Command::Replay(a) => replay::run(a),
     }
 }

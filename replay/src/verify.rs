@@ -1,0 +1,168 @@
+//! The determinism check: re-execute a logged run from its own attachments and seed, and compare
+//! the new log with the old one message by message.
+
+use crate::sim::{simulate, Mode, RunSpec};
+use crate::world::WorldConfig;
+use schema::logread::{read_log, LogItem};
+use schema::{log, SkillGraph};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use std::path::Path;
+
+/// What `replay` found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VerifyReport {
+    /// Messages compared.
+    pub messages: usize,
+    /// True when the re-executed file is byte-identical.
+    pub byte_identical: bool,
+    /// The first difference, if any: (message index, topic, description).
+    pub first_difference: Option<(usize, String, String)>,
+    /// The run id.
+    pub run_id: String,
+}
+
+struct Logged {
+    attachments: BTreeMap<String, Vec<u8>>,
+    run: BTreeMap<String, String>,
+    messages: Vec<(String, u64, Vec<u8>)>,
+    problems: Vec<String>,
+    complete: bool,
+}
+
+fn read_all(bytes: &[u8]) -> Logged {
+    let mut l = Logged {
+        attachments: BTreeMap::new(),
+        run: BTreeMap::new(),
+        messages: vec![],
+        problems: vec![],
+        complete: false,
+    };
+    let report = read_log(Cursor::new(bytes), |item| match item {
+        LogItem::Attachment { name, data, .. } => {
+            l.attachments.insert(name.to_string(), data.to_vec());
+        }
+        LogItem::Metadata { name, map } if name == log::RUN_METADATA => l.run = map.clone(),
+        LogItem::Message { channel, log_time, data } => {
+            l.messages.push((channel.topic.clone(), log_time, data.to_vec()))
+        }
+        _ => {}
+    });
+    l.complete = report.complete;
+    l.problems = report.problems.iter().map(|p| format!("byte {}: {}", p.offset, p.message)).collect();
+    l
+}
+
+fn parse<T: serde::de::DeserializeOwned>(l: &Logged, name: &str, file: &str) -> Result<T, String> {
+    let data = l.attachments.get(name).ok_or_else(|| {
+        format!("{file}: no {name} attachment: not a simulated skillbase run (or written by an older version)")
+    })?;
+    serde_json::from_slice(data).map_err(|e| format!("{file}: attachment {name}: {e}"))
+}
+
+fn values_close(a: &Value, b: &Value) -> bool {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap_or(f64::NAN), y.as_f64().unwrap_or(f64::NAN));
+            x == y || (x - y).abs() <= 1e-9 * (1.0 + x.abs().max(y.abs()))
+        }
+        (Value::Array(x), Value::Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(p, q)| values_close(p, q)),
+        (Value::Object(x), Value::Object(y)) => {
+            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| values_close(v, w)))
+        }
+        _ => a == b,
+    }
+}
+
+/// Re-executes the run logged in `path` and compares.
+pub fn verify(path: &Path) -> Result<VerifyReport, String> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| format!("{file}: {e}"))?;
+    let old = read_all(&bytes);
+    if !old.complete || !old.problems.is_empty() {
+        return Err(format!(
+            "{file}: the log is truncated or damaged ({}); replay needs a complete file",
+            old.problems.first().cloned().unwrap_or_else(|| "no footer".into())
+        ));
+    }
+    let graph: SkillGraph = parse(&old, log::ATTACH_SKILL_GRAPH, &file)?;
+    let design: schema::design::Design = parse(&old, log::ATTACH_TASK, &file)?;
+    let plan: schema::plan::Plan = parse(&old, log::ATTACH_PLAN, &file)?;
+    let world: WorldConfig = parse(&old, log::ATTACH_WORLD, &file)?;
+    let field = |k: &str| old.run.get(k).cloned().ok_or_else(|| format!("{file}: run metadata lacks {k}"));
+    let seed: u64 = field("seed")?.parse().map_err(|_| format!("{file}: run metadata seed is not a number"))?;
+    let tags: BTreeMap<String, String> =
+        serde_json::from_str(&field("tags")?).map_err(|e| format!("{file}: run metadata tags: {e}"))?;
+    let mode =
+        tags.get("mode").and_then(|m| Mode::parse(m)).ok_or_else(|| format!("{file}: run metadata tags lack mode"))?;
+    let run_index: u32 = tags
+        .get("run_index")
+        .and_then(|r| r.parse().ok())
+        .ok_or_else(|| format!("{file}: run metadata tags lack run_index"))?;
+    let mut buf = Cursor::new(Vec::new());
+    simulate(&mut buf, &graph, &design, &plan, &world, &RunSpec { seed, run_index, mode })
+        .map_err(|e| format!("{file}: re-execution failed: {e}"))?;
+    let new_bytes = buf.into_inner();
+    let new = read_all(&new_bytes);
+    let run_id = field("run_id")?;
+    let mut first = None;
+    for (i, (a, b)) in old.messages.iter().zip(&new.messages).enumerate() {
+        let diff = if a.0 != b.0 {
+            Some(format!("topic {} in the log, {} on re-execution", a.0, b.0))
+        } else if a.1 != b.1 {
+            Some(format!("log time {} in the log, {} on re-execution", a.1, b.1))
+        } else if a.2 != b.2 {
+            let (va, vb): (Value, Value) = (
+                serde_json::from_slice(&a.2).unwrap_or(Value::Null),
+                serde_json::from_slice(&b.2).unwrap_or(Value::Null),
+            );
+            (!values_close(&va, &vb))
+                .then(|| format!("payload differs at log time {}: {} vs {}", a.1, short(&va), short(&vb)))
+        } else {
+            None
+        };
+        if let Some(d) = diff {
+            first = Some((i, a.0.clone(), d));
+            break;
+        }
+    }
+    if first.is_none() && old.messages.len() != new.messages.len() {
+        first = Some((
+            old.messages.len().min(new.messages.len()),
+            String::new(),
+            format!("{} messages in the log, {} on re-execution", old.messages.len(), new.messages.len()),
+        ));
+    }
+    if std::env::var_os("SKILLBASE_REPLAY_DEBUG").is_some() {
+        for (a, b) in old.messages.iter().zip(&new.messages) {
+            if a.2 != b.2 {
+                eprintln!(
+                    "first byte-level payload difference on {}:\n  log: {}\n  now: {}",
+                    a.0,
+                    String::from_utf8_lossy(&a.2),
+                    String::from_utf8_lossy(&b.2)
+                );
+                break;
+            }
+        }
+        for (k, v) in &old.attachments {
+            eprintln!("attachment {k}: {} bytes", v.len());
+        }
+    }
+    Ok(VerifyReport {
+        messages: old.messages.len(),
+        byte_identical: bytes == new_bytes,
+        first_difference: first,
+        run_id,
+    })
+}
+
+fn short(v: &Value) -> String {
+    let s = v.to_string();
+    if s.chars().count() > 160 {
+        format!("{}…", s.chars().take(160).collect::<String>())
+    } else {
+        s
+    }
+}

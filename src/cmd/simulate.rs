@@ -1,0 +1,172 @@
+//! `skillbase simulate`: execute a plan on the simulated cell, many runs in parallel.
+
+use super::input::DesignInput;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use planner::{plan, PlannerOptions, StaticCostModel};
+use replay::{simulate, Mode, RunResult, RunSpec, WorldConfig};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Arguments of `simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// The design input (a design is required).
+    #[command(flatten)]
+    pub input: DesignInput,
+    /// A plan file (skillbase.plan JSON from `skillbase plan --out`); default: plan now with the static cost model.
+    #[arg(long, value_name = "FILE")]
+    pub plan: Option<PathBuf>,
+    /// Number of runs; run k uses seed SEED + k and run index k (wear and drift accumulate).
+    #[arg(long, default_value_t = 1)]
+    pub runs: u32,
+    /// Seed of the first run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Executor: seq (one robot at a time) or tpg (both arms, TPG order).
+    #[arg(long, default_value = "tpg", value_parser = ["seq", "tpg"])]
+    pub mode: String,
+    /// World configuration (docs/world-config.md); default: the bundled world.
+    #[arg(long, value_name = "FILE")]
+    pub world: Option<PathBuf>,
+    /// Output directory (one MCAP per run).
+    #[arg(long, default_value = "skillbase-runs")]
+    pub out: PathBuf,
+    /// Parallel workers (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// Runs `simulate`.
+pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
+    let loaded = a.input.load()?;
+    let design = loaded.design.as_ref().ok_or_else(|| {
+        anyhow::anyhow!(
+            "no design given: use --design NAME|FILE (bundled: {})",
+            schema::load::bundled_design_names().join(", ")
+        )
+    })?;
+    let world = match &a.world {
+        Some(p) => WorldConfig::parse(
+            &p.display().to_string(),
+            &std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
+        )
+        .map_err(|e| anyhow::anyhow!(e))?,
+        None => WorldConfig::default_world(),
+    };
+    let plan = match &a.plan {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            let plan: schema::plan::Plan = serde_json::from_str(&text)
+                .map_err(|e| anyhow::anyhow!("{}: not a skillbase plan: {e}", p.display()))?;
+            if plan.design != design.name {
+                anyhow::bail!("{}: the plan is for design {:?}, not {:?}", p.display(), plan.design, design.name);
+            }
+            plan
+        }
+        None => {
+            match plan(&loaded.graph, &loaded.cell, design, &StaticCostModel::default(), &PlannerOptions::default()) {
+                Ok((p, _)) => p,
+                Err(e) => {
+                    eprintln!("{e}");
+                    return Ok(ExitCode::from(1));
+                }
+            }
+        }
+    };
+    let mode = Mode::parse(&a.mode).expect("clap checked the value");
+    std::fs::create_dir_all(&a.out).map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
+    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let bar = ProgressBar::new(u64::from(a.runs));
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} simulating [{bar:30}] {pos}/{len} runs {elapsed_precise} eta {eta}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<(u32, Result<(RunResult, PathBuf), String>)>> = Mutex::new(vec![]);
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(a.runs.max(1) as usize) {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::SeqCst) as u32;
+                if k >= a.runs {
+                    break;
+                }
+                let seed = a.seed.wrapping_add(u64::from(k));
+                let name = format!("{}-{}-s{seed}-r{k}.mcap", design.name, mode.as_str());
+                let path = a.out.join(&name);
+                let partial = a.out.join(format!("{name}.partial"));
+                let r = std::fs::File::create(&partial)
+                    .map_err(|e| format!("{}: {e}", partial.display()))
+                    .and_then(|f| {
+                        simulate(
+                            std::io::BufWriter::new(f),
+                            &loaded.graph,
+                            design,
+                            &plan,
+                            &world,
+                            &RunSpec { seed, run_index: k, mode },
+                        )
+                        .map_err(|e| e.to_string())
+                    })
+                    .and_then(|r| {
+                        std::fs::rename(&partial, &path)
+                            .map(|_| (r, path.clone()))
+                            .map_err(|e| format!("{}: {e}", path.display()))
+                    });
+                results.lock().unwrap().push((k, r));
+                bar.inc(1);
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let mut results = results.into_inner().unwrap();
+    results.sort_by_key(|r| r.0);
+    let mut ok = vec![];
+    let mut failed = 0;
+    for (k, r) in &results {
+        match r {
+            Ok((res, _)) => ok.push(res.clone()),
+            Err(e) => {
+                failed += 1;
+                eprintln!("error: run {k}: {e}");
+            }
+        }
+    }
+    println!(
+        "{:>4}  {:<34} {:<8} {:>9} {:>10} {:>9}  reason",
+        "run", "run id", "outcome", "survival", "makespan s", "failures"
+    );
+    for r in &ok {
+        println!(
+            "{:>4}  {:<34} {:<8} {:>4} / {:<3} {:>10.1} {:>9}  {}",
+            ok.iter().position(|x| x.run_id == r.run_id).unwrap(),
+            r.run_id,
+            r.outcome.as_str(),
+            r.survival_length,
+            r.steps_total,
+            r.makespan_s,
+            r.failures,
+            r.reason
+        );
+    }
+    if !ok.is_empty() {
+        let n = ok.len() as f64;
+        let succ = ok.iter().filter(|r| r.outcome == schema::log::Outcome::Success).count();
+        println!(
+            "summary: {} runs, success rate {:.0}% ({succ}/{}), mean survival {:.1} of {} bricks, mean makespan {:.1} s ({} mode, plan {}) → {}",
+            ok.len(),
+            100.0 * succ as f64 / n,
+            ok.len(),
+            ok.iter().map(|r| r.survival_length as f64).sum::<f64>() / n,
+            ok[0].steps_total,
+            ok.iter().map(|r| r.makespan_s).sum::<f64>() / n,
+            mode.as_str(),
+            plan.plan_id,
+            a.out.display()
+        );
+    }
+    Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
+}
