@@ -13,6 +13,17 @@ pub enum BenchCommand {
     /// Planning time per design (bundled designs, a 258-step station-fed block, and the designs
     /// of an AIDF tree when --aidf-root is given). Build with --release for meaningful numbers.
     Plan(BenchPlanArgs),
+    /// Simulated seconds per wall second of the simulator at 100 Hz signals on one core, logs
+    /// encoded into memory (zstd MCAP), for the bundled designs and a 258-step block.
+    Simulate(BenchSimArgs),
+}
+
+/// Arguments of `bench simulate`.
+#[derive(Debug, Args)]
+pub struct BenchSimArgs {
+    /// Runs per design.
+    #[arg(long, default_value_t = 3)]
+    pub runs: u64,
 }
 
 /// Arguments of `bench plan`.
@@ -30,6 +41,7 @@ pub struct BenchPlanArgs {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Plan(a) => bench_plan(a),
+        BenchCommand::Simulate(a) => bench_simulate(a),
     }
 }
 
@@ -93,5 +105,56 @@ fn bench_plan(a: BenchPlanArgs) -> anyhow::Result<ExitCode> {
         }
     }
     println!("(search column: expansions; a trailing g means the budget was reached and the plan completed greedily)");
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_simulate(a: BenchSimArgs) -> anyhow::Result<ExitCode> {
+    if cfg!(debug_assertions) {
+        eprintln!("warning: this is a debug build; run `cargo run --release -- bench simulate` for meaningful numbers");
+    }
+    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut designs: Vec<schema::design::Design> = vec![];
+    for n in load::bundled_design_names() {
+        designs.push(schema::format::bundled_design(n, &bundled.cell.library).expect("bundled design"));
+    }
+    designs.push(planner::bench::synthetic_block(258, &bundled.cell.library));
+    let world = replay::WorldConfig::default_world();
+    println!(
+        "{:<12} {:<4} {:>5} {:>12} {:>10} {:>12} {:>12}",
+        "design", "mode", "runs", "simulated s", "wall s", "sim/wall", "MB written"
+    );
+    for d in &designs {
+        let (p, _) = plan(&bundled.graph, &bundled.cell, d, &StaticCostModel::default(), &PlannerOptions::default())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        for mode in [replay::Mode::Sequential, replay::Mode::Tpg] {
+            let (mut sim_s, mut bytes) = (0.0, 0usize);
+            let t = Instant::now();
+            for seed in 0..a.runs {
+                let mut buf = std::io::Cursor::new(Vec::new());
+                let r = replay::simulate(
+                    &mut buf,
+                    &bundled.graph,
+                    d,
+                    &p,
+                    &world,
+                    &replay::RunSpec { seed, run_index: 0, mode },
+                )?;
+                sim_s += r.makespan_s;
+                bytes += buf.get_ref().len();
+            }
+            let wall = t.elapsed().as_secs_f64();
+            println!(
+                "{:<12} {:<4} {:>5} {:>12.1} {:>10.3} {:>11.0}x {:>12.1}",
+                d.name,
+                mode.as_str(),
+                a.runs,
+                sim_s,
+                wall,
+                sim_s / wall,
+                bytes as f64 / 1e6
+            );
+        }
+    }
+    println!("(signals at {} Hz for both arms: joint states and wrenches, plus commands, perception, invocations; one thread)", world.signal_rate_hz);
     Ok(ExitCode::SUCCESS)
 }

@@ -10,6 +10,9 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
+/// A run's index and what came of it (result and file, or the error).
+type RunOutcome = (u32, Result<(RunResult, PathBuf), String>);
+
 /// Arguments of `simulate`.
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
@@ -86,7 +89,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
             .progress_chars("=> "),
     );
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(u32, Result<(RunResult, PathBuf), String>)>> = Mutex::new(vec![]);
+    let results: Mutex<Vec<RunOutcome>> = Mutex::new(vec![]);
     std::thread::scope(|s| {
         for _ in 0..jobs.min(a.runs.max(1) as usize) {
             s.spawn(|| loop {
