@@ -308,3 +308,54 @@ fn python_mcap_reader_validates_a_simulated_run() {
     assert!(v["counts"]["/robot/left_arm/joint_states"].as_u64().unwrap() > 100);
     assert!(v["attachments"].as_array().unwrap().iter().any(|a| a == "world.json"));
 }
+
+#[test]
+fn execute_runs_aidf_skill_plans_with_their_quirks() {
+    let dir = tempfile::tempdir().unwrap();
+    // our own export of a bundled design, then AIDF's quirks applied to it
+    let exported = dir.path().join("skillplan.json");
+    assert!(skillbase(&["plan", "--design", "hanger", "--aidf-out", exported.to_str().unwrap()]).status.success());
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&exported).unwrap()).unwrap();
+    let actions = v["actions"].as_array_mut().unwrap();
+    let n = actions.len();
+    // a 6-entry joint vector, a relative-time trajectory with robot_id −1, and a goal-less action
+    let q6: Vec<serde_json::Value> = actions[0]["goal"]["joint_positions"].as_array().unwrap()[..6].to_vec();
+    actions[0]["goal"]["joint_positions"] = serde_json::Value::Array(q6.clone());
+    actions[0]["trajectory"] = serde_json::json!({"robot_id": -1, "times": [0.5, 1.25], "points": [{"t": 0.5, "joint_positions": q6}, {"t": 1.25, "joint_positions": q6}]});
+    actions[2].as_object_mut().unwrap().remove("goal");
+    std::fs::write(&exported, serde_json::to_string(&v).unwrap()).unwrap();
+    let out = dir.path().join("run.mcap");
+    let o = skillbase(&["execute", "--aidf-plan", exported.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains(&format!("{n} actions")), "{t}");
+    let s = schema::logread::summarize(&out).unwrap();
+    assert!(s.report.complete);
+    assert!(s.started > 0);
+    assert!(skillbase(&["replay", out.to_str().unwrap()]).status.success());
+    // the real sample from AIDF, when ../shared is there
+    let Some(aidf) = shared_aidf() else { return };
+    let out = dir.path().join("sample.mcap");
+    let o = skillbase(&[
+        "execute",
+        "--aidf-plan",
+        aidf.join("skillplan_sample.json").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("3 meta skills, 15 actions"), "{t}");
+    // a broken file: a clear error naming the field
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"schema": "aidf.skillplan", "actions": [{"skill": {"name": "Pick"}}]}"#).unwrap();
+    let o = skillbase(&[
+        "execute",
+        "--aidf-plan",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.path().join("x.mcap").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("actions[0].meta_skill.name: missing"), "{}", text(&o));
+}

@@ -6,6 +6,7 @@
 //! that re-executes a logged run and compares the logs. Every run is logged through
 //! `schema::recorder`, exactly as a real cell integration would log it.
 
+pub mod aidf_plan;
 pub mod sim;
 pub mod verify;
 pub mod world;

@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod demo;
+pub mod execute;
 pub mod graph;
 pub mod input;
 pub mod inspect;
@@ -34,6 +35,8 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// Execute a plan on the simulated dual-arm cell: one MCAP per run, runs in parallel.
     Simulate(simulate::SimulateArgs),
+    /// Execute an AIDF-exported skillplan.json on the simulated cell.
+    Execute(execute::ExecuteArgs),
     /// Re-execute simulated runs from their logs and check the new logs match (determinism).
     Replay(replay::ReplayArgs),
     /// Benchmarks (planning time, …); build with --release.
@@ -53,5 +56,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(c) => bench::run(c),
         Command::Simulate(a) => simulate::run(a),
         Command::Replay(a) => replay::run(a),
+        Command::Execute(a) => execute::run(a),
     }
 }
