@@ -239,6 +239,10 @@ fn simulate_then_replay_passes_and_a_modified_log_fails() {
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     assert_eq!(t.matches("(byte-identical)").count(), 3, "{t}");
+    let args: Vec<&str> =
+        ["replay", "--reconstruct"].into_iter().chain(files.iter().map(|f| f.to_str().unwrap())).collect();
+    let o = skillbase(&args);
+    assert!(o.status.success(), "the state rebuilt from the log agrees with every logged pre-condition: {}", text(&o));
     // same seed again: byte-identical files
     let out2 = dir.path().join("again");
     assert!(skillbase(&[

@@ -425,8 +425,9 @@ pub fn simulate<W: Write + Seek>(
                             .iter()
                             .map(|c| {
                                 let b = bind(c);
-                                // the simulator knows the truth: an undetected failure leaves the post-condition false
-                                ConditionResult { name: b.to_string(), passed: state.eval(&b) && !failed, value: None }
+                                // evaluated on the simulated state: a detected failure changed nothing,
+                                // an undetected one went ahead with a defect (the outcome says which)
+                                ConditionResult { name: b.to_string(), passed: state.eval(&b), value: None }
                             })
                             .collect()
                     })
@@ -567,17 +568,17 @@ pub fn simulate<W: Write + Seek>(
     }
     let mut events: Vec<(u64, u8, usize, Ev)> = vec![];
     for (si, (s, e)) in &meta_span {
-        events.push((ns(*s), 0, *si, Ev::MetaStart(*si)));
-        events.push((ns(*e), 6, *si, Ev::MetaEnd(*si)));
+        events.push((ns(*s), 2, *si, Ev::MetaStart(*si)));
+        events.push((ns(*e), 1, *si, Ev::MetaEnd(*si)));
     }
     for (k, a) in attempts.iter().enumerate() {
-        events.push((ns(a.start_s), 1, k, Ev::Start(k)));
-        events.push((ns(a.start_s + a.duration_s), 5, k, Ev::End(k)));
+        events.push((ns(a.start_s), 3, k, Ev::Start(k)));
+        events.push((ns(a.start_s + a.duration_s), 0, k, Ev::End(k)));
     }
     let rate = world.signal_rate_hz as f64;
     let n_samples = (makespan_s * rate).floor() as usize + 1;
     for i in 0..n_samples {
-        events.push((ns(i as f64 / rate), 3, i, Ev::Sample(i)));
+        events.push((ns(i as f64 / rate), 4, i, Ev::Sample(i)));
     }
     events.sort_by_key(|e| (e.0, e.1, e.2));
 

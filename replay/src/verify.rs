@@ -166,3 +166,98 @@ fn short(v: &Value) -> String {
         s
     }
 }
+
+/// What `replay --reconstruct` found.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReconstructReport {
+    /// Invocation end events replayed.
+    pub invocations: usize,
+    /// Pre-condition results checked against the reconstructed state.
+    pub checked: usize,
+    /// Disagreements: (invocation id, condition, logged, reconstructed).
+    pub disagreements: Vec<(u64, String, bool, bool)>,
+}
+
+fn literal(name: &str) -> Option<(bool, String, Vec<String>)> {
+    let (neg, rest) = match name.strip_prefix('!') {
+        Some(r) => (true, r),
+        None => (false, name),
+    };
+    let open = rest.find('(')?;
+    let args = rest[open + 1..].strip_suffix(')')?;
+    Some((
+        neg,
+        rest[..open].to_string(),
+        args.split(',').map(|a| a.trim().to_string()).filter(|a| !a.is_empty()).collect(),
+    ))
+}
+
+/// Rebuilds the world state after each invocation from the log alone (the post-conditions each
+/// successful invocation logged) and checks every logged pre-condition result against it.
+pub fn reconstruct(path: &Path) -> Result<ReconstructReport, String> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| format!("{file}: {e}"))?;
+    let mut events: Vec<(u64, bool, Value)> = vec![];
+    read_log(Cursor::new(&bytes[..]), |item| {
+        if let LogItem::Message { channel, log_time, data } = item {
+            match channel.kind {
+                Some(log::ChannelKind::InvocationStart) => {
+                    events.push((log_time, false, serde_json::from_slice(data).unwrap_or(Value::Null)))
+                }
+                Some(log::ChannelKind::InvocationEnd) => {
+                    events.push((log_time, true, serde_json::from_slice(data).unwrap_or(Value::Null)))
+                }
+                _ => {}
+            }
+        }
+    });
+    // state: the set of literals known true, keyed by predicate + args
+    let mut truth: BTreeMap<(String, Vec<String>), bool> = BTreeMap::new();
+    let mut report = ReconstructReport::default();
+    for (_, is_end, ev) in &events {
+        if ev.get("kind").and_then(Value::as_str) != Some("atomic") {
+            continue;
+        }
+        let id = ev.get("invocation_id").and_then(Value::as_u64).unwrap_or(0);
+        if *is_end {
+            report.invocations += 1;
+            {
+                for c in ev.get("post").and_then(Value::as_array).into_iter().flatten() {
+                    let Some((neg, p, args)) = c.get("name").and_then(Value::as_str).and_then(literal) else {
+                        continue;
+                    };
+                    if c.get("passed").and_then(Value::as_bool) == Some(true) {
+                        // the literal holds: record the predicate's truth value
+                        truth.insert((p.clone(), args.clone()), !neg);
+                        if p == "gripper_empty" && !neg {
+                            truth.retain(|(q, a), _| !(q == "holding" && a.first() == args.first()));
+                        }
+                    }
+                }
+            }
+        } else {
+            for c in ev.get("pre").and_then(Value::as_array).into_iter().flatten() {
+                let Some(name) = c.get("name").and_then(Value::as_str) else { continue };
+                let Some((neg, p, args)) = literal(name) else { continue };
+                // only predicates the log itself establishes can be reconstructed
+                let known = match p.as_str() {
+                    "holding" => Some(truth.get(&(p.clone(), args.clone())).copied().unwrap_or(false)),
+                    "gripper_empty" => {
+                        Some(!truth.iter().any(|((q, a), v)| q == "holding" && a.first() == args.first() && *v))
+                    }
+                    "placed" | "supported" => Some(truth.get(&(p.clone(), args.clone())).copied().unwrap_or(false)),
+                    "in_storage" => Some(truth.get(&(p.clone(), args.clone())).copied().unwrap_or(true)),
+                    _ => None,
+                };
+                if let (Some(k), Some(logged)) = (known, c.get("passed").and_then(Value::as_bool)) {
+                    report.checked += 1;
+                    let rebuilt = k != neg;
+                    if rebuilt != logged {
+                        report.disagreements.push((id, name.to_string(), logged, rebuilt));
+                    }
+                }
+            }
+        }
+    }
+    Ok(report)
+}
