@@ -139,16 +139,7 @@ fn inspect_reports_complete_and_truncated_files() {
 /// SKILLBASE_PYTHON (CI does, see .ci/run); SKILLBASE_REQUIRE_PYTHON=1 turns a skip into a failure.
 #[test]
 fn python_mcap_reader_validates_every_payload() {
-    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
-    let probe = Command::new(&python).args(["-c", "import mcap, jsonschema"]).output();
-    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
-        assert!(
-            std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
-            "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks mcap/jsonschema"
-        );
-        notice(&format!("{python} lacks the mcap/jsonschema packages; Python reader test skipped"));
-        return;
-    }
+    let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
     let run = demo(dir.path(), "hanger");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/check_mcap.py");
@@ -279,16 +270,7 @@ fn simulate_then_replay_passes_and_a_modified_log_fails() {
 
 #[test]
 fn python_mcap_reader_validates_a_simulated_run() {
-    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
-    let probe = Command::new(&python).args(["-c", "import mcap, jsonschema"]).output();
-    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
-        assert!(
-            std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
-            "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks mcap/jsonschema"
-        );
-        notice(&format!("{python} lacks the mcap/jsonschema packages; Python reader test skipped"));
-        return;
-    }
+    let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
     let o = skillbase(&[
         "simulate",
@@ -362,4 +344,20 @@ fn execute_runs_aidf_skill_plans_with_their_quirks() {
     ]);
     assert!(!o.status.success());
     assert!(text(&o).contains("actions[0].meta_skill.name: missing"), "{}", text(&o));
+}
+
+/// The Python with `mcap` and `jsonschema` (SKILLBASE_PYTHON, else python3), or None with a
+/// notice; SKILLBASE_REQUIRE_PYTHON=1 turns a missing one into a failure.
+fn python() -> Option<String> {
+    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let probe = Command::new(&python).args(["-c", "import mcap, jsonschema"]).output();
+    if probe.as_ref().is_ok_and(|o| o.status.success()) {
+        return Some(python);
+    }
+    assert!(
+        std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
+        "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks mcap/jsonschema"
+    );
+    notice(&format!("{python} lacks the mcap/jsonschema packages; Python reader test skipped"));
+    None
 }

@@ -176,6 +176,21 @@ impl State {
     }
 }
 
+/// Grounds `conds` with `bind` and evaluates them on `state`.
+fn check_all(
+    conds: &[schema::condition::Condition],
+    bind: &dyn Fn(&schema::condition::Condition) -> schema::condition::Condition,
+    state: &State,
+) -> Vec<ConditionResult> {
+    conds
+        .iter()
+        .map(|c| {
+            let b = bind(c);
+            ConditionResult { name: b.to_string(), passed: state.eval(&b), value: None }
+        })
+        .collect()
+}
+
 fn lognormal(rng: &mut ChaCha8Rng, mean: f64, cv: f64) -> f64 {
     if cv <= 0.0 {
         return mean;
@@ -292,17 +307,7 @@ pub fn simulate<W: Write + Seek>(
                     || prev_goal.starts_with("support"));
             let mut attempt = 0u32;
             loop {
-                let pre: Vec<ConditionResult> = skill
-                    .map(|s| {
-                        s.pre
-                            .iter()
-                            .map(|c| {
-                                let b = bind(c);
-                                ConditionResult { name: b.to_string(), passed: state.eval(&b), value: None }
-                            })
-                            .collect()
-                    })
-                    .unwrap_or_default();
+                let pre = skill.map(|s| check_all(&s.pre, &bind, &state)).unwrap_or_default();
                 let uses = act
                     .brick
                     .as_ref()
@@ -419,19 +424,9 @@ pub fn simulate<W: Write + Seek>(
                     state.defects += 1;
                     ok = false;
                 }
-                let post: Vec<ConditionResult> = skill
-                    .map(|s| {
-                        s.post
-                            .iter()
-                            .map(|c| {
-                                let b = bind(c);
-                                // evaluated on the simulated state: a detected failure changed nothing,
-                                // an undetected one went ahead with a defect (the outcome says which)
-                                ConditionResult { name: b.to_string(), passed: state.eval(&b), value: None }
-                            })
-                            .collect()
-                    })
-                    .unwrap_or_default();
+                // on the simulated state: a detected failure changed nothing, an undetected one
+                // went ahead with a defect (the outcome says which)
+                let post = skill.map(|s| check_all(&s.post, &bind, &state)).unwrap_or_default();
                 attempts.push(Attempt {
                     action: act.id,
                     attempt,

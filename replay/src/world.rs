@@ -188,6 +188,18 @@ impl WorldConfig {
         WorldConfig::parse("world.json (bundled)", DEFAULT_WORLD).expect("bundled world parses")
     }
 
+    /// Reads the world file at `path`, or the bundled default when `None`.
+    pub fn load(path: Option<&std::path::Path>) -> Result<WorldConfig, String> {
+        match path {
+            Some(p) => {
+                let name = p.display().to_string();
+                let text = std::fs::read_to_string(p).map_err(|e| format!("{name}: {e}"))?;
+                WorldConfig::parse(&name, &text)
+            }
+            None => Ok(WorldConfig::default_world()),
+        }
+    }
+
     /// Parses a world file; errors name the file and JSON path.
     pub fn parse(file: &str, text: &str) -> Result<WorldConfig, String> {
         let de = &mut serde_json::Deserializer::from_str(text);

@@ -43,14 +43,7 @@ pub fn run(a: ExecuteArgs) -> anyhow::Result<ExitCode> {
     if mode == Mode::Tpg {
         plan.tpg = Some(planner::tpg::build(&plan, &loaded.graph, &loaded.cell.library));
     }
-    let world = match &a.world {
-        Some(p) => WorldConfig::parse(
-            &p.display().to_string(),
-            &std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
-        )
-        .map_err(|e| anyhow::anyhow!(e))?,
-        None => WorldConfig::default_world(),
-    };
+    let world = WorldConfig::load(a.world.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
     let f = std::fs::File::create(&a.out).map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
     let r = simulate(
         std::io::BufWriter::new(f),

@@ -33,3 +33,13 @@ impl DesignInput {
         Ok(loaded)
     }
 }
+
+/// The loaded design, or an error telling the user how to give one.
+pub fn required_design(loaded: &Loaded) -> anyhow::Result<&schema::design::Design> {
+    loaded.design.as_ref().ok_or_else(|| {
+        anyhow::anyhow!(
+            "no design given: use --design NAME|FILE (bundled: {})",
+            load::bundled_design_names().join(", ")
+        )
+    })
+}

@@ -44,12 +44,7 @@ pub struct PlanArgs {
 /// Runs `plan`.
 pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
     let loaded = a.input.load()?;
-    let design = loaded.design.as_ref().ok_or_else(|| {
-        anyhow::anyhow!(
-            "no design given: use --design NAME|FILE (bundled: {})",
-            schema::load::bundled_design_names().join(", ")
-        )
-    })?;
+    let design = super::input::required_design(&loaded)?;
     let opts = PlannerOptions {
         search: SearchOptions {
             lambda: a.lambda,

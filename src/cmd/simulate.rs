@@ -45,20 +45,8 @@ pub struct SimulateArgs {
 /// Runs `simulate`.
 pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
     let loaded = a.input.load()?;
-    let design = loaded.design.as_ref().ok_or_else(|| {
-        anyhow::anyhow!(
-            "no design given: use --design NAME|FILE (bundled: {})",
-            schema::load::bundled_design_names().join(", ")
-        )
-    })?;
-    let world = match &a.world {
-        Some(p) => WorldConfig::parse(
-            &p.display().to_string(),
-            &std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
-        )
-        .map_err(|e| anyhow::anyhow!(e))?,
-        None => WorldConfig::default_world(),
-    };
+    let design = super::input::required_design(&loaded)?;
+    let world = WorldConfig::load(a.world.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
     let plan = match &a.plan {
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
