@@ -1,8 +1,401 @@
 //! # ingest
 //!
-//! MCAP run logs (log format v1, see `schema::log`) into the lake's Delta Lake tables: runs,
-//! invocations, conditions, signals and a lossless `messages` table for foreign channels. Ingest is
-//! idempotent (files keyed by sha256), atomic per file across tables, tolerant of truncated files
-//! and reports corrupt ones with path and byte offset.
+//! MCAP run logs (log format v1, see `schema::log`) into the lake's Delta tables
+//! (`schema::tables`): runs, invocations, conditions, signals, logs, and a lossless `messages`
+//! table for channels skillbase does not know.
 //!
-//! Not built yet: this crate is a placeholder until the ingest issue lands.
+//! **Exactly once, atomically per file.** Files are keyed by sha256: a file already in the
+//! `files` registry is skipped; a run id already ingested from another file is reported and not
+//! duplicated. A batch first appends its rows to the data tables, then commits its `files` rows:
+//! that last commit is the batch's commit point. Rows whose `file_sha256` is not registered
+//! (a batch cut off by a crash) are invisible through the registry and are deleted at the start
+//! of the next ingest, so rerunning finishes the job. Ingests into one local lake are serialized
+//! by a lock file (`_skillbase/ingest.lock`, stale locks of dead processes are taken over).
+//!
+//! **Damage.** A truncated file is ingested up to its last complete chunk and marked
+//! `truncated`; a corrupt chunk or non-MCAP bytes reject the file with its path and byte offset;
+//! payloads that do not parse as their schema are kept in `messages` and reported.
+
+pub mod decode;
+pub mod lake;
+pub mod rows;
+
+use deltalake::arrow::array::{Array, AsArray, RecordBatch};
+use lake::{Lake, LakeError};
+use rows::{Rows, Val};
+use schema::tables::{self, FILES};
+use sha2::{Digest, Sha256};
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// What happened to one file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FileStatus {
+    /// Ingested whole.
+    Ingested,
+    /// Cut off: ingested up to the last complete chunk.
+    Truncated(String),
+    /// Already in the lake (same sha256).
+    Skipped,
+    /// The run id was already ingested from another file.
+    DuplicateRun(String),
+    /// Rejected.
+    Failed(String),
+}
+
+/// One file's report.
+#[derive(Debug, Clone)]
+pub struct FileReport {
+    /// Path as given.
+    pub path: String,
+    /// sha256 (empty if unreadable).
+    pub sha256: String,
+    /// Size in bytes.
+    pub size: u64,
+    /// Outcome.
+    pub status: FileStatus,
+    /// Run id.
+    pub run_id: Option<String>,
+    /// Rows written per table.
+    pub rows: BTreeMap<&'static str, usize>,
+    /// Payloads kept in `messages` because they did not parse.
+    pub malformed: Vec<String>,
+}
+
+/// Progress of an ingest.
+#[derive(Debug, Clone, Default)]
+pub struct Progress {
+    /// Files finished.
+    pub files_done: usize,
+    /// Files in total.
+    pub files_total: usize,
+    /// Bytes finished.
+    pub bytes_done: u64,
+    /// Bytes in total.
+    pub bytes_total: u64,
+}
+
+/// Settings.
+#[derive(Debug, Clone)]
+pub struct IngestOptions {
+    /// Files per batch (one commit per table per batch).
+    pub batch_files: usize,
+    /// Rows buffered before they are written out (bounds memory).
+    pub max_buffered_rows: usize,
+}
+
+impl Default for IngestOptions {
+    fn default() -> Self {
+        IngestOptions { batch_files: 64, max_buffered_rows: 500_000 }
+    }
+}
+
+/// Errors that stop an ingest (per-file problems are reported in [`FileReport`]s instead).
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    /// The lake failed.
+    #[error(transparent)]
+    Lake(#[from] LakeError),
+    /// The lock could not be taken.
+    #[error("{0}")]
+    Lock(String),
+}
+
+/// Collects `.mcap` files under `paths` (directories recursively, sorted).
+pub fn collect_files(paths: &[PathBuf]) -> Vec<PathBuf> {
+    let mut out = vec![];
+    fn walk(p: &Path, out: &mut Vec<PathBuf>) {
+        if p.is_dir() {
+            let mut entries: Vec<PathBuf> =
+                std::fs::read_dir(p).into_iter().flatten().flatten().map(|e| e.path()).collect();
+            entries.sort();
+            for e in entries {
+                walk(&e, out);
+            }
+        } else if p.extension().is_some_and(|x| x == "mcap") {
+            out.push(p.to_path_buf());
+        }
+    }
+    for p in paths {
+        if p.is_file() {
+            out.push(p.clone()); // named explicitly: whatever its extension
+        } else {
+            walk(p, &mut out);
+        }
+    }
+    out
+}
+
+struct LockGuard(Option<PathBuf>);
+
+impl Drop for LockGuard {
+    fn drop(&mut self) {
+        if let Some(p) = &self.0 {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+fn lock(lake: &Lake) -> Result<LockGuard, IngestError> {
+    let Some(root) = &lake.local else { return Ok(LockGuard(None)) };
+    let dir = root.join("_skillbase");
+    std::fs::create_dir_all(&dir).map_err(|e| IngestError::Lock(format!("{}: {e}", dir.display())))?;
+    let path = dir.join("ingest.lock");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+    loop {
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+            Ok(mut f) => {
+                use std::io::Write;
+                let _ = write!(f, "{}", std::process::id());
+                return Ok(LockGuard(Some(path)));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let holder: Option<u32> = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse().ok());
+                let alive = holder.is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
+                if !alive {
+                    let _ = std::fs::remove_file(&path); // stale: its process is gone
+                    continue;
+                }
+                if std::time::Instant::now() > deadline {
+                    return Err(IngestError::Lock(format!(
+                        "{}: held by process {} for over 10 minutes",
+                        path.display(),
+                        holder.unwrap_or(0)
+                    )));
+                }
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+            Err(e) => return Err(IngestError::Lock(format!("{}: {e}", path.display()))),
+        }
+    }
+}
+
+fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
+    let mut f = std::fs::File::open(path)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut n = 0u64;
+    loop {
+        let k = f.read(&mut buf)?;
+        if k == 0 {
+            break;
+        }
+        n += k as u64;
+        h.update(&buf[..k]);
+    }
+    Ok((hex::encode(h.finalize()), n))
+}
+
+/// A string column of query results (DataFusion may hand back Utf8View: cast to Utf8 first).
+fn strings(batches: &[RecordBatch], col: usize) -> Vec<Option<String>> {
+    let mut out = vec![];
+    for b in batches {
+        let Ok(c) = deltalake::arrow::compute::cast(b.column(col), &deltalake::arrow::datatypes::DataType::Utf8) else {
+            continue;
+        };
+        let a = c.as_string::<i32>();
+        for i in 0..a.len() {
+            out.push(a.is_valid(i).then(|| a.value(i).to_string()));
+        }
+    }
+    out
+}
+
+/// Registered files: sha256 → status.
+pub async fn registry(lake: &Lake) -> Result<HashMap<String, String>, LakeError> {
+    let b = lake.query(&["files"], "SELECT sha256, status FROM files").await?;
+    Ok(strings(&b, 0).into_iter().zip(strings(&b, 1)).filter_map(|(s, st)| Some((s?, st?))).collect())
+}
+
+/// Deletes rows of interrupted batches (their file is not registered); returns how many files' rows.
+pub async fn clean_orphans(lake: &Lake) -> Result<usize, LakeError> {
+    let mut total = HashSet::new();
+    for t in tables::TABLES.iter().filter(|t| t.name != "files") {
+        let sql = format!("SELECT DISTINCT file_sha256 FROM {} WHERE file_sha256 NOT IN (SELECT sha256 FROM files WHERE status IN ('ingested', 'truncated'))", t.name);
+        let b = lake.query(&[t.name, "files"], &sql).await?;
+        let shas: Vec<String> = strings(&b, 0).into_iter().flatten().collect();
+        lake.delete_files(t, &shas).await?;
+        total.extend(shas);
+    }
+    Ok(total.len())
+}
+
+/// Ingests `files` into the lake at `location`.
+pub async fn ingest(
+    location: &str,
+    files: &[PathBuf],
+    opts: &IngestOptions,
+    progress: &(dyn Fn(&Progress) + Sync),
+) -> Result<Vec<FileReport>, IngestError> {
+    let lake = Lake::open(location)?;
+    let _guard = lock(&lake)?;
+    for t in tables::TABLES {
+        lake.table(t).await?;
+    }
+    clean_orphans(&lake).await?;
+    let known = registry(&lake).await?;
+    let runs = lake.query(&["runs", "files"], "SELECT run_id, source_file FROM runs WHERE file_sha256 IN (SELECT sha256 FROM files WHERE status IN ('ingested', 'truncated'))").await?;
+    let mut known_runs: HashMap<String, String> =
+        strings(&runs, 0).into_iter().zip(strings(&runs, 1)).filter_map(|(r, f)| Some((r?, f?))).collect();
+    let mut done: HashSet<String> =
+        known.iter().filter(|(_, st)| *st == "ingested" || *st == "truncated").map(|(s, _)| s.clone()).collect();
+    let sizes: Vec<u64> = files.iter().map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0)).collect();
+    let mut prog = Progress { files_total: files.len(), bytes_total: sizes.iter().sum(), ..Default::default() };
+    progress(&prog);
+    let mut reports = vec![];
+    let batch_id = format!(
+        "{}-{}",
+        std::process::id(),
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0)
+    );
+    for (chunk_i, chunk) in files.chunks(opts.batch_files.max(1)).enumerate() {
+        let mut pending: BTreeMap<&'static str, Vec<RecordBatch>> = BTreeMap::new();
+        let mut pending_rows = 0usize;
+        let mut batch_reports: Vec<FileReport> = vec![];
+        for (i, path) in chunk.iter().enumerate() {
+            let size = sizes[chunk_i * opts.batch_files.max(1) + i];
+            let name = path.display().to_string();
+            let mut report = FileReport {
+                path: name.clone(),
+                sha256: String::new(),
+                size,
+                status: FileStatus::Skipped,
+                run_id: None,
+                rows: BTreeMap::new(),
+                malformed: vec![],
+            };
+            match sha256_file(path) {
+                Err(e) => report.status = FileStatus::Failed(format!("{name}: cannot read: {e}")),
+                Ok((sha, _)) if done.contains(&sha) => report.sha256 = sha,
+                Ok((sha, _)) => {
+                    report.sha256 = sha.clone();
+                    let f = match std::fs::File::open(path) {
+                        Ok(f) => f,
+                        Err(e) => {
+                            report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
+                            batch_reports.push(report);
+                            continue;
+                        }
+                    };
+                    let mut spill: Vec<(&'static str, RecordBatch)> = vec![];
+                    let mut flush = |rows: &mut BTreeMap<&'static str, Rows>| {
+                        for (t, r) in rows.iter_mut() {
+                            if let Some(b) = r.finish() {
+                                spill.push((t, b));
+                            }
+                        }
+                    };
+                    let mut d = decode::decode(f, &name, &sha, opts.max_buffered_rows, &mut flush);
+                    flush(&mut d.rows);
+                    report.run_id = d.run_id.clone();
+                    report.malformed = d.malformed.clone();
+                    match (&d.verdict, &d.run_id) {
+                        (decode::Verdict::Corrupt { at, message }, _) => {
+                            report.status = FileStatus::Failed(format!("{name}: byte {at}: {message}"))
+                        }
+                        (_, Some(r)) if known_runs.contains_key(r) => {
+                            report.status = FileStatus::DuplicateRun(format!(
+                                "{name}: run {r} was already ingested from {}",
+                                known_runs[r]
+                            ))
+                        }
+                        (v, _) => {
+                            report.status = match v {
+                                decode::Verdict::Truncated { at } => FileStatus::Truncated(format!(
+                                    "{name}: cut off at byte {size}; ingested what the file held up to byte {at}"
+                                )),
+                                _ => FileStatus::Ingested,
+                            };
+                            report.rows = d.counts.clone();
+                            if let Some(r) = &d.run_id {
+                                known_runs.insert(r.clone(), name.clone());
+                            }
+                            done.insert(sha.clone());
+                            for (t, b) in spill {
+                                pending_rows += b.num_rows();
+                                pending.entry(t).or_default().push(b);
+                            }
+                        }
+                    }
+                }
+            }
+            batch_reports.push(report);
+            if pending_rows >= opts.max_buffered_rows {
+                write_pending(&lake, &mut pending).await?;
+                pending_rows = 0;
+            }
+            prog.files_done += 1;
+            prog.bytes_done += size;
+            progress(&prog);
+        }
+        write_pending(&lake, &mut pending).await?;
+        // the commit point: register the batch's files
+        let mut reg = Rows::new(&FILES);
+        let now_us = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_micros() as i64)
+            .unwrap_or(0);
+        for r in &batch_reports {
+            let (status, error) = match &r.status {
+                FileStatus::Ingested => ("ingested", None),
+                FileStatus::Truncated(e) => ("truncated", Some(e.clone())),
+                FileStatus::Failed(e) => ("failed", Some(e.clone())),
+                FileStatus::DuplicateRun(e) => ("duplicate_run", Some(e.clone())),
+                FileStatus::Skipped => continue,
+            };
+            if r.sha256.is_empty() {
+                continue;
+            }
+            let rows_json = serde_json::to_string(&r.rows).unwrap_or_default();
+            reg.push(&[
+                Val::Str(Some(&r.sha256)),
+                Val::Str(Some(&r.path)),
+                Val::Int(Some(r.size as i64)),
+                Val::Str(Some(status)),
+                Val::String(error),
+                Val::Str(r.run_id.as_deref()),
+                Val::String(Some(rows_json)),
+                Val::Str(Some(&batch_id)),
+                Val::TimeUs(now_us),
+            ]);
+        }
+        if let Some(b) = reg.finish() {
+            lake.append(&FILES, vec![b]).await?;
+        }
+        reports.extend(batch_reports);
+    }
+    Ok(reports)
+}
+
+async fn write_pending(lake: &Lake, pending: &mut BTreeMap<&'static str, Vec<RecordBatch>>) -> Result<(), LakeError> {
+    for (t, batches) in std::mem::take(pending) {
+        let table = tables::table(t).expect("known table");
+        lake.append(table, batches).await?;
+    }
+    Ok(())
+}
+
+/// Row counts of every table's visible rows (files registered as ingested or truncated).
+pub async fn row_counts(location: &str) -> Result<Vec<(&'static str, u64)>, LakeError> {
+    let lake = Lake::open(location)?;
+    let mut out = vec![];
+    for t in tables::TABLES {
+        let sql = if t.name == "files" {
+            "SELECT COUNT(*) FROM files".to_string()
+        } else {
+            format!("SELECT COUNT(*) FROM {} WHERE file_sha256 IN (SELECT sha256 FROM files WHERE status IN ('ingested', 'truncated'))", t.name)
+        };
+        let names: &[&str] = if t.name == "files" { &["files"] } else { &[t.name, "files"] };
+        let b = lake.query(names, &sql).await?;
+        let n = b
+            .first()
+            .and_then(|b| {
+                deltalake::arrow::compute::cast(b.column(0), &deltalake::arrow::datatypes::DataType::Int64).ok()
+            })
+            .map(|c| c.as_primitive::<deltalake::arrow::datatypes::Int64Type>().value(0) as u64)
+            .unwrap_or(0);
+        out.push((t.name, n));
+    }
+    Ok(out)
+}

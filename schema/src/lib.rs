@@ -26,6 +26,7 @@ pub mod log;
 pub mod logread;
 pub mod plan;
 pub mod recorder;
+pub mod tables;
 
 pub use diag::{Diagnostic, Diagnostics, LoadError, Severity};
 pub use graph::SkillGraph;

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod demo;
 pub mod execute;
 pub mod graph;
+pub mod ingest;
 pub mod input;
 pub mod inspect;
 pub mod plan;
@@ -39,6 +40,11 @@ pub enum Command {
     Execute(execute::ExecuteArgs),
     /// Re-execute simulated runs from their logs and check the new logs match (determinism).
     Replay(replay::ReplayArgs),
+    /// Ingest MCAP run logs into the lake's Delta tables (exactly once per file).
+    Ingest(ingest::IngestArgs),
+    /// Lake maintenance: info.
+    #[command(subcommand)]
+    Lake(ingest::LakeCommand),
     /// Benchmarks (planning time, …); build with --release.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -57,5 +63,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Simulate(a) => simulate::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Execute(a) => execute::run(a),
+        Command::Ingest(a) => ingest::run(a),
+        Command::Lake(c) => ingest::run_lake(c),
     }
 }

@@ -1,0 +1,347 @@
+//! One MCAP file → rows of every table, streaming, with damage classified.
+
+use crate::rows::{Rows, Val};
+use schema::log::{
+    self, ChannelKind, InvocationEnd, JointCommand, JointStates, Log, Perception, RunEvent, RunEventKind, Wrench,
+};
+use schema::logread::{read_log_with, read_summary_declarations, LogItem};
+use schema::tables;
+use std::collections::BTreeMap;
+use std::io::{Read, Seek};
+
+/// How a file ended up.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Read to the end.
+    Complete,
+    /// Cut off: what it held up to `at` is ingested.
+    Truncated {
+        /// Offset just past the last whole record.
+        at: u64,
+    },
+    /// Damaged or not MCAP: rejected.
+    Corrupt {
+        /// Byte offset of the first problem.
+        at: u64,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// All rows of one file, by table name.
+pub struct Decoded {
+    /// Rows per table (registry excluded).
+    pub rows: BTreeMap<&'static str, Rows>,
+    /// Damage classification.
+    pub verdict: Verdict,
+    /// Run id from the metadata.
+    pub run_id: Option<String>,
+    /// Payloads that did not parse as their schema's type and were kept in `messages`.
+    pub malformed: Vec<String>,
+    /// Rows per table.
+    pub counts: BTreeMap<&'static str, usize>,
+}
+
+fn date_of(ns: u64) -> String {
+    // days since the epoch → civil date (Howard Hinnant's algorithm)
+    let z = (ns / 86_400_000_000_000) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    format!("{:04}-{:02}-{:02}", if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+/// Decodes `src` (a file's bytes, seekable) into rows; `flush` is called with the tables whose
+/// builders grew past `max_rows` so memory stays bounded.
+pub fn decode<R: Read + Seek>(
+    mut src: R,
+    path: &str,
+    sha256: &str,
+    max_rows: usize,
+    flush: &mut dyn FnMut(&mut BTreeMap<&'static str, Rows>),
+) -> Decoded {
+    let decl = read_summary_declarations(&mut src).unwrap_or_default();
+    let mut rows: BTreeMap<&'static str, Rows> =
+        tables::TABLES.iter().filter(|t| t.name != "files").map(|t| (t.name, Rows::new(t))).collect();
+    let mut counts: BTreeMap<&'static str, usize> = BTreeMap::new();
+    let mut run_md: BTreeMap<String, String> = BTreeMap::new();
+    let mut run_end: Option<RunEvent> = None;
+    let mut malformed = vec![];
+    let mut first_ns: Option<u64> = None;
+    let mut pending_runs = 0usize;
+    let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| {
+        match item {
+            LogItem::Metadata { name, map } if name == log::RUN_METADATA => run_md = map.clone(),
+            LogItem::Metadata { .. } | LogItem::Attachment { .. } => {}
+            LogItem::Message { channel, log_time, data } => {
+                let start = run_md
+                    .get("start_time_ns")
+                    .and_then(|s| s.parse::<u64>().ok())
+                    .unwrap_or(*first_ns.get_or_insert(log_time));
+                let date = date_of(start);
+                let run_id = run_md.get("run_id").cloned();
+                let rid = run_id.as_deref().unwrap_or("");
+                let robot = channel.kind.and_then(|k| log::robot_of_topic(k, &channel.topic)).unwrap_or_default();
+                let ns = log_time as i64;
+                let mut keep_raw = channel.kind.is_none() || run_id.is_none();
+                let mut parsed = true;
+                macro_rules! parse {
+                    ($t:ty) => {
+                        match serde_json::from_slice::<$t>(data) {
+                            Ok(v) => Some(v),
+                            Err(e) => {
+                                malformed.push(format!("{path}: {} at {log_time} ns: {e}", channel.topic));
+                                parsed = false;
+                                None
+                            }
+                        }
+                    };
+                }
+                if !keep_raw {
+                    match channel.kind.unwrap() {
+                        ChannelKind::InvocationEnd => {
+                            if let Some(ev) = parse!(InvocationEnd) {
+                                let i = &ev.info;
+                                let ctx = |k: &str| i.context.get(k);
+                                let inv = rows.get_mut("invocations").unwrap();
+                                inv.push(&[
+                                    Val::Str(Some(rid)),
+                                    Val::Int(Some(i.invocation_id as i64)),
+                                    Val::Int(i.parent_id.map(|p| p as i64)),
+                                    Val::Int(i.step_index.map(i64::from)),
+                                    Val::Str(Some(match i.kind {
+                                        log::InvocationKind::Atomic => "atomic",
+                                        log::InvocationKind::Meta => "meta",
+                                    })),
+                                    Val::Str(Some(&i.skill)),
+                                    Val::Str(Some(&i.verb)),
+                                    Val::Str(i.meta_skill.as_deref()),
+                                    Val::Str(Some(i.robots.first().map(String::as_str).unwrap_or(""))),
+                                    Val::Strs(i.robots.clone()),
+                                    Val::Str(i.object.as_deref()),
+                                    Val::Str(i.brick.as_deref()),
+                                    Val::Str(i.policy.as_deref()),
+                                    Val::String(Some(serde_json::Value::Object(i.params.clone()).to_string())),
+                                    Val::Int(Some(ev.start_ns as i64)),
+                                    Val::Int(Some(ev.end_ns as i64)),
+                                    Val::F64(Some(ev.duration_ns as f64 / 1e9)),
+                                    Val::Str(Some(ev.outcome.as_str())),
+                                    Val::Str(ev.failure_mode.as_deref()),
+                                    Val::Bool(ev.detected),
+                                    Val::F64(i.predicted_p_fail),
+                                    Val::Int(ctx("layer").and_then(|v| v.as_i64())),
+                                    Val::Bool(ctx("supported").and_then(|v| v.as_bool())),
+                                    Val::Int(ctx("brick_uses").and_then(|v| v.as_i64())),
+                                    Val::Int(ctx("attempt").and_then(|v| v.as_i64())),
+                                    Val::Bool(ctx("cluttered").and_then(|v| v.as_bool())),
+                                    Val::String(Some(serde_json::Value::Object(i.context.clone()).to_string())),
+                                    Val::Str(Some(sha256)),
+                                    Val::Str(Some(&date)),
+                                ]);
+                                *counts.entry("invocations").or_default() += 1;
+                                let cond = rows.get_mut("conditions").unwrap();
+                                for (phase, list) in [("pre", &ev.pre), ("post", &ev.post)] {
+                                    for c in list {
+                                        let pred =
+                                            c.name.trim_start_matches('!').split('(').next().unwrap_or("").to_string();
+                                        cond.push(&[
+                                            Val::Str(Some(rid)),
+                                            Val::Int(Some(i.invocation_id as i64)),
+                                            Val::Str(Some(phase)),
+                                            Val::Str(Some(&c.name)),
+                                            Val::String(Some(pred)),
+                                            Val::Bool(Some(c.passed)),
+                                            Val::F64(c.value),
+                                            Val::Str(Some(sha256)),
+                                            Val::Str(Some(&date)),
+                                        ]);
+                                        *counts.entry("conditions").or_default() += 1;
+                                    }
+                                }
+                            }
+                        }
+                        ChannelKind::InvocationStart => {
+                            // the end event repeats everything; a start without an end is an
+                            // invocation that never finished (cut off) and is not a row
+                        }
+                        ChannelKind::Run => {
+                            if let Some(ev) = parse!(RunEvent) {
+                                if ev.event == RunEventKind::End {
+                                    run_end = Some(ev);
+                                }
+                            }
+                        }
+                        ChannelKind::JointStates => {
+                            if let Some(m) = parse!(JointStates) {
+                                let names: Vec<String> = m.joints.iter().map(|j| j.name.clone()).collect();
+                                let p: Vec<f64> = m.joints.iter().map(|j| j.position).collect();
+                                let v: Vec<f64> = m.joints.iter().map(|j| j.velocity).collect();
+                                let e: Vec<f64> = m.joints.iter().map(|j| j.effort).collect();
+                                rows.get_mut("joint_states").unwrap().push(&[
+                                    Val::Str(Some(rid)),
+                                    Val::Str(Some(&robot)),
+                                    Val::Int(m.invocation_id.map(|x| x as i64)),
+                                    Val::Int(Some(ns)),
+                                    Val::Strs(names),
+                                    Val::F64s(&p),
+                                    Val::F64s(&v),
+                                    Val::F64s(&e),
+                                    Val::Str(Some(sha256)),
+                                    Val::Str(Some(&date)),
+                                ]);
+                                *counts.entry("joint_states").or_default() += 1;
+                            }
+                        }
+                        ChannelKind::Wrench => {
+                            if let Some(m) = parse!(Wrench) {
+                                rows.get_mut("wrenches").unwrap().push(&[
+                                    Val::Str(Some(rid)),
+                                    Val::Str(Some(&robot)),
+                                    Val::Int(m.invocation_id.map(|x| x as i64)),
+                                    Val::Int(Some(ns)),
+                                    Val::F64(Some(m.force.x)),
+                                    Val::F64(Some(m.force.y)),
+                                    Val::F64(Some(m.force.z)),
+                                    Val::F64(Some(m.torque.x)),
+                                    Val::F64(Some(m.torque.y)),
+                                    Val::F64(Some(m.torque.z)),
+                                    Val::Str(Some(sha256)),
+                                    Val::Str(Some(&date)),
+                                ]);
+                                *counts.entry("wrenches").or_default() += 1;
+                            }
+                        }
+                        ChannelKind::Command => {
+                            if let Some(m) = parse!(JointCommand) {
+                                rows.get_mut("commands").unwrap().push(&[
+                                    Val::Str(Some(rid)),
+                                    Val::Str(Some(&robot)),
+                                    Val::Int(m.invocation_id.map(|x| x as i64)),
+                                    Val::Int(Some(ns)),
+                                    Val::Str(Some(&m.mode)),
+                                    Val::F64s(&m.positions),
+                                    Val::Str(Some(sha256)),
+                                    Val::Str(Some(&date)),
+                                ]);
+                                *counts.entry("commands").or_default() += 1;
+                            }
+                        }
+                        ChannelKind::Perception => {
+                            if let Some(m) = parse!(Perception) {
+                                rows.get_mut("perception").unwrap().push(&[
+                                    Val::Str(Some(rid)),
+                                    Val::Str(Some(&robot)),
+                                    Val::Int(m.invocation_id.map(|x| x as i64)),
+                                    Val::Int(Some(ns)),
+                                    Val::Str(Some(&m.sensor)),
+                                    Val::Str(Some(&m.kind)),
+                                    Val::F64(m.offset.map(|o| o.x)),
+                                    Val::F64(m.offset.map(|o| o.y)),
+                                    Val::F64(m.offset.map(|o| o.z)),
+                                    Val::F64(m.score),
+                                    Val::Bool(m.label),
+                                    Val::Str(Some(sha256)),
+                                    Val::Str(Some(&date)),
+                                ]);
+                                *counts.entry("perception").or_default() += 1;
+                            }
+                        }
+                        ChannelKind::Log => {
+                            if let Some(m) = parse!(Log) {
+                                rows.get_mut("logs").unwrap().push(&[
+                                    Val::Str(Some(rid)),
+                                    Val::Int(Some(ns)),
+                                    Val::Int(Some(u8::from(m.level) as i64)),
+                                    Val::Str(Some(&m.name)),
+                                    Val::Str(Some(&m.message)),
+                                    Val::Str(Some(sha256)),
+                                    Val::Str(Some(&date)),
+                                ]);
+                                *counts.entry("logs").or_default() += 1;
+                            }
+                        }
+                    }
+                    keep_raw = !parsed;
+                }
+                if keep_raw {
+                    rows.get_mut("messages").unwrap().push(&[
+                        Val::Str(run_id.as_deref()),
+                        Val::Str(Some(&channel.topic)),
+                        Val::Str(Some(&channel.schema_name)),
+                        Val::Str(Some(&channel.schema_encoding)),
+                        Val::Str(Some(&channel.message_encoding)),
+                        Val::Int(Some(i64::from(channel.id))),
+                        Val::Int(Some(ns)),
+                        Val::Bytes(data),
+                        Val::Str(Some(sha256)),
+                        Val::String(Some(date_of(log_time))),
+                    ]);
+                    *counts.entry("messages").or_default() += 1;
+                }
+                if rows.values().any(|r| r.len >= max_rows) {
+                    flush(&mut rows);
+                }
+            }
+        }
+        let _ = &mut pending_runs;
+    });
+    let verdict = if let Some(p) = report.problems.first() {
+        Verdict::Corrupt { at: p.offset, message: p.message.clone() }
+    } else if report.truncated {
+        Verdict::Truncated { at: report.valid_until }
+    } else {
+        Verdict::Complete
+    };
+    // the run row
+    if let Some(run_id) = run_md.get("run_id") {
+        let start: u64 = run_md.get("start_time_ns").and_then(|s| s.parse().ok()).unwrap_or(0);
+        let tags: BTreeMap<String, String> =
+            run_md.get("tags").and_then(|t| serde_json::from_str(t).ok()).unwrap_or_default();
+        let robots: Vec<String> = run_md
+            .get("robots")
+            .map(|r| r.split(',').filter(|s| !s.is_empty()).map(String::from).collect())
+            .unwrap_or_default();
+        let g = |k: &str| run_md.get(k).cloned().filter(|s| !s.is_empty());
+        let truncated = matches!(verdict, Verdict::Truncated { .. });
+        rows.get_mut("runs").unwrap().push(&[
+            Val::Str(Some(run_id)),
+            Val::String(g("design")),
+            Val::Int(run_md.get("seed").and_then(|s| s.parse::<u64>().ok()).map(|s| s as i64)),
+            Val::String(g("plan_id")),
+            Val::String(g("skill_graph_hash")),
+            Val::String(g("evaluator_version")),
+            Val::String(g("software_version")),
+            Val::String(tags.get("mode").cloned()),
+            Val::Strs(robots),
+            Val::String(g("tags")),
+            Val::Int(Some(start as i64)),
+            Val::TimeUs((start / 1000) as i64),
+            Val::Int(run_end.as_ref().map(|e| e.time_ns as i64)),
+            Val::Str(run_end.as_ref().and_then(|e| e.outcome).map(|o| o.as_str())),
+            Val::Int(run_end.as_ref().and_then(|e| e.survival_length).map(i64::from)),
+            Val::Int(run_end.as_ref().and_then(|e| e.steps_total).map(i64::from)),
+            Val::String(run_end.as_ref().and_then(|e| e.reason.clone())),
+            Val::Str(Some(path)),
+            Val::Str(Some(sha256)),
+            Val::Bool(Some(truncated)),
+            Val::String(Some(date_of(start))),
+        ]);
+        *counts.entry("runs").or_default() += 1;
+    }
+    Decoded { rows, verdict, run_id: run_md.get("run_id").cloned(), malformed, counts }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn civil_dates() {
+        assert_eq!(super::date_of(0), "1970-01-01");
+        assert_eq!(super::date_of(1_767_225_600_000_000_000), "2026-01-01");
+        assert_eq!(super::date_of(951_782_400_000_000_000), "2000-02-29");
+    }
+}

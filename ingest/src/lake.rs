@@ -1,0 +1,191 @@
+//! The lake: one Delta table per `schema::tables` table under a root directory or URL.
+
+use deltalake::arrow::array::RecordBatch;
+use deltalake::datafusion::prelude::SessionContext;
+use deltalake::kernel::engine::arrow_conversion::TryIntoKernel;
+use deltalake::kernel::StructType;
+use deltalake::parquet::basic::{Compression, ZstdLevel};
+use deltalake::parquet::file::properties::{EnabledStatistics, WriterProperties};
+use deltalake::protocol::SaveMode;
+use deltalake::DeltaTable;
+use schema::tables::{self, Table};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// Errors of lake operations, naming the table.
+#[derive(Debug, thiserror::Error)]
+pub enum LakeError {
+    /// A Delta operation failed.
+    #[error("table {table}: {source}")]
+    Delta {
+        /// The table.
+        table: String,
+        /// The error.
+        source: deltalake::DeltaTableError,
+    },
+    /// A query failed.
+    #[error("query on {table}: {message}")]
+    Query {
+        /// The table(s).
+        table: String,
+        /// The error.
+        message: String,
+    },
+    /// The lake location is unusable.
+    #[error("lake {0}")]
+    Location(String),
+}
+
+/// A lake root.
+#[derive(Debug, Clone)]
+pub struct Lake {
+    /// The root URL (`file:///…/` for local lakes).
+    pub url: url::Url,
+    /// The local directory, for local lakes.
+    pub local: Option<PathBuf>,
+}
+
+fn delta(table: &str) -> impl FnOnce(deltalake::DeltaTableError) -> LakeError + '_ {
+    move |source| LakeError::Delta { table: table.to_string(), source }
+}
+
+impl Lake {
+    /// Opens (creating the directory of) a lake: a local path, or a URL (`s3://…`, `file://…`)
+    /// whose object store is configured from the environment.
+    pub fn open(location: &str) -> Result<Lake, LakeError> {
+        if location.contains("://") {
+            let mut s = location.to_string();
+            if !s.ends_with('/') {
+                s.push('/');
+            }
+            let url = url::Url::parse(&s).map_err(|e| LakeError::Location(format!("{location}: {e}")))?;
+            let local = (url.scheme() == "file").then(|| url.to_file_path().ok()).flatten();
+            if let Some(p) = &local {
+                std::fs::create_dir_all(p).map_err(|e| LakeError::Location(format!("{}: {e}", p.display())))?;
+            }
+            return Ok(Lake { url, local });
+        }
+        let p = PathBuf::from(location);
+        std::fs::create_dir_all(&p).map_err(|e| LakeError::Location(format!("{location}: {e}")))?;
+        let abs = p.canonicalize().map_err(|e| LakeError::Location(format!("{location}: {e}")))?;
+        let url = url::Url::from_directory_path(&abs)
+            .map_err(|_| LakeError::Location(format!("{location}: not a directory path")))?;
+        Ok(Lake { url, local: Some(abs) })
+    }
+
+    /// URL of a table.
+    pub fn table_url(&self, name: &str) -> url::Url {
+        self.url.join(&format!("{name}/")).expect("table names are URL-safe")
+    }
+
+    /// Opens a table, creating it (empty, with its schema and partitioning) if absent.
+    pub async fn table(&self, t: &Table) -> Result<DeltaTable, LakeError> {
+        if let Some(root) = &self.local {
+            let dir = root.join(t.name);
+            std::fs::create_dir_all(&dir).map_err(|e| LakeError::Location(format!("{}: {e}", dir.display())))?;
+        }
+        let mut table = DeltaTable::try_from_url(self.table_url(t.name)).await.map_err(delta(t.name))?;
+        if table.version().is_none() {
+            let schema: StructType = (&t.arrow_schema())
+                .try_into_kernel()
+                .map_err(|e| LakeError::Delta { table: t.name.into(), source: e.into() })?;
+            let created = table
+                .create()
+                .with_table_name(t.name)
+                .with_comment(t.doc)
+                .with_columns(schema.fields().cloned())
+                .with_partition_columns(t.partition_by.iter().copied())
+                .with_save_mode(SaveMode::Ignore)
+                .await;
+            match created {
+                Ok(tb) => table = tb,
+                // another process created it first
+                Err(_) => table = deltalake::open_table(self.table_url(t.name)).await.map_err(delta(t.name))?,
+            }
+            if table.version().is_none() {
+                table.load().await.map_err(delta(t.name))?;
+            }
+        }
+        Ok(table)
+    }
+
+    /// Appends batches to a table in one Delta commit (zstd Parquet with page statistics).
+    pub async fn append(&self, t: &Table, batches: Vec<RecordBatch>) -> Result<(), LakeError> {
+        if batches.iter().all(|b| b.num_rows() == 0) {
+            return Ok(());
+        }
+        let table = self.table(t).await?;
+        let props = WriterProperties::builder()
+            .set_compression(Compression::ZSTD(ZstdLevel::default()))
+            .set_statistics_enabled(EnabledStatistics::Page)
+            .build();
+        table
+            .write(batches)
+            .with_save_mode(SaveMode::Append)
+            .with_partition_columns(t.partition_by.iter().copied())
+            .with_writer_properties(props)
+            .await
+            .map_err(delta(t.name))?;
+        Ok(())
+    }
+
+    /// A DataFusion session with the named tables registered under their names.
+    pub async fn session(&self, names: &[&str]) -> Result<SessionContext, LakeError> {
+        let ctx = SessionContext::new();
+        for name in names {
+            let t = tables::table(name).ok_or_else(|| LakeError::Location(format!("no table {name}")))?;
+            let table = self.table(t).await?;
+            table.update_datafusion_session(&ctx.state()).map_err(delta(name))?;
+            let provider = table
+                .table_provider()
+                .await
+                .map_err(|e| LakeError::Query { table: name.to_string(), message: e.to_string() })?;
+            ctx.register_table(*name, provider)
+                .map_err(|e| LakeError::Query { table: name.to_string(), message: e.to_string() })?;
+        }
+        Ok(ctx)
+    }
+
+    /// Runs a query over the named tables and returns its batches.
+    pub async fn query(&self, names: &[&str], sql: &str) -> Result<Vec<RecordBatch>, LakeError> {
+        let ctx = self.session(names).await?;
+        let err = |e: deltalake::datafusion::error::DataFusionError| LakeError::Query {
+            table: names.join(", "),
+            message: e.to_string(),
+        };
+        ctx.sql(sql).await.map_err(err)?.collect().await.map_err(err)
+    }
+
+    /// Deletes rows of a table whose `file_sha256` is one of `shas` (orphans of an interrupted batch).
+    pub async fn delete_files(&self, t: &Table, shas: &[String]) -> Result<(), LakeError> {
+        if shas.is_empty() {
+            return Ok(());
+        }
+        let table = self.table(t).await?;
+        let list = shas
+            .iter()
+            .filter(|s| s.chars().all(|c| c.is_ascii_hexdigit()))
+            .map(|s| format!("'{s}'"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        table.delete().with_predicate(format!("file_sha256 IN ({list})")).await.map_err(delta(t.name))?;
+        Ok(())
+    }
+
+    /// Current version of every table (None when not created yet).
+    pub async fn versions(&self) -> Result<Vec<(&'static str, Option<u64>)>, LakeError> {
+        let mut out = vec![];
+        for t in tables::TABLES {
+            if self.local.as_ref().is_some_and(|r| !r.join(t.name).exists()) {
+                out.push((t.name, None));
+                continue;
+            }
+            let table = DeltaTable::try_from_url(self.table_url(t.name)).await.map_err(delta(t.name))?;
+            out.push((t.name, table.version().map(|v| v as u64)));
+        }
+        Ok(out)
+    }
+}
+
+/// Shared handle.
+pub type LakeRef = Arc<Lake>;

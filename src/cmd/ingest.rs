@@ -1,0 +1,118 @@
+//! `skillbase ingest PATH… --lake DIR` and `skillbase lake info`.
+
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use ingest::{FileStatus, IngestOptions};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `ingest`.
+#[derive(Debug, Args)]
+pub struct IngestArgs {
+    /// MCAP files or directories (searched recursively for *.mcap).
+    #[arg(value_name = "PATH", required = true)]
+    pub paths: Vec<PathBuf>,
+    /// The lake: a directory (created if absent) or a URL (s3://bucket/prefix with the object
+    /// store configured from the environment, file:///…).
+    #[arg(long, default_value = "skillbase-lake", env = "SKILLBASE_LAKE")]
+    pub lake: String,
+    /// Files per batch (one commit per table per batch).
+    #[arg(long, default_value_t = 64)]
+    pub batch_files: usize,
+}
+
+/// Lake maintenance.
+#[derive(Debug, Subcommand)]
+pub enum LakeCommand {
+    /// Tables, Delta versions and visible row counts.
+    Info(LakeArgs),
+}
+
+/// Arguments of lake maintenance commands.
+#[derive(Debug, Args)]
+pub struct LakeArgs {
+    /// The lake.
+    #[arg(long, default_value = "skillbase-lake", env = "SKILLBASE_LAKE")]
+    pub lake: String,
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread().enable_all().build()?)
+}
+
+/// Runs `ingest`; exit code 1 if any file failed.
+pub fn run(a: IngestArgs) -> anyhow::Result<ExitCode> {
+    let files = ingest::collect_files(&a.paths);
+    if files.is_empty() {
+        anyhow::bail!(
+            "no .mcap files under {}",
+            a.paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        );
+    }
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} ingesting [{bar:30}] {bytes}/{total_bytes} {msg} {elapsed_precise}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let opts = IngestOptions { batch_files: a.batch_files, ..Default::default() };
+    let reports = runtime()?.block_on(ingest::ingest(&a.lake, &files, &opts, &|p| {
+        bar.set_length(p.bytes_total);
+        bar.set_position(p.bytes_done);
+        bar.set_message(format!("{}/{} files", p.files_done, p.files_total));
+    }))?;
+    bar.finish_and_clear();
+    let (mut new, mut skipped, mut failed, mut truncated, mut dup) = (0, 0, 0, 0, 0);
+    let mut rows: std::collections::BTreeMap<&str, usize> = Default::default();
+    for r in &reports {
+        match &r.status {
+            FileStatus::Ingested => new += 1,
+            FileStatus::Truncated(m) => {
+                new += 1;
+                truncated += 1;
+                eprintln!("warning: {m}");
+            }
+            FileStatus::Skipped => skipped += 1,
+            FileStatus::DuplicateRun(m) => {
+                dup += 1;
+                eprintln!("warning: {m} (not ingested again)");
+            }
+            FileStatus::Failed(m) => {
+                failed += 1;
+                eprintln!("error: {m}");
+            }
+        }
+        for m in r.malformed.iter().take(3) {
+            eprintln!("warning: payload kept in `messages` (does not parse as its schema): {m}");
+        }
+        for (t, n) in &r.rows {
+            *rows.entry(t).or_default() += n;
+        }
+    }
+    println!("{} file(s): {new} new ({truncated} truncated), {skipped} already in the lake, {dup} duplicate run(s), {failed} failed → {}", reports.len(), a.lake);
+    if !rows.is_empty() {
+        println!("rows written: {}", rows.iter().map(|(t, n)| format!("{t} {n}")).collect::<Vec<_>>().join(", "));
+    }
+    Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
+}
+
+/// Runs a lake command.
+pub fn run_lake(c: LakeCommand) -> anyhow::Result<ExitCode> {
+    match c {
+        LakeCommand::Info(a) => {
+            let rt = runtime()?;
+            let (counts, versions) = rt.block_on(async {
+                let counts = ingest::row_counts(&a.lake).await?;
+                let lake = ingest::lake::Lake::open(&a.lake)?;
+                let versions = lake.versions().await?;
+                Ok::<_, ingest::lake::LakeError>((counts, versions))
+            })?;
+            println!("lake {}", a.lake);
+            println!("  {:<14} {:>8} {:>12}", "table", "version", "rows");
+            for ((t, n), (_, v)) in counts.iter().zip(&versions) {
+                println!("  {:<14} {:>8} {:>12}", t, v.map(|v| v.to_string()).unwrap_or_else(|| "-".into()), n);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
