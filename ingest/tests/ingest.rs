@@ -1,0 +1,206 @@
+//! Ingest into a real Delta lake: exactly once, damage, foreign files, interrupted batches.
+
+use deltalake::arrow::array::Array;
+use ingest::{ingest, row_counts, FileStatus, IngestOptions};
+use schema::example::{write_example, ExampleOptions};
+use schema::format::{bundled_design, bundled_graph};
+use schema::recorder::RecorderOptions;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap()
+}
+
+fn example(dir: &Path, design: &str, seed: u64, fail_at: Option<u32>) -> PathBuf {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design(design, &cell.library).unwrap();
+    let path = dir.join(format!("{design}-{seed}.mcap"));
+    let f = std::fs::File::create(&path).unwrap();
+    let opts = ExampleOptions {
+        seed,
+        rate_hz: 20,
+        fail_at,
+        recorder: RecorderOptions { chunk_size: 32 * 1024, ..Default::default() },
+        ..Default::default()
+    };
+    write_example(std::io::BufWriter::new(f), &g, &d, &opts).unwrap();
+    path
+}
+
+fn counts(lake: &str) -> BTreeMap<&'static str, u64> {
+    rt().block_on(row_counts(lake)).unwrap().into_iter().collect()
+}
+
+fn summary(path: &Path) -> schema::logread::RunSummary {
+    schema::logread::summarize(path).unwrap()
+}
+
+#[test]
+fn ingest_twice_gives_identical_rows_and_counts_match_the_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = vec![example(dir.path(), "tower", 1, None), example(dir.path(), "hanger", 2, Some(3))];
+    let lake = dir.path().join("lake").display().to_string();
+    let r = rt().block_on(ingest(&lake, &files, &IngestOptions::default(), &|_| {})).unwrap();
+    assert!(r.iter().all(|f| f.status == FileStatus::Ingested), "{r:?}");
+    let first = counts(&lake);
+    let mut inv = 0u64;
+    let mut joints = 0u64;
+    for f in &files {
+        let s = summary(f);
+        inv += s.ended.values().sum::<u64>();
+        joints +=
+            s.channels.iter().filter(|c| c.schema_name == "foxglove.JointStates").map(|c| c.messages).sum::<u64>();
+    }
+    assert_eq!(first["runs"], 2);
+    assert_eq!(first["invocations"], inv);
+    assert_eq!(first["joint_states"], joints);
+    assert_eq!(first["files"], 2);
+    let again = rt().block_on(ingest(&lake, &files, &IngestOptions::default(), &|_| {})).unwrap();
+    assert!(again.iter().all(|f| f.status == FileStatus::Skipped), "{again:?}");
+    assert_eq!(counts(&lake), first, "nothing duplicated");
+}
+
+#[test]
+fn truncated_corrupt_and_duplicate_files_are_handled_and_the_rest_goes_in() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = example(dir.path(), "tower", 3, None);
+    let full = example(dir.path(), "hanger", 4, None);
+    let bytes = std::fs::read(&full).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let other = example(dir.path(), "overhang", 5, None);
+    let mut b = std::fs::read(&other).unwrap();
+    let summary_mcap = mcap::Summary::read(&b).unwrap().unwrap();
+    let victim = summary_mcap.chunk_indexes[2].clone();
+    b[(victim.chunk_start_offset + victim.chunk_length - 20) as usize] ^= 0xff;
+    let flipped = dir.path().join("flipped.mcap");
+    std::fs::write(&flipped, &b).unwrap();
+    let garbage = dir.path().join("garbage.mcap");
+    std::fs::write(&garbage, b"definitely not an mcap file").unwrap();
+    let lake = dir.path().join("lake").display().to_string();
+    let r = rt()
+        .block_on(ingest(
+            &lake,
+            &[cut.clone(), good.clone(), flipped.clone(), garbage.clone()],
+            &IngestOptions::default(),
+            &|_| {},
+        ))
+        .unwrap();
+    let by: BTreeMap<String, FileStatus> = r
+        .iter()
+        .map(|f| (Path::new(&f.path).file_name().unwrap().to_string_lossy().to_string(), f.status.clone()))
+        .collect();
+    assert!(matches!(by["cut.mcap"], FileStatus::Truncated(_)), "{by:?}");
+    assert_eq!(by["tower-3.mcap"], FileStatus::Ingested);
+    match &by["flipped.mcap"] {
+        FileStatus::Failed(m) => {
+            assert!(m.contains(&format!("byte {}", victim.chunk_start_offset)) && m.contains("flipped.mcap"), "{m}")
+        }
+        s => panic!("flipped: {s:?}"),
+    }
+    match &by["garbage.mcap"] {
+        FileStatus::Failed(m) => assert!(m.contains("byte 0"), "{m}"),
+        s => panic!("garbage: {s:?}"),
+    }
+    let c = counts(&lake);
+    assert_eq!(c["runs"], 2, "the cut run and the good run");
+    let expect = summary(&cut).ended.values().sum::<u64>() + summary(&good).ended.values().sum::<u64>();
+    assert_eq!(c["invocations"], expect);
+    let r = rt().block_on(ingest(&lake, &[full], &IngestOptions::default(), &|_| {})).unwrap();
+    assert!(matches!(r[0].status, FileStatus::DuplicateRun(_)), "{r:?}");
+    assert_eq!(counts(&lake)["runs"], 2);
+}
+
+#[test]
+fn foreign_channels_land_in_messages_without_loss() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("foreign.mcap");
+    let mut w =
+        mcap::WriteOptions::new().create(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+    let sid = w.add_schema("acme.Thing", "jsonschema", br#"{"type":"object"}"#).unwrap();
+    let cid = w.add_channel(sid, "/acme/things", "json", &Default::default()).unwrap();
+    let raw = w.add_channel(0, "/acme/raw", "cbor", &Default::default()).unwrap();
+    let mut payloads = vec![];
+    for i in 0..50u32 {
+        let p = format!(r#"{{"i":{i},"nested":{{"x":[1,2,{i}]}}}}"#).into_bytes();
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: i,
+                log_time: 1_700_000_000_000_000_000 + u64::from(i),
+                publish_time: 0,
+            },
+            &p,
+        )
+        .unwrap();
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: raw,
+                sequence: i,
+                log_time: 1_700_000_000_000_000_000 + u64::from(i),
+                publish_time: 0,
+            },
+            &[0xa1, i as u8],
+        )
+        .unwrap();
+        payloads.push(p);
+    }
+    w.finish().unwrap();
+    drop(w);
+    let lake = dir.path().join("lake").display().to_string();
+    let r = rt().block_on(ingest(&lake, std::slice::from_ref(&path), &IngestOptions::default(), &|_| {})).unwrap();
+    assert_eq!(r[0].status, FileStatus::Ingested, "{r:?}");
+    assert_eq!(counts(&lake)["messages"], 100);
+    let l = ingest::lake::Lake::open(&lake).unwrap();
+    let b = rt()
+        .block_on(l.query(&["messages"], "SELECT payload FROM messages WHERE topic = '/acme/things' ORDER BY log_ns"))
+        .unwrap();
+    let mut got = vec![];
+    for batch in &b {
+        let a =
+            deltalake::arrow::compute::cast(batch.column(0), &deltalake::arrow::datatypes::DataType::Binary).unwrap();
+        let a = deltalake::arrow::array::AsArray::as_binary::<i32>(&a);
+        for i in 0..a.len() {
+            got.push(a.value(i).to_vec());
+        }
+    }
+    assert_eq!(got, payloads, "payloads byte for byte");
+}
+
+#[test]
+fn rows_of_an_interrupted_batch_are_invisible_and_removed_by_the_next_ingest() {
+    let dir = tempfile::tempdir().unwrap();
+    let lake = dir.path().join("lake").display().to_string();
+    let a = example(dir.path(), "tower", 6, None);
+    rt().block_on(ingest(&lake, std::slice::from_ref(&a), &IngestOptions::default(), &|_| {})).unwrap();
+    let before = counts(&lake);
+    // a crash after the data commits but before the registry commit leaves rows with an
+    // unregistered sha256: write such rows directly
+    let b = example(dir.path(), "hanger", 7, None);
+    let l = ingest::lake::Lake::open(&lake).unwrap();
+    let f = std::fs::File::open(&b).unwrap();
+    let mut batches = vec![];
+    let mut d = ingest::decode::decode(f, "crashed.mcap", "deadbeef", 1_000_000, &mut |_| {});
+    for (t, r) in d.rows.iter_mut() {
+        if let Some(batch) = r.finish() {
+            batches.push((*t, batch));
+        }
+    }
+    rt().block_on(async {
+        for (t, batch) in batches {
+            l.append(schema::tables::table(t).unwrap(), vec![batch]).await.unwrap();
+        }
+    });
+    assert_eq!(counts(&lake), before, "unregistered rows are not counted");
+    let raw = rt()
+        .block_on(l.query(&["invocations"], "SELECT file_sha256 FROM invocations WHERE file_sha256 = 'deadbeef'"))
+        .unwrap();
+    assert!(raw.iter().map(|b| b.num_rows()).sum::<usize>() > 0);
+    rt().block_on(ingest(&lake, std::slice::from_ref(&b), &IngestOptions::default(), &|_| {})).unwrap();
+    let raw = rt()
+        .block_on(l.query(&["invocations"], "SELECT file_sha256 FROM invocations WHERE file_sha256 = 'deadbeef'"))
+        .unwrap();
+    assert_eq!(raw.iter().map(|b| b.num_rows()).sum::<usize>(), 0, "orphans deleted");
+    assert_eq!(counts(&lake)["runs"], 2);
+}
