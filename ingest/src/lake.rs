@@ -21,7 +21,7 @@ pub enum LakeError {
         /// The table.
         table: String,
         /// The error.
-        source: deltalake::DeltaTableError,
+        source: Box<deltalake::DeltaTableError>,
     },
     /// A query failed.
     #[error("query on {table}: {message}")]
@@ -46,7 +46,7 @@ pub struct Lake {
 }
 
 fn delta(table: &str) -> impl FnOnce(deltalake::DeltaTableError) -> LakeError + '_ {
-    move |source| LakeError::Delta { table: table.to_string(), source }
+    move |source| LakeError::Delta { table: table.to_string(), source: Box::new(source) }
 }
 
 impl Lake {
@@ -88,7 +88,7 @@ impl Lake {
         if table.version().is_none() {
             let schema: StructType = (&t.arrow_schema())
                 .try_into_kernel()
-                .map_err(|e| LakeError::Delta { table: t.name.into(), source: e.into() })?;
+                .map_err(|e| LakeError::Delta { table: t.name.into(), source: Box::new(e.into()) })?;
             let created = table
                 .create()
                 .with_table_name(t.name)
@@ -181,7 +181,7 @@ impl Lake {
                 continue;
             }
             let table = DeltaTable::try_from_url(self.table_url(t.name)).await.map_err(delta(t.name))?;
-            out.push((t.name, table.version().map(|v| v as u64)));
+            out.push((t.name, table.version()));
         }
         Ok(out)
     }

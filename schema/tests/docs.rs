@@ -34,3 +34,27 @@ fn every_documented_predicate_exists() {
         );
     }
 }
+
+#[test]
+fn tables_doc_matches_schema() {
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/tables.md")).unwrap();
+    assert_eq!(
+        section(&doc, "tables"),
+        schema::tables::tables_markdown(),
+        "regenerate docs/tables.md from schema::tables (SKILLBASE_REGEN_DOCS=1 cargo test -p schema --test docs)"
+    );
+}
+
+#[test]
+fn regenerate_docs_when_asked() {
+    if std::env::var_os("SKILLBASE_REGEN_DOCS").is_none() {
+        return;
+    }
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/tables.md");
+    let doc = std::fs::read_to_string(path).unwrap();
+    let begin = "<!-- BEGIN GENERATED: tables -->\n";
+    let end = "<!-- END GENERATED: tables -->";
+    let a = doc.find(begin).unwrap() + begin.len();
+    let b = doc.find(end).unwrap();
+    std::fs::write(path, format!("{}{}{}", &doc[..a], schema::tables::tables_markdown(), &doc[b..])).unwrap();
+}
