@@ -25,10 +25,45 @@ fn shared_aidf() -> Option<PathBuf> {
     }
 }
 
+/// A scripted example run of a bundled design with its plan attached (fast, deterministic).
 fn demo(dir: &Path, design: &str) -> PathBuf {
-    let o = skillbase(&["demo", "--out", dir.to_str().unwrap(), "--design", design, "--rate-hz", "50"]);
-    assert!(o.status.success(), "{}", text(&o));
-    dir.join(format!("example-{design}-seed1.mcap"))
+    let (g, cell) = schema::format::bundled_graph();
+    let d = schema::format::bundled_design(design, &cell.library).unwrap();
+    let (plan, _) =
+        planner::plan(&g, &cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
+            .unwrap();
+    let path = dir.join(format!("example-{design}-seed1.mcap"));
+    let opts = schema::example::ExampleOptions {
+        rate_hz: 50,
+        plan: Some((plan.plan_id.clone(), serde_json::to_value(&plan).unwrap())),
+        ..Default::default()
+    };
+    schema::example::write_example(std::io::BufWriter::new(std::fs::File::create(&path).unwrap()), &g, &d, &opts)
+        .unwrap();
+    path
+}
+
+#[test]
+fn demo_plans_simulates_ingests_and_inspects() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_skillbase"))
+        .args(["demo", "--runs", "2"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("2. planned \"hanger\""), "{t}");
+    assert!(t.contains("4. ingested into the Delta lake skillbase-lake: 2 new file(s)"), "{t}");
+    assert!(t.contains("runs 2,"), "{t}");
+    assert!(dir.path().join("skillbase-lake/runs/_delta_log").is_dir());
+    // the second time, nothing new lands
+    let o = Command::new(env!("CARGO_BIN_EXE_skillbase"))
+        .args(["demo", "--runs", "2"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(text(&o).contains("0 new file(s), 2 already there"), "{}", text(&o));
 }
 
 #[test]
