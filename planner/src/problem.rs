@@ -152,6 +152,11 @@ fn lifted(p: [f64; 3], dz: f64) -> [f64; 3] {
     [p[0], p[1], p[2] + dz]
 }
 
+/// Memo key of an IK query: 10 µm and 0.1 mrad resolution.
+fn memo_key(arm: usize, xyz: [f64; 3], yaw: f64, down: bool) -> (usize, [i64; 4], bool) {
+    (arm, [(xyz[0] * 1e5) as i64, (xyz[1] * 1e5) as i64, (xyz[2] * 1e5) as i64, (yaw * 1e4) as i64], down)
+}
+
 struct IkCache<'c> {
     arms: &'c [Arm],
     memo: HashMap<(usize, [i64; 4], bool), Option<Vec<f64>>>,
@@ -169,8 +174,7 @@ impl IkCache<'_> {
         near: &Option<Vec<f64>>,
     ) -> Option<Vec<f64>> {
         let Some(seed) = near else { return None };
-        let key =
-            (arm, [(xyz[0] * 1e5) as i64, (xyz[1] * 1e5) as i64, (xyz[2] * 1e5) as i64, (yaw * 1e4) as i64], down);
+        let key = memo_key(arm, xyz, yaw, down);
         if let Some(v) = self.memo.get(&key) {
             return v.clone();
         }
@@ -186,8 +190,7 @@ impl IkCache<'_> {
     }
 
     fn solve(&mut self, arm: usize, xyz: [f64; 3], yaw: f64, down: bool) -> Option<Vec<f64>> {
-        let key =
-            (arm, [(xyz[0] * 1e5) as i64, (xyz[1] * 1e5) as i64, (xyz[2] * 1e5) as i64, (yaw * 1e4) as i64], down);
+        let key = memo_key(arm, xyz, yaw, down);
         if let Some(v) = self.memo.get(&key) {
             return v.clone();
         }
