@@ -164,7 +164,7 @@ struct IkCache<'c> {
 
 impl IkCache<'_> {
     /// Solves a pose near an already solved one (e.g. an approach 2 cm from its contact pose),
-    /// seeding from that solution first.
+    /// seeding from that solution first; None when there is no solution to start from.
     fn solve_near(
         &mut self,
         arm: usize,
@@ -173,32 +173,35 @@ impl IkCache<'_> {
         down: bool,
         near: &Option<Vec<f64>>,
     ) -> Option<Vec<f64>> {
-        let Some(seed) = near else { return None };
-        let key = memo_key(arm, xyz, yaw, down);
-        if let Some(v) = self.memo.get(&key) {
-            return v.clone();
-        }
-        let a = &self.arms[arm];
-        let target = tool_pose(xyz, yaw, down);
-        let alt = tool_pose(xyz, yaw + std::f64::consts::PI, down);
-        let r = a
-            .ik(&target, std::slice::from_ref(seed))
-            .or_else(|| a.ik(&alt, std::slice::from_ref(seed)))
-            .or_else(|| self.solve(arm, xyz, yaw, down));
-        self.memo.insert(key, r.clone());
-        r
+        let seed = near.as_ref()?;
+        self.solve_seeded(arm, xyz, yaw, down, Some(seed))
     }
 
     fn solve(&mut self, arm: usize, xyz: [f64; 3], yaw: f64, down: bool) -> Option<Vec<f64>> {
+        self.solve_seeded(arm, xyz, yaw, down, None)
+    }
+
+    /// Memoized IK: from `seed` first (if any), then from the arm's default seeds; the tool
+    /// turned by 180° about its axis grips the same brick, so that yaw is tried too.
+    fn solve_seeded(
+        &mut self,
+        arm: usize,
+        xyz: [f64; 3],
+        yaw: f64,
+        down: bool,
+        seed: Option<&Vec<f64>>,
+    ) -> Option<Vec<f64>> {
         let key = memo_key(arm, xyz, yaw, down);
         if let Some(v) = self.memo.get(&key) {
             return v.clone();
         }
         let a = &self.arms[arm];
         let target = tool_pose(xyz, yaw, down);
-        // a flipped yaw (tool turned 180°) grips the same brick
         let alt = tool_pose(xyz, yaw + std::f64::consts::PI, down);
-        let r = a.ik(&target, &a.seeds_toward(&target)).or_else(|| a.ik(&alt, &a.seeds_toward(&alt)));
+        let seeded =
+            seed.and_then(|q| a.ik(&target, std::slice::from_ref(q)).or_else(|| a.ik(&alt, std::slice::from_ref(q))));
+        let r =
+            seeded.or_else(|| a.ik(&target, &a.seeds_toward(&target)).or_else(|| a.ik(&alt, &a.seeds_toward(&alt))));
         self.memo.insert(key, r.clone());
         r
     }
