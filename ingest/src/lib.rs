@@ -61,6 +61,8 @@ pub struct FileReport {
     pub rows: BTreeMap<&'static str, usize>,
     /// Payloads kept in `messages` because they did not parse.
     pub malformed: Vec<String>,
+    /// sha256 of the truncated copy of the same run this complete file replaced.
+    pub supersedes: Option<String>,
 }
 
 /// Progress of an ingest.
@@ -171,7 +173,8 @@ fn lock(lake: &Lake) -> Result<LockGuard, IngestError> {
     }
 }
 
-fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
+/// sha256 (hex) and size of a file, streamed.
+pub fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
     let mut f = std::fs::File::open(path)?;
     let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 20];
@@ -212,7 +215,7 @@ pub async fn registry(lake: &Lake) -> Result<HashMap<String, String>, LakeError>
 pub async fn clean_orphans(lake: &Lake) -> Result<usize, LakeError> {
     let mut total = HashSet::new();
     for t in tables::TABLES.iter().filter(|t| t.name != "files") {
-        let sql = format!("SELECT DISTINCT file_sha256 FROM {} WHERE file_sha256 NOT IN (SELECT sha256 FROM files WHERE status IN ('ingested', 'truncated'))", t.name);
+        let sql = format!("SELECT DISTINCT file_sha256 FROM {} WHERE file_sha256 NOT IN ({})", t.name, tables::VISIBLE_FILES_SQL);
         let b = lake.query(&[t.name, "files"], &sql).await?;
         let shas: Vec<String> = strings(&b, 0).into_iter().flatten().collect();
         lake.delete_files(t, &shas).await?;
@@ -235,9 +238,19 @@ pub async fn ingest(
     }
     clean_orphans(&lake).await?;
     let known = registry(&lake).await?;
-    let runs = lake.query(&["runs", "files"], "SELECT run_id, source_file FROM runs WHERE file_sha256 IN (SELECT sha256 FROM files WHERE status IN ('ingested', 'truncated'))").await?;
-    let mut known_runs: HashMap<String, String> =
-        strings(&runs, 0).into_iter().zip(strings(&runs, 1)).filter_map(|(r, f)| Some((r?, f?))).collect();
+    let sql = format!(
+        "SELECT run_id, source_file, file_sha256, CAST(truncated AS VARCHAR) FROM runs WHERE file_sha256 IN ({})",
+        tables::VISIBLE_FILES_SQL
+    );
+    let runs = lake.query(&["runs", "files"], &sql).await?;
+    // run id → (source file, sha256, truncated)
+    let mut known_runs: HashMap<String, (String, String, bool)> = strings(&runs, 0)
+        .into_iter()
+        .zip(strings(&runs, 1))
+        .zip(strings(&runs, 2))
+        .zip(strings(&runs, 3))
+        .filter_map(|(((r, f), s), t)| Some((r?, (f?, s?, t.is_some_and(|t| t == "true")))))
+        .collect();
     let mut done: HashSet<String> =
         known.iter().filter(|(_, st)| *st == "ingested" || *st == "truncated").map(|(s, _)| s.clone()).collect();
     let sizes: Vec<u64> = files.iter().map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0)).collect();
@@ -264,6 +277,7 @@ pub async fn ingest(
                 run_id: None,
                 rows: BTreeMap::new(),
                 malformed: vec![],
+                supersedes: None,
             };
             match sha256_file(path) {
                 Err(e) => report.status = FileStatus::Failed(format!("{name}: cannot read: {e}")),
@@ -294,12 +308,21 @@ pub async fn ingest(
                         (decode::Verdict::Corrupt { at, message }, _) => {
                             report.status = FileStatus::Failed(format!("{name}: byte {at}: {message}"))
                         }
+                        // a complete copy of a run ingested only up to a cut replaces it
+                        (decode::Verdict::Complete, Some(r)) if known_runs.get(r).is_some_and(|k| k.2) => {
+                            report.supersedes = Some(known_runs[r].1.clone());
+                            report.status = FileStatus::Ingested;
+                        }
                         (_, Some(r)) if known_runs.contains_key(r) => {
                             report.status = FileStatus::DuplicateRun(format!(
                                 "{name}: run {r} was already ingested from {}",
-                                known_runs[r]
+                                known_runs[r].0
                             ))
                         }
+                        _ => {}
+                    }
+                    match (&d.verdict, &report.status) {
+                        (_, FileStatus::Failed(_) | FileStatus::DuplicateRun(_)) => {}
                         (v, _) => {
                             report.status = match v {
                                 decode::Verdict::Truncated { at } => FileStatus::Truncated(format!(
@@ -309,7 +332,8 @@ pub async fn ingest(
                             };
                             report.rows = d.counts.clone();
                             if let Some(r) = &d.run_id {
-                                known_runs.insert(r.clone(), name.clone());
+                                let truncated = matches!(v, decode::Verdict::Truncated { .. });
+                                known_runs.insert(r.clone(), (name.clone(), sha.clone(), truncated));
                             }
                             done.insert(sha.clone());
                             for (t, b) in spill {
@@ -358,12 +382,16 @@ pub async fn ingest(
                 Val::String(Some(rows_json)),
                 Val::Str(Some(&batch_id)),
                 Val::TimeUs(now_us),
+                Val::Str(r.supersedes.as_deref()),
             ]);
         }
         if let Some(b) = reg.finish() {
             lake.append(&FILES, vec![b]).await?;
         }
         reports.extend(batch_reports);
+    }
+    if reports.iter().any(|r| r.supersedes.is_some()) {
+        clean_orphans(&lake).await?; // the replaced truncated copies' rows
     }
     Ok(reports)
 }
@@ -384,7 +412,7 @@ pub async fn row_counts(location: &str) -> Result<Vec<(&'static str, u64)>, Lake
         let sql = if t.name == "files" {
             "SELECT COUNT(*) FROM files".to_string()
         } else {
-            format!("SELECT COUNT(*) FROM {} WHERE file_sha256 IN (SELECT sha256 FROM files WHERE status IN ('ingested', 'truncated'))", t.name)
+            format!("SELECT COUNT(*) FROM {} WHERE file_sha256 IN ({})", t.name, tables::VISIBLE_FILES_SQL)
         };
         let names: &[&str] = if t.name == "files" { &["files"] } else { &[t.name, "files"] };
         let b = lake.query(names, &sql).await?;

@@ -13,15 +13,22 @@ fn rt() -> tokio::runtime::Runtime {
 }
 
 fn example(dir: &Path, design: &str, seed: u64, fail_at: Option<u32>) -> PathBuf {
+    write(dir.join(format!("{design}-{seed}.mcap")), design, seed, fail_at, 32 * 1024)
+}
+
+fn example_with(dir: &Path, design: &str, seed: u64, chunk_size: u64) -> PathBuf {
+    write(dir.join(format!("{design}-{seed}-{chunk_size}.mcap")), design, seed, None, chunk_size)
+}
+
+fn write(path: PathBuf, design: &str, seed: u64, fail_at: Option<u32>, chunk_size: u64) -> PathBuf {
     let (g, cell) = bundled_graph();
     let d = bundled_design(design, &cell.library).unwrap();
-    let path = dir.join(format!("{design}-{seed}.mcap"));
     let f = std::fs::File::create(&path).unwrap();
     let opts = ExampleOptions {
         seed,
         rate_hz: 20,
         fail_at,
-        recorder: RecorderOptions { chunk_size: 32 * 1024, ..Default::default() },
+        recorder: RecorderOptions { chunk_size, ..Default::default() },
         ..Default::default()
     };
     write_example(std::io::BufWriter::new(f), &g, &d, &opts).unwrap();
@@ -107,7 +114,21 @@ fn truncated_corrupt_and_duplicate_files_are_handled_and_the_rest_goes_in() {
     assert_eq!(c["runs"], 2, "the cut run and the good run");
     let expect = summary(&cut).ended.values().sum::<u64>() + summary(&good).ended.values().sum::<u64>();
     assert_eq!(c["invocations"], expect);
-    let r = rt().block_on(ingest(&lake, &[full], &IngestOptions::default(), &|_| {})).unwrap();
+    // the complete copy of the cut run replaces it; a second complete copy is a duplicate
+    let r = rt().block_on(ingest(&lake, std::slice::from_ref(&full), &IngestOptions::default(), &|_| {})).unwrap();
+    assert_eq!(r[0].status, FileStatus::Ingested, "{r:?}");
+    assert_eq!(r[0].supersedes.as_deref(), Some(ingest::sha256_file(&cut).unwrap().0.as_str()));
+    let c = counts(&lake);
+    assert_eq!(c["runs"], 2);
+    let expect = summary(&full).ended.values().sum::<u64>() + summary(&good).ended.values().sum::<u64>();
+    assert_eq!(c["invocations"], expect, "the full run's invocations, the cut copy's gone");
+    let l = ingest::lake::Lake::open(&lake).unwrap();
+    let raw = rt().block_on(l.query(&["invocations"], "SELECT COUNT(*) FROM invocations")).unwrap();
+    let raw = deltalake::arrow::compute::cast(raw[0].column(0), &deltalake::arrow::datatypes::DataType::Int64).unwrap();
+    let raw = deltalake::arrow::array::AsArray::as_primitive::<deltalake::arrow::datatypes::Int64Type>(&raw).value(0);
+    assert_eq!(raw as u64, expect, "the replaced rows are deleted, not just hidden");
+    let copy = example_with(dir.path(), "hanger", 4, 8 * 1024); // other chunking: other sha, same run
+    let r = rt().block_on(ingest(&lake, &[copy], &IngestOptions::default(), &|_| {})).unwrap();
     assert!(matches!(r[0].status, FileStatus::DuplicateRun(_)), "{r:?}");
     assert_eq!(counts(&lake)["runs"], 2);
 }

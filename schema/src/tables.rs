@@ -113,20 +113,26 @@ const LOG_NS: Column = c("log_ns", I64, false, "log time, ns since the epoch");
 /// `files`: the ingest registry (the commit point of every batch).
 pub const FILES: Table = Table {
     name: "files",
-    doc: "one row per ingested (or rejected) source file; a file's rows in the other tables count only once its sha256 is here with status `ingested` or `truncated`",
+    doc: "one row per ingested (or rejected) source file; a file's rows in the other tables count only once its sha256 is here with status `ingested` or `truncated` and no later file supersedes it",
     partition_by: &[],
     columns: &[
         c("sha256", Str, false, "sha256 of the file's bytes"),
         c("path", Str, false, "path as given to `skillbase ingest`"),
         c("size_bytes", I64, false, "file size"),
-        c("status", Str, false, "`ingested`, `truncated` (recoverable prefix ingested) or `failed`"),
+        c("status", Str, false, "`ingested`, `truncated` (recoverable prefix ingested), `duplicate_run` or `failed`"),
         c("error", Str, true, "why the file failed or what was cut off, with the byte offset"),
         c("run_id", Str, true, "run id from the file's metadata"),
         c("rows", Str, false, "rows written per table, as a JSON object"),
         c("batch_id", Str, false, "id of the ingest batch that committed the file"),
         c("ingested_at", Time, false, "when the batch committed"),
+        c("supersedes", Str, true, "sha256 of a truncated copy of the same run that this complete file replaces"),
     ],
 };
+
+/// SQL (over the `files` table) selecting the sha256 of every file whose rows are visible: registered
+/// as `ingested` or `truncated` and not superseded by a complete copy of the same run.
+pub const VISIBLE_FILES_SQL: &str = "SELECT sha256 FROM files WHERE status IN ('ingested', 'truncated') \
+     AND sha256 NOT IN (SELECT supersedes FROM files WHERE supersedes IS NOT NULL)";
 
 /// `runs`: one row per run.
 pub const RUNS: Table = Table {

@@ -66,7 +66,12 @@ pub fn run(a: IngestArgs) -> anyhow::Result<ExitCode> {
     let mut rows: std::collections::BTreeMap<&str, usize> = Default::default();
     for r in &reports {
         match &r.status {
-            FileStatus::Ingested => new += 1,
+            FileStatus::Ingested => {
+                new += 1;
+                if let Some(old) = &r.supersedes {
+                    eprintln!("note: {} replaces the truncated copy of run {} (sha256 {old})", r.path, r.run_id.as_deref().unwrap_or("?"));
+                }
+            }
             FileStatus::Truncated(m) => {
                 new += 1;
                 truncated += 1;
