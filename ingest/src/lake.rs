@@ -36,6 +36,25 @@ pub enum LakeError {
     Location(String),
 }
 
+/// Parquet settings of every file the lake writes: zstd, page statistics.
+fn writer_properties() -> WriterProperties {
+    WriterProperties::builder()
+        .set_compression(Compression::ZSTD(ZstdLevel::default()))
+        .set_statistics_enabled(EnabledStatistics::Page)
+        .build()
+}
+
+/// Size of one table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableStats {
+    /// Delta version (None before the first commit).
+    pub version: Option<u64>,
+    /// Active Parquet files.
+    pub files: u64,
+    /// Their bytes.
+    pub bytes: u64,
+}
+
 /// A lake root.
 #[derive(Debug, Clone)]
 pub struct Lake {
@@ -115,15 +134,11 @@ impl Lake {
             return Ok(());
         }
         let table = self.table(t).await?;
-        let props = WriterProperties::builder()
-            .set_compression(Compression::ZSTD(ZstdLevel::default()))
-            .set_statistics_enabled(EnabledStatistics::Page)
-            .build();
         table
             .write(batches)
             .with_save_mode(SaveMode::Append)
             .with_partition_columns(t.partition_by.iter().copied())
-            .with_writer_properties(props)
+            .with_writer_properties(writer_properties())
             .await
             .map_err(delta(t.name))?;
         Ok(())
@@ -170,6 +185,53 @@ impl Lake {
             .join(", ");
         table.delete().with_predicate(format!("file_sha256 IN ({list})")).await.map_err(delta(t.name))?;
         Ok(())
+    }
+
+    /// Version, active Parquet files and their bytes of a table.
+    pub async fn stats(&self, t: &Table) -> Result<TableStats, LakeError> {
+        let table = self.table(t).await?;
+        let snap = table.snapshot().map_err(delta(t.name))?;
+        let (mut files, mut bytes) = (0u64, 0u64);
+        for f in snap.log_data().iter() {
+            files += 1;
+            bytes += f.size().max(0) as u64;
+        }
+        Ok(TableStats { version: table.version(), files, bytes })
+    }
+
+    /// Rewrites a table's small Parquet files into files of about `target_bytes` (one commit;
+    /// readers see the same rows before and after). Returns (files removed, files added).
+    pub async fn compact(&self, t: &Table, target_bytes: u64) -> Result<(u64, u64), LakeError> {
+        let table = self.table(t).await?;
+        let (_, m) = table
+            .optimize()
+            .with_target_size(std::num::NonZeroU64::new(target_bytes.max(1)).expect("positive"))
+            .with_writer_properties(writer_properties())
+            .await
+            .map_err(delta(t.name))?;
+        Ok((m.num_files_removed, m.num_files_added))
+    }
+
+    /// Deletes Parquet files that no version newer than `retain` references any more (files
+    /// removed by compaction, deletes or replaced runs). Time travel to versions older than
+    /// `retain` stops working for those files. Returns the deleted (or, dry, deletable) paths.
+    pub async fn vacuum(
+        &self,
+        t: &Table,
+        retain: std::time::Duration,
+        dry_run: bool,
+    ) -> Result<Vec<String>, LakeError> {
+        let table = self.table(t).await?;
+        let retain = chrono::Duration::from_std(retain)
+            .map_err(|e| LakeError::Location(format!("retention {retain:?}: {e}")))?;
+        let (_, m) = table
+            .vacuum()
+            .with_retention_period(retain)
+            .with_enforce_retention_duration(false)
+            .with_dry_run(dry_run)
+            .await
+            .map_err(delta(t.name))?;
+        Ok(m.files_deleted)
     }
 
     /// Current version of every table (None when not created yet).

@@ -215,7 +215,11 @@ pub async fn registry(lake: &Lake) -> Result<HashMap<String, String>, LakeError>
 pub async fn clean_orphans(lake: &Lake) -> Result<usize, LakeError> {
     let mut total = HashSet::new();
     for t in tables::TABLES.iter().filter(|t| t.name != "files") {
-        let sql = format!("SELECT DISTINCT file_sha256 FROM {} WHERE file_sha256 NOT IN ({})", t.name, tables::VISIBLE_FILES_SQL);
+        let sql = format!(
+            "SELECT DISTINCT file_sha256 FROM {} WHERE file_sha256 NOT IN ({})",
+            t.name,
+            tables::VISIBLE_FILES_SQL
+        );
         let b = lake.query(&[t.name, "files"], &sql).await?;
         let shas: Vec<String> = strings(&b, 0).into_iter().flatten().collect();
         lake.delete_files(t, &shas).await?;
@@ -402,6 +406,35 @@ async fn write_pending(lake: &Lake, pending: &mut BTreeMap<&'static str, Vec<Rec
         lake.append(table, batches).await?;
     }
     Ok(())
+}
+
+/// Compacts every table of the lake (under the ingest lock, so never during an ingest) into
+/// Parquet files of about `target_bytes`; returns (table, files removed, files added).
+pub async fn compact(location: &str, target_bytes: u64) -> Result<Vec<(&'static str, u64, u64)>, IngestError> {
+    let lake = Lake::open(location)?;
+    let _guard = lock(&lake)?;
+    let mut out = vec![];
+    for t in tables::TABLES {
+        let (removed, added) = lake.compact(t, target_bytes).await?;
+        out.push((t.name, removed, added));
+    }
+    Ok(out)
+}
+
+/// Vacuums every table of the lake (under the ingest lock): deletes files unreferenced for longer
+/// than `retain`; returns (table, deleted or, when `dry_run`, deletable files).
+pub async fn vacuum(
+    location: &str,
+    retain: std::time::Duration,
+    dry_run: bool,
+) -> Result<Vec<(&'static str, Vec<String>)>, IngestError> {
+    let lake = Lake::open(location)?;
+    let _guard = lock(&lake)?;
+    let mut out = vec![];
+    for t in tables::TABLES {
+        out.push((t.name, lake.vacuum(t, retain, dry_run).await?));
+    }
+    Ok(out)
 }
 
 /// Row counts of every table's visible rows (files registered as ingested or truncated).

@@ -225,3 +225,45 @@ fn rows_of_an_interrupted_batch_are_invisible_and_removed_by_the_next_ingest() {
     assert_eq!(raw.iter().map(|b| b.num_rows()).sum::<usize>(), 0, "orphans deleted");
     assert_eq!(counts(&lake)["runs"], 2);
 }
+
+#[test]
+fn compact_and_vacuum_keep_every_row_and_shrink_the_file_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let lake = dir.path().join("lake").display().to_string();
+    let files: Vec<PathBuf> = (0..4).map(|s| example(dir.path(), "tower", 20 + s, None)).collect();
+    let opts = IngestOptions { batch_files: 1, ..Default::default() };
+    rt().block_on(ingest(&lake, &files, &opts, &|_| {})).unwrap();
+    let before = counts(&lake);
+    let l = ingest::lake::Lake::open(&lake).unwrap();
+    let inv = schema::tables::table("invocations").unwrap();
+    let files_before = rt().block_on(l.stats(inv)).unwrap().files;
+    assert!(files_before >= 4, "one file per batch: {files_before}");
+    let r = rt().block_on(ingest::compact(&lake, 64 << 20)).unwrap();
+    let (_, removed, added) = r.iter().find(|(t, _, _)| *t == "invocations").copied().unwrap();
+    assert_eq!(removed, files_before);
+    assert!(added < removed, "{removed} → {added}");
+    assert_eq!(counts(&lake), before, "same rows after compaction");
+    let on_disk = |t: &str| {
+        std::fs::read_dir(dir.path().join("lake").join(t))
+            .unwrap()
+            .flatten()
+            .flat_map(|e| {
+                if e.path().is_dir() {
+                    std::fs::read_dir(e.path()).unwrap().flatten().collect()
+                } else {
+                    vec![e]
+                }
+            })
+            .filter(|e| e.path().extension().is_some_and(|x| x == "parquet"))
+            .count() as u64
+    };
+    assert_eq!(on_disk("invocations"), files_before + added, "compaction only tombstones");
+    let dry = rt().block_on(ingest::vacuum(&lake, std::time::Duration::ZERO, true)).unwrap();
+    assert_eq!(on_disk("invocations"), files_before + added, "a dry run deletes nothing");
+    let gone = rt().block_on(ingest::vacuum(&lake, std::time::Duration::ZERO, false)).unwrap();
+    let count = |v: &Vec<(&str, Vec<String>)>| v.iter().find(|(t, _)| *t == "invocations").unwrap().1.len() as u64;
+    assert_eq!(count(&dry), files_before);
+    assert_eq!(count(&gone), files_before);
+    assert_eq!(on_disk("invocations"), added);
+    assert_eq!(counts(&lake), before, "same rows after vacuum");
+}

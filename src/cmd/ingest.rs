@@ -24,8 +24,36 @@ pub struct IngestArgs {
 /// Lake maintenance.
 #[derive(Debug, Subcommand)]
 pub enum LakeCommand {
-    /// Tables, Delta versions and visible row counts.
+    /// Tables, Delta versions, visible row counts, Parquet files and sizes.
     Info(LakeArgs),
+    /// Rewrites small Parquet files into large ones (one commit per table; same rows).
+    Compact(CompactArgs),
+    /// Deletes Parquet files no recent version references (after compaction, replaced runs).
+    Vacuum(VacuumArgs),
+}
+
+/// Arguments of `lake compact`.
+#[derive(Debug, Args)]
+pub struct CompactArgs {
+    #[command(flatten)]
+    lake: LakeArgs,
+    /// Target Parquet file size in MiB.
+    #[arg(long, default_value_t = 128)]
+    target_mib: u64,
+}
+
+/// Arguments of `lake vacuum`.
+#[derive(Debug, Args)]
+pub struct VacuumArgs {
+    #[command(flatten)]
+    lake: LakeArgs,
+    /// Keep files that versions of the last N hours still reference (time travel to older
+    /// versions stops working). 0 deletes every unreferenced file.
+    #[arg(long, default_value_t = 168)]
+    retain_hours: u64,
+    /// List what would be deleted; delete nothing.
+    #[arg(long)]
+    dry_run: bool,
 }
 
 /// Arguments of lake maintenance commands.
@@ -69,7 +97,11 @@ pub fn run(a: IngestArgs) -> anyhow::Result<ExitCode> {
             FileStatus::Ingested => {
                 new += 1;
                 if let Some(old) = &r.supersedes {
-                    eprintln!("note: {} replaces the truncated copy of run {} (sha256 {old})", r.path, r.run_id.as_deref().unwrap_or("?"));
+                    eprintln!(
+                        "note: {} replaces the truncated copy of run {} (sha256 {old})",
+                        r.path,
+                        r.run_id.as_deref().unwrap_or("?")
+                    );
                 }
             }
             FileStatus::Truncated(m) => {
@@ -106,17 +138,62 @@ pub fn run_lake(c: LakeCommand) -> anyhow::Result<ExitCode> {
     match c {
         LakeCommand::Info(a) => {
             let rt = runtime()?;
-            let (counts, versions) = rt.block_on(async {
+            let (counts, stats) = rt.block_on(async {
                 let counts = ingest::row_counts(&a.lake).await?;
                 let lake = ingest::lake::Lake::open(&a.lake)?;
-                let versions = lake.versions().await?;
-                Ok::<_, ingest::lake::LakeError>((counts, versions))
+                let mut stats = vec![];
+                for t in schema::tables::TABLES {
+                    stats.push(lake.stats(t).await?);
+                }
+                Ok::<_, ingest::lake::LakeError>((counts, stats))
             })?;
             println!("lake {}", a.lake);
-            println!("  {:<14} {:>8} {:>12}", "table", "version", "rows");
-            for ((t, n), (_, v)) in counts.iter().zip(&versions) {
-                println!("  {:<14} {:>8} {:>12}", t, v.map(|v| v.to_string()).unwrap_or_else(|| "-".into()), n);
+            println!("  {:<14} {:>8} {:>12} {:>8} {:>12}", "table", "version", "rows", "files", "size");
+            let (mut files, mut bytes) = (0, 0);
+            for ((t, n), s) in counts.iter().zip(&stats) {
+                println!(
+                    "  {:<14} {:>8} {:>12} {:>8} {:>12}",
+                    t,
+                    s.version.map(|v| v.to_string()).unwrap_or_else(|| "-".into()),
+                    n,
+                    s.files,
+                    indicatif::HumanBytes(s.bytes).to_string()
+                );
+                files += s.files;
+                bytes += s.bytes;
             }
+            println!(
+                "  {:<14} {:>8} {:>12} {:>8} {:>12}",
+                "total",
+                "",
+                "",
+                files,
+                indicatif::HumanBytes(bytes).to_string()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        LakeCommand::Compact(a) => {
+            let r = runtime()?.block_on(ingest::compact(&a.lake.lake, a.target_mib.max(1) << 20))?;
+            for (t, removed, added) in &r {
+                if *removed > 0 {
+                    println!("  {t:<14} {removed} file(s) → {added}");
+                }
+            }
+            let (removed, added) = r.iter().fold((0, 0), |(x, y), (_, r, a)| (x + r, y + a));
+            println!("compacted {}: {removed} file(s) rewritten into {added}", a.lake.lake);
+            Ok(ExitCode::SUCCESS)
+        }
+        LakeCommand::Vacuum(a) => {
+            let retain = std::time::Duration::from_secs(a.retain_hours * 3600);
+            let r = runtime()?.block_on(ingest::vacuum(&a.lake.lake, retain, a.dry_run))?;
+            let n: usize = r.iter().map(|(_, f)| f.len()).sum();
+            for (t, files) in &r {
+                for f in files.iter().filter(|_| a.dry_run) {
+                    println!("  {t}: {f}");
+                }
+            }
+            let verb = if a.dry_run { "would delete" } else { "deleted" };
+            println!("vacuum {}: {verb} {n} unreferenced file(s) older than {} h", a.lake.lake, a.retain_hours);
             Ok(ExitCode::SUCCESS)
         }
     }
