@@ -78,7 +78,7 @@ pub fn decode<R: Read + Seek>(
         match item {
             LogItem::Metadata { name, map } if name == log::RUN_METADATA => run_md = map.clone(),
             LogItem::Metadata { .. } | LogItem::Attachment { .. } => {}
-            LogItem::Message { channel, log_time, data } => {
+            LogItem::Message { channel, log_time, publish_time, sequence, data } => {
                 let start = run_md
                     .get("start_time_ns")
                     .and_then(|s| s.parse::<u64>().ok())
@@ -276,7 +276,11 @@ pub fn decode<R: Read + Seek>(
                         Val::Str(Some(&channel.schema_encoding)),
                         Val::Str(Some(&channel.message_encoding)),
                         Val::Int(Some(i64::from(channel.id))),
+                        Val::String(Some(serde_json::to_string(&channel.metadata).unwrap_or_default())),
+                        Val::Bytes(&channel.schema_data),
                         Val::Int(Some(ns)),
+                        Val::Int(Some(publish_time as i64)),
+                        Val::Int(Some(i64::from(sequence))),
                         Val::Bytes(data),
                         Val::Str(Some(sha256)),
                         Val::String(Some(date_of(log_time))),

@@ -171,6 +171,15 @@ impl Lake {
         ctx.sql(sql).await.map_err(err)?.collect().await.map_err(err)
     }
 
+    /// Runs a query and returns its rows with every value cast to a string (for tools and tests).
+    pub async fn query_strings(&self, names: &[&str], sql: &str) -> Result<Vec<Vec<Option<String>>>, LakeError> {
+        let b = self.query(names, sql).await?;
+        let ncol = b.first().map(|b| b.num_columns()).unwrap_or(0);
+        let cols: Vec<Vec<Option<String>>> = (0..ncol).map(|c| strings(&b, c)).collect();
+        let n = cols.first().map(|c| c.len()).unwrap_or(0);
+        Ok((0..n).map(|i| cols.iter().map(|c| c[i].clone()).collect()).collect())
+    }
+
     /// Deletes rows of a table whose `file_sha256` is one of `shas` (orphans of an interrupted batch).
     pub async fn delete_files(&self, t: &Table, shas: &[String]) -> Result<(), LakeError> {
         if shas.is_empty() {
@@ -247,6 +256,22 @@ impl Lake {
         }
         Ok(out)
     }
+}
+
+/// One column of query results as strings (every type cast to Utf8; null stays None).
+pub fn strings(batches: &[RecordBatch], col: usize) -> Vec<Option<String>> {
+    use deltalake::arrow::array::{Array, AsArray};
+    let mut out = vec![];
+    for b in batches {
+        let Ok(c) = deltalake::arrow::compute::cast(b.column(col), &deltalake::arrow::datatypes::DataType::Utf8) else {
+            continue;
+        };
+        let a = c.as_string::<i32>();
+        for i in 0..a.len() {
+            out.push(a.is_valid(i).then(|| a.value(i).to_string()));
+        }
+    }
+    out
 }
 
 /// Shared handle.

@@ -20,8 +20,8 @@ pub mod decode;
 pub mod lake;
 pub mod rows;
 
-use deltalake::arrow::array::{Array, AsArray, RecordBatch};
-use lake::{Lake, LakeError};
+use deltalake::arrow::array::{AsArray, RecordBatch};
+use lake::{strings, Lake, LakeError};
 use rows::{Rows, Val};
 use schema::tables::{self, FILES};
 use sha2::{Digest, Sha256};
@@ -188,21 +188,6 @@ pub fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
         h.update(&buf[..k]);
     }
     Ok((hex::encode(h.finalize()), n))
-}
-
-/// A string column of query results (DataFusion may hand back Utf8View: cast to Utf8 first).
-fn strings(batches: &[RecordBatch], col: usize) -> Vec<Option<String>> {
-    let mut out = vec![];
-    for b in batches {
-        let Ok(c) = deltalake::arrow::compute::cast(b.column(col), &deltalake::arrow::datatypes::DataType::Utf8) else {
-            continue;
-        };
-        let a = c.as_string::<i32>();
-        for i in 0..a.len() {
-            out.push(a.is_valid(i).then(|| a.value(i).to_string()));
-        }
-    }
-    out
 }
 
 /// Registered files: sha256 → status.

@@ -44,7 +44,7 @@ fn read_all(bytes: &[u8]) -> Logged {
             l.attachments.insert(name.to_string(), data.to_vec());
         }
         LogItem::Metadata { name, map } if name == log::RUN_METADATA => l.run = map.clone(),
-        LogItem::Message { channel, log_time, data } => {
+        LogItem::Message { channel, log_time, data, .. } => {
             l.messages.push((channel.topic.clone(), log_time, data.to_vec()))
         }
         _ => {}
@@ -199,7 +199,7 @@ pub fn reconstruct(path: &Path) -> Result<ReconstructReport, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{file}: {e}"))?;
     let mut events: Vec<(u64, bool, Value)> = vec![];
     read_log(Cursor::new(&bytes[..]), |item| {
-        if let LogItem::Message { channel, log_time, data } = item {
+        if let LogItem::Message { channel, log_time, data, .. } = item {
             match channel.kind {
                 Some(log::ChannelKind::InvocationStart) => {
                     events.push((log_time, false, serde_json::from_slice(data).unwrap_or(Value::Null)))

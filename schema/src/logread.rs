@@ -29,6 +29,8 @@ pub struct ChannelInfo {
     pub schema_data: Vec<u8>,
     /// Message encoding.
     pub message_encoding: String,
+    /// The channel's metadata map.
+    pub metadata: std::collections::BTreeMap<String, String>,
     /// The log-format-v1 kind, if this is a skillbase channel.
     pub kind: Option<ChannelKind>,
 }
@@ -58,6 +60,10 @@ pub enum LogItem<'a> {
         channel: &'a Arc<ChannelInfo>,
         /// Log time (ns).
         log_time: u64,
+        /// Publish time (ns).
+        publish_time: u64,
+        /// Sequence number.
+        sequence: u32,
         /// Payload.
         data: &'a [u8],
     },
@@ -274,12 +280,19 @@ fn handle(
                     schema_encoding,
                     schema_data,
                     message_encoding: c.message_encoding,
+                    metadata: c.metadata,
                     kind,
                 }),
             );
         }
         Record::Message { header, data } => match channels.get(&header.channel_id) {
-            Some(ch) => visit(LogItem::Message { channel: ch, log_time: header.log_time, data: &data }),
+            Some(ch) => visit(LogItem::Message {
+                channel: ch,
+                log_time: header.log_time,
+                publish_time: header.publish_time,
+                sequence: header.sequence,
+                data: &data,
+            }),
             None => {
                 let message = format!("message on unknown channel {}", header.channel_id);
                 if !report.problems.iter().any(|p| p.message == message) {
@@ -361,7 +374,7 @@ pub fn summarize(path: &Path) -> std::io::Result<RunSummary> {
         LogItem::Attachment { name, media_type, data } => {
             s.attachments.push((name.to_string(), media_type.to_string(), data.len()))
         }
-        LogItem::Message { channel, log_time, data } => {
+        LogItem::Message { channel, log_time, data, .. } => {
             let st = counts.entry(channel.id).or_insert_with(|| {
                 order.push(channel.id);
                 ChannelStats {

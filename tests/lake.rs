@@ -1,0 +1,231 @@
+//! The lake through the `skillbase` binary: kill -9 mid-ingest, two ingests at once, and
+//! independent readers (Python `deltalake`/pyarrow, DuckDB) and writers (Python `mcap`).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap()
+}
+
+/// `n` small scripted example runs of alternating designs.
+fn runs(dir: &Path, n: u64) -> Vec<PathBuf> {
+    let (g, cell) = schema::format::bundled_graph();
+    (0..n)
+        .map(|i| {
+            let design = ["tower", "hanger", "overhang"][i as usize % 3];
+            let d = schema::format::bundled_design(design, &cell.library).unwrap();
+            let path = dir.join(format!("run-{i:03}.mcap"));
+            let opts = schema::example::ExampleOptions {
+                seed: 100 + i,
+                rate_hz: 20,
+                fail_at: (i % 4 == 3).then_some(2),
+                ..Default::default()
+            };
+            let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+            schema::example::write_example(f, &g, &d, &opts).unwrap();
+            path
+        })
+        .collect()
+}
+
+fn counts(lake: &Path) -> BTreeMap<&'static str, u64> {
+    rt().block_on(ingest::row_counts(&lake.display().to_string())).unwrap().into_iter().collect()
+}
+
+fn query(lake: &Path, tables: &[&str], sql: &str) -> Vec<Vec<Option<String>>> {
+    let l = ingest::lake::Lake::open(&lake.display().to_string()).unwrap();
+    rt().block_on(l.query_strings(tables, sql)).unwrap()
+}
+
+fn ingest_cmd(lake: &Path, files: &[PathBuf], batch: usize) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_skillbase"));
+    c.arg("ingest").args(files).arg("--lake").arg(lake).arg("--batch-files").arg(batch.to_string());
+    c.stdout(Stdio::piped()).stderr(Stdio::piped());
+    c
+}
+
+/// Visible runs are distinct, each registered file's rows are all there, no file is registered twice.
+fn assert_consistent(lake: &Path, reference: &BTreeMap<String, BTreeMap<&'static str, u64>>) {
+    let vis = schema::tables::VISIBLE_FILES_SQL;
+    let files = query(lake, &["files"], "SELECT sha256, COUNT(*) FROM files GROUP BY sha256");
+    for r in &files {
+        assert_eq!(r[1].as_deref(), Some("1"), "file registered twice: {r:?}");
+    }
+    let runs = query(
+        lake,
+        &["runs", "files"],
+        &format!("SELECT run_id, COUNT(*) FROM runs WHERE file_sha256 IN ({vis}) GROUP BY run_id"),
+    );
+    for r in &runs {
+        assert_eq!(r[1].as_deref(), Some("1"), "run visible twice: {r:?}");
+    }
+    // every visible run has exactly its reference rows in every table
+    for t in ["invocations", "conditions", "joint_states", "logs"] {
+        let got = query(
+            lake,
+            &[t, "files"],
+            &format!("SELECT run_id, COUNT(*) FROM {t} WHERE file_sha256 IN ({vis}) GROUP BY run_id"),
+        );
+        for r in &got {
+            let run = r[0].clone().unwrap();
+            let want = reference[&run][t];
+            assert_eq!(r[1].as_deref(), Some(want.to_string().as_str()), "{t} rows of {run}");
+        }
+    }
+}
+
+/// Per run, per table row counts of a clean ingest.
+fn reference(lake: &Path) -> BTreeMap<String, BTreeMap<&'static str, u64>> {
+    let mut out: BTreeMap<String, BTreeMap<&'static str, u64>> = BTreeMap::new();
+    for t in ["invocations", "conditions", "joint_states", "logs"] {
+        for r in query(lake, &[t], &format!("SELECT run_id, COUNT(*) FROM {t} GROUP BY run_id")) {
+            out.entry(r[0].clone().unwrap()).or_default().insert(t, r[1].as_ref().unwrap().parse().unwrap());
+        }
+    }
+    out
+}
+
+#[test]
+fn kill_9_at_any_moment_leaves_a_consistent_lake_and_a_rerun_finishes() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = runs(dir.path(), 18);
+    let clean = dir.path().join("clean");
+    let o = ingest_cmd(&clean, &files, 3).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let want = counts(&clean);
+    let per_run = reference(&clean);
+    assert_eq!(want["runs"], 18);
+
+    let lake = dir.path().join("victim");
+    let mut partial = 0;
+    for delay_ms in [30u64, 120, 250, 400, 600, 900, 1300, 1800, 2500] {
+        let mut child = ingest_cmd(&lake, &files, 2).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        let finished = child.try_wait().unwrap().is_some();
+        let _ = child.kill(); // SIGKILL
+        child.wait().unwrap(); // reaped: the lock's holder is gone
+        let c = counts(&lake); // readable after every kill
+        assert!(c["runs"] <= 18, "{c:?}");
+        assert_consistent(&lake, &per_run);
+        if !finished && c["runs"] > 0 && c["runs"] < 18 {
+            partial += 1;
+        }
+    }
+    let o = ingest_cmd(&lake, &files, 2).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(counts(&lake), want, "the rerun finishes the job");
+    assert_consistent(&lake, &per_run);
+    let raw = query(&lake, &["invocations"], "SELECT COUNT(*) FROM invocations");
+    assert_eq!(raw[0][0].as_deref(), Some(want["invocations"].to_string().as_str()), "orphans cleaned up");
+    if partial == 0 {
+        eprintln!("NOTICE: no kill landed mid-ingest on this machine (all too early or too late)");
+    }
+}
+
+#[test]
+fn two_ingests_at_once_on_overlapping_files_never_duplicate() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = runs(dir.path(), 12);
+    let lake = dir.path().join("lake");
+    let a = ingest_cmd(&lake, &files[..8], 2).spawn().unwrap();
+    let b = ingest_cmd(&lake, &files[4..], 3).spawn().unwrap();
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+    let c = counts(&lake);
+    assert_eq!(c["runs"], 12);
+    assert_eq!(c["files"], 12, "each file registered once");
+    let clean = dir.path().join("clean");
+    assert!(ingest_cmd(&clean, &files, 64).output().unwrap().status.success());
+    assert_eq!(c, counts(&clean));
+    assert_consistent(&lake, &reference(&clean));
+}
+
+/// A Python with the packages `import`ed by `modules`, or None with a notice
+/// (SKILLBASE_REQUIRE_PYTHON=1 turns a missing one into a failure).
+fn python(modules: &str) -> Option<String> {
+    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let probe = Command::new(&python).args(["-c", &format!("import {modules}")]).output();
+    if probe.as_ref().is_ok_and(|o| o.status.success()) {
+        return Some(python);
+    }
+    assert!(
+        std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
+        "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks {modules}"
+    );
+    eprintln!("NOTICE: {python} lacks {modules}; test skipped");
+    None
+}
+
+fn script(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py").join(name)
+}
+
+#[test]
+fn python_deltalake_pyarrow_and_duckdb_read_every_table_with_the_documented_columns() {
+    let Some(py) = python("deltalake, pyarrow, duckdb") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let files = runs(dir.path(), 4);
+    let lake = dir.path().join("lake");
+    let o = ingest_cmd(&lake, &files, 64).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ours = counts(&lake);
+    let names: Vec<&str> = schema::tables::TABLES.iter().map(|t| t.name).collect();
+    let o = Command::new(&py).arg(script("read_lake.py")).arg(&lake).args(&names).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for t in schema::tables::TABLES {
+        let e = &v[t.name];
+        let documented: BTreeSet<String> = t.columns.iter().map(|c| c.name.to_string()).collect();
+        let cols = |k: &str| -> BTreeSet<String> {
+            e[k].as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect()
+        };
+        assert_eq!(cols("columns"), documented, "{}: deltalake columns", t.name);
+        assert_eq!(e["rows"], ours[t.name], "{}: deltalake rows", t.name);
+        assert_eq!(e["duckdb_rows"], ours[t.name], "{}: DuckDB rows", t.name);
+        if ours[t.name] > 0 {
+            assert_eq!(cols("duckdb_columns"), documented, "{}: DuckDB columns", t.name);
+        }
+        let parts: Vec<&str> = e["partition_columns"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+        assert_eq!(parts, t.partition_by, "{}", t.name);
+    }
+    assert!(ours["joint_states"] > 0 && ours["conditions"] > 0);
+}
+
+#[test]
+fn a_foreign_file_from_the_python_mcap_writer_lands_in_messages_without_loss() {
+    let Some(py) = python("mcap") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("acme.mcap");
+    let o = Command::new(&py).arg(script("write_foreign.py")).arg(&file).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let expected: BTreeMap<String, Vec<String>> = serde_json::from_slice(&o.stdout).unwrap();
+    let lake = dir.path().join("lake");
+    let o = ingest_cmd(&lake, std::slice::from_ref(&file), 64).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let total: usize = expected.values().map(|v| v.len()).sum();
+    assert_eq!(counts(&lake)["messages"], total as u64);
+    for (topic, payloads) in &expected {
+        let payload = if topic == "/acme/blob" { "encode(payload, 'hex')" } else { "CAST(payload AS VARCHAR)" };
+        let rows = query(
+            &lake,
+            &["messages"],
+            &format!("SELECT {payload}, message_encoding, sequence, channel_metadata, length(schema_data) FROM messages WHERE topic = '{topic}' ORDER BY log_ns"),
+        );
+        let got: Vec<String> = rows.iter().map(|r| r[0].clone().unwrap()).collect();
+        assert_eq!(&got, payloads, "{topic}: payloads byte for byte, in order");
+        let seqs: Vec<String> = rows.iter().map(|r| r[2].clone().unwrap()).collect();
+        assert!(seqs.windows(2).all(|w| w[0].parse::<u64>().unwrap() < w[1].parse::<u64>().unwrap()), "{topic}");
+        match topic.as_str() {
+            "/acme/pose" => {
+                assert_eq!(rows[0][3].as_deref(), Some(r#"{"frame":"world"}"#));
+                assert_eq!(rows[0][4].as_deref(), Some("18"), "schema bytes kept");
+            }
+            "/acme/blob" => assert_eq!(rows[0][1].as_deref(), Some("cbor")),
+            _ => {}
+        }
+    }
+}
