@@ -16,6 +16,7 @@
 //! `truncated`; a corrupt chunk or non-MCAP bytes reject the file with its path and byte offset;
 //! payloads that do not parse as their schema are kept in `messages` and reported.
 
+pub mod bench;
 pub mod decode;
 pub mod lake;
 pub mod rows;

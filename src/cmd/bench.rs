@@ -16,6 +16,28 @@ pub enum BenchCommand {
     /// Simulated seconds per wall second of the simulator at 100 Hz signals on one core, logs
     /// encoded into memory (zstd MCAP), for the bundled designs and a 258-step block.
     Simulate(BenchSimArgs),
+    /// Ingest throughput: generates a log set with the simulator (reused when present), then
+    /// reports MB/s, messages/s and peak RSS of (a) raw decode (`mcap` MessageStream + serde_json,
+    /// the ceiling), (b) full `skillbase ingest` into a fresh lake, and (c) the Python baseline
+    /// `bench/ingest_baseline.py` (`mcap` reader + pyarrow Parquet) when its Python is available.
+    Ingest(BenchIngestArgs),
+}
+
+/// Arguments of `bench ingest`.
+#[derive(Debug, Args)]
+pub struct BenchIngestArgs {
+    /// Working directory: logs/ (generated once, deterministic, reused), lake/ and python/ (rebuilt).
+    #[arg(long, default_value = "skillbase-bench/ingest")]
+    pub dir: PathBuf,
+    /// Size of the generated log set in MiB.
+    #[arg(long, default_value_t = 1024)]
+    pub size_mib: u64,
+    /// Python with `mcap` and `pyarrow` for the baseline (skipped if it lacks them).
+    #[arg(long, env = "SKILLBASE_PYTHON", default_value = "python3")]
+    pub python: String,
+    /// Run the Python baseline on only the first N files (it is slow; MB/s are compared).
+    #[arg(long)]
+    pub python_files: Option<usize>,
 }
 
 /// Arguments of `bench simulate`.
@@ -42,6 +64,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Plan(a) => bench_plan(a),
         BenchCommand::Simulate(a) => bench_simulate(a),
+        BenchCommand::Ingest(a) => bench_ingest(a),
     }
 }
 
@@ -156,5 +179,155 @@ fn bench_simulate(a: BenchSimArgs) -> anyhow::Result<ExitCode> {
         }
     }
     println!("(signals at {} Hz for both arms: joint states and wrenches, plus commands, perception, invocations; one thread)", world.signal_rate_hz);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Generates (or finds) the bench log set: simulated runs of the bundled designs and a 258-step
+/// block, seeds 0, 1, …, until `size` bytes.
+fn bench_logs(dir: &std::path::Path, size: u64) -> anyhow::Result<Vec<PathBuf>> {
+    let logs = dir.join("logs");
+    let manifest = logs.join("manifest.json");
+    let want = serde_json::json!({ "size_bytes": size, "software_version": env!("CARGO_PKG_VERSION") });
+    if std::fs::read(&manifest).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        == Some(want.clone())
+    {
+        let files = ingest::collect_files(std::slice::from_ref(&logs));
+        eprintln!("reusing {} generated log(s) in {}", files.len(), logs.display());
+        return Ok(files);
+    }
+    let _ = std::fs::remove_dir_all(&logs);
+    std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
+    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut designs = vec![];
+    for n in load::bundled_design_names() {
+        designs.push(schema::format::bundled_design(n, &bundled.cell.library).expect("bundled design"));
+    }
+    designs.push(planner::bench::synthetic_block(258, &bundled.cell.library));
+    let mut plans = vec![];
+    for d in &designs {
+        let (p, _) = plan(&bundled.graph, &bundled.cell, d, &StaticCostModel::default(), &PlannerOptions::default())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        plans.push(p);
+    }
+    let world = replay::WorldConfig::default_world();
+    let bar = indicatif::ProgressBar::new(size);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "generating logs [{bar:30}] {bytes}/{total_bytes} {msg} {elapsed_precise}",
+        )
+        .unwrap()
+        .progress_chars("=> "),
+    );
+    let (mut bytes, mut files, mut seed) = (0u64, vec![], 0u64);
+    while bytes < size {
+        let i = seed as usize % designs.len();
+        let path = logs.join(format!("{}-seed{seed:05}.mcap", designs[i].name));
+        let w = std::io::BufWriter::new(
+            std::fs::File::create(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
+        );
+        let spec = replay::RunSpec { seed, run_index: seed as u32, mode: replay::Mode::Sequential };
+        replay::simulate(w, &bundled.graph, &designs[i], &plans[i], &world, &spec)?;
+        bytes += std::fs::metadata(&path)?.len();
+        files.push(path);
+        seed += 1;
+        bar.set_position(bytes.min(size));
+        bar.set_message(format!("{} runs", files.len()));
+    }
+    bar.finish_and_clear();
+    std::fs::write(&manifest, serde_json::to_vec(&want)?)?;
+    Ok(files)
+}
+
+fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
+    if cfg!(debug_assertions) {
+        eprintln!("warning: this is a debug build; run `cargo run --release -- bench ingest` for meaningful numbers");
+    }
+    let files = bench_logs(&a.dir, a.size_mib << 20)?;
+    let total: u64 = files.iter().map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0)).sum();
+    let bar = |what: &str| {
+        let b = indicatif::ProgressBar::new(total);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(&format!(
+                "{what} [{{bar:30}}] {{bytes}}/{{total_bytes}} {{elapsed_precise}}"
+            ))
+            .unwrap()
+            .progress_chars("=> "),
+        );
+        b
+    };
+    let mb = |b: u64| b as f64 / 1e6;
+    let rss_ok = ingest::bench::reset_peak_rss();
+    // (a) raw decode
+    let b = bar("raw decode");
+    let t = Instant::now();
+    let raw = ingest::bench::raw_decode(&files, &|n| b.set_position(n)).map_err(|e| anyhow::anyhow!(e))?;
+    let raw_s = t.elapsed().as_secs_f64();
+    b.finish_and_clear();
+    let raw_rss = ingest::bench::peak_rss();
+    // (b) full ingest into a fresh lake
+    let lake = a.dir.join("lake");
+    let _ = std::fs::remove_dir_all(&lake);
+    ingest::bench::reset_peak_rss();
+    let b = bar("ingest");
+    let t = Instant::now();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let reports =
+        rt.block_on(ingest::ingest(&lake.display().to_string(), &files, &ingest::IngestOptions::default(), &|p| {
+            b.set_position(p.bytes_done)
+        }))?;
+    let ing_s = t.elapsed().as_secs_f64();
+    b.finish_and_clear();
+    let ing_rss = ingest::bench::peak_rss();
+    let failed: Vec<_> = reports.iter().filter(|r| !matches!(r.status, ingest::FileStatus::Ingested)).collect();
+    if !failed.is_empty() {
+        anyhow::bail!("{} generated file(s) did not ingest cleanly, e.g. {:?}", failed.len(), failed[0].status);
+    }
+    let rows: usize = reports.iter().flat_map(|r| r.rows.values()).sum();
+    let rss = |r: Option<u64>| match r {
+        Some(r) if rss_ok => format!("{:.0} MiB", r as f64 / 1048576.0),
+        _ => "n/a".into(),
+    };
+    println!(
+        "log set: {} files, {:.1} MB, {} messages ({})",
+        files.len(),
+        mb(total),
+        raw.messages,
+        a.dir.join("logs").display()
+    );
+    println!("{:<28} {:>9} {:>10} {:>12} {:>11}", "phase", "seconds", "MB/s", "messages/s", "peak RSS");
+    let row = |name: &str, s: f64, bytes: u64, msgs: u64, rss: String| {
+        println!("{name:<28} {s:>9.2} {:>10.1} {:>12.0} {rss:>11}", mb(bytes) / s, msgs as f64 / s)
+    };
+    row("(a) raw decode", raw_s, raw.bytes, raw.messages, rss(raw_rss));
+    row("(b) skillbase ingest", ing_s, total, raw.messages, rss(ing_rss));
+    println!("  {rows} rows into {}", lake.display());
+    let ratio_raw = raw_s / ing_s;
+    println!("ingest / raw decode throughput: {ratio_raw:.2}x (target >= 0.5x)");
+    // (c) the Python baseline
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/ingest_baseline.py");
+    let probe = std::process::Command::new(&a.python).args(["-c", "import mcap, pyarrow"]).output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        println!("(c) Python baseline skipped: {} lacks mcap/pyarrow (pip install mcap pyarrow; --python)", a.python);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let subset = &files[..a.python_files.unwrap_or(files.len()).min(files.len())];
+    let out = a.dir.join("python");
+    let _ = std::fs::remove_dir_all(&out);
+    eprintln!("running the Python baseline on {} file(s)…", subset.len());
+    let o = std::process::Command::new(&a.python).arg(&script).arg(&out).args(subset).output()?;
+    if !o.status.success() {
+        anyhow::bail!("{}: {}", script.display(), String::from_utf8_lossy(&o.stderr));
+    }
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+    let (py_s, py_b, py_m) = (
+        v["seconds"].as_f64().unwrap_or(f64::NAN),
+        v["bytes"].as_u64().unwrap_or(0),
+        v["messages"].as_u64().unwrap_or(0),
+    );
+    row(&format!("(c) Python baseline ({} files)", subset.len()), py_s, py_b, py_m, "-".into());
+    println!(
+        "skillbase ingest / Python baseline throughput: {:.1}x (target >= 10x)",
+        (mb(total) / ing_s) / (mb(py_b) / py_s)
+    );
     Ok(ExitCode::SUCCESS)
 }
