@@ -39,6 +39,39 @@ pub fn raw_decode(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, Str
     Ok(p)
 }
 
+/// [`raw_decode`] on `threads` threads (files dealt round-robin), for a like-for-like ceiling
+/// of a parallel ingest.
+pub fn raw_decode_parallel(files: &[PathBuf], threads: usize, progress: &(dyn Fn(u64) + Sync)) -> Result<Pass, String> {
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let parts: Vec<Vec<PathBuf>> =
+        (0..threads.max(1)).map(|k| files.iter().skip(k).step_by(threads.max(1)).cloned().collect()).collect();
+    let results: Vec<Result<Pass, String>> = std::thread::scope(|sc| {
+        let hs: Vec<_> = parts
+            .iter()
+            .map(|part| {
+                let done = &done;
+                sc.spawn(move || {
+                    let last = std::cell::Cell::new(0);
+                    raw_decode(part, &|n| {
+                        let step = n - last.replace(n);
+                        progress(done.fetch_add(step, std::sync::atomic::Ordering::Relaxed) + step);
+                    })
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().expect("decode thread panicked")).collect()
+    });
+    let mut p = Pass::default();
+    for r in results {
+        let r = r?;
+        p.files += r.files;
+        p.bytes += r.bytes;
+        p.messages += r.messages;
+        p.parsed += r.parsed;
+    }
+    Ok(p)
+}
+
 /// Peak resident set size of this process in bytes (`VmHWM`), if the platform reports it.
 pub fn peak_rss() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;

@@ -86,11 +86,17 @@ pub struct IngestOptions {
     pub batch_files: usize,
     /// Rows buffered before they are written out (bounds memory).
     pub max_buffered_rows: usize,
+    /// Files decoded in parallel.
+    pub threads: usize,
 }
 
 impl Default for IngestOptions {
     fn default() -> Self {
-        IngestOptions { batch_files: 64, max_buffered_rows: 500_000 }
+        IngestOptions {
+            batch_files: 64,
+            max_buffered_rows: 200_000,
+            threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(4),
+        }
     }
 }
 
@@ -252,49 +258,44 @@ pub async fn ingest(
         std::process::id(),
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0)
     );
-    for (chunk_i, chunk) in files.chunks(opts.batch_files.max(1)).enumerate() {
+    let workers = opts.threads.max(1);
+    let mut offset = 0usize;
+    for chunk in files.chunks(opts.batch_files.max(1)) {
         let mut pending: BTreeMap<&'static str, Vec<RecordBatch>> = BTreeMap::new();
         let mut pending_rows = 0usize;
         let mut batch_reports: Vec<FileReport> = vec![];
-        for (i, path) in chunk.iter().enumerate() {
-            let size = sizes[chunk_i * opts.batch_files.max(1) + i];
-            let name = path.display().to_string();
-            let mut report = FileReport {
-                path: name.clone(),
-                sha256: String::new(),
-                size,
-                status: FileStatus::Skipped,
-                run_id: None,
-                rows: BTreeMap::new(),
-                malformed: vec![],
-                supersedes: None,
+        // the previous write runs while the next files are decoded
+        let mut inflight: Option<tokio::task::JoinHandle<Result<(), LakeError>>> = None;
+        for group in chunk.chunks(workers) {
+            let group_sizes = &sizes[offset..offset + group.len()];
+            offset += group.len();
+            let decode_group = || {
+                std::thread::scope(|sc| {
+                    let handles: Vec<_> = group
+                        .iter()
+                        .zip(group_sizes)
+                        .map(|(path, &size)| {
+                            let done = &done;
+                            sc.spawn(move || read_file(path, size, done, opts.max_buffered_rows))
+                        })
+                        .collect();
+                    handles.into_iter().map(|h| h.join().expect("decode thread panicked")).collect()
+                })
             };
-            match sha256_file(path) {
-                Err(e) => report.status = FileStatus::Failed(format!("{name}: cannot read: {e}")),
-                Ok((sha, _)) if done.contains(&sha) => report.sha256 = sha,
-                Ok((sha, _)) => {
-                    report.sha256 = sha.clone();
-                    let f = match std::fs::File::open(path) {
-                        Ok(f) => f,
-                        Err(e) => {
-                            report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
-                            batch_reports.push(report);
-                            continue;
-                        }
-                    };
-                    let mut spill: Vec<(&'static str, RecordBatch)> = vec![];
-                    let mut flush = |rows: &mut BTreeMap<&'static str, Rows>| {
-                        for (t, r) in rows.iter_mut() {
-                            if let Some(b) = r.finish() {
-                                spill.push((t, b));
-                            }
-                        }
-                    };
-                    let mut d = decode::decode(f, &name, &sha, opts.max_buffered_rows, &mut flush);
-                    flush(&mut d.rows);
-                    report.run_id = d.run_id.clone();
-                    report.malformed = d.malformed.clone();
-                    match (&d.verdict, &d.run_id) {
+            // decoding blocks: tell a multi-threaded runtime so (a current-thread one just waits)
+            let decoded: Vec<(FileReport, Option<ReadFile>)> =
+                if tokio::runtime::Handle::current().runtime_flavor() == tokio::runtime::RuntimeFlavor::CurrentThread {
+                    decode_group()
+                } else {
+                    tokio::task::block_in_place(decode_group)
+                };
+            for (mut report, read) in decoded {
+                let size = report.size;
+                if let Some(read) = read {
+                    let name = report.path.clone();
+                    let sha = report.sha256.clone();
+                    match (&read.verdict, &read.run_id) {
+                        _ if done.contains(&sha) => {} // the same file twice in this batch
                         (decode::Verdict::Corrupt { at, message }, _) => {
                             report.status = FileStatus::Failed(format!("{name}: byte {at}: {message}"))
                         }
@@ -309,41 +310,44 @@ pub async fn ingest(
                                 known_runs[r].0
                             ))
                         }
-                        _ => {}
+                        _ => report.status = FileStatus::Ingested,
                     }
-                    match (&d.verdict, &report.status) {
-                        (_, FileStatus::Failed(_) | FileStatus::DuplicateRun(_)) => {}
-                        (v, _) => {
-                            report.status = match v {
-                                decode::Verdict::Truncated { at } => FileStatus::Truncated(format!(
-                                    "{name}: cut off at byte {size}; ingested what the file held up to byte {at}"
-                                )),
-                                _ => FileStatus::Ingested,
-                            };
-                            report.rows = d.counts.clone();
-                            if let Some(r) = &d.run_id {
-                                let truncated = matches!(v, decode::Verdict::Truncated { .. });
-                                known_runs.insert(r.clone(), (name.clone(), sha.clone(), truncated));
-                            }
-                            done.insert(sha.clone());
-                            for (t, b) in spill {
-                                pending_rows += b.num_rows();
-                                pending.entry(t).or_default().push(b);
-                            }
+                    if report.status == FileStatus::Ingested {
+                        if let decode::Verdict::Truncated { at } = read.verdict {
+                            report.status = FileStatus::Truncated(format!(
+                                "{name}: cut off at byte {size}; ingested what the file held up to byte {at}"
+                            ));
+                        }
+                        report.rows = read.counts;
+                        if let Some(r) = &read.run_id {
+                            let truncated = matches!(read.verdict, decode::Verdict::Truncated { .. });
+                            known_runs.insert(r.clone(), (name.clone(), sha.clone(), truncated));
+                        }
+                        done.insert(sha);
+                        for (t, b) in read.spill {
+                            pending_rows += b.num_rows();
+                            pending.entry(t).or_default().push(b);
                         }
                     }
                 }
+                batch_reports.push(report);
+                prog.files_done += 1;
+                prog.bytes_done += size;
+                progress(&prog);
             }
-            batch_reports.push(report);
             if pending_rows >= opts.max_buffered_rows {
-                write_pending(&lake, &mut pending).await?;
+                if let Some(h) = inflight.take() {
+                    join(h).await?;
+                }
+                let (l, p) = (lake.clone(), std::mem::take(&mut pending));
+                inflight = Some(tokio::spawn(async move { write_pending(&l, p).await }));
                 pending_rows = 0;
             }
-            prog.files_done += 1;
-            prog.bytes_done += size;
-            progress(&prog);
         }
-        write_pending(&lake, &mut pending).await?;
+        if let Some(h) = inflight.take() {
+            join(h).await?;
+        }
+        write_pending(&lake, std::mem::take(&mut pending)).await?;
         // the commit point: register the batch's files
         let mut reg = Rows::new(&FILES);
         let now_us = std::time::SystemTime::now()
@@ -386,8 +390,66 @@ pub async fn ingest(
     Ok(reports)
 }
 
-async fn write_pending(lake: &Lake, pending: &mut BTreeMap<&'static str, Vec<RecordBatch>>) -> Result<(), LakeError> {
-    for (t, batches) in std::mem::take(pending) {
+async fn join(h: tokio::task::JoinHandle<Result<(), LakeError>>) -> Result<(), LakeError> {
+    h.await.map_err(|e| LakeError::Location(format!("writer task: {e}")))?
+}
+
+/// One file read and decoded (before the exactly-once checks).
+struct ReadFile {
+    verdict: decode::Verdict,
+    run_id: Option<String>,
+    counts: BTreeMap<&'static str, usize>,
+    spill: Vec<(&'static str, RecordBatch)>,
+}
+
+/// Hashes and (unless already ingested) decodes one file; runs on a decode thread.
+fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) -> (FileReport, Option<ReadFile>) {
+    let name = path.display().to_string();
+    let mut report = FileReport {
+        path: name.clone(),
+        sha256: String::new(),
+        size,
+        status: FileStatus::Skipped,
+        run_id: None,
+        rows: BTreeMap::new(),
+        malformed: vec![],
+        supersedes: None,
+    };
+    let sha = match sha256_file(path) {
+        Err(e) => {
+            report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
+            return (report, None);
+        }
+        Ok((sha, _)) => sha,
+    };
+    report.sha256 = sha.clone();
+    if done.contains(&sha) {
+        return (report, None);
+    }
+    let f = match std::fs::File::open(path) {
+        Ok(f) => std::io::BufReader::with_capacity(1 << 20, f),
+        Err(e) => {
+            report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
+            return (report, None);
+        }
+    };
+    let mut spill: Vec<(&'static str, RecordBatch)> = vec![];
+    let mut flush = |rows: &mut BTreeMap<&'static str, Rows>| {
+        for (t, r) in rows.iter_mut() {
+            if let Some(b) = r.finish() {
+                spill.push((t, b));
+            }
+        }
+    };
+    let mut d = decode::decode(f, &name, &sha, max_rows, &mut flush);
+    flush(&mut d.rows);
+    report.run_id = d.run_id.clone();
+    report.malformed = d.malformed;
+    (report, Some(ReadFile { verdict: d.verdict, run_id: d.run_id, counts: d.counts, spill }))
+}
+
+async fn write_pending(lake: &Lake, pending: BTreeMap<&'static str, Vec<RecordBatch>>) -> Result<(), LakeError> {
+    for (t, batches) in pending {
         let table = tables::table(t).expect("known table");
         lake.append(table, batches).await?;
     }

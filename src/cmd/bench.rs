@@ -264,6 +264,13 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
     let raw_s = t.elapsed().as_secs_f64();
     b.finish_and_clear();
     let raw_rss = ingest::bench::peak_rss();
+    let threads = ingest::IngestOptions::default().threads;
+    let b = bar("raw decode, parallel");
+    let t = Instant::now();
+    let raw_par =
+        ingest::bench::raw_decode_parallel(&files, threads, &|n| b.set_position(n)).map_err(|e| anyhow::anyhow!(e))?;
+    let raw_par_s = t.elapsed().as_secs_f64();
+    b.finish_and_clear();
     // (b) full ingest into a fresh lake
     let lake = a.dir.join("lake");
     let _ = std::fs::remove_dir_all(&lake);
@@ -299,10 +306,14 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         println!("{name:<28} {s:>9.2} {:>10.1} {:>12.0} {rss:>11}", mb(bytes) / s, msgs as f64 / s)
     };
     row("(a) raw decode", raw_s, raw.bytes, raw.messages, rss(raw_rss));
-    row("(b) skillbase ingest", ing_s, total, raw.messages, rss(ing_rss));
+    row(&format!("(a) raw decode, {threads} threads"), raw_par_s, raw_par.bytes, raw_par.messages, "-".into());
+    row(&format!("(b) skillbase ingest, {threads} thr"), ing_s, total, raw.messages, rss(ing_rss));
     println!("  {rows} rows into {}", lake.display());
-    let ratio_raw = raw_s / ing_s;
-    println!("ingest / raw decode throughput: {ratio_raw:.2}x (target >= 0.5x)");
+    println!(
+        "ingest / raw decode throughput: {:.2}x against one thread (target >= 0.5x), {:.2}x against {threads} threads",
+        raw_s / ing_s,
+        raw_par_s / ing_s
+    );
     // (c) the Python baseline
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/ingest_baseline.py");
     let probe = std::process::Command::new(&a.python).args(["-c", "import mcap, pyarrow"]).output();

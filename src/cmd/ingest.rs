@@ -19,6 +19,12 @@ pub struct IngestArgs {
     /// Files per batch (one commit per table per batch).
     #[arg(long, default_value_t = 64)]
     pub batch_files: usize,
+    /// Files decoded in parallel (default: the machine's cores, at most 4).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Rows buffered before they are written out (more: fewer, larger commits and more memory).
+    #[arg(long, default_value_t = 200_000)]
+    pub buffer_rows: usize,
 }
 
 /// Lake maintenance.
@@ -83,7 +89,12 @@ pub fn run(a: IngestArgs) -> anyhow::Result<ExitCode> {
             .unwrap()
             .progress_chars("=> "),
     );
-    let opts = IngestOptions { batch_files: a.batch_files, ..Default::default() };
+    let d = IngestOptions::default();
+    let opts = IngestOptions {
+        batch_files: a.batch_files,
+        max_buffered_rows: a.buffer_rows,
+        threads: a.threads.unwrap_or(d.threads),
+    };
     let reports = runtime()?.block_on(ingest::ingest(&a.lake, &files, &opts, &|p| {
         bar.set_length(p.bytes_total);
         bar.set_position(p.bytes_done);
