@@ -36,11 +36,14 @@ pub enum LakeError {
     Location(String),
 }
 
-/// Parquet settings of every file the lake writes: zstd, page statistics.
+/// Parquet settings of every file the lake writes: zstd, page statistics, row groups of 64 Ki
+/// rows (big enough for scans; the writer holds one row group per file in memory, unbounded it
+/// held the whole write).
 fn writer_properties() -> WriterProperties {
     WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::default()))
         .set_statistics_enabled(EnabledStatistics::Page)
+        .set_max_row_group_size(64 * 1024)
         .build()
 }
 
