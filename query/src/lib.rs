@@ -1,7 +1,246 @@
 //! # query
 //!
-//! A DataFusion session over the lake with every table registered, the views (`transitions`,
-//! `skill_outcomes`, `bricks`, `arms`) and named analyses kept as `.sql` files, statistical UDFs
-//! (Beta posterior, Wilson interval) and the backend of `skillbase sql` and `skillbase stats`.
+//! SQL over the lake. [`open`] builds a DataFusion session in which every lake table is
+//! registered under its name as its *visible* rows (the rows of files the `files` registry counts,
+//! `schema::tables::VISIBLE_FILES_SQL`), plus the views `skill_outcomes`, `transitions`, `bricks`
+//! and `arms`, and the statistical functions of [`udf`]. The views and the named analyses
+//! ([`ANALYSES`], behind `skillbase stats`) are `.sql` files in `query/sql/`, loaded as they are.
 //!
-//! Not built yet: this crate is a placeholder until the query issue lands.
+//! Filters (`--design`, `--since`) restrict the `runs` view through the DataFrame API (no SQL is
+//! built from user input), and everything else joins to it. Time travel (`--as-of`) loads every
+//! table as of a Delta version of the `files` registry (the lake's commit point) or a timestamp.
+
+pub mod udf;
+
+use deltalake::datafusion::arrow::array::RecordBatch;
+use deltalake::datafusion::error::DataFusionError;
+use deltalake::datafusion::prelude::{col, lit, SessionContext};
+use deltalake::DeltaTable;
+use ingest::lake::Lake;
+use schema::tables;
+use std::sync::Arc;
+
+/// The views, in dependency order: (name, SQL).
+pub const VIEWS: &[(&str, &str)] = &[
+    ("skill_outcomes", include_str!("../sql/skill_outcomes.sql")),
+    ("transitions", include_str!("../sql/transitions.sql")),
+    ("bricks", include_str!("../sql/bricks.sql")),
+    ("arms", include_str!("../sql/arms.sql")),
+];
+
+/// The named analyses of `skillbase stats`: (name, SQL).
+pub const ANALYSES: &[(&str, &str)] = &[
+    ("transitions", include_str!("../sql/stats_transitions.sql")),
+    ("skills", include_str!("../sql/stats_skills.sql")),
+    ("bricks", include_str!("../sql/stats_bricks.sql")),
+    ("bandit", include_str!("../sql/stats_bandit.sql")),
+    ("runs", include_str!("../sql/stats_runs.sql")),
+];
+
+/// Which state of the lake to read.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AsOf {
+    /// The latest.
+    Latest,
+    /// The lake as of this Delta version of the `files` registry (each ingest batch is one).
+    Version(u64),
+    /// The lake as of this time (RFC 3339, e.g. `2026-12-14T10:00:00Z`).
+    Timestamp(String),
+}
+
+/// Options of a session.
+#[derive(Debug, Clone)]
+pub struct SessionOptions {
+    /// Lake state.
+    pub as_of: AsOf,
+    /// Only runs of this design.
+    pub design: Option<String>,
+    /// Only runs that started at or after this time (RFC 3339 or `YYYY-MM-DD`).
+    pub since: Option<String>,
+}
+
+impl Default for SessionOptions {
+    fn default() -> Self {
+        SessionOptions { as_of: AsOf::Latest, design: None, since: None }
+    }
+}
+
+/// Errors of the query layer.
+#[derive(Debug, thiserror::Error)]
+pub enum QueryError {
+    /// The lake could not be opened or read.
+    #[error(transparent)]
+    Lake(#[from] ingest::lake::LakeError),
+    /// A Delta table could not be loaded (as of the requested state).
+    #[error("table {table}: {message}")]
+    Table {
+        /// The table.
+        table: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// SQL failed (planning or execution); the message carries DataFusion's position if any.
+    #[error("{0}")]
+    Sql(String),
+    /// A statement that writes, refused in a read-only session.
+    #[error("{0}")]
+    ReadOnly(String),
+    /// A bad option value.
+    #[error("{0}")]
+    Option(String),
+}
+
+fn sql_err(e: DataFusionError) -> QueryError {
+    QueryError::Sql(e.to_string())
+}
+
+fn parse_time(s: &str) -> Result<chrono::DateTime<chrono::Utc>, QueryError> {
+    if let Ok(t) = chrono::DateTime::parse_from_rfc3339(s) {
+        return Ok(t.with_timezone(&chrono::Utc));
+    }
+    if let Ok(d) = chrono::NaiveDate::parse_from_str(s, "%Y-%m-%d") {
+        return Ok(d.and_hms_opt(0, 0, 0).expect("midnight").and_utc());
+    }
+    Err(QueryError::Option(format!("{s:?}: not a time (use RFC 3339 like 2026-12-14T10:00:00Z, or 2026-12-14)")))
+}
+
+async fn load(
+    lake: &Lake,
+    t: &tables::Table,
+    at: &Option<chrono::DateTime<chrono::Utc>>,
+    version: Option<u64>,
+) -> Result<DeltaTable, QueryError> {
+    let mut table = lake.table(t).await?;
+    let err = |e: deltalake::DeltaTableError| QueryError::Table { table: t.name.into(), message: e.to_string() };
+    if let Some(v) = version {
+        table.load_version(v).await.map_err(err)?;
+    } else if let Some(at) = at {
+        // a table created after `at` is empty then: its first version stands in
+        if let Err(e) = table.load_with_datetime(*at).await {
+            if table.version().is_none() {
+                return Err(err(e));
+            }
+        }
+    }
+    Ok(table)
+}
+
+/// Opens a session over the lake at `location` (see the crate docs).
+pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContext, QueryError> {
+    let lake = Lake::open(location)?;
+    let ctx = SessionContext::new();
+    udf::register(&ctx);
+    // the commit point decides the state: a version of `files` maps to its commit time
+    let (files_version, at) = match &opts.as_of {
+        AsOf::Latest => (None, None),
+        AsOf::Timestamp(s) => (None, Some(parse_time(s)?)),
+        AsOf::Version(v) => {
+            let files = load(&lake, &tables::FILES, &None, Some(*v)).await?;
+            let ts = files
+                .snapshot()
+                .ok()
+                .and_then(|s| s.version_timestamp(*v))
+                .and_then(chrono::DateTime::from_timestamp_millis);
+            (Some(*v), ts)
+        }
+    };
+    for t in tables::TABLES {
+        let version = if t.name == "files" { files_version } else { None };
+        let at = if t.name == "files" && files_version.is_some() { None } else { at };
+        let table = load(&lake, t, &at, version).await?;
+        table
+            .update_datafusion_session(&ctx.state())
+            .map_err(|e| QueryError::Table { table: t.name.into(), message: e.to_string() })?;
+        let provider = table
+            .table_provider()
+            .await
+            .map_err(|e| QueryError::Table { table: t.name.into(), message: e.to_string() })?;
+        let raw = if t.name == "files" { "files".to_string() } else { format!("lake_{}", t.name) };
+        ctx.register_table(raw.as_str(), provider).map_err(sql_err)?;
+    }
+    for t in tables::TABLES.iter().filter(|t| t.name != "files") {
+        let sql = format!("SELECT * FROM lake_{} WHERE file_sha256 IN ({})", t.name, tables::VISIBLE_FILES_SQL);
+        let mut df = ctx.sql(&sql).await.map_err(sql_err)?;
+        if t.name == "runs" {
+            if let Some(d) = &opts.design {
+                df = df.filter(col("design").eq(lit(d.as_str()))).map_err(sql_err)?;
+            }
+            if let Some(s) = &opts.since {
+                let ns = parse_time(s)?.timestamp_nanos_opt().unwrap_or(i64::MAX);
+                df = df.filter(col("start_ns").gt_eq(lit(ns))).map_err(sql_err)?;
+            }
+        }
+        ctx.register_table(t.name, df.into_view()).map_err(sql_err)?;
+    }
+    if opts.design.is_some() || opts.since.is_some() {
+        // every run-keyed table follows the filtered runs
+        for t in tables::TABLES.iter().filter(|t| t.name != "files" && t.name != "runs") {
+            let df = ctx.table(t.name).await.map_err(sql_err)?;
+            let runs = ctx.table("runs").await.map_err(sql_err)?.select_columns(&["run_id"]).map_err(sql_err)?;
+            let runs = runs.with_column_renamed("run_id", "_run").map_err(sql_err)?;
+            let joined = df
+                .join(runs, deltalake::datafusion::common::JoinType::LeftSemi, &["run_id"], &["_run"], None)
+                .map_err(sql_err)?;
+            ctx.deregister_table(t.name).map_err(sql_err)?;
+            ctx.register_table(t.name, joined.into_view()).map_err(sql_err)?;
+        }
+    }
+    for (name, sql) in VIEWS {
+        let df = ctx.sql(sql).await.map_err(|e| QueryError::Sql(format!("view {name} (query/sql/{name}.sql): {e}")))?;
+        ctx.register_table(*name, df.into_view()).map_err(sql_err)?;
+    }
+    Ok(ctx)
+}
+
+/// True when `sql` only reads: one or more SELECT / WITH / EXPLAIN / SHOW / DESCRIBE / VALUES
+/// statements (checked on DataFusion's parse, not on the text).
+pub fn is_read_only(ctx: &SessionContext, sql: &str) -> Result<bool, QueryError> {
+    use deltalake::datafusion::sql::parser::{DFParser, Statement as DfStatement};
+    use deltalake::datafusion::sql::sqlparser::ast::Statement;
+    let dialect = ctx.state().config().options().sql_parser.dialect;
+    let stmts = DFParser::parse_sql_with_dialect(
+        sql,
+        &*deltalake::datafusion::sql::sqlparser::dialect::dialect_from_str(dialect.to_string())
+            .ok_or_else(|| QueryError::Sql(format!("unknown SQL dialect {dialect}")))?,
+    )
+    .map_err(|e| QueryError::Sql(e.to_string()))?;
+    Ok(stmts.iter().all(|s| match s {
+        DfStatement::Statement(s) => matches!(
+            **s,
+            Statement::Query(_)
+                | Statement::Explain { .. }
+                | Statement::ShowTables { .. }
+                | Statement::ShowColumns { .. }
+                | Statement::ExplainTable { .. }
+                | Statement::ShowVariable { .. }
+        ),
+        DfStatement::Explain(_) => true,
+        _ => false,
+    }))
+}
+
+/// Runs one SQL text (refusing writes unless `allow_write`) and collects its batches.
+pub async fn run_sql(ctx: &SessionContext, sql: &str, allow_write: bool) -> Result<Vec<RecordBatch>, QueryError> {
+    if !allow_write && !is_read_only(ctx, sql)? {
+        return Err(QueryError::ReadOnly(
+            "refused: the statement writes (COPY, INSERT, CREATE …); the session is read-only — pass --allow-write"
+                .into(),
+        ));
+    }
+    let df = ctx.sql(sql).await.map_err(sql_err)?;
+    df.collect().await.map_err(sql_err)
+}
+
+/// Runs a named analysis.
+pub async fn analysis(ctx: &SessionContext, name: &str) -> Result<Vec<RecordBatch>, QueryError> {
+    let (_, sql) = ANALYSES.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+        QueryError::Option(format!(
+            "no analysis {name:?} (known: {})",
+            ANALYSES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+        ))
+    })?;
+    run_sql(ctx, sql, false).await
+}
+
+/// Shared session handle.
+pub type Session = Arc<SessionContext>;

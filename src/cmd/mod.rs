@@ -11,6 +11,7 @@ pub mod inspect;
 pub mod plan;
 pub mod replay;
 pub mod simulate;
+pub mod sql;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -42,7 +43,11 @@ pub enum Command {
     Replay(replay::ReplayArgs),
     /// Ingest MCAP run logs into the lake's Delta tables (exactly once per file).
     Ingest(ingest::IngestArgs),
-    /// Lake maintenance: info.
+    /// Run SQL on the lake (read-only unless --allow-write), as a table, CSV, JSON or Parquet.
+    Sql(sql::SqlArgs),
+    /// Ready analyses: transitions, skills, bricks, bandit, runs.
+    Stats(sql::StatsArgs),
+    /// Lake maintenance: info, compact, vacuum.
     #[command(subcommand)]
     Lake(ingest::LakeCommand),
     /// Benchmarks (planning time, …); build with --release.
@@ -60,6 +65,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Demo(a) => demo::run(a),
         Command::Plan(a) => plan::run(a),
         Command::Bench(c) => bench::run(c),
+        Command::Sql(a) => sql::run_sql(a),
+        Command::Stats(a) => sql::run_stats(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Execute(a) => execute::run(a),

@@ -1,0 +1,166 @@
+//! `skillbase sql` and `skillbase stats`: SQL and the named analyses over the lake.
+
+use clap::{Args, ValueEnum};
+use deltalake::arrow::array::RecordBatch;
+use query::{AsOf, QueryError, SessionOptions};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Output formats.
+#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
+pub enum Format {
+    /// An aligned text table.
+    Table,
+    /// CSV with a header row.
+    Csv,
+    /// One JSON object per line.
+    Json,
+    /// A Parquet file (needs --out).
+    Parquet,
+}
+
+/// Options shared by `sql` and `stats`.
+#[derive(Debug, Args)]
+pub struct LakeQueryArgs {
+    /// The lake.
+    #[arg(long, default_value = "skillbase-lake", env = "SKILLBASE_LAKE")]
+    pub lake: String,
+    /// Read the lake as of a Delta version of its `files` registry (each ingest batch is one
+    /// version; see `skillbase lake info`) or a time (RFC 3339 or YYYY-MM-DD).
+    #[arg(long, value_name = "VERSION|TIME")]
+    pub as_of: Option<String>,
+    /// Only runs of this design.
+    #[arg(long)]
+    pub design: Option<String>,
+    /// Only runs that started at or after this time (RFC 3339 or YYYY-MM-DD).
+    #[arg(long, value_name = "TIME")]
+    pub since: Option<String>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    pub format: Format,
+    /// Write the result to this file instead of standard output.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Arguments of `sql`.
+#[derive(Debug, Args)]
+pub struct SqlArgs {
+    /// The SQL (tables: runs, invocations, conditions, joint_states, wrenches, commands,
+    /// perception, logs, messages, files; views: skill_outcomes, transitions, bricks, arms;
+    /// functions: beta_mean/beta_lower/beta_upper, wilson_lower/wilson_upper).
+    pub query: String,
+    #[command(flatten)]
+    pub common: LakeQueryArgs,
+    /// Allow statements that write (COPY, INSERT, CREATE …). Refused otherwise.
+    #[arg(long)]
+    pub allow_write: bool,
+}
+
+/// Arguments of `stats`.
+#[derive(Debug, Args)]
+pub struct StatsArgs {
+    /// The analysis: transitions (failure probability per s_i → s_j, riskiest first), skills
+    /// (success by robot and context), bricks (wear ranking), bandit (arms with posterior and
+    /// UCB), runs (success and survival).
+    #[arg(value_parser = ["transitions", "skills", "bricks", "bandit", "runs"])]
+    pub analysis: String,
+    #[command(flatten)]
+    pub common: LakeQueryArgs,
+}
+
+fn options(a: &LakeQueryArgs) -> SessionOptions {
+    let as_of = match &a.as_of {
+        None => AsOf::Latest,
+        Some(s) => match s.parse::<u64>() {
+            Ok(v) => AsOf::Version(v),
+            Err(_) => AsOf::Timestamp(s.clone()),
+        },
+    };
+    SessionOptions { as_of, design: a.design.clone(), since: a.since.clone() }
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread().enable_all().build()?)
+}
+
+/// Prints or writes batches in a format.
+fn emit(batches: &[RecordBatch], format: Format, out: &Option<PathBuf>) -> anyhow::Result<()> {
+    let mut sink: Box<dyn Write> = match out {
+        Some(p) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
+        )),
+        None => Box::new(std::io::stdout().lock()),
+    };
+    match format {
+        Format::Table => {
+            writeln!(sink, "{}", deltalake::arrow::util::pretty::pretty_format_batches(batches)?)?;
+            let n: usize = batches.iter().map(|b| b.num_rows()).sum();
+            writeln!(sink, "{n} row(s)")?;
+        }
+        Format::Csv => {
+            let mut w = deltalake::arrow::csv::WriterBuilder::new().with_header(true).build(sink);
+            for b in batches {
+                w.write(b)?;
+            }
+        }
+        Format::Json => {
+            let mut w = deltalake::arrow::json::LineDelimitedWriter::new(sink);
+            for b in batches {
+                w.write(b)?;
+            }
+            w.finish()?;
+        }
+        Format::Parquet => {
+            let Some(p) = out else { anyhow::bail!("--format parquet needs --out FILE") };
+            drop(sink);
+            let f = std::fs::File::create(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            let schema = batches
+                .first()
+                .map(|b| b.schema())
+                .unwrap_or_else(|| std::sync::Arc::new(deltalake::arrow::datatypes::Schema::empty()));
+            let mut w = deltalake::parquet::arrow::ArrowWriter::try_new(f, schema, None)?;
+            for b in batches {
+                w.write(b)?;
+            }
+            w.close()?;
+        }
+    }
+    Ok(())
+}
+
+/// Maps query errors to exit codes: 2 for bad SQL, refused writes and bad options.
+fn fail(e: QueryError) -> anyhow::Result<ExitCode> {
+    eprintln!("error: {e}");
+    Ok(ExitCode::from(2))
+}
+
+/// Runs `sql`.
+pub fn run_sql(a: SqlArgs) -> anyhow::Result<ExitCode> {
+    if a.common.format == Format::Parquet && a.common.out.is_none() {
+        anyhow::bail!("--format parquet needs --out FILE");
+    }
+    let rt = runtime()?;
+    let result = rt.block_on(async {
+        let ctx = query::open(&a.common.lake, &options(&a.common)).await?;
+        query::run_sql(&ctx, &a.query, a.allow_write).await
+    });
+    match result {
+        Ok(b) => emit(&b, a.common.format, &a.common.out).map(|_| ExitCode::SUCCESS),
+        Err(e) => fail(e),
+    }
+}
+
+/// Runs `stats`.
+pub fn run_stats(a: StatsArgs) -> anyhow::Result<ExitCode> {
+    let rt = runtime()?;
+    let result = rt.block_on(async {
+        let ctx = query::open(&a.common.lake, &options(&a.common)).await?;
+        query::analysis(&ctx, &a.analysis).await
+    });
+    match result {
+        Ok(b) => emit(&b, a.common.format, &a.common.out).map(|_| ExitCode::SUCCESS),
+        Err(e) => fail(e),
+    }
+}
