@@ -229,3 +229,44 @@ fn a_foreign_file_from_the_python_mcap_writer_lands_in_messages_without_loss() {
         }
     }
 }
+
+#[test]
+fn sql_and_stats_commands_print_formats_refuse_writes_and_exit_2_on_bad_sql() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = runs(dir.path(), 3);
+    let lake = dir.path().join("lake");
+    assert!(ingest_cmd(&lake, &files, 64).output().unwrap().status.success());
+    let sb = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_skillbase")).args(args).arg("--lake").arg(&lake).output().unwrap()
+    };
+    let o = sb(&["sql", "SELECT design, COUNT(*) AS n FROM runs GROUP BY design ORDER BY design", "--format", "csv"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(String::from_utf8_lossy(&o.stdout), "design,n\nhanger,1\noverhang,1\ntower,1\n");
+    let o = sb(&["sql", "SELECT COUNT(*) AS n FROM invocations", "--format", "json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["n"], counts(&lake)["invocations"]);
+    let out = dir.path().join("t.parquet");
+    let o = sb(&["stats", "transitions", "--format", "parquet", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success() && out.is_file(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = sb(&["stats", "runs"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("3 row(s)"), "{}", String::from_utf8_lossy(&o.stdout));
+    let o = sb(&["sql", "SELECT * FROM runs WHERE WHERE 1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("Line: 1, Column: 32"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let target = dir.path().join("copy.csv");
+    let o = sb(&["sql", &format!("COPY (SELECT * FROM runs) TO '{}'", target.display())]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("read-only"));
+    assert!(!target.exists());
+    let o = sb(&[
+        "sql",
+        &format!("COPY (SELECT run_id FROM runs) TO '{}' STORED AS CSV", target.display()),
+        "--allow-write",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(target.exists());
+}

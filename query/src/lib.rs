@@ -200,7 +200,7 @@ pub fn is_read_only(ctx: &SessionContext, sql: &str) -> Result<bool, QueryError>
     let dialect = ctx.state().config().options().sql_parser.dialect;
     let stmts = DFParser::parse_sql_with_dialect(
         sql,
-        &*deltalake::datafusion::sql::sqlparser::dialect::dialect_from_str(dialect.to_string())
+        &*deltalake::datafusion::sql::sqlparser::dialect::dialect_from_str(dialect)
             .ok_or_else(|| QueryError::Sql(format!("unknown SQL dialect {dialect}")))?,
     )
     .map_err(|e| QueryError::Sql(e.to_string()))?;

@@ -1,0 +1,189 @@
+//! The query layer on a simulated lake, checked against counts computed independently from the
+//! recorded MCAP files (our reader + serde, no SQL).
+
+use query::{AsOf, QueryError, SessionOptions};
+use schema::log::{ChannelKind, InvocationEnd, InvocationKind, Outcome};
+use schema::logread::{read_log, LogItem};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap()
+}
+
+/// Simulated runs of the hanger design (TPG executor); returns (file, run id, outcome, survival).
+fn simulate(dir: &Path, n: u32) -> Vec<(PathBuf, String, Outcome, u32)> {
+    let l =
+        schema::load::load(&schema::load::InputSpec { design: Some("hanger".into()), ..Default::default() }).unwrap();
+    let d = l.design.unwrap();
+    let (plan, _) =
+        planner::plan(&l.graph, &l.cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
+            .unwrap();
+    let world = replay::WorldConfig::default_world();
+    (0..n)
+        .map(|k| {
+            let path = dir.join(format!("run-{k:02}.mcap"));
+            let w = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+            let spec = replay::RunSpec { seed: 500 + u64::from(k), run_index: k, mode: replay::Mode::Tpg };
+            let r = replay::simulate(w, &l.graph, &d, &plan, &world, &spec).unwrap();
+            (path, r.run_id, r.outcome, r.survival_length)
+        })
+        .collect()
+}
+
+fn ends(path: &Path) -> Vec<InvocationEnd> {
+    let mut out = vec![];
+    read_log(std::fs::File::open(path).unwrap(), |item| {
+        if let LogItem::Message { channel, data, .. } = item {
+            if channel.kind == Some(ChannelKind::InvocationEnd) {
+                out.push(serde_json::from_slice(data).unwrap());
+            }
+        }
+    });
+    out
+}
+
+type Ctx = deltalake::datafusion::prelude::SessionContext;
+
+fn rows(ctx: &Ctx, sql: &str) -> Vec<Vec<Option<String>>> {
+    let b = rt().block_on(query::run_sql(ctx, sql, false)).unwrap();
+    let ncol = b.first().map(|b| b.num_columns()).unwrap_or(0);
+    let cols: Vec<Vec<Option<String>>> = (0..ncol).map(|c| ingest::lake::strings(&b, c)).collect();
+    (0..cols.first().map(|c| c.len()).unwrap_or(0)).map(|i| cols.iter().map(|c| c[i].clone()).collect()).collect()
+}
+
+fn open(lake: &str, opts: &SessionOptions) -> Ctx {
+    rt().block_on(query::open(lake, opts)).unwrap()
+}
+
+fn num(r: &[Option<String>], i: usize) -> f64 {
+    r[i].as_ref().unwrap().parse().unwrap()
+}
+
+#[test]
+fn analyses_match_counts_computed_from_the_recorded_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = simulate(dir.path(), 12);
+    let lake = dir.path().join("lake").display().to_string();
+    let files: Vec<PathBuf> = runs.iter().map(|r| r.0.clone()).collect();
+    let (first, second) = files.split_at(6);
+    rt().block_on(ingest::ingest(&lake, first, &Default::default(), &|_| {})).unwrap();
+    let versions = rt().block_on(ingest::lake::Lake::open(&lake).unwrap().versions()).unwrap();
+    let v_half = versions.iter().find(|(t, _)| *t == "files").unwrap().1.unwrap();
+    rt().block_on(ingest::ingest(&lake, second, &Default::default(), &|_| {})).unwrap();
+
+    // independent: outcome counts and transitions from the InvocationEnd events
+    let mut outcomes: BTreeMap<(String, String), u64> = BTreeMap::new();
+    let mut transitions: BTreeMap<(String, String, String), (u64, u64)> = BTreeMap::new();
+    for f in &files {
+        let mut seqs: BTreeMap<(String, String), Vec<InvocationEnd>> = BTreeMap::new();
+        for e in ends(f) {
+            let kind = match e.info.kind {
+                InvocationKind::Atomic => "atomic",
+                InvocationKind::Meta => "meta",
+            };
+            *outcomes.entry((kind.to_string(), e.outcome.as_str().to_string())).or_default() += 1;
+            let robot =
+                if kind == "atomic" { e.info.robots.first().cloned().unwrap_or_default() } else { String::new() };
+            seqs.entry((kind.to_string(), robot)).or_default().push(e);
+        }
+        for ((kind, _), mut seq) in seqs {
+            seq.sort_by_key(|e| (e.start_ns, e.info.invocation_id));
+            for w in seq.windows(2) {
+                if w[0].outcome != Outcome::Success {
+                    continue;
+                }
+                let key = (kind.clone(), w[0].info.skill.clone(), w[1].info.skill.clone());
+                let t = transitions.entry(key).or_default();
+                t.0 += 1;
+                t.1 += u64::from(w[1].outcome != Outcome::Success);
+            }
+        }
+    }
+
+    let ctx = open(&lake, &SessionOptions::default());
+    let got: BTreeMap<(String, String), u64> =
+        rows(&ctx, "SELECT kind, outcome, COUNT(*) FROM skill_outcomes GROUP BY kind, outcome")
+            .into_iter()
+            .map(|r| ((r[0].clone().unwrap(), r[1].clone().unwrap()), num(&r, 2) as u64))
+            .collect();
+    assert_eq!(got, outcomes);
+
+    let stats = rows(&ctx, query::ANALYSES[0].1);
+    let mut got = BTreeMap::new();
+    let mut last_p = f64::INFINITY;
+    for r in &stats {
+        let (n, f, p, lo, hi) = (num(r, 3), num(r, 4), num(r, 5), num(r, 6), num(r, 7));
+        assert!((p - (f + 1.0) / (n + 2.0)).abs() < 1e-12, "Beta(1,1) posterior mean");
+        assert!(lo < p && p < hi, "{lo} < {p} < {hi}");
+        assert!(p <= last_p, "sorted by risk");
+        last_p = p;
+        got.insert((r[0].clone().unwrap(), r[1].clone().unwrap(), r[2].clone().unwrap()), (n as u64, f as u64));
+    }
+    assert_eq!(got, transitions);
+    assert!(transitions.keys().any(|k| k.0 == "meta") && transitions.keys().any(|k| k.0 == "atomic"));
+
+    // runs: outcome and survival as the simulator reported them
+    let got: BTreeMap<String, (String, String)> = rows(&ctx, query::ANALYSES[4].1)
+        .into_iter()
+        .map(|r| (r[0].clone().unwrap(), (r[5].clone().unwrap(), r[6].clone().unwrap())))
+        .collect();
+    let want: BTreeMap<String, (String, String)> =
+        runs.iter().map(|r| (r.1.clone(), (r.2.as_str().to_string(), r.3.to_string()))).collect();
+    assert_eq!(got, want);
+
+    // every analysis runs; bandit posterior parameters add up
+    for (name, _) in query::ANALYSES {
+        rt().block_on(query::analysis(&ctx, name)).unwrap();
+    }
+    for r in rows(&ctx, query::ANALYSES[3].1) {
+        assert_eq!(num(&r, 9) + num(&r, 10), num(&r, 4) + 2.0, "alpha + beta = pulls + 2");
+    }
+
+    // time travel: the registry version after the first batch sees exactly its 6 runs
+    let then = open(&lake, &SessionOptions { as_of: AsOf::Version(v_half), ..Default::default() });
+    let mut then_runs: Vec<String> =
+        rows(&then, "SELECT run_id FROM runs").into_iter().map(|r| r[0].clone().unwrap()).collect();
+    then_runs.sort();
+    let mut first_runs: Vec<String> = runs[..6].iter().map(|r| r.1.clone()).collect();
+    first_runs.sort();
+    assert_eq!(then_runs, first_runs);
+    assert_eq!(rows(&ctx, "SELECT COUNT(*) FROM runs")[0][0].as_deref(), Some("12"));
+    // filters: a design nobody ran leaves every view empty
+    let none = open(&lake, &SessionOptions { design: Some("tower".into()), ..Default::default() });
+    assert_eq!(rows(&none, "SELECT COUNT(*) FROM transitions")[0][0].as_deref(), Some("0"));
+    assert_eq!(rows(&none, "SELECT COUNT(*) FROM joint_states")[0][0].as_deref(), Some("0"));
+}
+
+#[test]
+fn writes_are_refused_and_bad_sql_names_its_position() {
+    let dir = tempfile::tempdir().unwrap();
+    let lake = dir.path().join("lake").display().to_string();
+    let ctx = open(&lake, &SessionOptions::default());
+    let target = dir.path().join("out.csv");
+    for sql in [
+        format!("COPY (SELECT 1) TO '{}'", target.display()),
+        "INSERT INTO runs SELECT * FROM runs".to_string(),
+        format!("CREATE EXTERNAL TABLE x STORED AS CSV LOCATION '{}'", target.display()),
+        "CREATE TABLE t AS SELECT 1".to_string(),
+        "SELECT 1; DROP VIEW transitions".to_string(),
+    ] {
+        match rt().block_on(query::run_sql(&ctx, &sql, false)) {
+            Err(QueryError::ReadOnly(m)) => assert!(m.contains("--allow-write"), "{m}"),
+            r => panic!("{sql}: {r:?}"),
+        }
+    }
+    assert!(!target.exists(), "nothing written");
+    match rt().block_on(query::run_sql(&ctx, "SELECT run_id FROM runs WHERE WHERE 1", false)) {
+        Err(QueryError::Sql(m)) => assert!(m.contains("Line: 1") || m.contains("line 1"), "{m}"),
+        r => panic!("{r:?}"),
+    }
+    match rt().block_on(query::run_sql(&ctx, "SELECT no_such_column FROM runs", false)) {
+        Err(QueryError::Sql(m)) => assert!(m.contains("no_such_column"), "{m}"),
+        r => panic!("{r:?}"),
+    }
+    // the functions are there for users
+    let r = rows(&ctx, "SELECT beta_mean(3, 7, 1, 1), wilson_lower(8, 10, 0.95) < 0.5");
+    assert_eq!(r[0][1].as_deref(), Some("true"));
+    assert!((num(&r[0], 0) - 1.0 / 3.0).abs() < 1e-12);
+}
