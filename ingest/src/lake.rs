@@ -176,11 +176,7 @@ impl Lake {
 
     /// Runs a query and returns its rows with every value cast to a string (for tools and tests).
     pub async fn query_strings(&self, names: &[&str], sql: &str) -> Result<Vec<Vec<Option<String>>>, LakeError> {
-        let b = self.query(names, sql).await?;
-        let ncol = b.first().map(|b| b.num_columns()).unwrap_or(0);
-        let cols: Vec<Vec<Option<String>>> = (0..ncol).map(|c| strings(&b, c)).collect();
-        let n = cols.first().map(|c| c.len()).unwrap_or(0);
-        Ok((0..n).map(|i| cols.iter().map(|c| c[i].clone()).collect()).collect())
+        Ok(string_rows(&self.query(names, sql).await?))
     }
 
     /// Deletes rows of a table whose `file_sha256` is one of `shas` (orphans of an interrupted batch).
@@ -275,6 +271,14 @@ pub fn strings(batches: &[RecordBatch], col: usize) -> Vec<Option<String>> {
         }
     }
     out
+}
+
+/// Query results as rows of strings (every value cast to Utf8; null stays None).
+pub fn string_rows(batches: &[RecordBatch]) -> Vec<Vec<Option<String>>> {
+    let ncol = batches.first().map(|b| b.num_columns()).unwrap_or(0);
+    let cols: Vec<Vec<Option<String>>> = (0..ncol).map(|c| strings(batches, c)).collect();
+    let n = cols.first().map(|c| c.len()).unwrap_or(0);
+    (0..n).map(|i| cols.iter().map(|c| c[i].clone()).collect()).collect()
 }
 
 /// Shared handle.

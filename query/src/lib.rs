@@ -18,7 +18,6 @@ use deltalake::datafusion::prelude::{col, lit, SessionContext};
 use deltalake::DeltaTable;
 use ingest::lake::Lake;
 use schema::tables;
-use std::sync::Arc;
 
 /// The views, in dependency order: (name, SQL).
 pub const VIEWS: &[(&str, &str)] = &[
@@ -241,6 +240,3 @@ pub async fn analysis(ctx: &SessionContext, name: &str) -> Result<Vec<RecordBatc
     })?;
     run_sql(ctx, sql, false).await
 }
-
-/// Shared session handle.
-pub type Session = Arc<SessionContext>;

@@ -46,10 +46,7 @@ fn ends(path: &Path) -> Vec<InvocationEnd> {
 type Ctx = deltalake::datafusion::prelude::SessionContext;
 
 fn rows(ctx: &Ctx, sql: &str) -> Vec<Vec<Option<String>>> {
-    let b = rt().block_on(query::run_sql(ctx, sql, false)).unwrap();
-    let ncol = b.first().map(|b| b.num_columns()).unwrap_or(0);
-    let cols: Vec<Vec<Option<String>>> = (0..ncol).map(|c| ingest::lake::strings(&b, c)).collect();
-    (0..cols.first().map(|c| c.len()).unwrap_or(0)).map(|i| cols.iter().map(|c| c[i].clone()).collect()).collect()
+    ingest::lake::string_rows(&rt().block_on(query::run_sql(ctx, sql, false)).unwrap())
 }
 
 fn open(lake: &str, opts: &SessionOptions) -> Ctx {

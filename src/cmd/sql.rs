@@ -87,6 +87,20 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 
 /// Prints or writes batches in a format.
 fn emit(batches: &[RecordBatch], format: Format, out: &Option<PathBuf>) -> anyhow::Result<()> {
+    if format == Format::Parquet {
+        let Some(p) = out else { anyhow::bail!("--format parquet needs --out FILE") };
+        let f = std::fs::File::create(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        let schema = batches
+            .first()
+            .map(|b| b.schema())
+            .unwrap_or_else(|| std::sync::Arc::new(deltalake::arrow::datatypes::Schema::empty()));
+        let mut w = deltalake::parquet::arrow::ArrowWriter::try_new(f, schema, None)?;
+        for b in batches {
+            w.write(b)?;
+        }
+        w.close()?;
+        return Ok(());
+    }
     let mut sink: Box<dyn Write> = match out {
         Some(p) => Box::new(std::io::BufWriter::new(
             std::fs::File::create(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
@@ -112,20 +126,7 @@ fn emit(batches: &[RecordBatch], format: Format, out: &Option<PathBuf>) -> anyho
             }
             w.finish()?;
         }
-        Format::Parquet => {
-            let Some(p) = out else { anyhow::bail!("--format parquet needs --out FILE") };
-            drop(sink);
-            let f = std::fs::File::create(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            let schema = batches
-                .first()
-                .map(|b| b.schema())
-                .unwrap_or_else(|| std::sync::Arc::new(deltalake::arrow::datatypes::Schema::empty()));
-            let mut w = deltalake::parquet::arrow::ArrowWriter::try_new(f, schema, None)?;
-            for b in batches {
-                w.write(b)?;
-            }
-            w.close()?;
-        }
+        Format::Parquet => unreachable!("written above"),
     }
     Ok(())
 }
