@@ -13,19 +13,23 @@ fn rt() -> tokio::runtime::Runtime {
 
 /// Simulated runs of the hanger design (TPG executor); returns (file, run id, outcome, survival).
 fn simulate(dir: &Path, n: u32) -> Vec<(PathBuf, String, Outcome, u32)> {
+    simulate_in(dir, n, &replay::WorldConfig::default_world())
+}
+
+/// Simulated hanger runs in a given world.
+fn simulate_in(dir: &Path, n: u32, world: &replay::WorldConfig) -> Vec<(PathBuf, String, Outcome, u32)> {
     let l =
         schema::load::load(&schema::load::InputSpec { design: Some("hanger".into()), ..Default::default() }).unwrap();
     let d = l.design.unwrap();
     let (plan, _) =
         planner::plan(&l.graph, &l.cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
             .unwrap();
-    let world = replay::WorldConfig::default_world();
     (0..n)
         .map(|k| {
             let path = dir.join(format!("run-{k:02}.mcap"));
             let w = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
             let spec = replay::RunSpec { seed: 500 + u64::from(k), run_index: k, mode: replay::Mode::Tpg };
-            let r = replay::simulate(w, &l.graph, &d, &plan, &world, &spec).unwrap();
+            let r = replay::simulate(w, &l.graph, &d, &plan, world, &spec).unwrap();
             (path, r.run_id, r.outcome, r.survival_length)
         })
         .collect()
@@ -183,4 +187,26 @@ fn writes_are_refused_and_bad_sql_names_its_position() {
     let r = rows(&ctx, "SELECT beta_mean(3, 7, 1, 1), wilson_lower(8, 10, 0.95) < 0.5");
     assert_eq!(r[0][1].as_deref(), Some("true"));
     assert!((num(&r[0], 0) - 1.0 / 3.0).abs() < 1e-12);
+}
+
+#[test]
+fn stats_transitions_puts_the_hidden_riskiest_transition_on_top() {
+    // a world whose handovers fail far more often than anything else (hidden from the planner,
+    // which still predicts its static rates): Transit → Handover must top the atomic list and
+    // the meta skill containing the handover the meta list
+    let mut world = replay::WorldConfig::default_world();
+    world.failure.handover.base = 0.45;
+    let dir = tempfile::tempdir().unwrap();
+    let runs = simulate_in(dir.path(), 24, &world);
+    let lake = dir.path().join("lake").display().to_string();
+    let files: Vec<PathBuf> = runs.iter().map(|r| r.0.clone()).collect();
+    rt().block_on(ingest::ingest(&lake, &files, &Default::default(), &|_| {})).unwrap();
+    let ctx = open(&lake, &SessionOptions::default());
+    let stats = rows(&ctx, query::ANALYSES[0].1);
+    let top = |level: &str| stats.iter().find(|r| r[0].as_deref() == Some(level)).unwrap().clone();
+    let atomic = top("atomic");
+    assert_eq!(atomic[2].as_deref(), Some("Handover"), "top atomic transition: {atomic:?}");
+    let meta = top("meta");
+    assert!(meta[2].as_deref().unwrap().contains("Handover"), "top meta transition: {meta:?}");
+    assert!(num(&atomic, 5) > 0.25, "{atomic:?}");
 }
