@@ -270,3 +270,38 @@ fn sql_and_stats_commands_print_formats_refuse_writes_and_exit_2_on_bad_sql() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(target.exists());
 }
+
+#[test]
+fn the_sql_shell_lists_describes_runs_statements_and_keeps_read_only() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let files = runs(dir.path(), 2);
+    let lake = dir.path().join("lake");
+    assert!(ingest_cmd(&lake, &files, 64).output().unwrap().status.success());
+    let target = dir.path().join("x.csv");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_skillbase"))
+        .args(["sql", "--lake"])
+        .arg(&lake)
+        .env("HOME", dir.path())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let script = format!(
+        "\\d\n\\d arms\nSELECT COUNT(*) AS n\n  FROM runs;\nSELECT nope FROM runs;\nCOPY (SELECT 1) TO '{}';\n\\q\n",
+        target.display()
+    );
+    child.stdin.take().unwrap().write_all(script.as_bytes()).unwrap();
+    let o = child.wait_with_output().unwrap();
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("transitions      view"), "{out}");
+    assert!(out.contains("pulls"), "\\d arms lists its columns: {out}");
+    assert!(out.contains("| 2 |"), "the multi-line statement ran: {out}");
+    assert!(err.contains("No field named nope"), "{err}");
+    assert!(err.contains("read-only"), "{err}");
+    assert!(!target.exists());
+    let history = std::fs::read_to_string(dir.path().join(".skillbase_history")).unwrap();
+    assert!(history.contains("FROM runs;"), "{history}");
+}

@@ -230,6 +230,31 @@ pub async fn run_sql(ctx: &SessionContext, sql: &str, allow_write: bool) -> Resu
     df.collect().await.map_err(sql_err)
 }
 
+/// What a session offers, for `\d`: (name, kind, one-line doc) of every table and view.
+pub fn catalog() -> Vec<(&'static str, &'static str, String)> {
+    let mut out: Vec<(&'static str, &'static str, String)> =
+        tables::TABLES.iter().map(|t| (t.name, "table", t.doc.to_string())).collect();
+    for (name, sql) in VIEWS {
+        // the header comment's first sentence, after "name: "
+        let header: Vec<&str> =
+            sql.lines().take_while(|l| l.starts_with("--")).map(|l| l.trim_start_matches("--").trim()).collect();
+        let header = header.join(" ");
+        let doc = header.split_once(": ").map(|(_, d)| d).unwrap_or(&header);
+        let doc = doc.split_once(". ").map(|(d, _)| d).unwrap_or(doc).trim_end_matches('.');
+        out.push((name, "view", doc.to_string()));
+    }
+    out
+}
+
+/// Columns of a table or view, for `\d NAME`: (column, type, nullable).
+pub async fn describe(ctx: &SessionContext, name: &str) -> Result<Vec<(String, String, bool)>, QueryError> {
+    if !catalog().iter().any(|(n, _, _)| *n == name) {
+        return Err(QueryError::Option(format!("no table or view {name:?} (\\d lists them)")));
+    }
+    let df = ctx.table(name).await.map_err(sql_err)?;
+    Ok(df.schema().fields().iter().map(|f| (f.name().clone(), f.data_type().to_string(), f.is_nullable())).collect())
+}
+
 /// Runs a named analysis.
 pub async fn analysis(ctx: &SessionContext, name: &str) -> Result<Vec<RecordBatch>, QueryError> {
     let (_, sql) = ANALYSES.iter().find(|(n, _)| *n == name).ok_or_else(|| {

@@ -49,8 +49,10 @@ pub struct LakeQueryArgs {
 pub struct SqlArgs {
     /// The SQL (tables: runs, invocations, conditions, joint_states, wrenches, commands,
     /// perception, logs, messages, files; views: skill_outcomes, transitions, bricks, arms;
-    /// functions: beta_mean/beta_lower/beta_upper, wilson_lower/wilson_upper).
-    pub query: String,
+    /// functions: beta_mean/beta_lower/beta_upper, wilson_lower/wilson_upper). Without it, an
+    /// interactive shell starts (statements end with `;`; `\d` lists tables, `\d NAME`
+    /// describes one, `\q` quits; history in ~/.skillbase_history).
+    pub query: Option<String>,
     #[command(flatten)]
     pub common: LakeQueryArgs,
     /// Allow statements that write (COPY, INSERT, CREATE …). Refused otherwise.
@@ -143,9 +145,10 @@ pub fn run_sql(a: SqlArgs) -> anyhow::Result<ExitCode> {
         anyhow::bail!("--format parquet needs --out FILE");
     }
     let rt = runtime()?;
+    let Some(sql) = &a.query else { return shell(&rt, &a) };
     let result = rt.block_on(async {
         let ctx = query::open(&a.common.lake, &options(&a.common)).await?;
-        query::run_sql(&ctx, &a.query, a.allow_write).await
+        query::run_sql(&ctx, sql, a.allow_write).await
     });
     match result {
         Ok(b) => emit(&b, a.common.format, &a.common.out).map(|_| ExitCode::SUCCESS),
@@ -164,4 +167,78 @@ pub fn run_stats(a: StatsArgs) -> anyhow::Result<ExitCode> {
         Ok(b) => emit(&b, a.common.format, &a.common.out).map(|_| ExitCode::SUCCESS),
         Err(e) => fail(e),
     }
+}
+
+/// The interactive shell: one session, statements run as they are completed by `;`.
+fn shell(rt: &tokio::runtime::Runtime, a: &SqlArgs) -> anyhow::Result<ExitCode> {
+    let ctx = match rt.block_on(query::open(&a.common.lake, &options(&a.common))) {
+        Ok(c) => c,
+        Err(e) => return fail(e),
+    };
+    let mut rl = rustyline::DefaultEditor::new()?;
+    let history = std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".skillbase_history"));
+    if let Some(h) = &history {
+        let _ = rl.load_history(h);
+    }
+    eprintln!(
+        "skillbase sql on {} — end statements with ;  \\d lists tables, \\d NAME describes, \\q quits",
+        a.common.lake
+    );
+    let mut buf = String::new();
+    loop {
+        let prompt = if buf.is_empty() { "skillbase> " } else { "      ...> " };
+        let line = match rl.readline(prompt) {
+            Ok(l) => l,
+            Err(rustyline::error::ReadlineError::Interrupted) => {
+                buf.clear();
+                continue;
+            }
+            Err(rustyline::error::ReadlineError::Eof) => break,
+            Err(e) => return Err(e.into()),
+        };
+        let trimmed = line.trim();
+        if buf.is_empty() && trimmed.starts_with('\\') {
+            let _ = rl.add_history_entry(trimmed);
+            let mut parts = trimmed.split_whitespace();
+            match (parts.next(), parts.next()) {
+                (Some("\\q"), _) => break,
+                (Some("\\d"), None) => {
+                    for (name, kind, doc) in query::catalog() {
+                        println!("  {name:<16} {kind:<6} {doc}");
+                    }
+                }
+                (Some("\\d"), Some(name)) => match rt.block_on(query::describe(&ctx, name)) {
+                    Ok(cols) => {
+                        for (c, t, null) in cols {
+                            println!("  {c:<22} {t:<40} {}", if null { "null" } else { "not null" });
+                        }
+                    }
+                    Err(e) => eprintln!("error: {e}"),
+                },
+                _ => eprintln!("unknown command {trimmed} (\\d, \\d NAME, \\q)"),
+            }
+            continue;
+        }
+        buf.push_str(&line);
+        buf.push('\n');
+        if !trimmed.ends_with(';') {
+            continue;
+        }
+        let sql = std::mem::take(&mut buf);
+        let _ = rl.add_history_entry(sql.trim());
+        match rt.block_on(query::run_sql(&ctx, &sql, a.allow_write)) {
+            Ok(b) => {
+                if let Err(e) =
+                    emit(&b, if a.common.format == Format::Parquet { Format::Table } else { a.common.format }, &None)
+                {
+                    eprintln!("error: {e}");
+                }
+            }
+            Err(e) => eprintln!("error: {e}"),
+        }
+    }
+    if let Some(h) = &history {
+        let _ = rl.save_history(h);
+    }
+    Ok(ExitCode::SUCCESS)
 }
