@@ -10,6 +10,7 @@
 //! built from user input), and everything else joins to it. Time travel (`--as-of`) loads every
 //! table as of a Delta version of the `files` registry (the lake's commit point) or a timestamp.
 
+pub mod bench;
 pub mod udf;
 
 use deltalake::datafusion::arrow::array::RecordBatch;

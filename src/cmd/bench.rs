@@ -21,6 +21,30 @@ pub enum BenchCommand {
     /// the ceiling), (b) full `skillbase ingest` into a fresh lake, and (c) the Python baseline
     /// `bench/ingest_baseline.py` (`mcap` reader + pyarrow Parquet) when its Python is available.
     Ingest(BenchIngestArgs),
+    /// Query speed: a lake of >= 1 M invocations and >= 50 M signal rows (simulated runs,
+    /// replicated; reused when present), each `stats` analysis and a signal aggregation timed in
+    /// DataFusion and in DuckDB on the same Parquet files (`bench/query_duckdb.py`).
+    Query(BenchQueryArgs),
+}
+
+/// Arguments of `bench query`.
+#[derive(Debug, Args)]
+pub struct BenchQueryArgs {
+    /// Working directory (the lake is built once and reused).
+    #[arg(long, default_value = "skillbase-bench/query")]
+    pub dir: PathBuf,
+    /// Invocations in the lake.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub invocations: u64,
+    /// Signal (wrench) rows in the lake.
+    #[arg(long, default_value_t = 50_000_000)]
+    pub signal_rows: u64,
+    /// Repetitions per query (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    /// Python with `duckdb` and `deltalake` for the comparison (skipped if it lacks them).
+    #[arg(long, env = "SKILLBASE_PYTHON", default_value = "python3")]
+    pub python: String,
 }
 
 /// Arguments of `bench ingest`.
@@ -65,6 +89,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Plan(a) => bench_plan(a),
         BenchCommand::Simulate(a) => bench_simulate(a),
         BenchCommand::Ingest(a) => bench_ingest(a),
+        BenchCommand::Query(a) => bench_query(a),
     }
 }
 
@@ -340,5 +365,137 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         "skillbase ingest / Python baseline throughput: {:.1}x (target >= 10x)",
         (mb(total) / ing_s) / (mb(py_b) / py_s)
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Builds (or finds) the bench query lake: 12 simulated runs of the bundled designs, ingested,
+/// then replicated by `query::bench::replicate`.
+fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow::Result<PathBuf> {
+    let lake = a.dir.join("lake");
+    let manifest = a.dir.join("manifest.json");
+    let want = serde_json::json!({
+        "invocations": a.invocations, "signal_rows": a.signal_rows, "software_version": env!("CARGO_PKG_VERSION")
+    });
+    if std::fs::read(&manifest).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        == Some(want.clone())
+    {
+        eprintln!("reusing the bench lake {}", lake.display());
+        return Ok(lake);
+    }
+    let _ = std::fs::remove_dir_all(&a.dir);
+    let logs = a.dir.join("seed-logs");
+    std::fs::create_dir_all(&logs)?;
+    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let world = replay::WorldConfig::default_world();
+    let mut files = vec![];
+    for (i, name) in load::bundled_design_names().iter().cycle().take(12).enumerate() {
+        let d = schema::format::bundled_design(name, &bundled.cell.library).expect("bundled design");
+        let (p, _) = plan(&bundled.graph, &bundled.cell, &d, &StaticCostModel::default(), &PlannerOptions::default())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let path = logs.join(format!("{name}-{i:02}.mcap"));
+        let w = std::io::BufWriter::new(std::fs::File::create(&path)?);
+        let spec = replay::RunSpec { seed: i as u64, run_index: i as u32, mode: replay::Mode::Tpg };
+        replay::simulate(w, &bundled.graph, &d, &p, &world, &spec)?;
+        files.push(path);
+    }
+    let l = lake.display().to_string();
+    rt.block_on(ingest::ingest(&l, &files, &ingest::IngestOptions::default(), &|_| {}))?;
+    let bar = indicatif::ProgressBar::new(a.invocations);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "building the bench lake [{bar:30}] {pos}/{len} invocations {elapsed_precise}",
+        )
+        .unwrap()
+        .progress_chars("=> "),
+    );
+    let got = rt.block_on(query::bench::replicate(&l, a.invocations, a.signal_rows, &|n| {
+        bar.set_position(n.min(a.invocations))
+    }))?;
+    bar.finish_and_clear();
+    eprintln!("bench lake: {} runs, {} invocations, {} signal rows", got.runs, got.invocations, got.signal_rows);
+    std::fs::write(&manifest, serde_json::to_vec(&want)?)?;
+    Ok(lake)
+}
+
+fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
+    if cfg!(debug_assertions) {
+        eprintln!("warning: this is a debug build; run `cargo run --release -- bench query` for meaningful numbers");
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let lake = bench_query_lake(&a, &rt)?;
+    let l = lake.display().to_string();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let signal_path = root.join("bench/query_signal.sql");
+    let signal =
+        std::fs::read_to_string(&signal_path).map_err(|e| anyhow::anyhow!("{}: {e}", signal_path.display()))?;
+    let t = Instant::now();
+    let ctx = rt.block_on(query::open(&l, &query::SessionOptions::default())).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let open_s = t.elapsed().as_secs_f64();
+    let counts = rt
+        .block_on(query::run_sql(
+            &ctx,
+            "SELECT (SELECT COUNT(*) FROM invocations) AS i, (SELECT COUNT(*) FROM wrenches) AS w",
+            false,
+        ))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let counts = ingest::lake::string_rows(&counts);
+    println!(
+        "lake {}: {} invocations, {} signal rows (session opened in {open_s:.2} s)",
+        lake.display(),
+        counts[0][0].as_deref().unwrap_or("?"),
+        counts[0][1].as_deref().unwrap_or("?")
+    );
+    let mut jobs: Vec<(String, String)> = query::ANALYSES.iter().map(|(n, s)| (n.to_string(), s.to_string())).collect();
+    jobs.push(("signal".into(), signal));
+    let mut ours = vec![];
+    for (name, sql) in &jobs {
+        let mut times = vec![];
+        let mut rows = 0;
+        for _ in 0..a.repeat.max(1) {
+            let t = Instant::now();
+            let b = rt.block_on(query::run_sql(&ctx, sql, false)).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+            times.push(t.elapsed().as_secs_f64());
+            rows = b.iter().map(|b| b.num_rows()).sum::<usize>();
+        }
+        times.sort_by(f64::total_cmp);
+        ours.push((name.clone(), times[times.len() / 2], rows));
+    }
+    let probe = std::process::Command::new(&a.python).args(["-c", "import duckdb, deltalake"]).output();
+    let duck: Option<serde_json::Value> = if probe.is_ok_and(|o| o.status.success()) {
+        eprintln!("running the same SQL in DuckDB…");
+        let o = std::process::Command::new(&a.python)
+            .arg(root.join("bench/query_duckdb.py"))
+            .arg(&lake)
+            .arg(root.join("query/sql"))
+            .arg(root.join("bench/query_signal.sql"))
+            .arg(a.repeat.max(1).to_string())
+            .output()?;
+        if !o.status.success() {
+            anyhow::bail!("bench/query_duckdb.py: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        Some(serde_json::from_slice(&o.stdout)?)
+    } else {
+        println!(
+            "(DuckDB comparison skipped: {} lacks duckdb/deltalake; pip install duckdb deltalake; --python)",
+            a.python
+        );
+        None
+    };
+    println!(
+        "{:<14} {:>12} {:>10} {:>12} {:>10} {:>14}",
+        "query", "skillbase s", "rows", "DuckDB s", "rows", "skillbase/DuckDB"
+    );
+    for (name, s, rows) in &ours {
+        let d = duck.as_ref().map(|d| &d[name]);
+        let ds = d.and_then(|d| d["seconds"].as_f64());
+        let dr = d.and_then(|d| d["rows"].as_u64());
+        println!(
+            "{name:<14} {s:>12.3} {rows:>10} {:>12} {:>10} {:>14}",
+            ds.map(|x| format!("{x:.3}")).unwrap_or("-".into()),
+            dr.map(|x| x.to_string()).unwrap_or("-".into()),
+            ds.map(|x| format!("{:.2}x", s / x)).unwrap_or("-".into())
+        );
+    }
+    println!("(median of {} runs each; target skillbase/DuckDB <= 1.5x)", a.repeat.max(1));
     Ok(ExitCode::SUCCESS)
 }
