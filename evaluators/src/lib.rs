@@ -1,8 +1,21 @@
 //! # evaluators
 //!
-//! Models fitted from query results: hierarchical Beta-Binomial transition failure model, brick
-//! wear, contextual bandits for policy selection, a Kalman-filter calibration corrector and a
-//! learned success classifier; versioned artifacts in a registry, nightly retraining, and the
-//! implementation of the planner's `CostModel` trait.
-//!
-//! Not built yet: this crate is a placeholder until the evaluators issue lands.
+//! Models fitted from the lake (read only through `query`'s training queries): a hierarchical
+//! Beta-Binomial transition failure model ([`failure`]), brick wear ([`wear`]), duration ratios
+//! ([`durations`]), contextual bandits for transit algorithm choice ([`bandit`]), a Kalman-filter
+//! calibration corrector ([`kalman`]) and a `linfa` logistic success classifier
+//! ([`classifier`]), bundled into one artifact ([`model::Evaluators`], which implements the
+//! planner's `CostModel`), versioned in a registry with promotion on held-out data
+//! ([`registry`], [`retrain`]).
+
+pub mod bandit;
+pub mod classifier;
+pub mod data;
+pub mod durations;
+pub mod failure;
+pub mod kalman;
+pub mod metrics;
+pub mod model;
+pub mod registry;
+pub mod retrain;
+pub mod wear;

@@ -56,6 +56,8 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
                 expected_duration_s: a.duration_s,
                 p_fail: a.p_fail,
                 inserted: false,
+                nominal_duration_s: a.nominal_s,
+                near_structure: a.near_structure,
             });
             ids.push(id);
             p_ok *= 1.0 - a.p_fail;
@@ -63,6 +65,8 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
             let check = match a.skill.as_str() {
                 "Pick" => Some("DetectPick"),
                 "Place-Down" | "Place-Up" => Some("DetectPlace"),
+                // the receiving arm's grasp check verifies a handover
+                "Handover" => Some("DetectPick"),
                 _ => None,
             };
             if let (Some(th), Some(check)) = (verify, check) {
@@ -81,8 +85,11 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
                         supported: g.support.is_some(),
                         step_index: info.index,
                         motion_s: 0.0,
+                        goal: "inspect",
+                        near_structure: a.near_structure,
                     };
                     let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
+                    let nominal = crate::cost::nominal_duration_s(&ctx);
                     let id = actions.len();
                     actions.push(PlanAction {
                         id,
@@ -100,6 +107,8 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
                         expected_duration_s: d,
                         p_fail: pf,
                         inserted: true,
+                        nominal_duration_s: nominal,
+                        near_structure: a.near_structure,
                     });
                     ids.push(id);
                     dur += d;

@@ -29,6 +29,16 @@ pub struct SkillContext<'a> {
     pub step_index: u32,
     /// Pure motion time of the skill's joint-space move at full speed (s), from kinematics.
     pub motion_s: f64,
+    /// What the goal is (`pick_approach`, `place`, `home`, …; `inspect` for perception checks).
+    pub goal: &'a str,
+    /// The move goes into or out of the region over the structure.
+    pub near_structure: bool,
+}
+
+/// The physical nominal duration of a grounded skill (s): the static model's estimate, which the
+/// simulated cell scales by its hidden per-context factors.
+pub fn nominal_duration_s(ctx: &SkillContext) -> f64 {
+    StaticCostModel::default().duration_s(ctx)
 }
 
 /// Expected duration and failure probability of grounded skills.

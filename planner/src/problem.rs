@@ -62,6 +62,10 @@ pub struct ActionDraft {
     pub handles_brick: bool,
     /// A transit that leaves the region right after working in it.
     pub leaving: bool,
+    /// Physical nominal duration (s), independent of the cost model.
+    pub nominal_s: f64,
+    /// Goal or the previous action's goal in the grounding is over the structure.
+    pub near_structure: bool,
 }
 
 /// A complete grounding of one step (brick left open for storage choice: `brick` is set).
@@ -615,6 +619,8 @@ fn draft(
         };
         let motion = arms[arm].move_time(&q[role], &gq, 1.0) - 0.4;
         let handles = matches!(st.skill.as_str(), "Pick" | "Place-Down" | "Place-Up" | "Handover");
+        let zone_goal = |g: &str| g.starts_with("place") || g.starts_with("support");
+        let near = zone_goal(&goal) || actions.last().is_some_and(|p: &ActionDraft| zone_goal(&p.goal));
         let ctx = SkillContext {
             skill: &st.skill,
             meta_skill: &meta.name,
@@ -627,8 +633,11 @@ fn draft(
             supported,
             step_index,
             motion_s: motion.max(0.0),
+            goal: &goal,
+            near_structure: near,
         };
         let duration_s = cost.duration_s(&ctx);
+        let nominal_s = crate::cost::nominal_duration_s(&ctx);
         let p_fail = cost.p_fail(&ctx);
         let zone = goal.starts_with("place") || goal.starts_with("support");
         actions.push(ActionDraft {
@@ -645,6 +654,8 @@ fn draft(
             in_plate_zone: zone,
             handles_brick: handles,
             leaving: false,
+            nominal_s,
+            near_structure: near,
         });
         q[role] = gq;
     }

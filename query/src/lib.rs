@@ -37,6 +37,16 @@ pub const ANALYSES: &[(&str, &str)] = &[
     ("runs", include_str!("../sql/stats_runs.sql")),
 ];
 
+/// The evaluators' training queries (`evaluators` reads the lake only through these): (name, SQL).
+pub const TRAINING: &[(&str, &str)] = &[
+    ("invocations", include_str!("../sql/train_invocations.sql")),
+    ("offsets", include_str!("../sql/train_offsets.sql")),
+    ("runs", include_str!("../sql/train_runs.sql")),
+    ("watermark", include_str!("../sql/train_watermark.sql")),
+];
+
+pub use ingest::lake::string_rows;
+
 /// Which state of the lake to read.
 #[derive(Debug, Clone, PartialEq)]
 pub enum AsOf {
@@ -258,11 +268,31 @@ pub async fn describe(ctx: &SessionContext, name: &str) -> Result<Vec<(String, S
 
 /// Runs a named analysis.
 pub async fn analysis(ctx: &SessionContext, name: &str) -> Result<Vec<RecordBatch>, QueryError> {
-    let (_, sql) = ANALYSES.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+    named(ctx, ANALYSES, "analysis", name).await
+}
+
+/// Runs a named training query of [`TRAINING`].
+pub async fn training(ctx: &SessionContext, name: &str) -> Result<Vec<RecordBatch>, QueryError> {
+    named(ctx, TRAINING, "training query", name).await
+}
+
+async fn named(
+    ctx: &SessionContext,
+    list: &[(&str, &str)],
+    what: &str,
+    name: &str,
+) -> Result<Vec<RecordBatch>, QueryError> {
+    let (_, sql) = list.iter().find(|(n, _)| *n == name).ok_or_else(|| {
         QueryError::Option(format!(
-            "no analysis {name:?} (known: {})",
-            ANALYSES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+            "no {what} {name:?} (known: {})",
+            list.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
         ))
     })?;
     run_sql(ctx, sql, false).await
+}
+
+/// The Delta version of the lake's `files` registry (its commit point), if the lake has one.
+pub async fn lake_version(location: &str) -> Result<Option<u64>, QueryError> {
+    let lake = Lake::open(location)?;
+    Ok(lake.versions().await?.into_iter().find(|(t, _)| *t == tables::FILES.name).and_then(|(_, v)| v))
 }

@@ -216,6 +216,8 @@ pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Pla
             expected_duration_s: duration,
             p_fail: 0.0,
             inserted: false,
+            nominal_duration_s: duration,
+            near_structure: false,
         });
     }
     let mut task_steps = vec![];

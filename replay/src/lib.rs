@@ -11,5 +11,5 @@ pub mod sim;
 pub mod verify;
 pub mod world;
 
-pub use sim::{simulate, Mode, RunResult, RunSpec, SimError};
+pub use sim::{simulate, simulate_with, Advisor, Mode, NoAdvisor, RunResult, RunSpec, SimError, TransitQuery};
 pub use world::WorldConfig;

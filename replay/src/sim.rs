@@ -54,6 +54,53 @@ impl Mode {
     }
 }
 
+/// What the executor asks before a transit: the algorithm to use in this context.
+#[derive(Debug, Clone)]
+pub struct TransitQuery<'a> {
+    /// Executing robot.
+    pub robot: &'a str,
+    /// The transit goes into or out of the region over a structure at layer ≥ 3.
+    pub cluttered: bool,
+    /// The move goes into or out of the region over the structure.
+    pub near_structure: bool,
+    /// Target layer of the step.
+    pub layer: i64,
+    /// The transit skill's policies (algorithms) in the skill graph.
+    pub options: &'a [String],
+}
+
+/// The executor's online advisors: transit algorithm selection (a bandit) and calibration
+/// correction (a filter over the perception system's tool-offset estimates). The executor knows
+/// this trait only; the evaluators implement it and the CLI wires them in.
+pub trait Advisor {
+    /// The algorithm for this transit, or `None` to keep the plan's policy.
+    fn transit_policy(&mut self, q: &TransitQuery) -> Option<String>;
+    /// Correction (mm, x and y) to subtract from `robot`'s tool offset before a placement, at
+    /// time `t_s` of that robot's clock in this run.
+    fn correction_mm(&mut self, robot: &str, t_s: f64) -> [f64; 2];
+    /// A tool-offset estimate (mm) the wrist camera made after a pick at time `t_s`.
+    fn observe_offset(&mut self, robot: &str, t_s: f64, measured_mm: [f64; 2]);
+    /// Name and version, logged in the run tags.
+    fn name(&self) -> String;
+}
+
+/// No advice: the plan's policies, no correction.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoAdvisor;
+
+impl Advisor for NoAdvisor {
+    fn transit_policy(&mut self, _: &TransitQuery) -> Option<String> {
+        None
+    }
+    fn correction_mm(&mut self, _: &str, _: f64) -> [f64; 2] {
+        [0.0, 0.0]
+    }
+    fn observe_offset(&mut self, _: &str, _: f64, _: [f64; 2]) {}
+    fn name(&self) -> String {
+        String::new()
+    }
+}
+
 /// One run to simulate.
 #[derive(Debug, Clone)]
 pub struct RunSpec {
@@ -110,6 +157,9 @@ struct Attempt {
     pre: Vec<ConditionResult>,
     post: Vec<ConditionResult>,
     offset_mm: [f64; 2],
+    correction_mm: [f64; 2],
+    measured_mm: Option<[f64; 2]>,
+    policy: String,
     brick_uses: u32,
     cluttered: bool,
     // filled by the schedule pass
@@ -239,7 +289,8 @@ fn is_contact(skill: &str) -> bool {
     matches!(skill, "Pick" | "Place-Down" | "Place-Up" | "Support-Top" | "Support-Bottom" | "Handover")
 }
 
-/// Simulates `plan` and writes its log to `w`. Deterministic in (world, plan, spec).
+/// Simulates `plan` and writes its log to `w`, with the plan's policies and no calibration
+/// correction. Deterministic in (world, plan, spec).
 pub fn simulate<W: Write + Seek>(
     w: W,
     graph: &SkillGraph,
@@ -247,6 +298,20 @@ pub fn simulate<W: Write + Seek>(
     plan: &Plan,
     world: &WorldConfig,
     spec: &RunSpec,
+) -> Result<RunResult, SimError> {
+    simulate_with(w, graph, design, plan, world, spec, &mut NoAdvisor)
+}
+
+/// Simulates `plan` with `advisor` choosing transit algorithms and correcting calibration.
+/// Deterministic in (world, plan, spec, advisor state).
+pub fn simulate_with<W: Write + Seek>(
+    w: W,
+    graph: &SkillGraph,
+    design: &Design,
+    plan: &Plan,
+    world: &WorldConfig,
+    spec: &RunSpec,
+    advisor: &mut dyn Advisor,
 ) -> Result<RunResult, SimError> {
     if spec.mode == Mode::Tpg && plan.tpg.is_none() {
         return Err(SimError::Plan(
@@ -267,6 +332,12 @@ pub fn simulate<W: Write + Seek>(
     let (wear, mut offsets) = world_state(world, design, &robots, spec.run_index);
     let f = &world.failure;
     let d = &world.detection;
+    let mut meas_rng = ChaCha8Rng::seed_from_u64(mix(mix(spec.seed ^ 0x0ff5_e7ed) ^ u64::from(spec.run_index)));
+    let mut clock = vec![0.0f64; robots.len()];
+    let transit_options: Vec<String> = graph
+        .skill("Transit")
+        .map(|s| s.policies.iter().map(|p| p.id.clone()).collect())
+        .unwrap_or_default();
 
     // ---- outcome pass ----
     let mut state = State::default();
@@ -314,15 +385,33 @@ pub fn simulate<W: Write + Seek>(
                     .map(|b| wear.get(b).copied().unwrap_or(0) + uses_this_run.get(b).copied().unwrap_or(0))
                     .unwrap_or(0);
                 let off = offsets[ri];
-                let off_mm = (off[0] * off[0] + off[1] * off[1]).sqrt();
+                let places = act.skill.starts_with("Place");
+                let corr = if places { advisor.correction_mm(&me, clock[ri]) } else { [0.0, 0.0] };
+                let res = [off[0] - corr[0], off[1] - corr[1]];
+                let off_mm = (res[0] * res[0] + res[1] * res[1]).sqrt();
+                let policy = if act.skill == "Transit" {
+                    advisor
+                        .transit_policy(&TransitQuery {
+                            robot: &me,
+                            cluttered,
+                            near_structure: act.near_structure,
+                            layer: target_z,
+                            options: &transit_options,
+                        })
+                        .filter(|p| transit_options.contains(p))
+                        .unwrap_or_else(|| act.policy.clone())
+                } else {
+                    act.policy.clone()
+                };
+                let nominal = if act.nominal_duration_s > 0.0 { act.nominal_duration_s } else { act.expected_duration_s };
                 // duration and true failure probability
                 let (dur, p, modes): (f64, f64, Vec<(&str, f64)>) = match act.skill.as_str() {
                     "Transit" => {
                         let algo =
-                            if act.policy == "bit_star" { &world.transit.bit_star } else { &world.transit.rrt_connect };
+                            if policy == "bit_star" { &world.transit.bit_star } else { &world.transit.rrt_connect };
                         let mc: &MotionContext = if cluttered { &algo.cluttered } else { &algo.free };
                         (
-                            act.expected_duration_s * lognormal(&mut rng, mc.duration_factor, mc.cv),
+                            nominal * lognormal(&mut rng, mc.duration_factor, mc.cv),
                             mc.p_fail,
                             vec![("planning_failed", mc.p_fail)],
                         )
@@ -330,7 +419,7 @@ pub fn simulate<W: Write + Seek>(
                     "Pick" => {
                         let wear_p = f.pick.per_use * uses as f64;
                         (
-                            act.expected_duration_s * lognormal(&mut rng, 1.0, 0.08),
+                            nominal * lognormal(&mut rng, 1.0, 0.08),
                             f.pick.base + wear_p,
                             vec![("grasp_failed", f.pick.base), ("worn_brick", wear_p)],
                         )
@@ -343,7 +432,7 @@ pub fn simulate<W: Write + Seek>(
                             0.0
                         };
                         (
-                            act.expected_duration_s * lognormal(&mut rng, 1.0, 0.08),
+                            nominal * lognormal(&mut rng, 1.0, 0.08),
                             f.place_down.base + mis + h,
                             vec![
                                 ("press_failed", f.place_down.base),
@@ -355,22 +444,22 @@ pub fn simulate<W: Write + Seek>(
                     "Place-Up" => {
                         let mis = f.place_up.per_mm_offset * off_mm;
                         (
-                            act.expected_duration_s * lognormal(&mut rng, 1.0, 0.08),
+                            nominal * lognormal(&mut rng, 1.0, 0.08),
                             f.place_up.base + mis,
                             vec![("press_failed", f.place_up.base), ("misaligned", mis)],
                         )
                     }
                     "Support-Top" | "Support-Bottom" => (
-                        act.expected_duration_s * lognormal(&mut rng, 1.0, 0.05),
+                        nominal * lognormal(&mut rng, 1.0, 0.05),
                         f.support.base,
                         vec![("support_slipped", f.support.base)],
                     ),
                     "Handover" => (
-                        act.expected_duration_s * lognormal(&mut rng, 1.0, 0.1),
+                        nominal * lognormal(&mut rng, 1.0, 0.1),
                         f.handover.base,
                         vec![("handover_dropped", f.handover.base)],
                     ),
-                    _ => (act.expected_duration_s, 0.0, vec![]),
+                    _ => (nominal, 0.0, vec![]),
                 };
                 let p = p.clamp(0.0, 0.95);
                 let failed = rng.random::<f64>() < p;
@@ -407,6 +496,14 @@ pub fn simulate<W: Write + Seek>(
                     o[0] += normal(&mut rng, world.calibration.drift_mm_per_sqrt_s * dur.sqrt());
                     o[1] += normal(&mut rng, world.calibration.drift_mm_per_sqrt_s * dur.sqrt());
                 }
+                let dur = dur.max(0.05);
+                clock[ri] += dur;
+                let measured = (act.skill == "Pick").then(|| {
+                    let sd = world.signals.tool_offset_noise_mm;
+                    let m = [off[0] + normal(&mut meas_rng, sd), off[1] + normal(&mut meas_rng, sd)];
+                    advisor.observe_offset(&me, clock[ri], m);
+                    m
+                });
                 let undetected = failed && detected == Some(false);
                 if !failed || undetected {
                     if let Some(s) = skill {
@@ -430,13 +527,16 @@ pub fn simulate<W: Write + Seek>(
                 attempts.push(Attempt {
                     action: act.id,
                     attempt,
-                    duration_s: dur.max(0.05),
+                    duration_s: dur,
                     outcome: if failed { Outcome::Failure } else { Outcome::Success },
                     failure_mode: mode,
                     detected,
                     pre,
                     post,
                     offset_mm: off,
+                    correction_mm: corr,
+                    measured_mm: measured,
+                    policy,
                     brick_uses: uses,
                     cluttered,
                     start_s: 0.0,
@@ -523,6 +623,10 @@ pub fn simulate<W: Write + Seek>(
     tags.insert("mode".to_string(), spec.mode.as_str().to_string());
     tags.insert("run_index".to_string(), spec.run_index.to_string());
     tags.insert("cost_model".to_string(), plan.cost_model.clone());
+    let advisor_name = advisor.name();
+    if !advisor_name.is_empty() {
+        tags.insert("advisor".to_string(), advisor_name);
+    }
     let info = RunInfo {
         run_id: run_id.clone(),
         design: design.name.clone(),
@@ -681,10 +785,16 @@ pub fn simulate<W: Write + Seek>(
                 ctx.insert("cluttered".into(), json!(a.cluttered));
                 ctx.insert("attempt".into(), json!(a.attempt));
                 ctx.insert("goal".into(), json!(act.goal));
+                ctx.insert("near_structure".into(), json!(act.near_structure));
+                ctx.insert("brick_type".into(), json!(plan.steps[si].brick_type));
+                ctx.insert("nominal_duration_s".into(), json!(act.nominal_duration_s));
+                ctx.insert("inserted".into(), json!(act.inserted));
+                // simulator ground truth (a real cell does not know it; the evaluators never read it)
                 ctx.insert("calibration_offset_mm".into(), json!(a.offset_mm));
+                ctx.insert("correction_mm".into(), json!(a.correction_mm));
                 let params = graph
                     .skill(&act.skill)
-                    .and_then(|s| s.policies.iter().find(|p| p.id == act.policy).or(s.policies.first()))
+                    .and_then(|s| s.policies.iter().find(|p| p.id == a.policy).or(s.policies.first()))
                     .map(|p| p.params.clone())
                     .unwrap_or_default();
                 let id = rec.begin_invocation(
@@ -701,7 +811,7 @@ pub fn simulate<W: Write + Seek>(
                         robots: vec![act.robot.clone()],
                         object: act.brick.as_ref().map(|_| "lego_brick".to_string()),
                         brick: act.brick.clone(),
-                        policy: Some(act.policy.clone()),
+                        policy: Some(a.policy.clone()),
                         params,
                         predicted_p_fail: Some(act.p_fail),
                         context: ctx,
@@ -727,12 +837,8 @@ pub fn simulate<W: Write + Seek>(
             Ev::End(k) => {
                 let a = &attempts[k];
                 let act = &plan.actions[a.action];
-                if act.skill == "Pick" {
-                    let est = Vector3 {
-                        x: (a.offset_mm[0] + normal(&mut sig_rng, sg.tool_offset_noise_mm)) / 1000.0,
-                        y: (a.offset_mm[1] + normal(&mut sig_rng, sg.tool_offset_noise_mm)) / 1000.0,
-                        z: 0.0,
-                    };
+                if let Some(m) = a.measured_mm {
+                    let est = Vector3 { x: m[0] / 1000.0, y: m[1] / 1000.0, z: 0.0 };
                     rec.perception(
                         t,
                         &act.robot,

@@ -86,6 +86,14 @@ pub struct PlanAction {
     /// True for perception checks inserted by the verification hook.
     #[serde(default)]
     pub inserted: bool,
+    /// Physical nominal duration (s): kinematic motion time plus the skill's fixed time, whatever
+    /// the cost model predicts; the simulator scales it (0 = unknown: use `expected_duration_s`).
+    #[serde(default)]
+    pub nominal_duration_s: f64,
+    /// The move goes into or out of the region over the structure (goal or previous goal is a
+    /// place or support pose).
+    #[serde(default)]
+    pub near_structure: bool,
 }
 
 /// One grounded assembly step.

@@ -1,0 +1,142 @@
+//! Learned success classifier: `linfa` logistic regression on invocation features, Platt-calibrated
+//! on the most recent part of its training runs.
+//!
+//! Features (all known when planning): one-hot skill key and robot, and per skill key its
+//! interaction with layer / 10, support, near-structure and brick uses / 10.
+
+use crate::data::Invocation;
+use crate::failure::skill_key;
+use linfa::prelude::*;
+use linfa_logistic::LogisticRegression;
+use ndarray::{Array1, Array2};
+use serde::{Deserialize, Serialize};
+
+/// The inputs of one prediction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Features<'a> {
+    /// Skill key.
+    pub skill: &'a str,
+    /// Robot.
+    pub robot: &'a str,
+    /// Target layer.
+    pub layer: i64,
+    /// Supported step.
+    pub supported: bool,
+    /// Near the structure.
+    pub near_structure: bool,
+    /// Previous uses of the brick.
+    pub brick_uses: f64,
+}
+
+impl<'a> Features<'a> {
+    /// The features of a logged invocation.
+    pub fn of(i: &'a Invocation, key: &'a str) -> Features<'a> {
+        Features {
+            skill: key,
+            robot: &i.robot,
+            layer: i.layer,
+            supported: i.supported,
+            near_structure: i.near_structure,
+            brick_uses: i.brick_uses as f64,
+        }
+    }
+}
+
+/// A fitted, calibrated classifier of failure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Classifier {
+    /// Skill keys (one-hot order).
+    pub skills: Vec<String>,
+    /// Robots (one-hot order).
+    pub robots: Vec<String>,
+    /// Weights.
+    pub weights: Vec<f64>,
+    /// Intercept.
+    pub intercept: f64,
+    /// Platt scaling: p = σ(a · logit + b).
+    pub platt: [f64; 2],
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+impl Classifier {
+    fn width(skills: usize, robots: usize) -> usize {
+        skills * 5 + robots
+    }
+
+    fn row(&self, f: &Features, out: &mut [f64]) {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        if let Some(s) = self.skills.iter().position(|k| k == f.skill) {
+            let o = s * 5;
+            out[o] = 1.0;
+            out[o + 1] = f.layer as f64 / 10.0;
+            out[o + 2] = f.supported as u8 as f64;
+            out[o + 3] = f.near_structure as u8 as f64;
+            out[o + 4] = f.brick_uses / 10.0;
+        }
+        if let Some(r) = self.robots.iter().position(|k| k == f.robot) {
+            out[self.skills.len() * 5 + r] = 1.0;
+        }
+    }
+
+    fn logit(&self, f: &Features) -> f64 {
+        let mut x = vec![0.0; self.weights.len()];
+        self.row(f, &mut x);
+        self.intercept + x.iter().zip(&self.weights).map(|(a, b)| a * b).sum::<f64>()
+    }
+
+    /// Calibrated failure probability.
+    pub fn p_fail(&self, f: &Features) -> f64 {
+        sigmoid(self.platt[0] * self.logit(f) + self.platt[1])
+    }
+
+    /// Fits on `invs` (in run order): the first 80% of runs train the regression, the last 20%
+    /// fit the Platt scaling. None when either part lacks a failure or a success.
+    pub fn fit(invs: &[Invocation]) -> Option<Classifier> {
+        let mut skills: Vec<String> = invs.iter().map(|i| skill_key(&i.skill, &i.policy)).collect();
+        skills.sort();
+        skills.dedup();
+        let mut robots: Vec<String> = invs.iter().map(|i| i.robot.clone()).collect();
+        robots.sort();
+        robots.dedup();
+        let mut runs: Vec<&str> = vec![];
+        for i in invs {
+            if runs.last() != Some(&i.run_id.as_str()) {
+                runs.push(&i.run_id);
+            }
+        }
+        let cut: std::collections::HashSet<&str> = runs[(runs.len() * 4 / 5).max(1).min(runs.len())..].iter().copied().collect();
+        let width = Classifier::width(skills.len(), robots.len());
+        let mut c = Classifier { skills, robots, weights: vec![0.0; width], intercept: 0.0, platt: [1.0, 0.0] };
+        let keys: Vec<String> = invs.iter().map(|i| skill_key(&i.skill, &i.policy)).collect();
+        let (fit_rows, cal_rows): (Vec<usize>, Vec<usize>) =
+            (0..invs.len()).partition(|&k| !cut.contains(invs[k].run_id.as_str()));
+        let matrix = |rows: &[usize]| {
+            let mut x = Array2::<f64>::zeros((rows.len(), width));
+            for (r, &k) in rows.iter().enumerate() {
+                let mut buf = vec![0.0; width];
+                c.row(&Features::of(&invs[k], &keys[k]), &mut buf);
+                x.row_mut(r).assign(&Array1::from(buf));
+            }
+            (x, Array1::from_iter(rows.iter().map(|&k| invs[k].failed)))
+        };
+        let both = |y: &Array1<bool>| y.iter().any(|v| *v) && y.iter().any(|v| !*v);
+        let (x, y) = matrix(&fit_rows);
+        let (xc, yc) = matrix(&cal_rows);
+        if !both(&y) {
+            return None;
+        }
+        let m = LogisticRegression::default().alpha(1e-3).max_iterations(200).fit(&Dataset::new(x, y)).ok()?;
+        if both(&yc) {
+            let z = (xc.dot(m.params()) + m.intercept()).insert_axis(ndarray::Axis(1));
+            if let Ok(p) = LogisticRegression::default().alpha(1e-6).max_iterations(200).fit(&Dataset::new(z, yc)) {
+                c.platt = [p.params()[0], p.intercept()];
+            }
+        }
+        c.weights = m.params().to_vec();
+        c.intercept = m.intercept();
+        Some(c)
+    }
+}

@@ -1,0 +1,336 @@
+//! The evaluator artifact: every fitted model, the serving choice, and the planner's `CostModel`.
+
+use crate::bandit::{self, BanditContext, LinUcb, Thompson};
+use crate::classifier::{Classifier, Features};
+use crate::data::{Invocation, TrainingData};
+use crate::durations::DurationModel;
+use crate::failure::{height_band, skill_key, FailureContext, FailureModel};
+use crate::kalman::CorrectorModel;
+use crate::metrics::{score, Scores};
+use crate::wear::WearModel;
+use planner::{CostModel, SkillContext, StaticCostModel};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// `format` tag of an artifact.
+pub const FORMAT: &str = "skillbase.evaluators";
+
+/// Which failure model serves p_fail.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Serving {
+    /// The hierarchical Beta-Binomial with brick wear.
+    BetaBinomial,
+    /// The calibrated logistic classifier.
+    Logistic,
+}
+
+/// What the artifact was fitted on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Watermark {
+    /// Delta version of the lake's `files` registry.
+    pub lake_version: Option<u64>,
+    /// sha256 over the visible source files.
+    pub fingerprint: String,
+    /// Runs in the lake.
+    pub runs: u64,
+    /// Runs fitted on.
+    pub train_runs: u64,
+    /// Held-out runs (the most recent).
+    pub holdout_runs: Vec<String>,
+    /// Atomic invocations fitted on.
+    pub train_invocations: u64,
+}
+
+/// Held-out scores of each candidate failure model, and of the corrector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    /// Static cost model (the planner's default).
+    pub static_model: Scores,
+    /// Hierarchical Beta-Binomial (+ wear).
+    pub beta_binomial: Scores,
+    /// Logistic classifier (None when it could not be fitted).
+    pub logistic: Option<Scores>,
+    /// One-step-ahead RMS error of the corrector's tool-offset prediction (mm).
+    pub corrector_rmse_mm: f64,
+    /// The same without correction (mm).
+    pub uncorrected_rmse_mm: f64,
+}
+
+/// Every fitted evaluator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluators {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Registry version (0 before it is stored).
+    pub version: u32,
+    /// skillbase version that fitted it.
+    pub code_version: String,
+    /// Data it saw.
+    pub watermark: Watermark,
+    /// Failure model.
+    pub failure: FailureModel,
+    /// Brick wear.
+    pub wear: WearModel,
+    /// Duration ratios.
+    pub durations: DurationModel,
+    /// Thompson sampler for transit algorithms.
+    pub thompson: Thompson,
+    /// LinUCB for transit algorithms.
+    pub linucb: LinUcb,
+    /// Calibration corrector.
+    pub corrector: CorrectorModel,
+    /// Logistic classifier.
+    pub classifier: Option<Classifier>,
+    /// Which failure model serves.
+    pub serving: Serving,
+    /// Share of logged transits that were cluttered, by `near|free` and height band: (n, cluttered).
+    pub clutter: BTreeMap<String, (u64, u64)>,
+    /// Held-out scores.
+    pub metrics: Metrics,
+}
+
+/// A failure prediction request.
+#[derive(Debug, Clone)]
+pub struct Query<'a> {
+    /// Atomic skill.
+    pub skill: &'a str,
+    /// Policy (algorithm).
+    pub policy: &'a str,
+    /// Robot.
+    pub robot: &'a str,
+    /// Brick instance.
+    pub brick: Option<&'a str>,
+    /// Brick type.
+    pub brick_type: u32,
+    /// Layer.
+    pub layer: i64,
+    /// Supported step.
+    pub supported: bool,
+    /// Near the structure.
+    pub near_structure: bool,
+    /// Previous uses of the brick (None: the wear model's next use count).
+    pub brick_uses: Option<f64>,
+    /// Inserted perception check.
+    pub inserted: bool,
+}
+
+impl<'a> Query<'a> {
+    /// The request of a logged invocation.
+    pub fn of(i: &'a Invocation) -> Query<'a> {
+        Query {
+            skill: &i.skill,
+            policy: &i.policy,
+            robot: &i.robot,
+            brick: i.brick.as_deref(),
+            brick_type: i.brick_type,
+            layer: i.layer,
+            supported: i.supported,
+            near_structure: i.near_structure,
+            brick_uses: Some(i.brick_uses as f64),
+            inserted: i.inserted,
+        }
+    }
+}
+
+fn clutter_key(near: bool, layer: i64) -> String {
+    format!("{} | {}", if near { "near" } else { "free" }, height_band(layer))
+}
+
+impl Evaluators {
+    /// Fits every evaluator on `train` and scores the failure models on `holdout`.
+    pub fn fit(train: &TrainingData, holdout: &TrainingData, kappa: f64, code_version: &str) -> Evaluators {
+        let invs = &train.invocations;
+        let arms: Vec<String> = {
+            let mut v: Vec<String> =
+                invs.iter().filter(|i| i.skill == "Transit").map(|i| i.policy.clone()).collect();
+            v.sort();
+            v.dedup();
+            v
+        };
+        let mut thompson = Thompson::new(&arms, kappa);
+        let mut linucb = LinUcb::new(&arms, kappa, 0.5);
+        for p in bandit::pulls(invs) {
+            thompson.update(&p);
+            linucb.update(&p);
+        }
+        let mut clutter: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+        for i in invs.iter().filter(|i| i.skill == "Transit") {
+            let e = clutter.entry(clutter_key(i.near_structure, i.layer)).or_default();
+            e.0 += 1;
+            e.1 += i.cluttered as u64;
+        }
+        let mut e = Evaluators {
+            format: FORMAT.into(),
+            version: 0,
+            code_version: code_version.into(),
+            watermark: Watermark {
+                lake_version: train.lake_version,
+                fingerprint: train.fingerprint.clone(),
+                runs: (train.runs.len() + holdout.runs.len()) as u64,
+                train_runs: train.runs.len() as u64,
+                holdout_runs: holdout.runs.iter().map(|r| r.run_id.clone()).collect(),
+                train_invocations: invs.len() as u64,
+            },
+            failure: FailureModel::fit(invs),
+            wear: WearModel::fit(invs),
+            durations: DurationModel::fit(invs),
+            thompson,
+            linucb,
+            corrector: CorrectorModel::fit(&train.offsets),
+            classifier: Classifier::fit(invs),
+            serving: Serving::BetaBinomial,
+            clutter,
+            metrics: Metrics {
+                static_model: score(&[], &[]),
+                beta_binomial: score(&[], &[]),
+                logistic: None,
+                corrector_rmse_mm: 0.0,
+                uncorrected_rmse_mm: 0.0,
+            },
+        };
+        let y: Vec<bool> = holdout.invocations.iter().map(|i| i.failed).collect();
+        let stat = StaticCostModel::default();
+        let p_static: Vec<f64> = holdout
+            .invocations
+            .iter()
+            .map(|i| stat.p_fail(&static_ctx(i)))
+            .collect();
+        let p_bb: Vec<f64> = holdout.invocations.iter().map(|i| e.p_beta_binomial(&Query::of(i))).collect();
+        e.metrics.static_model = score(&p_static, &y);
+        e.metrics.beta_binomial = score(&p_bb, &y);
+        e.metrics.logistic = e.classifier.as_ref().map(|_| {
+            let p: Vec<f64> = holdout.invocations.iter().map(|i| e.p_logistic(&Query::of(i))).collect();
+            score(&p, &y)
+        });
+        let (rf, r0) = e.corrector.rmse(&holdout.offsets);
+        e.metrics.corrector_rmse_mm = rf;
+        e.metrics.uncorrected_rmse_mm = r0;
+        if let Some(l) = &e.metrics.logistic {
+            if l.n > 0 && l.log_loss < e.metrics.beta_binomial.log_loss {
+                e.serving = Serving::Logistic;
+            }
+        }
+        e
+    }
+
+    /// Failure probability from the Beta-Binomial hierarchy, adjusted by brick wear for picks.
+    pub fn p_beta_binomial(&self, q: &Query) -> f64 {
+        let key = skill_key(q.skill, q.policy);
+        let est = self.failure.estimate(&FailureContext {
+            skill: &key,
+            robot: q.robot,
+            brick_type: q.brick_type,
+            layer: q.layer,
+            supported: q.supported,
+            near_structure: q.near_structure,
+        });
+        let mut p = est.p;
+        if q.skill == "Pick" && !q.inserted {
+            let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.brick));
+            p += self.wear.pick_p_at(q.brick, uses) - self.wear.mean_pick_p();
+        }
+        p.clamp(1e-4, 0.95)
+    }
+
+    /// Failure probability from the logistic classifier (the Beta-Binomial when it is absent).
+    pub fn p_logistic(&self, q: &Query) -> f64 {
+        let Some(c) = &self.classifier else { return self.p_beta_binomial(q) };
+        let key = skill_key(q.skill, q.policy);
+        let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.brick));
+        c.p_fail(&Features {
+            skill: &key,
+            robot: q.robot,
+            layer: q.layer,
+            supported: q.supported,
+            near_structure: q.near_structure,
+            brick_uses: uses,
+        })
+        .clamp(1e-4, 0.95)
+    }
+
+    /// Failure probability from the serving model.
+    pub fn p_fail_of(&self, q: &Query) -> f64 {
+        match self.serving {
+            Serving::BetaBinomial => self.p_beta_binomial(q),
+            Serving::Logistic => self.p_logistic(q),
+        }
+    }
+
+    /// Scores of the serving model on `data`.
+    pub fn score_on(&self, data: &TrainingData) -> Scores {
+        let y: Vec<bool> = data.invocations.iter().map(|i| i.failed).collect();
+        let p: Vec<f64> = data.invocations.iter().map(|i| self.p_fail_of(&Query::of(i))).collect();
+        score(&p, &y)
+    }
+
+    /// Whether a transit in this context is predicted to be cluttered (most logged ones were).
+    pub fn predicts_cluttered(&self, near: bool, layer: i64) -> bool {
+        self.clutter.get(&clutter_key(near, layer)).is_some_and(|(n, c)| *c * 2 > *n)
+    }
+
+    /// The transit algorithm the bandit prefers (posterior mean) in a planning context.
+    pub fn transit_policy(&self, near: bool, layer: i64, default: &str) -> String {
+        let ctx = BanditContext { cluttered: self.predicts_cluttered(near, layer), near_structure: near, layer };
+        self.thompson.greedy(&ctx).unwrap_or_else(|| default.to_string())
+    }
+
+    fn query<'a>(&self, ctx: &'a SkillContext, policy: &'a str) -> Query<'a> {
+        Query {
+            skill: ctx.skill,
+            policy,
+            robot: ctx.robot,
+            brick: ctx.brick,
+            brick_type: ctx.brick_type,
+            layer: ctx.layer,
+            supported: ctx.supported,
+            near_structure: ctx.near_structure,
+            brick_uses: None,
+            inserted: ctx.goal == "inspect",
+        }
+    }
+}
+
+/// The static model's view of a logged invocation.
+fn static_ctx(i: &Invocation) -> SkillContext<'_> {
+    SkillContext {
+        skill: &i.skill,
+        meta_skill: &i.meta_skill,
+        robot: &i.robot,
+        policy: &i.policy,
+        brick: i.brick.as_deref(),
+        brick_type: i.brick_type,
+        brick_uses: i.brick_uses.max(0) as u32,
+        layer: i.layer,
+        supported: i.supported,
+        step_index: i.step_index.max(0) as u32,
+        motion_s: 0.0,
+        goal: "",
+        near_structure: i.near_structure,
+    }
+}
+
+impl CostModel for Evaluators {
+    fn name(&self) -> String {
+        format!("evaluators/v{}", self.version)
+    }
+
+    fn duration_s(&self, ctx: &SkillContext) -> f64 {
+        let policy = if ctx.skill == "Transit" {
+            self.transit_policy(ctx.near_structure, ctx.layer, ctx.policy)
+        } else {
+            ctx.policy.to_string()
+        };
+        let ratio = self.durations.ratio(&skill_key(ctx.skill, &policy), ctx.near_structure, ctx.layer);
+        planner::cost::nominal_duration_s(ctx) * ratio
+    }
+
+    fn p_fail(&self, ctx: &SkillContext) -> f64 {
+        let policy = if ctx.skill == "Transit" {
+            self.transit_policy(ctx.near_structure, ctx.layer, ctx.policy)
+        } else {
+            ctx.policy.to_string()
+        };
+        self.p_fail_of(&self.query(ctx, &policy))
+    }
+}

@@ -1,0 +1,142 @@
+//! The evaluator registry: `DIR/vN/` (model.json, metrics.json), `DIR/current` → the serving
+//! version (a symlink swapped atomically), `DIR/.lock` held by a retrain.
+
+use crate::model::{Evaluators, FORMAT};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+/// Registry errors, naming the path.
+#[derive(Debug, thiserror::Error)]
+pub enum RegistryError {
+    /// A filesystem operation failed.
+    #[error("{path}: {message}")]
+    Io {
+        /// Path.
+        path: String,
+        /// What failed.
+        message: String,
+    },
+    /// Another retrain holds the lock.
+    #[error("{0}: another retrain holds the registry lock")]
+    Locked(String),
+    /// An artifact did not parse.
+    #[error("{path}: not a skillbase evaluator artifact: {message}")]
+    Artifact {
+        /// Path.
+        path: String,
+        /// Why.
+        message: String,
+    },
+}
+
+fn io(p: &Path) -> impl Fn(std::io::Error) -> RegistryError + '_ {
+    move |e| RegistryError::Io { path: p.display().to_string(), message: e.to_string() }
+}
+
+/// A registry directory.
+#[derive(Debug, Clone)]
+pub struct Registry {
+    /// Its root.
+    pub root: PathBuf,
+}
+
+/// The held lock; released on drop (and by the OS if the process dies).
+#[derive(Debug)]
+pub struct RegistryLock(#[allow(dead_code)] File);
+
+impl Registry {
+    /// Opens (creating) the registry at `root`.
+    pub fn open(root: &Path) -> Result<Registry, RegistryError> {
+        std::fs::create_dir_all(root).map_err(io(root))?;
+        Ok(Registry { root: root.to_path_buf() })
+    }
+
+    /// Takes the registry lock without waiting.
+    pub fn lock(&self) -> Result<RegistryLock, RegistryError> {
+        let p = self.root.join(".lock");
+        let f = File::options().create(true).truncate(false).write(true).open(&p).map_err(io(&p))?;
+        match f.try_lock() {
+            Ok(()) => Ok(RegistryLock(f)),
+            Err(std::fs::TryLockError::WouldBlock) => Err(RegistryError::Locked(p.display().to_string())),
+            Err(std::fs::TryLockError::Error(e)) => Err(io(&p)(e)),
+        }
+    }
+
+    /// Stored versions, ascending.
+    pub fn versions(&self) -> Result<Vec<u32>, RegistryError> {
+        let mut v: Vec<u32> = std::fs::read_dir(&self.root)
+            .map_err(io(&self.root))?
+            .flatten()
+            .filter_map(|e| e.file_name().to_str().and_then(|n| n.strip_prefix('v')).and_then(|n| n.parse().ok()))
+            .collect();
+        v.sort();
+        Ok(v)
+    }
+
+    /// Directory of version `n`.
+    pub fn dir(&self, n: u32) -> PathBuf {
+        self.root.join(format!("v{n}"))
+    }
+
+    /// The serving version, if any.
+    pub fn current_version(&self) -> Option<u32> {
+        let target = std::fs::read_link(self.root.join("current")).ok()?;
+        target.to_str()?.trim_start_matches('v').parse().ok()
+    }
+
+    /// Loads version `n`.
+    pub fn load(&self, n: u32) -> Result<Evaluators, RegistryError> {
+        load(&self.dir(n))
+    }
+
+    /// Stores `e` as the next version (written to a temporary directory, then renamed), with
+    /// `decision` (JSON) beside it; returns its number.
+    pub fn store(&self, e: &mut Evaluators, decision: &serde_json::Value) -> Result<u32, RegistryError> {
+        let n = self.versions()?.last().copied().unwrap_or(0) + 1;
+        e.version = n;
+        let tmp = self.root.join(format!(".v{n}.tmp"));
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+        let write = |name: &str, v: &serde_json::Value| -> Result<(), RegistryError> {
+            let p = tmp.join(name);
+            std::fs::write(&p, serde_json::to_vec_pretty(v).expect("json")).map_err(io(&p))
+        };
+        write("model.json", &serde_json::to_value(&*e).expect("artifact serializes"))?;
+        let mut metrics = serde_json::json!({
+            "version": n,
+            "code_version": e.code_version,
+            "watermark": e.watermark,
+            "serving": e.serving,
+            "holdout": e.metrics,
+        });
+        metrics["decision"] = decision.clone();
+        write("metrics.json", &metrics)?;
+        let dir = self.dir(n);
+        std::fs::rename(&tmp, &dir).map_err(io(&dir))?;
+        Ok(n)
+    }
+
+    /// Points `current` at version `n` (atomic symlink swap).
+    pub fn promote(&self, n: u32) -> Result<(), RegistryError> {
+        let tmp = self.root.join(".current.tmp");
+        let _ = std::fs::remove_file(&tmp);
+        std::os::unix::fs::symlink(format!("v{n}"), &tmp).map_err(io(&tmp))?;
+        let cur = self.root.join("current");
+        std::fs::rename(&tmp, &cur).map_err(io(&cur))
+    }
+}
+
+/// Loads an artifact from a version directory (or `current`) or a model.json file.
+pub fn load(path: &Path) -> Result<Evaluators, RegistryError> {
+    let file = if path.is_dir() { path.join("model.json") } else { path.to_path_buf() };
+    let text = std::fs::read_to_string(&file).map_err(io(&file))?;
+    let e: Evaluators = serde_json::from_str(&text)
+        .map_err(|err| RegistryError::Artifact { path: file.display().to_string(), message: err.to_string() })?;
+    if e.format != FORMAT {
+        return Err(RegistryError::Artifact {
+            path: file.display().to_string(),
+            message: format!("format = {:?}, expected {FORMAT:?}", e.format),
+        });
+    }
+    Ok(e)
+}

@@ -1,0 +1,176 @@
+//! Retraining: read the lake, fit every evaluator on all but the most recent runs, score on
+//! those, store the next registry version and promote it only if it is not worse than the
+//! serving one on the same held-out runs.
+
+use crate::data::{self, TrainingData};
+use crate::model::Evaluators;
+use crate::registry::{Registry, RegistryError};
+use serde_json::json;
+use std::path::Path;
+
+/// Options of a retrain.
+#[derive(Debug, Clone)]
+pub struct RetrainOptions {
+    /// Fraction of the most recent runs held out (default 0.2).
+    pub holdout: f64,
+    /// Duration weight κ of the bandit reward.
+    pub kappa: f64,
+    /// skillbase version, recorded in the artifact.
+    pub code_version: String,
+    /// Fit a new version even if the lake has not changed.
+    pub force: bool,
+}
+
+impl Default for RetrainOptions {
+    fn default() -> Self {
+        RetrainOptions {
+            holdout: 0.2,
+            kappa: crate::bandit::DEFAULT_KAPPA,
+            code_version: env!("CARGO_PKG_VERSION").into(),
+            force: false,
+        }
+    }
+}
+
+/// What a retrain did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decision {
+    /// The lake holds what the latest version saw: nothing stored.
+    NothingNew {
+        /// Latest stored version.
+        latest: u32,
+    },
+    /// Stored and promoted.
+    Promoted {
+        /// The new version.
+        version: u32,
+        /// The version it replaced.
+        previous: Option<u32>,
+    },
+    /// Stored but not promoted: the serving version stays.
+    Kept {
+        /// The new version.
+        version: u32,
+        /// The version still serving.
+        current: u32,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Errors of a retrain.
+#[derive(Debug, thiserror::Error)]
+pub enum RetrainError {
+    /// Reading the lake failed.
+    #[error(transparent)]
+    Data(#[from] data::DataError),
+    /// The registry failed.
+    #[error(transparent)]
+    Registry(#[from] RegistryError),
+    /// Too little data.
+    #[error("{0}")]
+    NoData(String),
+}
+
+/// A retrain's result.
+#[derive(Debug, Clone)]
+pub struct RetrainReport {
+    /// The decision.
+    pub decision: Decision,
+    /// The candidate (None when nothing new).
+    pub candidate: Option<Evaluators>,
+    /// Log lines (one event each, `key=value` style).
+    pub lines: Vec<String>,
+}
+
+/// Retrains from the lake at `lake` into the registry at `registry`.
+pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Result<RetrainReport, RetrainError> {
+    let reg = Registry::open(registry)?;
+    let _lock = reg.lock()?;
+    let data = data::load(lake, query::AsOf::Latest).await?;
+    let mut lines = vec![format!(
+        "read lake={lake} version={} runs={} invocations={} offsets={}",
+        data.lake_version.map(|v| v.to_string()).unwrap_or("none".into()),
+        data.runs.len(),
+        data.invocations.len(),
+        data.offsets.len()
+    )];
+    if data.runs.len() < 2 || data.invocations.is_empty() {
+        return Err(RetrainError::NoData(format!(
+            "{lake}: {} run(s) with {} invocations: retraining needs at least 2 runs (ingest some logs first)",
+            data.runs.len(),
+            data.invocations.len()
+        )));
+    }
+    if let Some(&latest) = reg.versions()?.last() {
+        let prev = reg.load(latest)?;
+        if prev.watermark.fingerprint == data.fingerprint && !opts.force {
+            lines.push(format!("nothing new since v{latest} (same {} source files): no new version", data.runs.len()));
+            return Ok(RetrainReport { decision: Decision::NothingNew { latest }, candidate: None, lines });
+        }
+    }
+    let (train, holdout) = data.split(opts.holdout);
+    let candidate = Evaluators::fit(&train, &holdout, opts.kappa, &opts.code_version);
+    lines.push(format!(
+        "fitted train_runs={} holdout_runs={} serving={:?} logloss_bb={:.5} logloss_logistic={} logloss_static={:.5}",
+        train.runs.len(),
+        holdout.runs.len(),
+        candidate.serving,
+        candidate.metrics.beta_binomial.log_loss,
+        candidate.metrics.logistic.as_ref().map(|s| format!("{:.5}", s.log_loss)).unwrap_or("none".into()),
+        candidate.metrics.static_model.log_loss
+    ));
+    let (decision, candidate) = submit(&reg, candidate, &holdout)?;
+    lines.push(match &decision {
+        Decision::Promoted { version, previous } => format!(
+            "promoted v{version} to current (was {})",
+            previous.map(|p| format!("v{p}")).unwrap_or("none".into())
+        ),
+        Decision::Kept { version, current, reason } => format!("stored v{version}, kept v{current}: {reason}"),
+        Decision::NothingNew { latest } => format!("nothing new since v{latest}"),
+    });
+    Ok(RetrainReport { decision, candidate: Some(candidate), lines })
+}
+
+/// Stores `candidate` and promotes it if its serving model's log-loss on `holdout` is not worse
+/// than the current version's on the same runs (or if nothing serves yet).
+pub fn submit(
+    reg: &Registry,
+    mut candidate: Evaluators,
+    holdout: &TrainingData,
+) -> Result<(Decision, Evaluators), RetrainError> {
+    let cand = candidate.score_on(holdout);
+    let current = match reg.current_version() {
+        Some(v) => Some((v, reg.load(v)?)),
+        None => None,
+    };
+    let verdict = current.as_ref().map(|(v, cur)| {
+        let s = cur.score_on(holdout);
+        (*v, s.log_loss, cand.log_loss <= s.log_loss + 1e-9)
+    });
+    let record = json!({
+        "holdout_runs": holdout.runs.len(),
+        "holdout_invocations": holdout.invocations.len(),
+        "candidate_log_loss": cand.log_loss,
+        "current": verdict.map(|(v, ll, _)| json!({"version": v, "log_loss": ll})),
+        "promoted": verdict.is_none_or(|v| v.2),
+    });
+    let n = reg.store(&mut candidate, &record)?;
+    let decision = match verdict {
+        Some((v, ll, false)) => Decision::Kept {
+            version: n,
+            current: v,
+            reason: format!(
+                "held-out log-loss {:.5} is worse than v{v}'s {:.5} on the same {} runs",
+                cand.log_loss,
+                ll,
+                holdout.runs.len()
+            ),
+        },
+        other => {
+            reg.promote(n)?;
+            Decision::Promoted { version: n, previous: other.map(|o| o.0) }
+        }
+    };
+    Ok((decision, candidate))
+}
