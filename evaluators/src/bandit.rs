@@ -151,6 +151,15 @@ impl Thompson {
         })
     }
 
+    /// Makes sure every one of `options` is an arm (unseen arms start from flat priors).
+    pub fn add_arms(&mut self, options: &[String]) {
+        for o in options {
+            if !self.arms.contains(o) {
+                self.arms.push(o.clone());
+            }
+        }
+    }
+
     /// Samples a decision.
     pub fn choose<R: Rng>(&self, ctx: &BanditContext, rng: &mut R) -> Option<String> {
         let mut best: Option<(f64, &String)> = None;
@@ -229,8 +238,20 @@ impl LinUcb {
         }
     }
 
-    /// Adds a pull (unknown arms are ignored).
+    /// Makes sure every one of `options` is an arm (unseen arms start untrained).
+    pub fn add_arms(&mut self, options: &[String]) {
+        for o in options {
+            if !self.arms.contains(o) {
+                self.arms.push(o.clone());
+                self.a.push(DMatrix::<f64>::identity(D, D).as_slice().to_vec());
+                self.b.push(vec![0.0; D]);
+            }
+        }
+    }
+
+    /// Adds a pull (an unseen arm is added).
     pub fn update(&mut self, p: &Pull) {
+        self.add_arms(&[p.arm.to_string()]);
         let Some(k) = self.arms.iter().position(|a| a == p.arm) else { return };
         let x = p.ctx.features();
         let r = p.success as u8 as f64 - self.kappa * p.ratio;

@@ -128,15 +128,21 @@ impl Classifier {
         if !both(&y) {
             return None;
         }
+        // linfa models the probability of its "positive" class, which is the more frequent label:
+        // flip the sign so the logit is always that of failure
         let m = LogisticRegression::default().alpha(1e-3).max_iterations(200).fit(&Dataset::new(x, y)).ok()?;
+        let sign = if m.labels().pos.class { 1.0 } else { -1.0 };
+        let w: Array1<f64> = m.params() * sign;
+        let b = m.intercept() * sign;
         if both(&yc) {
-            let z = (xc.dot(m.params()) + m.intercept()).insert_axis(ndarray::Axis(1));
+            let z = (xc.dot(&w) + b).insert_axis(ndarray::Axis(1));
             if let Ok(p) = LogisticRegression::default().alpha(1e-6).max_iterations(200).fit(&Dataset::new(z, yc)) {
-                c.platt = [p.params()[0], p.intercept()];
+                let s = if p.labels().pos.class { 1.0 } else { -1.0 };
+                c.platt = [p.params()[0] * s, p.intercept() * s];
             }
         }
-        c.weights = m.params().to_vec();
-        c.intercept = m.intercept();
+        c.weights = w.to_vec();
+        c.intercept = b;
         Some(c)
     }
 }

@@ -53,6 +53,13 @@ pub struct Invocation {
     pub nominal_duration_s: f64,
     /// Inserted perception check.
     pub inserted: bool,
+    /// A perception check verified this invocation.
+    pub verified: bool,
+    /// Whether the failure was noticed (None for successes).
+    pub detected: Option<bool>,
+    /// Simulator ground truth, when the log carries it: the uncorrected calibration offset left
+    /// at this invocation (mm). For evaluating against the truth only; no model reads it.
+    pub sim_residual_offset_mm: Option<f64>,
 }
 
 /// One tool-offset estimate of the wrist camera.
@@ -181,6 +188,13 @@ const INV_COLS: &[&str] = &[
 const OFF_COLS: &[&str] = &["run_id", "run_start_ns", "robot", "log_ns", "offset_x", "offset_y"];
 const RUN_COLS: &[&str] = &["run_id", "start_ns", "design", "outcome", "survival_length", "steps_total"];
 
+fn residual(ctx: &Value) -> Option<f64> {
+    let v = |k: &str, i: usize| ctx.get(k).and_then(|a| a.get(i)).and_then(Value::as_f64);
+    let (x, y) = (v("calibration_offset_mm", 0)?, v("calibration_offset_mm", 1)?);
+    let (cx, cy) = (v("correction_mm", 0).unwrap_or(0.0), v("correction_mm", 1).unwrap_or(0.0));
+    Some(((x - cx).powi(2) + (y - cy).powi(2)).sqrt())
+}
+
 /// Reads the training data of the lake at `location` (as of `as_of`).
 pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError> {
     let ctx = query::open(location, &SessionOptions { as_of, ..Default::default() }).await?;
@@ -214,6 +228,9 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             brick_type: ctx_json.get("brick_type").and_then(Value::as_u64).unwrap_or(0) as u32,
             nominal_duration_s: ctx_json.get("nominal_duration_s").and_then(Value::as_f64).unwrap_or(0.0),
             inserted: cb("inserted"),
+            verified: cb("verified"),
+            detected: r.get("detected").map(|d| d == "true"),
+            sim_residual_offset_mm: residual(&ctx_json),
         });
     }
     for (i, cells) in string_rows(&training(&ctx, "offsets").await?).iter().enumerate() {

@@ -269,6 +269,9 @@ mod tests {
             brick_type: 2,
             nominal_duration_s: 1.0,
             inserted: false,
+            verified: false,
+            detected: None,
+            sim_residual_offset_mm: None,
         }
     }
 

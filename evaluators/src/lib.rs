@@ -8,6 +8,7 @@
 //! planner's `CostModel`), versioned in a registry with promotion on held-out data
 //! ([`registry`], [`retrain`]).
 
+pub mod advice;
 pub mod bandit;
 pub mod classifier;
 pub mod data;

@@ -86,6 +86,9 @@ pub struct Evaluators {
     pub serving: Serving,
     /// Share of logged transits that were cluttered, by `near|free` and height band: (n, cluttered).
     pub clutter: BTreeMap<String, (u64, u64)>,
+    /// Per skill key: (failures of unverified invocations whose detection is known, detected):
+    /// how often the skill's own checks (force) notice its failures.
+    pub detection: BTreeMap<String, (u64, u64)>,
     /// Held-out scores.
     pub metrics: Metrics,
 }
@@ -160,6 +163,14 @@ impl Evaluators {
             e.0 += 1;
             e.1 += i.cluttered as u64;
         }
+        let mut detection: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+        for i in invs.iter().filter(|i| i.failed && !i.verified && !i.inserted) {
+            if let Some(d) = i.detected {
+                let e = detection.entry(skill_key(&i.skill, &i.policy)).or_default();
+                e.0 += 1;
+                e.1 += d as u64;
+            }
+        }
         let mut e = Evaluators {
             format: FORMAT.into(),
             version: 0,
@@ -181,6 +192,7 @@ impl Evaluators {
             classifier: Classifier::fit(invs),
             serving: Serving::BetaBinomial,
             clutter,
+            detection,
             metrics: Metrics {
                 static_model: score(&[], &[]),
                 beta_binomial: score(&[], &[]),
@@ -264,6 +276,12 @@ impl Evaluators {
         score(&p, &y)
     }
 
+    /// Posterior mean probability that the skill's own checks notice its failure (Beta(1, 1) prior).
+    pub fn p_detect(&self, skill: &str, policy: &str) -> f64 {
+        let (n, d) = self.detection.get(&skill_key(skill, policy)).copied().unwrap_or((0, 0));
+        (d as f64 + 1.0) / (n as f64 + 2.0)
+    }
+
     /// Whether a transit in this context is predicted to be cluttered (most logged ones were).
     pub fn predicts_cluttered(&self, near: bool, layer: i64) -> bool {
         self.clutter.get(&clutter_key(near, layer)).is_some_and(|(n, c)| *c * 2 > *n)
@@ -332,5 +350,9 @@ impl CostModel for Evaluators {
             ctx.policy.to_string()
         };
         self.p_fail_of(&self.query(ctx, &policy))
+    }
+
+    fn p_undetected(&self, ctx: &SkillContext) -> f64 {
+        self.p_fail(ctx) * (1.0 - self.p_detect(ctx.skill, ctx.policy))
     }
 }

@@ -70,7 +70,22 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
                 _ => None,
             };
             if let (Some(th), Some(check)) = (verify, check) {
-                if a.p_fail > th && p.graph.skill(check).is_some() {
+                let actx = SkillContext {
+                    skill: &a.skill,
+                    meta_skill: &g.meta,
+                    robot: &robot,
+                    policy: &a.policy,
+                    brick: Some(&brick),
+                    brick_type: info.brick_type,
+                    brick_uses: 0,
+                    layer: info.target.z,
+                    supported: g.support.is_some(),
+                    step_index: info.index,
+                    motion_s: 0.0,
+                    goal: &a.goal,
+                    near_structure: a.near_structure,
+                };
+                if cost.p_undetected(&actx) > th && p.graph.skill(check).is_some() {
                     let policy =
                         p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
                     let ctx = SkillContext {

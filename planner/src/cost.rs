@@ -49,6 +49,11 @@ pub trait CostModel: Send + Sync {
     fn duration_s(&self, ctx: &SkillContext) -> f64;
     /// Probability of failure in [0, 1).
     fn p_fail(&self, ctx: &SkillContext) -> f64;
+    /// Probability that the skill fails and nothing notices (no force check, no perception
+    /// check): what an inserted perception check protects against. Default: p_fail.
+    fn p_undetected(&self, ctx: &SkillContext) -> f64 {
+        self.p_fail(ctx)
+    }
 }
 
 /// Risk of a failure probability: −ln(1 − p).

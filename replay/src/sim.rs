@@ -10,7 +10,7 @@
 //! and the signals (joint states, wrenches, commands, perception) are generated on that
 //! timeline at the configured rate and written in time order.
 
-use crate::world::{MotionContext, WorldConfig};
+use crate::world::{FailureInputs, MotionContext, WorldConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, LogNormal, Normal};
@@ -76,10 +76,12 @@ pub trait Advisor {
     /// The algorithm for this transit, or `None` to keep the plan's policy.
     fn transit_policy(&mut self, q: &TransitQuery) -> Option<String>;
     /// Correction (mm, x and y) to subtract from `robot`'s tool offset before a placement, at
-    /// time `t_s` of that robot's clock in this run.
+    /// time `t_s` of the run's execution clock (the sum of executed attempt durations).
     fn correction_mm(&mut self, robot: &str, t_s: f64) -> [f64; 2];
     /// A tool-offset estimate (mm) the wrist camera made after a pick at time `t_s`.
     fn observe_offset(&mut self, robot: &str, t_s: f64, measured_mm: [f64; 2]);
+    /// How a transit went: its algorithm, success and duration relative to the nominal one.
+    fn observe_transit(&mut self, _q: &TransitQuery, _policy: &str, _success: bool, _ratio: f64) {}
     /// Name and version, logged in the run tags.
     fn name(&self) -> String;
 }
@@ -160,6 +162,7 @@ struct Attempt {
     correction_mm: [f64; 2],
     measured_mm: Option<[f64; 2]>,
     policy: String,
+    verified: bool,
     brick_uses: u32,
     cluttered: bool,
     // filled by the schedule pass
@@ -333,7 +336,7 @@ pub fn simulate_with<W: Write + Seek>(
     let f = &world.failure;
     let d = &world.detection;
     let mut meas_rng = ChaCha8Rng::seed_from_u64(mix(mix(spec.seed ^ 0x0ff5_e7ed) ^ u64::from(spec.run_index)));
-    let mut clock = vec![0.0f64; robots.len()];
+    let mut clock = 0.0f64; // execution clock: the sum of executed attempt durations (drift follows it)
     let transit_options: Vec<String> = graph
         .skill("Transit")
         .map(|s| s.policies.iter().map(|p| p.id.clone()).collect())
@@ -386,7 +389,7 @@ pub fn simulate_with<W: Write + Seek>(
                     .unwrap_or(0);
                 let off = offsets[ri];
                 let places = act.skill.starts_with("Place");
-                let corr = if places { advisor.correction_mm(&me, clock[ri]) } else { [0.0, 0.0] };
+                let corr = if places { advisor.correction_mm(&me, clock) } else { [0.0, 0.0] };
                 let res = [off[0] - corr[0], off[1] - corr[1]];
                 let off_mm = (res[0] * res[0] + res[1] * res[1]).sqrt();
                 let policy = if act.skill == "Transit" {
@@ -405,62 +408,34 @@ pub fn simulate_with<W: Write + Seek>(
                 };
                 let nominal = if act.nominal_duration_s > 0.0 { act.nominal_duration_s } else { act.expected_duration_s };
                 // duration and true failure probability
-                let (dur, p, modes): (f64, f64, Vec<(&str, f64)>) = match act.skill.as_str() {
+                let cv = match act.skill.as_str() {
+                    "Pick" | "Place-Down" | "Place-Up" => Some((1.0, 0.08)),
+                    "Support-Top" | "Support-Bottom" => Some((1.0, 0.05)),
+                    "Handover" => Some((1.0, 0.1)),
+                    _ => None,
+                };
+                let dur = match act.skill.as_str() {
                     "Transit" => {
                         let algo =
                             if policy == "bit_star" { &world.transit.bit_star } else { &world.transit.rrt_connect };
                         let mc: &MotionContext = if cluttered { &algo.cluttered } else { &algo.free };
-                        (
-                            nominal * lognormal(&mut rng, mc.duration_factor, mc.cv),
-                            mc.p_fail,
-                            vec![("planning_failed", mc.p_fail)],
-                        )
+                        nominal * lognormal(&mut rng, mc.duration_factor, mc.cv)
                     }
-                    "Pick" => {
-                        let wear_p = f.pick.per_use * uses as f64;
-                        (
-                            nominal * lognormal(&mut rng, 1.0, 0.08),
-                            f.pick.base + wear_p,
-                            vec![("grasp_failed", f.pick.base), ("worn_brick", wear_p)],
-                        )
-                    }
-                    "Place-Down" => {
-                        let mis = f.place_down.per_mm_offset * off_mm;
-                        let h = if step.support.is_none() {
-                            f.place_down.per_layer_unsupported * (target_z - f.place_down.layer_free).max(0) as f64
-                        } else {
-                            0.0
-                        };
-                        (
-                            nominal * lognormal(&mut rng, 1.0, 0.08),
-                            f.place_down.base + mis + h,
-                            vec![
-                                ("press_failed", f.place_down.base),
-                                ("misaligned", mis),
-                                ("unsupported_deflection", h),
-                            ],
-                        )
-                    }
-                    "Place-Up" => {
-                        let mis = f.place_up.per_mm_offset * off_mm;
-                        (
-                            nominal * lognormal(&mut rng, 1.0, 0.08),
-                            f.place_up.base + mis,
-                            vec![("press_failed", f.place_up.base), ("misaligned", mis)],
-                        )
-                    }
-                    "Support-Top" | "Support-Bottom" => (
-                        nominal * lognormal(&mut rng, 1.0, 0.05),
-                        f.support.base,
-                        vec![("support_slipped", f.support.base)],
-                    ),
-                    "Handover" => (
-                        nominal * lognormal(&mut rng, 1.0, 0.1),
-                        f.handover.base,
-                        vec![("handover_dropped", f.handover.base)],
-                    ),
-                    _ => (nominal, 0.0, vec![]),
+                    _ => match cv {
+                        Some((m, c)) => nominal * lognormal(&mut rng, m, c),
+                        None => nominal,
+                    },
                 };
+                let modes = world.failure_modes(&FailureInputs {
+                    skill: &act.skill,
+                    policy: &policy,
+                    cluttered,
+                    brick_uses: uses,
+                    offset_mm: off_mm,
+                    layer: target_z,
+                    supported: step.support.is_some(),
+                });
+                let p: f64 = modes.iter().map(|m| m.1).sum();
                 let p = p.clamp(0.0, 0.95);
                 let failed = rng.random::<f64>() < p;
                 // who notices
@@ -497,11 +472,21 @@ pub fn simulate_with<W: Write + Seek>(
                     o[1] += normal(&mut rng, world.calibration.drift_mm_per_sqrt_s * dur.sqrt());
                 }
                 let dur = dur.max(0.05);
-                clock[ri] += dur;
+                clock += dur;
+                if act.skill == "Transit" {
+                    let q = TransitQuery {
+                        robot: &me,
+                        cluttered,
+                        near_structure: act.near_structure,
+                        layer: target_z,
+                        options: &transit_options,
+                    };
+                    advisor.observe_transit(&q, &policy, !failed, dur / nominal.max(1e-9));
+                }
                 let measured = (act.skill == "Pick").then(|| {
                     let sd = world.signals.tool_offset_noise_mm;
                     let m = [off[0] + normal(&mut meas_rng, sd), off[1] + normal(&mut meas_rng, sd)];
-                    advisor.observe_offset(&me, clock[ri], m);
+                    advisor.observe_offset(&me, clock, m);
                     m
                 });
                 let undetected = failed && detected == Some(false);
@@ -537,6 +522,7 @@ pub fn simulate_with<W: Write + Seek>(
                     correction_mm: corr,
                     measured_mm: measured,
                     policy,
+                    verified: check.is_some(),
                     brick_uses: uses,
                     cluttered,
                     start_s: 0.0,
@@ -789,6 +775,7 @@ pub fn simulate_with<W: Write + Seek>(
                 ctx.insert("brick_type".into(), json!(plan.steps[si].brick_type));
                 ctx.insert("nominal_duration_s".into(), json!(act.nominal_duration_s));
                 ctx.insert("inserted".into(), json!(act.inserted));
+                ctx.insert("verified".into(), json!(a.verified));
                 // simulator ground truth (a real cell does not know it; the evaluators never read it)
                 ctx.insert("calibration_offset_mm".into(), json!(a.offset_mm));
                 ctx.insert("correction_mm".into(), json!(a.correction_mm));

@@ -217,3 +217,61 @@ impl WorldConfig {
         Ok(w)
     }
 }
+
+/// The context the hidden failure model of one attempt depends on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FailureInputs<'a> {
+    /// Atomic skill.
+    pub skill: &'a str,
+    /// Policy (transit algorithm).
+    pub policy: &'a str,
+    /// Transit near the structure at layer ≥ 3.
+    pub cluttered: bool,
+    /// Previous uses of the brick.
+    pub brick_uses: u32,
+    /// Uncorrected calibration offset (mm).
+    pub offset_mm: f64,
+    /// Target layer.
+    pub layer: i64,
+    /// The step is supported by the other arm.
+    pub supported: bool,
+}
+
+impl WorldConfig {
+    /// The hidden failure modes of one attempt with their probabilities (their sum, clamped to
+    /// 0.95, is the attempt's failure probability). The simulator draws from exactly this.
+    pub fn failure_modes(&self, x: &FailureInputs) -> Vec<(&'static str, f64)> {
+        let f = &self.failure;
+        match x.skill {
+            "Transit" => {
+                let algo = if x.policy == "bit_star" { &self.transit.bit_star } else { &self.transit.rrt_connect };
+                let mc = if x.cluttered { &algo.cluttered } else { &algo.free };
+                vec![("planning_failed", mc.p_fail)]
+            }
+            "Pick" => vec![("grasp_failed", f.pick.base), ("worn_brick", f.pick.per_use * x.brick_uses as f64)],
+            "Place-Down" => {
+                let h = if x.supported {
+                    0.0
+                } else {
+                    f.place_down.per_layer_unsupported * (x.layer - f.place_down.layer_free).max(0) as f64
+                };
+                vec![
+                    ("press_failed", f.place_down.base),
+                    ("misaligned", f.place_down.per_mm_offset * x.offset_mm),
+                    ("unsupported_deflection", h),
+                ]
+            }
+            "Place-Up" => {
+                vec![("press_failed", f.place_up.base), ("misaligned", f.place_up.per_mm_offset * x.offset_mm)]
+            }
+            "Support-Top" | "Support-Bottom" => vec![("support_slipped", f.support.base)],
+            "Handover" => vec![("handover_dropped", f.handover.base)],
+            _ => vec![],
+        }
+    }
+
+    /// The hidden failure probability of one attempt.
+    pub fn true_p_fail(&self, x: &FailureInputs) -> f64 {
+        self.failure_modes(x).iter().map(|m| m.1).sum::<f64>().clamp(0.0, 0.95)
+    }
+}

@@ -1,107 +1,518 @@
-//! `skillbase demo`: the main job on the embedded default (no server): validate the bundled
-//! skill graph, plan a bundled design, execute the plan on the simulated cell for a few runs,
-//! ingest the logs into a local Delta lake and show what landed. The evaluators and the closed
-//! improvement loop join as their issues land.
+//! `skillbase demo`: the closed improvement loop on the embedded default (a directory under the
+//! current one, no server). For each design: baseline runs planned with the static cost model →
+//! ingest → retrain → runs planned with the fitted evaluators (and executed with their bandit and
+//! calibration corrector) → ingest → retrain, for up to `--rounds` improved rounds. Prints the
+//! paper's Table I analog per design (before vs after), the top failure transitions, the bandit's
+//! regret against the hidden world, and writes an HTML report with plots.
+//!
+//! Every round runs the same run indices (same brick wear, same calibration drift) with fresh
+//! seeds, so before and after face the same cell.
 
-use super::inspect::{self, InspectArgs};
+use super::retrain::{planner_options, SimAdvisor};
 use clap::Args;
-use schema::format::{bundled_design, bundled_graph};
-use std::path::PathBuf;
+use evaluators::advice::BanditKind;
+use evaluators::model::Evaluators;
+use indicatif::{ProgressBar, ProgressStyle};
+use replay::world::FailureInputs;
+use replay::{Mode, RunResult, RunSpec, WorldConfig};
+use schema::load::{InputSpec, Loaded};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Marker file of a demo directory (so a rerun may clear it).
+const MARKER: &str = ".skillbase-demo";
 
 /// Arguments of `demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Output directory for the run logs.
-    #[arg(long, default_value = "skillbase-runs")]
+    /// Demo directory (runs/, lake/, registry/, report.html); cleared on a rerun.
+    #[arg(long, default_value = "skillbase-demo")]
     pub out: PathBuf,
-    /// The lake to ingest into.
-    #[arg(long, default_value = "skillbase-lake")]
-    pub lake: String,
-    /// Bundled design to run (tower, overhang, hanger).
-    #[arg(long, default_value = "hanger")]
-    pub design: String,
+    /// An AIDF checkout: adds its faucet and fish_high designs (default designs then: faucet,
+    /// fish_high, tower, hanger).
+    #[arg(long, value_name = "DIR", env = "AIDF_PROJECT_ROOT")]
+    pub aidf_root: Option<PathBuf>,
+    /// Designs, comma-separated (bundled: tower, overhang, hanger, block24; AIDF names with --aidf-root).
+    #[arg(long, value_delimiter = ',')]
+    pub designs: Vec<String>,
+    /// Runs per design per round (default 24; 8 with --quick).
+    #[arg(long)]
+    pub runs: Option<u32>,
+    /// Improved rounds after the baseline (default 2; 1 with --quick).
+    #[arg(long)]
+    pub rounds: Option<u32>,
+    /// A one-minute version: fewer runs and rounds.
+    #[arg(long)]
+    pub quick: bool,
     /// Seed of the first run.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Number of simulated runs.
-    #[arg(long, default_value_t = 4)]
-    pub runs: u32,
+    /// World configuration (docs/world-config.md); default: the bundled world.
+    #[arg(long, value_name = "FILE")]
+    pub world: Option<PathBuf>,
+    /// Signal rate of the simulated logs (Hz; the evaluators do not need more).
+    #[arg(long, default_value_t = 20)]
+    pub signal_hz: u32,
+    /// Parallel simulation workers (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// One design's results in one round.
+#[derive(Debug, Clone, Default)]
+struct RoundStats {
+    runs: u32,
+    successes: u32,
+    survival: f64,
+    makespan_tpg: f64,
+    makespan_seq: f64,
+    checks: usize,
+    check_overhead: f64,
+    places: u64,
+    misaligned: u64,
+    evaluator: String,
+}
+
+struct DesignCtx {
+    name: String,
+    loaded: Loaded,
+    design: schema::design::Design,
+}
+
+fn load_designs(a: &DemoArgs) -> anyhow::Result<Vec<DesignCtx>> {
+    let names: Vec<String> = if !a.designs.is_empty() {
+        a.designs.clone()
+    } else if a.aidf_root.is_some() {
+        ["faucet", "fish_high", "tower", "hanger"].map(String::from).to_vec()
+    } else {
+        ["tower", "overhang", "hanger", "block24"].map(String::from).to_vec()
+    };
+    let mut out = vec![];
+    for n in names {
+        let (loaded, design) = if n == "block24" {
+            let mut l = schema::load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let mut d = planner::bench::synthetic_block(24, &l.cell.library);
+            d.name = "block24".into();
+            l.design = Some(d.clone());
+            (l, d)
+        } else {
+            let bundled = schema::load::bundled_design_names().contains(&n.as_str());
+            let spec = InputSpec {
+                aidf_root: if bundled { None } else { a.aidf_root.clone() },
+                graph: None,
+                design: Some(n.clone()),
+            };
+            let l = schema::load::load(&spec).map_err(|e| anyhow::anyhow!("design {n}: {e}"))?;
+            let d = l.design.clone().ok_or_else(|| anyhow::anyhow!("design {n}: not found"))?;
+            (l, d)
+        };
+        out.push(DesignCtx { name: n, loaded, design });
+    }
+    Ok(out)
+}
+
+fn prepare_dir(out: &Path) -> anyhow::Result<()> {
+    if out.exists() {
+        let empty = std::fs::read_dir(out).map(|mut d| d.next().is_none()).unwrap_or(false);
+        if !empty && !out.join(MARKER).exists() {
+            anyhow::bail!("{}: exists and is not a skillbase demo directory; choose another --out", out.display());
+        }
+        for sub in ["runs", "lake", "registry", "report.html"] {
+            let p = out.join(sub);
+            if p.is_dir() {
+                std::fs::remove_dir_all(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            } else if p.exists() {
+                std::fs::remove_file(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            }
+        }
+    }
+    std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+    std::fs::write(out.join(MARKER), "skillbase demo directory\n")?;
+    Ok(())
 }
 
 /// Runs the demo.
 pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
-    let (graph, cell) = bundled_graph();
+    let runs = a.runs.unwrap_or(if a.quick { 8 } else { 24 }).max(2);
+    let rounds = a.rounds.unwrap_or(if a.quick { 1 } else { 2 }).clamp(1, 3);
+    let mut world = WorldConfig::load(a.world.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
+    world.signal_rate_hz = a.signal_hz.clamp(1, 10_000);
+    let designs = load_designs(&a)?;
+    prepare_dir(&a.out)?;
+    let lake = a.out.join("lake").display().to_string();
+    let registry = a.out.join("registry");
+    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     println!(
-        "1. bundled skill graph {:?}: {} skills, {} meta skills, {} edges — valid",
-        graph.name,
-        graph.skills.len(),
-        graph.meta_skills.len(),
-        graph.edges().len()
+        "skillbase demo: {} designs ({}), {runs} runs each per round, baseline + {rounds} improved round(s) → {}",
+        designs.len(),
+        designs.iter().map(|d| d.name.as_str()).collect::<Vec<_>>().join(", "),
+        a.out.display()
     );
-    let design = bundled_design(&a.design, &cell.library).ok_or_else(|| {
-        anyhow::anyhow!(
-            "no bundled design {:?} (bundled: {})",
-            a.design,
-            schema::load::bundled_design_names().join(", ")
-        )
-    })?;
-    let (plan, _) = planner::plan(
-        &graph,
-        &cell,
-        &design,
-        &planner::StaticCostModel::default(),
-        &planner::PlannerOptions::default(),
-    )?;
-    let tpg = plan.tpg.as_ref().expect("planner builds the TPG");
-    println!(
-        "2. planned {:?}: {} steps, {} actions, makespan sequential {:.1} s, TPG {:.1} s ({})",
-        design.name,
-        plan.steps.len(),
-        plan.actions.len(),
-        tpg.sequential_s,
-        tpg.makespan_s,
-        plan.plan_id
-    );
-    std::fs::create_dir_all(&a.out).map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
-    let world = replay::WorldConfig::default_world();
-    let mut files = vec![];
-    let mut ok = 0;
-    for k in 0..a.runs {
-        let seed = a.seed.wrapping_add(u64::from(k));
-        let path = a.out.join(format!("{}-tpg-s{seed}-r{k}.mcap", design.name));
-        let f = std::fs::File::create(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        let r = replay::simulate(
-            std::io::BufWriter::new(f),
-            &graph,
-            &design,
-            &plan,
-            &world,
-            &replay::RunSpec { seed, run_index: k, mode: replay::Mode::Tpg },
-        )?;
-        ok += (r.outcome == schema::log::Outcome::Success) as u32;
-        println!(
-            "   run {k}: {:<8} survival {} / {}, {:.1} s simulated, {} attempts ({} failed) → {}",
-            r.outcome.as_str(),
-            r.survival_length,
-            r.steps_total,
-            r.makespan_s,
-            r.attempts,
-            r.failures,
-            path.display()
-        );
-        files.push(path);
-    }
-    println!("3. simulated {} runs on the dual-arm cell: {ok} succeeded", a.runs);
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    let reports = rt.block_on(ingest::ingest(&a.lake, &files, &ingest::IngestOptions::default(), &|_| {}))?;
-    let new = reports
+    let total = u64::from(runs) * designs.len() as u64 * u64::from(rounds + 1);
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg:<28} [{bar:30}] {pos}/{len} runs {elapsed_precise}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let mut stats: Vec<Vec<RoundStats>> = vec![vec![]; designs.len()];
+    let mut run_round: HashMap<String, u32> = HashMap::new();
+    let mut ev: Option<Evaluators> = None;
+    for round in 0..=rounds {
+        let dir = a.out.join("runs").join(format!("round{round}"));
+        std::fs::create_dir_all(&dir)?;
+        let mut files = vec![];
+        for (di, d) in designs.iter().enumerate() {
+            bar.set_message(format!("round {round}: {}", d.name));
+            let static_cost = planner::StaticCostModel::default();
+            let cost: &dyn planner::CostModel = match &ev {
+                Some(e) => e,
+                None => &static_cost,
+            };
+            let opts = planner_options(ev.as_ref());
+            let (plan, _) = planner::plan(&d.loaded.graph, &d.loaded.cell, &d.design, cost, &opts)
+                .map_err(|e| anyhow::anyhow!("planning {}: {e}", d.name))?;
+            let checks = plan.actions.iter().filter(|x| x.inserted).count();
+            let check_overhead = if checks > 0 {
+                let mut o = opts.clone();
+                o.verify_threshold = None;
+                let (bare, _) = planner::plan(&d.loaded.graph, &d.loaded.cell, &d.design, cost, &o)?;
+                let m = |p: &schema::plan::Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
+                m(&plan) / m(&bare).max(1e-9) - 1.0
+            } else {
+                0.0
+            };
+            let results = simulate_round(&a, &d.loaded, &d.design, &plan, &world, ev.as_ref(), round, runs, jobs, &dir, &bar)?;
+            let mut s = RoundStats {
+                checks,
+                check_overhead,
+                evaluator: plan.cost_model.clone(),
+                ..Default::default()
+            };
+            for (r, seq_makespan, path) in &results {
+                s.runs += 1;
+                s.successes += (r.outcome == schema::log::Outcome::Success) as u32;
+                s.survival += f64::from(r.survival_length);
+                s.makespan_tpg += r.makespan_s;
+                s.makespan_seq += seq_makespan;
+                run_round.insert(r.run_id.clone(), round);
+                files.push(path.clone());
+            }
+            let n = f64::from(s.runs.max(1));
+            s.survival /= n;
+            s.makespan_tpg /= n;
+            s.makespan_seq /= n;
+            stats[di].push(s);
+        }
+        bar.set_message(format!("round {round}: ingest + retrain"));
+        let reports = rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {}))?;
+        if let Some(bad) = reports.iter().find(|r| matches!(r.status, ingest::FileStatus::Failed(_))) {
+            anyhow::bail!("ingest of {} failed: {:?}", bad.path, bad.status);
+        }
+        let report = rt.block_on(evaluators::retrain::retrain(
+            &lake,
+            &registry,
+            &evaluators::retrain::RetrainOptions::default(),
+        ))?;
+        bar.suspend(|| {
+            for l in &report.lines {
+                println!("  round {round}: retrain: {l}");
+            }
+        });
+        ev = Some(super::retrain::load_evaluators(&registry.join("current"))?);
+    }
+    bar.finish_and_clear();
+
+    // per-round placement counts from the lake (through the same read path as the evaluators)
+    let data = rt.block_on(evaluators::data::load(&lake, query::AsOf::Latest))?;
+    let name_of: Vec<&str> = designs.iter().map(|d| d.design.name.as_str()).collect();
+    for inv in &data.invocations {
+        let (Some(&round), Some(di)) = (run_round.get(&inv.run_id), name_of.iter().position(|n| *n == inv.design))
+        else {
+            continue;
+        };
+        if inv.skill.starts_with("Place") {
+            let s = &mut stats[di][round as usize];
+            s.places += 1;
+            s.misaligned += (inv.failure_mode.as_deref() == Some("misaligned")) as u64;
+        }
+    }
+    let ev = ev.expect("at least one retrain");
+    print_table(&designs, &stats);
+    let truth = truth_vs_estimate(&world, &ev, &data);
+    println!("\nper-skill failure probability: estimate (v{}) vs hidden truth over the logged invocations", ev.version);
+    println!("  {:<22} {:>9} {:>19} {:>9} {:>7}", "skill", "estimate", "95% interval", "truth", "n");
+    for t in &truth {
+        println!("  {:<22} {:>9.4} [{:>7.4}, {:>7.4}] {:>9.4} {:>7}", t.0, t.1, t.2, t.3, t.4, t.5);
+    }
+    let regret = regret_by_round(&world, &data, &run_round, ev.thompson.kappa);
+    println!("\ntransit algorithm choice: cumulative regret against the hidden world's best algorithm per context");
+    for (round, (pulls, reg)) in &regret {
+        println!("  round {round}: {pulls} transits, regret {reg:.2} ({:.4} per transit)", reg / (*pulls).max(1) as f64);
+    }
+    println!("\ntop failure transitions (stats transitions):");
+    let ctx = rt.block_on(query::open(&lake, &query::SessionOptions::default()))?;
+    let rows = query::string_rows(&rt.block_on(query::analysis(&ctx, "transitions"))?);
+    for r in rows.iter().take(5) {
+        let c = |i: usize| r.get(i).cloned().flatten().unwrap_or_default();
+        println!("  {}", (0..r.len().min(8)).map(c).collect::<Vec<_>>().join("  "));
+    }
+    let html = report_html(&designs, &stats, &truth, &regret);
+    let report = a.out.join("report.html");
+    std::fs::write(&report, html).map_err(|e| anyhow::anyhow!("{}: {e}", report.display()))?;
+    println!(
+        "\nreport: {}   lake: {lake}   evaluators: {}/current   try: skillbase stats transitions --lake {lake}",
+        report.display(),
+        registry.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Simulates one design's runs of a round; returns (result, sequential makespan, file).
+#[allow(clippy::too_many_arguments)]
+fn simulate_round(
+    a: &DemoArgs,
+    loaded: &Loaded,
+    design: &schema::design::Design,
+    plan: &schema::plan::Plan,
+    world: &WorldConfig,
+    ev: Option<&Evaluators>,
+    round: u32,
+    runs: u32,
+    jobs: usize,
+    dir: &Path,
+    bar: &ProgressBar,
+) -> anyhow::Result<Vec<(RunResult, f64, PathBuf)>> {
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<(u32, Result<(RunResult, f64, PathBuf), String>)>> = Mutex::new(vec![]);
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(runs as usize) {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::SeqCst) as u32;
+                if k >= runs {
+                    break;
+                }
+                let seed = a.seed + u64::from(round) * 100_000 + u64::from(k);
+                let path = dir.join(format!("{}-tpg-s{seed}-r{k}.mcap", design.name));
+                let one = |mode: Mode, w: &mut dyn FnMut(&RunSpec, &mut dyn replay::Advisor) -> Result<RunResult, String>| {
+                    let spec = RunSpec { seed, run_index: k, mode };
+                    match ev {
+                        Some(e) => w(&spec, &mut SimAdvisor::new(e, BanditKind::Thompson, true, seed)),
+                        None => w(&spec, &mut replay::NoAdvisor),
+                    }
+                };
+                let r = (|| {
+                    let f = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                    let mut f = Some(std::io::BufWriter::new(f));
+                    let tpg = one(Mode::Tpg, &mut |spec, adv| {
+                        replay::simulate_with(f.take().unwrap(), &loaded.graph, design, plan, world, spec, adv)
+                            .map_err(|e| e.to_string())
+                    })?;
+                    // the same run executed one robot at a time (same outcomes): its makespan only
+                    let seq = one(Mode::Sequential, &mut |spec, adv| {
+                        replay::simulate_with(
+                            std::io::Cursor::new(Vec::new()),
+                            &loaded.graph,
+                            design,
+                            plan,
+                            world,
+                            spec,
+                            adv,
+                        )
+                        .map_err(|e| e.to_string())
+                    })?;
+                    Ok((tpg, seq.makespan_s, path.clone()))
+                })();
+                out.lock().unwrap().push((k, r));
+                bar.inc(1);
+            });
+        }
+    });
+    let mut v = out.into_inner().unwrap();
+    v.sort_by_key(|x| x.0);
+    v.into_iter().map(|(k, r)| r.map_err(|e| anyhow::anyhow!("{} run {k}: {e}", design.name))).collect()
+}
+
+fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
+    println!("\nTable I analog (simulated dual-arm cell; before = static cost model, after = fitted evaluators)");
+    println!(
+        "{:<10} {:<7} {:>5} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>11}  cost model",
+        "design", "round", "runs", "success", "survival", "seq s", "TPG s", "checks", "overhead", "misaligned"
+    );
+    for (d, rounds) in designs.iter().zip(stats) {
+        for (r, s) in rounds.iter().enumerate() {
+            println!(
+                "{:<10} {:<7} {:>5} {:>7.0}% {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>6} / {:<4}  {}",
+                d.name,
+                if r == 0 { "before".to_string() } else { format!("after{r}") },
+                s.runs,
+                100.0 * f64::from(s.successes) / f64::from(s.runs.max(1)),
+                s.survival,
+                s.makespan_seq,
+                s.makespan_tpg,
+                s.checks,
+                100.0 * s.check_overhead,
+                s.misaligned,
+                s.places,
+                s.evaluator
+            );
+        }
+    }
+}
+
+/// (skill key, estimate, lo, hi, truth, n) per skill key.
+type TruthRow = (String, f64, f64, f64, f64, u64);
+
+/// Per skill key: the fitted estimate and the mean hidden failure probability of the logged
+/// invocations (the world's failure model at each invocation's logged context).
+fn truth_vs_estimate(world: &WorldConfig, ev: &Evaluators, data: &evaluators::data::TrainingData) -> Vec<TruthRow> {
+    let mut acc: BTreeMap<String, (f64, u64)> = BTreeMap::new();
+    for i in &data.invocations {
+        let p = world.true_p_fail(&FailureInputs {
+            skill: &i.skill,
+            policy: &i.policy,
+            cluttered: i.cluttered,
+            brick_uses: i.brick_uses.max(0) as u32,
+            offset_mm: i.sim_residual_offset_mm.unwrap_or(0.0),
+            layer: i.layer,
+            supported: i.supported,
+        });
+        let e = acc.entry(evaluators::failure::skill_key(&i.skill, &i.policy)).or_default();
+        e.0 += p;
+        e.1 += 1;
+    }
+    ev.failure
+        .skills()
+        .into_iter()
+        .filter_map(|(k, _, _, p, lo, hi)| acc.get(&k).map(|(s, n)| (k, p, lo, hi, s / *n as f64, *n)))
+        .collect()
+}
+
+/// Expected reward of an algorithm in a context under the hidden world.
+fn true_reward(world: &WorldConfig, policy: &str, cluttered: bool, kappa: f64) -> f64 {
+    let algo = if policy == "bit_star" { &world.transit.bit_star } else { &world.transit.rrt_connect };
+    let mc = if cluttered { &algo.cluttered } else { &algo.free };
+    (1.0 - mc.p_fail) - kappa * mc.duration_factor
+}
+
+/// Per round: (transits, cumulative regret) of the logged transit algorithm choices.
+fn regret_by_round(
+    world: &WorldConfig,
+    data: &evaluators::data::TrainingData,
+    run_round: &HashMap<String, u32>,
+    kappa: f64,
+) -> BTreeMap<u32, (u64, f64)> {
+    let mut out: BTreeMap<u32, (u64, f64)> = BTreeMap::new();
+    for i in data.invocations.iter().filter(|i| i.skill == "Transit") {
+        let Some(&round) = run_round.get(&i.run_id) else { continue };
+        let best = ["rrt_connect", "bit_star"]
+            .iter()
+            .map(|p| true_reward(world, p, i.cluttered, kappa))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let e = out.entry(round).or_default();
+        e.0 += 1;
+        e.1 += best - true_reward(world, &i.policy, i.cluttered, kappa);
+    }
+    out
+}
+
+fn report_html(
+    designs: &[DesignCtx],
+    stats: &[Vec<RoundStats>],
+    truth: &[TruthRow],
+    regret: &BTreeMap<u32, (u64, f64)>,
+) -> String {
+    let (w, h, pad) = (520.0, 260.0, 40.0);
+    let colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
+    let rounds = stats.iter().map(|s| s.len()).max().unwrap_or(1).max(2);
+    let x = |r: usize| pad + (w - 2.0 * pad) * r as f64 / (rounds - 1) as f64;
+    let y = |v: f64| h - pad - (h - 2.0 * pad) * v;
+    let mut svg1 = format!("<svg width='{w}' height='{h}' xmlns='http://www.w3.org/2000/svg'>");
+    svg1 += &format!("<line x1='{pad}' y1='{}' x2='{}' y2='{}' stroke='black'/>", y(0.0), w - pad, y(0.0));
+    svg1 += &format!("<line x1='{pad}' y1='{}' x2='{pad}' y2='{}' stroke='black'/>", y(0.0), y(1.0));
+    for t in [0.0, 0.5, 0.9, 1.0] {
+        svg1 += &format!(
+            "<text x='4' y='{}' font-size='10'>{:.0}%</text><line x1='{pad}' x2='{}' y1='{}' y2='{}' stroke='#ddd'/>",
+            y(t) + 3.0,
+            t * 100.0,
+            w - pad,
+            y(t),
+            y(t)
+        );
+    }
+    for r in 0..rounds {
+        svg1 += &format!(
+            "<text x='{}' y='{}' font-size='10' text-anchor='middle'>{}</text>",
+            x(r),
+            h - pad + 14.0,
+            if r == 0 { "baseline".to_string() } else { format!("round {r}") }
+        );
+    }
+    for (k, (d, s)) in designs.iter().zip(stats).enumerate() {
+        let c = colors[k % colors.len()];
+        let pts: Vec<String> = s
+            .iter()
+            .enumerate()
+            .map(|(r, st)| format!("{:.1},{:.1}", x(r), y(f64::from(st.successes) / f64::from(st.runs.max(1)))))
+            .collect();
+        svg1 += &format!("<polyline fill='none' stroke='{c}' stroke-width='2' points='{}'/>", pts.join(" "));
+        svg1 += &format!("<text x='{}' y='{}' font-size='11' fill='{c}'>{}</text>", w - pad + 2.0, 20.0 + 14.0 * k as f64, d.name);
+    }
+    svg1 += "</svg>";
+    // estimate vs truth
+    let maxp = truth.iter().map(|t| t.3.max(t.4)).fold(0.02, f64::max) * 1.1;
+    let sx = |v: f64| pad + (w - 2.0 * pad) * v / maxp;
+    let sy = |v: f64| h - pad - (h - 2.0 * pad) * v / maxp;
+    let mut svg2 = format!("<svg width='{w}' height='{h}' xmlns='http://www.w3.org/2000/svg'>");
+    svg2 += &format!("<line x1='{}' y1='{}' x2='{}' y2='{}' stroke='#999' stroke-dasharray='4'/>", sx(0.0), sy(0.0), sx(maxp), sy(maxp));
+    svg2 += &format!("<text x='{}' y='{}' font-size='10'>truth → (max {maxp:.3})</text>", w / 2.0, h - 8.0);
+    svg2 += &format!("<text x='4' y='14' font-size='10'>estimate ↑</text>");
+    for t in truth {
+        svg2 += &format!(
+            "<line x1='{0:.1}' x2='{0:.1}' y1='{1:.1}' y2='{2:.1}' stroke='#1f77b4'/><circle cx='{0:.1}' cy='{3:.1}' r='3' fill='#1f77b4'/><text x='{4:.1}' y='{3:.1}' font-size='9'>{5}</text>",
+            sx(t.4),
+            sy(t.2),
+            sy(t.3),
+            sy(t.1),
+            sx(t.4) + 5.0,
+            t.0
+        );
+    }
+    svg2 += "</svg>";
+    let mut rows = String::new();
+    for (d, s) in designs.iter().zip(stats) {
+        for (r, st) in s.iter().enumerate() {
+            rows += &format!(
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{} / {}</td></tr>",
+                d.name,
+                if r == 0 { "before".into() } else { format!("after {r}") },
+                st.runs,
+                100.0 * f64::from(st.successes) / f64::from(st.runs.max(1)),
+                st.survival,
+                st.makespan_seq,
+                st.makespan_tpg,
+                st.checks,
+                100.0 * st.check_overhead,
+                st.misaligned,
+                st.places
+            );
+        }
+    }
+    let reg: String = regret
         .iter()
-        .filter(|r| matches!(r.status, ingest::FileStatus::Ingested | ingest::FileStatus::Truncated(_)))
-        .count();
-    println!("4. ingested into the Delta lake {}: {new} new file(s), {} already there", a.lake, reports.len() - new);
-    let counts = rt.block_on(ingest::row_counts(&a.lake))?;
-    println!("   rows: {}", counts.iter().map(|(t, n)| format!("{t} {n}")).collect::<Vec<_>>().join(", "));
-    println!("5. the first run's log:\n");
-    inspect::run(InspectArgs { files: vec![files[0].clone()] })
+        .map(|(r, (n, g))| format!("<li>round {r}: {n} transits, cumulative regret {g:.2}</li>"))
+        .collect();
+    format!(
+        "<!doctype html><html><head><meta charset='utf-8'><title>skillbase demo</title>\
+         <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}</style></head><body>\
+         <h1>skillbase closed-loop demo</h1>\
+         <h2>Success rate per round</h2>{svg1}\
+         <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
+         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>misaligned / places</th></tr>{rows}</table>\
+         <h2>Transit algorithm regret</h2><ul>{reg}</ul></body></html>"
+    )
 }

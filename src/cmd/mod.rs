@@ -10,6 +10,7 @@ pub mod input;
 pub mod inspect;
 pub mod plan;
 pub mod replay;
+pub mod retrain;
 pub mod simulate;
 pub mod sql;
 
@@ -47,13 +48,15 @@ pub enum Command {
     Sql(sql::SqlArgs),
     /// Ready analyses: transitions, skills, bricks, bandit, runs.
     Stats(sql::StatsArgs),
+    /// Fit every evaluator from the lake into the next registry version; promote it if not worse on held-out runs.
+    Retrain(retrain::RetrainArgs),
     /// Lake maintenance: info, compact, vacuum.
     #[command(subcommand)]
     Lake(ingest::LakeCommand),
     /// Benchmarks (planning time, …); build with --release.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
-    /// Validate the bundled skill graph, plan a bundled design, record a small example run and inspect it.
+    /// The closed improvement loop: baseline runs → ingest → retrain → improved runs …, with Table I and an HTML report.
     Demo(demo::DemoArgs),
 }
 
@@ -72,5 +75,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Execute(a) => execute::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Lake(c) => ingest::run_lake(c),
+        Command::Retrain(a) => retrain::run(a),
     }
 }

@@ -27,37 +27,51 @@ pub struct PlanArgs {
     /// Risk weight λ: node cost = expected time + λ·(−ln(1 − p_fail)).
     #[arg(long, default_value_t = 10.0)]
     pub lambda: f64,
-    /// Insert DetectPick/DetectPlace after Pick/Place-* whose p_fail exceeds this.
+    /// Insert DetectPick/DetectPlace after Pick/Place-*/Handover whose p_fail exceeds this
+    /// (default with --evaluators: 0.01, applied to the probability that a failure goes unnoticed; without: no checks).
     #[arg(long, value_name = "P")]
     pub verify_threshold: Option<f64>,
+    /// Plan with fitted evaluators (a registry version directory such as skillbase-registry/current):
+    /// fitted durations and failure probabilities, brick wear, perception checks where risky.
+    #[arg(long, value_name = "DIR")]
+    pub evaluators: Option<PathBuf>,
     /// Heuristic weight (1 = A*).
     #[arg(long, default_value_t = 1.0)]
     pub weight: f64,
     /// Expansions before the search completes greedily.
     #[arg(long, default_value_t = 20_000)]
     pub max_expansions: usize,
-    /// Storage bricks tried per robot assignment at each step (nearest first).
-    #[arg(long, default_value_t = 1)]
-    pub bricks_per_assignment: usize,
+    /// Storage bricks tried per robot assignment at each step (nearest first; default 1, 3 with --evaluators).
+    #[arg(long)]
+    pub bricks_per_assignment: Option<usize>,
 }
 
 /// Runs `plan`.
 pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
     let loaded = a.input.load()?;
     let design = super::input::required_design(&loaded)?;
+    let ev = a.evaluators.as_deref().map(super::retrain::load_evaluators).transpose()?;
     let opts = PlannerOptions {
         search: SearchOptions {
             lambda: a.lambda,
             weight: a.weight,
             max_expansions: a.max_expansions,
-            bricks_per_assignment: a.bricks_per_assignment,
+            bricks_per_assignment: a.bricks_per_assignment.unwrap_or(if ev.is_some() {
+                super::retrain::EVALUATOR_BRICKS_PER_ASSIGNMENT
+            } else {
+                1
+            }),
             ..Default::default()
         },
-        verify_threshold: a.verify_threshold,
+        verify_threshold: a.verify_threshold.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_THRESHOLD)),
     };
-    let cost = StaticCostModel::default();
+    let static_cost = StaticCostModel::default();
+    let cost: &dyn planner::CostModel = match &ev {
+        Some(e) => e,
+        None => &static_cost,
+    };
     let t0 = std::time::Instant::now();
-    let (plan, stats) = match plan(&loaded.graph, &loaded.cell, design, &cost, &opts) {
+    let (plan, stats) = match plan(&loaded.graph, &loaded.cell, design, cost, &opts) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("{e}");

@@ -3,8 +3,8 @@
 use super::input::DesignInput;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use planner::{plan, PlannerOptions, StaticCostModel};
-use replay::{simulate, Mode, RunResult, RunSpec, WorldConfig};
+use planner::{plan, StaticCostModel};
+use replay::{simulate, simulate_with, Mode, RunResult, RunSpec, WorldConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -40,6 +40,16 @@ pub struct SimulateArgs {
     /// Parallel workers (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Fitted evaluators (e.g. skillbase-registry/current): plan with them (unless --plan) and let
+    /// the executor use their bandit and calibration corrector.
+    #[arg(long, value_name = "DIR")]
+    pub evaluators: Option<PathBuf>,
+    /// Transit algorithm choice with --evaluators: thompson, linucb, or off (the plan's).
+    #[arg(long, default_value = "thompson", value_parser = ["thompson", "linucb", "off"])]
+    pub bandit: String,
+    /// With --evaluators: do not apply the calibration corrector.
+    #[arg(long)]
+    pub no_corrector: bool,
 }
 
 /// Runs `simulate`.
@@ -47,6 +57,8 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
     let loaded = a.input.load()?;
     let design = super::input::required_design(&loaded)?;
     let world = WorldConfig::load(a.world.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
+    let ev = a.evaluators.as_deref().map(super::retrain::load_evaluators).transpose()?;
+    let bandit = super::retrain::bandit_kind(&a.bandit);
     let plan = match &a.plan {
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
@@ -58,7 +70,12 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
             plan
         }
         None => {
-            match plan(&loaded.graph, &loaded.cell, design, &StaticCostModel::default(), &PlannerOptions::default()) {
+            let static_cost = StaticCostModel::default();
+            let cost: &dyn planner::CostModel = match &ev {
+                Some(e) => e,
+                None => &static_cost,
+            };
+            match plan(&loaded.graph, &loaded.cell, design, cost, &super::retrain::planner_options(ev.as_ref())) {
                 Ok((p, _)) => p,
                 Err(e) => {
                     eprintln!("{e}");
@@ -92,14 +109,15 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
                 let r = std::fs::File::create(&partial)
                     .map_err(|e| format!("{}: {e}", partial.display()))
                     .and_then(|f| {
-                        simulate(
-                            std::io::BufWriter::new(f),
-                            &loaded.graph,
-                            design,
-                            &plan,
-                            &world,
-                            &RunSpec { seed, run_index: k, mode },
-                        )
+                        let spec = RunSpec { seed, run_index: k, mode };
+                        let w = std::io::BufWriter::new(f);
+                        match &ev {
+                            Some(e) => {
+                                let mut adv = super::retrain::SimAdvisor::new(e, bandit, !a.no_corrector, seed);
+                                simulate_with(w, &loaded.graph, design, &plan, &world, &spec, &mut adv)
+                            }
+                            None => simulate(w, &loaded.graph, design, &plan, &world, &spec),
+                        }
                         .map_err(|e| e.to_string())
                     })
                     .and_then(|r| {

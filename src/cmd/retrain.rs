@@ -1,0 +1,163 @@
+//! `skillbase retrain`: fit every evaluator from the lake into the next registry version, promote
+//! it if it is not worse on held-out runs. Also the evaluator wiring the other commands share.
+
+use clap::Args;
+use evaluators::advice::{Advice, BanditKind};
+use evaluators::model::Evaluators;
+use evaluators::retrain::{Decision, RetrainError, RetrainOptions};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Exit code when the candidate was stored but not promoted.
+pub const EXIT_KEPT: u8 = 3;
+/// Exit code when another retrain holds the registry lock (EX_TEMPFAIL: try again later).
+pub const EXIT_LOCKED: u8 = 75;
+
+/// Arguments of `retrain`.
+#[derive(Debug, Args)]
+pub struct RetrainArgs {
+    /// The lake to read.
+    #[arg(long, default_value = "skillbase-lake")]
+    pub lake: String,
+    /// The evaluator registry (DIR/vN/, DIR/current).
+    #[arg(long, default_value = "skillbase-registry")]
+    pub registry: PathBuf,
+    /// Fraction of the most recent runs held out for scoring and promotion.
+    #[arg(long, default_value_t = 0.2)]
+    pub holdout: f64,
+    /// Duration weight κ of the bandit reward (success − κ · duration / nominal).
+    #[arg(long, default_value_t = evaluators::bandit::DEFAULT_KAPPA)]
+    pub kappa: f64,
+    /// Fit a new version even when no new data arrived.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// Runs `retrain`: log lines on stdout (`retrain: …`), exit 0 = promoted or nothing new,
+/// 3 = stored but not promoted, 75 = another retrain is running, 1 = error.
+pub fn run(a: RetrainArgs) -> anyhow::Result<ExitCode> {
+    if !(0.0..1.0).contains(&a.holdout) {
+        anyhow::bail!("--holdout {}: must be in [0, 1)", a.holdout);
+    }
+    let opts = RetrainOptions { holdout: a.holdout, kappa: a.kappa, force: a.force, ..Default::default() };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    match rt.block_on(evaluators::retrain::retrain(&a.lake, &a.registry, &opts)) {
+        Ok(report) => {
+            for l in &report.lines {
+                println!("retrain: {l}");
+            }
+            if let Some(c) = &report.candidate {
+                print_summary(c);
+            }
+            Ok(match report.decision {
+                Decision::Kept { .. } => ExitCode::from(EXIT_KEPT),
+                _ => ExitCode::SUCCESS,
+            })
+        }
+        Err(RetrainError::Registry(evaluators::registry::RegistryError::Locked(p))) => {
+            eprintln!("retrain: {p}: another retrain is running; try again later");
+            Ok(ExitCode::from(EXIT_LOCKED))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Prints the held-out scores and the top estimates of an artifact.
+pub fn print_summary(c: &Evaluators) {
+    let m = &c.metrics;
+    println!("held-out scores ({} invocations)       log-loss    Brier      ECE", m.beta_binomial.n);
+    println!(
+        "  static cost model                  {:>9.5} {:>8.5} {:>8.5}",
+        m.static_model.log_loss, m.static_model.brier, m.static_model.ece
+    );
+    println!(
+        "  hierarchical Beta-Binomial + wear  {:>9.5} {:>8.5} {:>8.5}{}",
+        m.beta_binomial.log_loss,
+        m.beta_binomial.brier,
+        m.beta_binomial.ece,
+        if c.serving == evaluators::model::Serving::BetaBinomial { "  ← serves" } else { "" }
+    );
+    if let Some(l) = &m.logistic {
+        println!(
+            "  logistic (linfa, Platt)            {:>9.5} {:>8.5} {:>8.5}{}",
+            l.log_loss,
+            l.brier,
+            l.ece,
+            if c.serving == evaluators::model::Serving::Logistic { "  ← serves" } else { "" }
+        );
+    }
+    println!(
+        "corrector: tool-offset prediction RMS {:.3} mm (uncorrected {:.3} mm), r = {:.4} mm², q = {:.5} mm²/s",
+        m.corrector_rmse_mm, m.uncorrected_rmse_mm, c.corrector.r, c.corrector.q
+    );
+    println!("skill failure probabilities (95% interval):");
+    for (k, n, f, p, lo, hi) in c.failure.skills() {
+        println!("  {k:<22} {p:>7.4} [{lo:.4}, {hi:.4}]  {f} / {n}");
+    }
+    println!("bandit (reward = success − {:.2} · duration/nominal):", c.thompson.kappa);
+    for (ctx, arm, n, s, r, rew) in c.thompson.table() {
+        println!("  {ctx:<10} {arm:<12} pulls {n:>6}  success {s:.3}  duration ×{r:.2}  reward {rew:.3}");
+    }
+}
+
+/// Loads an evaluator artifact (a registry version directory, `current`, or a model.json).
+pub fn load_evaluators(path: &Path) -> anyhow::Result<Evaluators> {
+    evaluators::registry::load(path).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The executor's advisor backed by the evaluators' bandit and corrector.
+pub struct SimAdvisor(pub Advice);
+
+impl SimAdvisor {
+    /// Advice for one run of seed `seed`.
+    pub fn new(e: &Evaluators, bandit: BanditKind, corrector: bool, seed: u64) -> SimAdvisor {
+        SimAdvisor(Advice::new(e, bandit, corrector, seed))
+    }
+}
+
+fn bandit_ctx(q: &replay::TransitQuery) -> evaluators::bandit::BanditContext {
+    evaluators::bandit::BanditContext { cluttered: q.cluttered, near_structure: q.near_structure, layer: q.layer }
+}
+
+impl replay::Advisor for SimAdvisor {
+    fn transit_policy(&mut self, q: &replay::TransitQuery) -> Option<String> {
+        self.0.transit(&bandit_ctx(q), q.options)
+    }
+    fn correction_mm(&mut self, robot: &str, t_s: f64) -> [f64; 2] {
+        self.0.correction(robot, t_s)
+    }
+    fn observe_offset(&mut self, robot: &str, t_s: f64, measured_mm: [f64; 2]) {
+        self.0.observe_offset(robot, t_s, measured_mm)
+    }
+    fn observe_transit(&mut self, q: &replay::TransitQuery, policy: &str, success: bool, ratio: f64) {
+        self.0.observe_transit(&evaluators::bandit::Pull { arm: policy, ctx: bandit_ctx(q), success, ratio })
+    }
+    fn name(&self) -> String {
+        self.0.name()
+    }
+}
+
+/// Parses `--bandit`.
+pub fn bandit_kind(s: &str) -> BanditKind {
+    match s {
+        "linucb" => BanditKind::LinUcb,
+        "off" => BanditKind::Off,
+        _ => BanditKind::Thompson,
+    }
+}
+
+/// Default perception-check threshold (on the probability of an unnoticed failure) when planning with evaluators.
+pub const DEFAULT_VERIFY_THRESHOLD: f64 = 0.01;
+/// Storage bricks tried per robot assignment when planning with evaluators (so wear can matter).
+pub const EVALUATOR_BRICKS_PER_ASSIGNMENT: usize = 3;
+
+/// Planner options for planning with (or without) evaluators: checks above
+/// [`DEFAULT_VERIFY_THRESHOLD`] and several bricks per assignment with them, the defaults without.
+pub fn planner_options(ev: Option<&Evaluators>) -> planner::PlannerOptions {
+    let mut o = planner::PlannerOptions::default();
+    if ev.is_some() {
+        o.search.bricks_per_assignment = EVALUATOR_BRICKS_PER_ASSIGNMENT;
+        o.verify_threshold = Some(DEFAULT_VERIFY_THRESHOLD);
+    }
+    o
+}
