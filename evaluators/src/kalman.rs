@@ -1,8 +1,8 @@
 //! Calibration corrector: a Kalman filter per robot over the wrist camera's tool-offset estimates.
 //!
 //! State: the tool offset (x, y, mm), a random walk with variance `q` per second; observation:
-//! the estimate with variance `r`. Both are fitted from the lake: over consecutive estimates of one
-//! robot in one run, E[Δz²] = 2r + q·Δt (least squares). The prior of the next run is the latest
+//! the estimate with variance `r`. Both are fitted from the lake: over every pair of estimates of one
+//! robot in one run, E[Δz²] = 2r + q·Δt (least squares over every pair of estimates of a robot in a run). The prior of the next run is the latest
 //! run's first estimate with the run-to-run variance. The executor asks the filter before each
 //! placement and subtracts its estimate.
 
@@ -38,21 +38,26 @@ impl CorrectorModel {
         // (Δt, Δz²) pairs per axis
         let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
         let mut firsts: BTreeMap<String, Vec<(i64, [f64; 2])>> = BTreeMap::new();
+        // every pair of estimates of one robot within one run (not only neighbours: the long
+        // gaps carry the drift)
+        let mut start = 0;
         for (k, o) in obs.iter().enumerate() {
-            let prev = k.checked_sub(1).map(|j| &obs[j]).filter(|p| p.run_id == o.run_id && p.robot == o.robot);
-            match prev {
-                Some(p) => {
-                    let dt = (o.log_ns - p.log_ns) as f64 / 1e9;
-                    for ax in 0..2 {
-                        let d2 = (o.offset_mm[ax] - p.offset_mm[ax]).powi(2);
-                        n += 1.0;
-                        sx += dt;
-                        sy += d2;
-                        sxx += dt * dt;
-                        sxy += dt * d2;
-                    }
+            if k > 0 && (obs[k - 1].run_id != o.run_id || obs[k - 1].robot != o.robot) {
+                start = k;
+            }
+            if k == start {
+                firsts.entry(o.robot.clone()).or_default().push((o.run_start_ns, o.offset_mm));
+            }
+            for p in &obs[start..k] {
+                let dt = (o.log_ns - p.log_ns) as f64 / 1e9;
+                for ax in 0..2 {
+                    let d2 = (o.offset_mm[ax] - p.offset_mm[ax]).powi(2);
+                    n += 1.0;
+                    sx += dt;
+                    sy += d2;
+                    sxx += dt * dt;
+                    sxy += dt * d2;
                 }
-                None => firsts.entry(o.robot.clone()).or_default().push((o.run_start_ns, o.offset_mm)),
             }
         }
         let (mut r, mut q) = (0.09, 0.0025);

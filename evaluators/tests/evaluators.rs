@@ -1,0 +1,257 @@
+//! Evaluators against simulated runs: estimates vs the hidden world, registry promotion rules,
+//! bandit regret, the calibration corrector. Real logs through the recorder, a real Delta lake,
+//! reads only through `query`.
+
+use evaluators::advice::{Advice, BanditKind};
+use evaluators::bandit::{BanditContext, LinUcb, Pull, Thompson};
+use evaluators::failure::skill_key;
+use evaluators::model::Evaluators;
+use evaluators::registry::Registry;
+use evaluators::retrain::{retrain, submit, Decision, RetrainOptions};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, LogNormal};
+use replay::world::FailureInputs;
+use replay::{Mode, RunSpec, WorldConfig};
+use schema::format::{bundled_design, bundled_graph};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+/// Runs in the shared lake (of `hanger`, the bundled design that uses every contact skill).
+const RUNS: u32 = 200;
+
+fn world() -> WorldConfig {
+    let mut w = WorldConfig::default_world();
+    w.signal_rate_hz = 5; // the evaluators read invocations and perception, not signals
+    w
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap()
+}
+
+/// Simulates `runs` runs of each design into `dir` with the static plan (run index cycles so
+/// brick wear stays in the range a cell sees between brick replacements).
+fn simulate(dir: &std::path::Path, designs: &[&str], runs: u32, seed0: u64) -> Vec<PathBuf> {
+    let (graph, cell) = bundled_graph();
+    let w = world();
+    let mut files = vec![];
+    for name in designs {
+        let d = bundled_design(name, &cell.library).unwrap();
+        let (plan, _) = planner::plan(
+            &graph,
+            &cell,
+            &d,
+            &planner::StaticCostModel::default(),
+            &planner::PlannerOptions::default(),
+        )
+        .unwrap();
+        for k in 0..runs {
+            let seed = seed0 + u64::from(k);
+            let p = dir.join(format!("{name}-{seed}.mcap"));
+            let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
+            let spec = RunSpec { seed, run_index: k % 25, mode: Mode::Tpg };
+            replay::simulate(f, &graph, &d, &plan, &w, &spec).unwrap();
+            files.push(p);
+        }
+    }
+    files
+}
+
+/// One lake of 200 simulated runs, built once for all tests.
+fn lake() -> &'static str {
+    static LAKE: OnceLock<(tempfile::TempDir, String)> = OnceLock::new();
+    &LAKE
+        .get_or_init(|| {
+            let tmp = tempfile::tempdir().unwrap();
+            let runs = tmp.path().join("runs");
+            std::fs::create_dir_all(&runs).unwrap();
+            let files = simulate(&runs, &["hanger"], RUNS, 1);
+            let lake = tmp.path().join("lake").display().to_string();
+            let reports = rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+            assert!(reports.iter().all(|r| matches!(r.status, ingest::FileStatus::Ingested)));
+            (tmp, lake)
+        })
+        .1
+}
+
+#[test]
+fn per_skill_estimates_are_within_0_03_of_the_hidden_truth_after_200_runs() {
+    let data = rt().block_on(evaluators::data::load(lake(), query::AsOf::Latest)).unwrap();
+    assert_eq!(data.runs.len(), 200);
+    let (train, holdout) = data.split(0.0);
+    assert!(holdout.runs.is_empty() || holdout.runs.len() == 1);
+    let e = Evaluators::fit(&data, &holdout, 0.5, "test");
+    let _ = train;
+    // truth: the world's failure model at each logged invocation's context
+    let w = world();
+    let mut truth: BTreeMap<String, (f64, u64)> = BTreeMap::new();
+    for i in &data.invocations {
+        let p = w.true_p_fail(&FailureInputs {
+            skill: &i.skill,
+            policy: &i.policy,
+            cluttered: i.cluttered,
+            brick_uses: i.brick_uses as u32,
+            offset_mm: i.sim_residual_offset_mm.expect("simulated logs carry the ground truth"),
+            layer: i.layer,
+            supported: i.supported,
+        });
+        let t = truth.entry(skill_key(&i.skill, &i.policy)).or_default();
+        t.0 += p;
+        t.1 += 1;
+    }
+    let skills = e.failure.skills();
+    assert!(skills.len() >= 6, "{skills:?}");
+    for (k, n, f, p, lo, hi) in &skills {
+        let (s, m) = truth[k];
+        let t = s / m as f64;
+        eprintln!("{k:<22} n {n:>6} failures {f:>4}  estimate {p:.4} [{lo:.4}, {hi:.4}]  truth {t:.4}");
+        assert!((p - t).abs() <= 0.03, "{k}: estimate {p:.4} vs truth {t:.4}");
+    }
+    // and the contexts that matter most: worn bricks and risky transits come out riskier
+    let pick = |uses: f64| e.wear.pick_p_at(None, uses);
+    assert!(pick(20.0) > pick(0.0) + 0.04, "wear trend: {:?} per use", e.wear.per_use);
+    assert!((e.wear.per_use - w.failure.pick.per_use).abs() < 0.003, "per-use slope {}", e.wear.per_use);
+}
+
+#[test]
+fn retrain_is_idempotent_and_a_worse_model_is_not_promoted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let reg_dir = tmp.path().join("registry");
+    let rt = rt();
+    let opts = RetrainOptions::default();
+    let first = rt.block_on(retrain(lake(), &reg_dir, &opts)).unwrap();
+    assert_eq!(first.decision, Decision::Promoted { version: 1, previous: None });
+    let reg = Registry::open(&reg_dir).unwrap();
+    assert_eq!(reg.current_version(), Some(1));
+    assert!(reg_dir.join("v1/model.json").exists() && reg_dir.join("v1/metrics.json").exists());
+    // nothing new: no new version
+    let again = rt.block_on(retrain(lake(), &reg_dir, &opts)).unwrap();
+    assert_eq!(again.decision, Decision::NothingNew { latest: 1 });
+    assert_eq!(reg.versions().unwrap(), vec![1]);
+    // a deliberately worse candidate (every failure node pushed to 40%) is stored, not promoted
+    let data = rt.block_on(evaluators::data::load(lake(), query::AsOf::Latest)).unwrap();
+    let (train, holdout) = data.split(0.2);
+    let mut worse = Evaluators::fit(&train, &holdout, 0.5, "test");
+    for n in worse.failure.nodes.values_mut() {
+        let total = n.alpha + n.beta;
+        n.alpha = 0.4 * total;
+        n.beta = 0.6 * total;
+    }
+    worse.classifier = None;
+    worse.serving = evaluators::model::Serving::BetaBinomial;
+    let (d, _) = submit(&reg, worse, &holdout).unwrap();
+    match d {
+        Decision::Kept { version: 2, current: 1, reason } => assert!(reason.contains("worse"), "{reason}"),
+        other => panic!("expected the worse model to be kept out, got {other:?}"),
+    }
+    assert_eq!(reg.current_version(), Some(1));
+    // the same model again is "not worse": promoted
+    let same = Evaluators::fit(&train, &holdout, 0.5, "test");
+    let (d, _) = submit(&reg, same, &holdout).unwrap();
+    assert_eq!(d, Decision::Promoted { version: 3, previous: Some(1) });
+    // a second retrain while one holds the lock is refused
+    let _held = reg.lock().unwrap();
+    let err = rt.block_on(retrain(lake(), &reg_dir, &RetrainOptions { force: true, ..opts })).unwrap_err();
+    assert!(err.to_string().contains("lock"), "{err}");
+}
+
+/// Expected reward of an algorithm in a context under the hidden world.
+fn true_reward(w: &WorldConfig, arm: &str, cluttered: bool, kappa: f64) -> f64 {
+    let a = if arm == "bit_star" { &w.transit.bit_star } else { &w.transit.rrt_connect };
+    let mc = if cluttered { &a.cluttered } else { &a.free };
+    (1.0 - mc.p_fail) - kappa * mc.duration_factor
+}
+
+fn pull(w: &WorldConfig, arm: &str, cluttered: bool, rng: &mut ChaCha8Rng) -> (bool, f64) {
+    let a = if arm == "bit_star" { &w.transit.bit_star } else { &w.transit.rrt_connect };
+    let mc = if cluttered { &a.cluttered } else { &a.free };
+    let s2 = (1.0 + mc.cv * mc.cv).ln();
+    let ratio = LogNormal::new(mc.duration_factor.ln() - s2 / 2.0, s2.sqrt()).unwrap().sample(rng);
+    (rng.random::<f64>() >= mc.p_fail, ratio)
+}
+
+#[test]
+fn bandit_regret_grows_sublinearly_over_4000_pulls() {
+    let w = WorldConfig::default_world();
+    let arms = vec!["rrt_connect".to_string(), "bit_star".to_string()];
+    let kappa = 0.5;
+    for kind in ["thompson", "linucb"] {
+        let mut ts = Thompson::new(&arms, kappa);
+        let mut lu = LinUcb::new(&arms, kappa, 0.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut regret = vec![0.0f64];
+        for _ in 0..4000 {
+            let cluttered = rng.random::<f64>() < 0.4;
+            let ctx = BanditContext { cluttered, near_structure: cluttered, layer: if cluttered { 5 } else { 1 } };
+            let arm = if kind == "thompson" { ts.choose(&ctx, &mut rng) } else { lu.choose(&ctx) }.unwrap();
+            let best = arms.iter().map(|a| true_reward(&w, a, cluttered, kappa)).fold(f64::MIN, f64::max);
+            regret.push(regret.last().unwrap() + best - true_reward(&w, &arm, cluttered, kappa));
+            let (success, ratio) = pull(&w, &arm, cluttered, &mut rng);
+            let p = Pull { arm: &arm, ctx, success, ratio };
+            ts.update(&p);
+            lu.update(&p);
+        }
+        let r = |t: usize| regret[t];
+        eprintln!("{kind}: regret after 500 {:.2}, 1000 {:.2}, 2000 {:.2}, 4000 {:.2}", r(500), r(1000), r(2000), r(4000));
+        // a uniformly random choice loses ~0.1 per pull in each context; sublinear: each doubling
+        // of the horizon adds much less than the previous span did
+        assert!(r(4000) - r(2000) < 0.5 * (r(2000) - r(0)).max(1.0), "{kind}: not sublinear");
+        assert!(r(4000) < 0.1 * 4000.0 * 0.1, "{kind}: regret {:.1} too close to random", r(4000));
+    }
+}
+
+struct TestAdvisor(Advice);
+
+impl replay::Advisor for TestAdvisor {
+    fn transit_policy(&mut self, _: &replay::TransitQuery) -> Option<String> {
+        None
+    }
+    fn correction_mm(&mut self, robot: &str, t: f64) -> [f64; 2] {
+        self.0.correction(robot, t)
+    }
+    fn observe_offset(&mut self, robot: &str, t: f64, z: [f64; 2]) {
+        self.0.observe_offset(robot, t, z)
+    }
+    fn name(&self) -> String {
+        self.0.name()
+    }
+}
+
+#[test]
+fn the_corrector_cuts_misalignment_failures() {
+    let data = rt().block_on(evaluators::data::load(lake(), query::AsOf::Latest)).unwrap();
+    let (train, holdout) = data.split(0.2);
+    let e = Evaluators::fit(&train, &holdout, 0.5, "test");
+    assert!(e.metrics.corrector_rmse_mm < e.metrics.uncorrected_rmse_mm, "{:?}", e.metrics);
+    // a world in which only misalignment fails, strongly
+    let mut w = world();
+    w.failure.pick = replay::world::PickModel { base: 0.0, per_use: 0.0 };
+    w.failure.place_down.base = 0.0;
+    w.failure.place_down.per_layer_unsupported = 0.0;
+    w.failure.place_down.per_mm_offset = 0.1;
+    w.failure.place_up = replay::world::PlaceUpModel { base: 0.0, per_mm_offset: 0.1 };
+    w.failure.support.base = 0.0;
+    w.failure.handover.base = 0.0;
+    for a in [&mut w.transit.rrt_connect, &mut w.transit.bit_star] {
+        a.free.p_fail = 0.0;
+        a.cluttered.p_fail = 0.0;
+    }
+    let (graph, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let (plan, _) =
+        planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
+            .unwrap();
+    let (mut without, mut with) = (0u32, 0u32);
+    for k in 0..60u32 {
+        let spec = RunSpec { seed: 500 + u64::from(k), run_index: k % 25, mode: Mode::Tpg };
+        let buf = || std::io::Cursor::new(Vec::new());
+        without += replay::simulate(buf(), &graph, &d, &plan, &w, &spec).unwrap().failures;
+        let mut adv = TestAdvisor(Advice::new(&e, BanditKind::Off, true, spec.seed));
+        with += replay::simulate_with(buf(), &graph, &d, &plan, &w, &spec, &mut adv).unwrap().failures;
+    }
+    eprintln!("misalignment failures over 60 runs: {without} without the corrector, {with} with it");
+    assert!(without >= 10, "the test world must produce misalignment: {without}");
+    assert!(f64::from(with) < 0.5 * f64::from(without), "{with} vs {without}");
+}
