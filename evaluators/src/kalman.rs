@@ -2,7 +2,7 @@
 //!
 //! State: the tool offset (x, y, mm), a random walk with variance `q` per second; observation:
 //! the estimate with variance `r`. Both are fitted from the lake: over every pair of estimates of one
-//! robot in one run, E[Δz²] = 2r + q·Δt (least squares over every pair of estimates of a robot in a run). The prior of the next run is the latest
+//! robot in one run, E[Δz²] = 2r + q·Δt. The prior of the next run is the latest
 //! run's first estimate with the run-to-run variance. The executor asks the filter before each
 //! placement and subtracts its estimate.
 
