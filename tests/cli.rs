@@ -44,26 +44,58 @@ fn demo(dir: &Path, design: &str) -> PathBuf {
 }
 
 #[test]
-fn demo_plans_simulates_ingests_and_inspects() {
+fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     let dir = tempfile::tempdir().unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_skillbase"))
-        .args(["demo", "--runs", "2"])
-        .current_dir(dir.path())
-        .output()
-        .unwrap();
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_skillbase")).args(args).current_dir(dir.path()).output().unwrap()
+    };
+    let o = run(&["demo", "--quick", "--runs", "4", "--designs", "tower,hanger"]);
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    assert!(t.contains("2. planned \"hanger\""), "{t}");
-    assert!(t.contains("4. ingested into the Delta lake skillbase-lake: 2 new file(s)"), "{t}");
-    assert!(t.contains("runs 2,"), "{t}");
-    assert!(dir.path().join("skillbase-lake/runs/_delta_log").is_dir());
-    // the second time, nothing new lands
-    let o = Command::new(env!("CARGO_BIN_EXE_skillbase"))
-        .args(["demo", "--runs", "2"])
-        .current_dir(dir.path())
-        .output()
-        .unwrap();
-    assert!(text(&o).contains("0 new file(s), 2 already there"), "{}", text(&o));
+    for row in ["tower      before", "tower      after1", "hanger     before", "hanger     after1"] {
+        assert!(t.contains(row), "missing Table I row {row:?}: {t}");
+    }
+    assert!(t.contains("round 0: retrain: promoted v1 to current"), "{t}");
+    assert!(t.contains("evaluators/v1"), "the improved round plans with v1: {t}");
+    assert!(t.contains("per-skill failure probability: estimate"), "{t}");
+    assert!(t.contains("cumulative regret"), "{t}");
+    let report = std::fs::read_to_string(dir.path().join("skillbase-demo/report.html")).unwrap();
+    assert!(report.contains("<svg") && report.contains("Table I analog"), "{report}");
+    let current = dir.path().join("skillbase-demo/registry/current");
+    assert!(current.join("model.json").is_file());
+    // the registry plans: fitted cost model, checks inserted
+    let o = run(&["plan", "--design", "hanger", "--evaluators", "skillbase-demo/registry/current"]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("cost model evaluators/v"), "{t}");
+    // … and executes with the bandit and the corrector
+    let o = run(&[
+        "simulate",
+        "--design",
+        "tower",
+        "--runs",
+        "2",
+        "--evaluators",
+        "skillbase-demo/registry/current",
+        "--out",
+        "sim-ev",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    // nothing new since the demo's last retrain: no new version, exit 0
+    let versions = || std::fs::read_dir(dir.path().join("skillbase-demo/registry")).unwrap().count();
+    let before = versions();
+    let o = run(&["retrain", "--lake", "skillbase-demo/lake", "--registry", "skillbase-demo/registry"]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("nothing new since v"), "{t}");
+    assert_eq!(versions(), before);
+    // a missing lake is an error naming it, not an empty model
+    let o = run(&["retrain", "--lake", "no-such-lake", "--registry", "reg2"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("no-such-lake"), "{}", text(&o));
+    // a second demo clears its own directory and runs again
+    let o = run(&["demo", "--quick", "--runs", "2", "--designs", "tower"]);
+    assert!(o.status.success(), "{}", text(&o));
 }
 
 #[test]
