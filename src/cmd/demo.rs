@@ -6,7 +6,8 @@
 //! regret against the hidden world, and writes an HTML report with plots.
 //!
 //! Every round runs the same run indices (same brick wear, same calibration drift) with fresh
-//! seeds, so before and after face the same cell.
+//! seeds, so before and after face the same cell; each round's runs start after the previous
+//! round's, so the held-out runs of a retrain are the newest round's.
 
 use super::retrain::{planner_options, SimAdvisor};
 use clap::Args;
@@ -186,7 +187,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             } else {
                 0.0
             };
-            let results = simulate_round(&a, &d.loaded, &d.design, &plan, &world, ev.as_ref(), round, runs, jobs, &dir, &bar)?;
+            // each round happens after the previous one (run k starts k hours after the round's epoch)
+            let mut round_world = world.clone();
+            round_world.epoch_ns += u64::from(round) * u64::from(runs + 1) * 3_600_000_000_000;
+            let results =
+                simulate_round(&a, &d.loaded, &d.design, &plan, &round_world, ev.as_ref(), round, runs, jobs, &dir, &bar)?;
             let mut s = RoundStats {
                 checks,
                 check_overhead,
