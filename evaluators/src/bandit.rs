@@ -229,13 +229,7 @@ impl LinUcb {
     /// An untrained LinUCB over `arms`.
     pub fn new(arms: &[String], kappa: f64, alpha: f64) -> LinUcb {
         let eye: Vec<f64> = DMatrix::<f64>::identity(D, D).as_slice().to_vec();
-        LinUcb {
-            kappa,
-            alpha,
-            arms: arms.to_vec(),
-            a: vec![eye; arms.len()],
-            b: vec![vec![0.0; D]; arms.len()],
-        }
+        LinUcb { kappa, alpha, arms: arms.to_vec(), a: vec![eye; arms.len()], b: vec![vec![0.0; D]; arms.len()] }
     }
 
     /// Makes sure every one of `options` is an arm (unseen arms start untrained).

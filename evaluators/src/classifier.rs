@@ -107,7 +107,8 @@ impl Classifier {
                 runs.push(&i.run_id);
             }
         }
-        let cut: std::collections::HashSet<&str> = runs[(runs.len() * 4 / 5).max(1).min(runs.len())..].iter().copied().collect();
+        let cut: std::collections::HashSet<&str> =
+            runs[(runs.len() * 4 / 5).max(1).min(runs.len())..].iter().copied().collect();
         let width = Classifier::width(skills.len(), robots.len());
         let mut c = Classifier { skills, robots, weights: vec![0.0; width], intercept: 0.0, platt: [1.0, 0.0] };
         let keys: Vec<String> = invs.iter().map(|i| skill_key(&i.skill, &i.policy)).collect();

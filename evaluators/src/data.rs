@@ -269,7 +269,12 @@ impl TrainingData {
         let k = if n >= 2 { ((n as f64 * holdout).round() as usize).clamp(1, n - 1) } else { 0 };
         let held: std::collections::HashSet<&str> = self.runs[n - k..].iter().map(|r| r.run_id.as_str()).collect();
         let part = |keep: bool| TrainingData {
-            invocations: self.invocations.iter().filter(|i| held.contains(i.run_id.as_str()) != keep).cloned().collect(),
+            invocations: self
+                .invocations
+                .iter()
+                .filter(|i| held.contains(i.run_id.as_str()) != keep)
+                .cloned()
+                .collect(),
             offsets: self.offsets.iter().filter(|o| held.contains(o.run_id.as_str()) != keep).cloned().collect(),
             runs: self.runs.iter().filter(|r| held.contains(r.run_id.as_str()) != keep).cloned().collect(),
             lake_version: self.lake_version,

@@ -165,9 +165,7 @@ impl FailureModel {
                 }
                 let (parent_p, skill) = match k.rsplit_once(" | ") {
                     None => (pooled, k.as_str()),
-                    Some((parent, _)) => {
-                        (nodes[parent].mean(), k.split(" | ").next().expect("a skill"))
-                    }
+                    Some((parent, _)) => (nodes[parent].mean(), k.split(" | ").next().expect("a skill")),
                 };
                 let kap = if level == 0 { KAPPA_ROOT } else { kappa.get(skill).copied().unwrap_or(KAPPA_MAX) };
                 nodes.insert(
@@ -199,7 +197,8 @@ impl FailureModel {
                 Estimate { p: n.mean(), lo, hi, level }
             }
             None => {
-                let prior = Node { n: 0, failures: 0, alpha: KAPPA_ROOT * self.pooled, beta: KAPPA_ROOT * (1.0 - self.pooled) };
+                let prior =
+                    Node { n: 0, failures: 0, alpha: KAPPA_ROOT * self.pooled, beta: KAPPA_ROOT * (1.0 - self.pooled) };
                 let (lo, hi) = prior.interval(0.95);
                 Estimate { p: self.pooled, lo, hi, level: -1 }
             }

@@ -100,9 +100,9 @@ impl CorrectorModel {
             }
             let t = o.log_ns as f64 / 1e9;
             let pred = f.correction(&o.robot, t);
-            for ax in 0..2 {
-                se_f += (o.offset_mm[ax] - pred[ax]).powi(2);
-                se_0 += o.offset_mm[ax].powi(2);
+            for (z, p) in o.offset_mm.iter().zip(pred) {
+                se_f += (z - p).powi(2);
+                se_0 += z.powi(2);
                 n += 1.0;
             }
             f.observe(&o.robot, t, o.offset_mm);
@@ -140,8 +140,8 @@ impl Filter {
         let r = self.model.r;
         let e = self.entry(robot, t);
         let k = e.1 / (e.1 + r);
-        for ax in 0..2 {
-            e.0[ax] += k * (z[ax] - e.0[ax]);
+        for (m, zi) in e.0.iter_mut().zip(z) {
+            *m += k * (zi - *m);
         }
         e.1 *= 1.0 - k;
     }

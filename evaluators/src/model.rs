@@ -145,8 +145,7 @@ impl Evaluators {
     pub fn fit(train: &TrainingData, holdout: &TrainingData, kappa: f64, code_version: &str) -> Evaluators {
         let invs = &train.invocations;
         let arms: Vec<String> = {
-            let mut v: Vec<String> =
-                invs.iter().filter(|i| i.skill == "Transit").map(|i| i.policy.clone()).collect();
+            let mut v: Vec<String> = invs.iter().filter(|i| i.skill == "Transit").map(|i| i.policy.clone()).collect();
             v.sort();
             v.dedup();
             v
@@ -203,11 +202,7 @@ impl Evaluators {
         };
         let y: Vec<bool> = holdout.invocations.iter().map(|i| i.failed).collect();
         let stat = StaticCostModel::default();
-        let p_static: Vec<f64> = holdout
-            .invocations
-            .iter()
-            .map(|i| stat.p_fail(&static_ctx(i)))
-            .collect();
+        let p_static: Vec<f64> = holdout.invocations.iter().map(|i| stat.p_fail(&static_ctx(i))).collect();
         let p_bb: Vec<f64> = holdout.invocations.iter().map(|i| e.p_beta_binomial(&Query::of(i))).collect();
         e.metrics.static_model = score(&p_static, &y);
         e.metrics.beta_binomial = score(&p_bb, &y);

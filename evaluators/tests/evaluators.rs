@@ -39,14 +39,9 @@ fn simulate(dir: &std::path::Path, designs: &[&str], runs: u32, seed0: u64) -> V
     let mut files = vec![];
     for name in designs {
         let d = bundled_design(name, &cell.library).unwrap();
-        let (plan, _) = planner::plan(
-            &graph,
-            &cell,
-            &d,
-            &planner::StaticCostModel::default(),
-            &planner::PlannerOptions::default(),
-        )
-        .unwrap();
+        let (plan, _) =
+            planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
+                .unwrap();
         for k in 0..runs {
             let seed = seed0 + u64::from(k);
             let p = dir.join(format!("{name}-{seed}.mcap"));
@@ -69,7 +64,8 @@ fn lake() -> &'static str {
             std::fs::create_dir_all(&runs).unwrap();
             let files = simulate(&runs, &["hanger"], RUNS, 1);
             let lake = tmp.path().join("lake").display().to_string();
-            let reports = rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+            let reports =
+                rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
             assert!(reports.iter().all(|r| matches!(r.status, ingest::FileStatus::Ingested)));
             (tmp, lake)
         })
@@ -194,7 +190,13 @@ fn bandit_regret_grows_sublinearly_over_4000_pulls() {
             lu.update(&p);
         }
         let r = |t: usize| regret[t];
-        eprintln!("{kind}: regret after 500 {:.2}, 1000 {:.2}, 2000 {:.2}, 4000 {:.2}", r(500), r(1000), r(2000), r(4000));
+        eprintln!(
+            "{kind}: regret after 500 {:.2}, 1000 {:.2}, 2000 {:.2}, 4000 {:.2}",
+            r(500),
+            r(1000),
+            r(2000),
+            r(4000)
+        );
         // a uniformly random choice loses ~0.1 per pull in each context; sublinear: each doubling
         // of the horizon adds much less than the previous span did
         assert!(r(4000) - r(2000) < 0.5 * (r(2000) - r(0)).max(1.0), "{kind}: not sublinear");

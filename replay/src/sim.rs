@@ -337,10 +337,8 @@ pub fn simulate_with<W: Write + Seek>(
     let d = &world.detection;
     let mut meas_rng = ChaCha8Rng::seed_from_u64(mix(mix(spec.seed ^ 0x0ff5_e7ed) ^ u64::from(spec.run_index)));
     let mut clock = 0.0f64; // execution clock: the sum of executed attempt durations (drift follows it)
-    let transit_options: Vec<String> = graph
-        .skill("Transit")
-        .map(|s| s.policies.iter().map(|p| p.id.clone()).collect())
-        .unwrap_or_default();
+    let transit_options: Vec<String> =
+        graph.skill("Transit").map(|s| s.policies.iter().map(|p| p.id.clone()).collect()).unwrap_or_default();
 
     // ---- outcome pass ----
     let mut state = State::default();
@@ -406,7 +404,8 @@ pub fn simulate_with<W: Write + Seek>(
                 } else {
                     act.policy.clone()
                 };
-                let nominal = if act.nominal_duration_s > 0.0 { act.nominal_duration_s } else { act.expected_duration_s };
+                let nominal =
+                    if act.nominal_duration_s > 0.0 { act.nominal_duration_s } else { act.expected_duration_s };
                 // duration and true failure probability
                 let cv = match act.skill.as_str() {
                     "Pick" | "Place-Down" | "Place-Up" => Some((1.0, 0.08)),

@@ -190,14 +190,20 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             // each round happens after the previous one (run k starts k hours after the round's epoch)
             let mut round_world = world.clone();
             round_world.epoch_ns += u64::from(round) * u64::from(runs + 1) * 3_600_000_000_000;
-            let results =
-                simulate_round(&a, &d.loaded, &d.design, &plan, &round_world, ev.as_ref(), round, runs, jobs, &dir, &bar)?;
-            let mut s = RoundStats {
-                checks,
-                check_overhead,
-                evaluator: plan.cost_model.clone(),
-                ..Default::default()
-            };
+            let results = simulate_round(
+                &a,
+                &d.loaded,
+                &d.design,
+                &plan,
+                &round_world,
+                ev.as_ref(),
+                round,
+                runs,
+                jobs,
+                &dir,
+                &bar,
+            )?;
+            let mut s = RoundStats { checks, check_overhead, evaluator: plan.cost_model.clone(), ..Default::default() };
             for (r, seq_makespan, path) in &results {
                 s.runs += 1;
                 s.successes += (r.outcome == schema::log::Outcome::Success) as u32;
@@ -257,7 +263,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let regret = regret_by_round(&world, &data, &run_round, ev.thompson.kappa);
     println!("\ntransit algorithm choice: cumulative regret against the hidden world's best algorithm per context");
     for (round, (pulls, reg)) in &regret {
-        println!("  round {round}: {pulls} transits, regret {reg:.2} ({:.4} per transit)", reg / (*pulls).max(1) as f64);
+        println!(
+            "  round {round}: {pulls} transits, regret {reg:.2} ({:.4} per transit)",
+            reg / (*pulls).max(1) as f64
+        );
     }
     println!("\ntop failure transitions (stats transitions):");
     let ctx = rt.block_on(query::open(&lake, &query::SessionOptions::default()))?;
@@ -277,6 +286,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// A simulated run: its result, the sequential makespan of the same run, its log file.
+type SimulatedRun = (RunResult, f64, PathBuf);
+
 /// Simulates one design's runs of a round; returns (result, sequential makespan, file).
 #[allow(clippy::too_many_arguments)]
 fn simulate_round(
@@ -291,9 +303,9 @@ fn simulate_round(
     jobs: usize,
     dir: &Path,
     bar: &ProgressBar,
-) -> anyhow::Result<Vec<(RunResult, f64, PathBuf)>> {
+) -> anyhow::Result<Vec<SimulatedRun>> {
     let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<(u32, Result<(RunResult, f64, PathBuf), String>)>> = Mutex::new(vec![]);
+    let out: Mutex<Vec<(u32, Result<SimulatedRun, String>)>> = Mutex::new(vec![]);
     std::thread::scope(|s| {
         for _ in 0..jobs.min(runs as usize) {
             s.spawn(|| loop {
@@ -303,13 +315,14 @@ fn simulate_round(
                 }
                 let seed = a.seed + u64::from(round) * 100_000 + u64::from(k);
                 let path = dir.join(format!("{}-tpg-s{seed}-r{k}.mcap", design.name));
-                let one = |mode: Mode, w: &mut dyn FnMut(&RunSpec, &mut dyn replay::Advisor) -> Result<RunResult, String>| {
-                    let spec = RunSpec { seed, run_index: k, mode };
-                    match ev {
-                        Some(e) => w(&spec, &mut SimAdvisor::new(e, BanditKind::Thompson, true, seed)),
-                        None => w(&spec, &mut replay::NoAdvisor),
-                    }
-                };
+                let one =
+                    |mode: Mode, w: &mut dyn FnMut(&RunSpec, &mut dyn replay::Advisor) -> Result<RunResult, String>| {
+                        let spec = RunSpec { seed, run_index: k, mode };
+                        match ev {
+                            Some(e) => w(&spec, &mut SimAdvisor::new(e, BanditKind::Thompson, true, seed)),
+                            None => w(&spec, &mut replay::NoAdvisor),
+                        }
+                    };
                 let r = (|| {
                     let f = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
                     let mut f = Some(std::io::BufWriter::new(f));
@@ -465,7 +478,12 @@ fn report_html(
             .map(|(r, st)| format!("{:.1},{:.1}", x(r), y(f64::from(st.successes) / f64::from(st.runs.max(1)))))
             .collect();
         svg1 += &format!("<polyline fill='none' stroke='{c}' stroke-width='2' points='{}'/>", pts.join(" "));
-        svg1 += &format!("<text x='{}' y='{}' font-size='11' fill='{c}'>{}</text>", w - pad + 2.0, 20.0 + 14.0 * k as f64, d.name);
+        svg1 += &format!(
+            "<text x='{}' y='{}' font-size='11' fill='{c}'>{}</text>",
+            w - pad + 2.0,
+            20.0 + 14.0 * k as f64,
+            d.name
+        );
     }
     svg1 += "</svg>";
     // estimate vs truth
@@ -473,9 +491,15 @@ fn report_html(
     let sx = |v: f64| pad + (w - 2.0 * pad) * v / maxp;
     let sy = |v: f64| h - pad - (h - 2.0 * pad) * v / maxp;
     let mut svg2 = format!("<svg width='{w}' height='{h}' xmlns='http://www.w3.org/2000/svg'>");
-    svg2 += &format!("<line x1='{}' y1='{}' x2='{}' y2='{}' stroke='#999' stroke-dasharray='4'/>", sx(0.0), sy(0.0), sx(maxp), sy(maxp));
+    svg2 += &format!(
+        "<line x1='{}' y1='{}' x2='{}' y2='{}' stroke='#999' stroke-dasharray='4'/>",
+        sx(0.0),
+        sy(0.0),
+        sx(maxp),
+        sy(maxp)
+    );
     svg2 += &format!("<text x='{}' y='{}' font-size='10'>truth → (max {maxp:.3})</text>", w / 2.0, h - 8.0);
-    svg2 += &format!("<text x='4' y='14' font-size='10'>estimate ↑</text>");
+    svg2 += "<text x='4' y='14' font-size='10'>estimate ↑</text>";
     for t in truth {
         svg2 += &format!(
             "<line x1='{0:.1}' x2='{0:.1}' y1='{1:.1}' y2='{2:.1}' stroke='#1f77b4'/><circle cx='{0:.1}' cy='{3:.1}' r='3' fill='#1f77b4'/><text x='{4:.1}' y='{3:.1}' font-size='9'>{5}</text>",
