@@ -88,21 +88,7 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
                 if cost.p_undetected(&actx) > th && p.graph.skill(check).is_some() {
                     let policy =
                         p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
-                    let ctx = SkillContext {
-                        skill: check,
-                        meta_skill: &g.meta,
-                        robot: &robot,
-                        policy: &policy,
-                        brick: Some(&brick),
-                        brick_type: info.brick_type,
-                        brick_uses: 0,
-                        layer: info.target.z,
-                        supported: g.support.is_some(),
-                        step_index: info.index,
-                        motion_s: 0.0,
-                        goal: "inspect",
-                        near_structure: a.near_structure,
-                    };
+                    let ctx = SkillContext { skill: check, policy: &policy, goal: "inspect", ..actx.clone() };
                     let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
                     let nominal = crate::cost::nominal_duration_s(&ctx);
                     let id = actions.len();
