@@ -51,6 +51,9 @@ pub struct Metrics {
     pub beta_binomial: Scores,
     /// Logistic classifier (None when it could not be fitted).
     pub logistic: Option<Scores>,
+    /// The p_fail the planner predicted and logged with each held-out invocation (calibration of
+    /// what was actually used; invocations without a logged prediction are left out).
+    pub logged_predictions: Scores,
     /// One-step-ahead RMS error of the corrector's tool-offset prediction (mm).
     pub corrector_rmse_mm: f64,
     /// The same without correction (mm).
@@ -196,6 +199,7 @@ impl Evaluators {
                 static_model: score(&[], &[]),
                 beta_binomial: score(&[], &[]),
                 logistic: None,
+                logged_predictions: score(&[], &[]),
                 corrector_rmse_mm: 0.0,
                 uncorrected_rmse_mm: 0.0,
             },
@@ -205,6 +209,9 @@ impl Evaluators {
         let p_static: Vec<f64> = holdout.invocations.iter().map(|i| stat.p_fail(&static_ctx(i))).collect();
         let p_bb: Vec<f64> = holdout.invocations.iter().map(|i| e.p_beta_binomial(&Query::of(i))).collect();
         e.metrics.static_model = score(&p_static, &y);
+        let (pl, yl): (Vec<f64>, Vec<bool>) =
+            holdout.invocations.iter().filter_map(|i| i.predicted_p_fail.map(|p| (p, i.failed))).unzip();
+        e.metrics.logged_predictions = score(&pl, &yl);
         e.metrics.beta_binomial = score(&p_bb, &y);
         e.metrics.logistic = e.classifier.as_ref().map(|_| {
             let p: Vec<f64> = holdout.invocations.iter().map(|i| e.p_logistic(&Query::of(i))).collect();

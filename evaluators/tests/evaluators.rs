@@ -257,3 +257,33 @@ fn the_corrector_cuts_misalignment_failures() {
     assert!(without >= 10, "the test world must produce misalignment: {without}");
     assert!(f64::from(with) < 0.5 * f64::from(without), "{with} vs {without}");
 }
+
+#[test]
+fn the_planner_moves_off_a_worn_brick_when_an_alternative_exists() {
+    let data = rt().block_on(evaluators::data::load(lake(), query::AsOf::Latest)).unwrap();
+    let (train, holdout) = data.split(0.2);
+    let mut e = Evaluators::fit(&train, &holdout, 0.5, "test");
+    e.serving = evaluators::model::Serving::BetaBinomial; // the wear model feeds the Beta-Binomial path
+    let (graph, cell) = bundled_graph();
+    let d = bundled_design("hanger", &cell.library).unwrap();
+    let mut opts = planner::PlannerOptions::default();
+    opts.search.bricks_per_assignment = 3;
+    let first = planner::plan(&graph, &cell, &d, &e, &opts).unwrap().0;
+    let worn = first.steps[0].brick.clone();
+    assert!(!worn.contains('#'), "step 1 takes a storage brick: {worn}");
+    let p_before =
+        first.actions.iter().find(|a| a.skill == "Pick" && a.brick.as_deref() == Some(&worn)).unwrap().p_fail;
+    // the lake says this brick fails far more than its use count explains
+    let w = e.wear.bricks.entry(worn.clone()).or_insert(evaluators::wear::BrickWear {
+        picks: 0,
+        failures: 0,
+        last_uses: 0,
+        residual: 0.0,
+    });
+    w.residual = 0.3;
+    let second = planner::plan(&graph, &cell, &d, &e, &opts).unwrap().0;
+    assert_ne!(second.steps[0].brick, worn, "the planner keeps the worn brick {worn}");
+    assert!(second.steps.iter().all(|s| s.brick != worn), "the worn brick is used at another step");
+    let p_after = second.actions.iter().find(|a| a.skill == "Pick" && a.step_index == 1).unwrap().p_fail;
+    assert!(p_after < p_before + 0.3 - 0.05, "{p_after} vs {p_before}");
+}

@@ -77,6 +77,10 @@ pub fn print_summary(c: &Evaluators) {
         m.beta_binomial.ece,
         if c.serving == evaluators::model::Serving::BetaBinomial { "  ← serves" } else { "" }
     );
+    println!(
+        "  predictions logged at planning      {:>9.5} {:>8.5} {:>8.5}  ({} invocations)",
+        m.logged_predictions.log_loss, m.logged_predictions.brier, m.logged_predictions.ece, m.logged_predictions.n
+    );
     if let Some(l) = &m.logistic {
         println!(
             "  logistic (linfa, Platt)            {:>9.5} {:>8.5} {:>8.5}{}",
