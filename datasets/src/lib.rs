@@ -1,6 +1,7 @@
 //! # datasets
 //!
-//! Training-set export: LeRobot v3.0 datasets with skill outcome labels (signals aligned onto a
-//! fixed frame grid) and one-row-per-invocation skill segment tables for failure classifiers.
-//!
-//! Not built yet: this crate is a placeholder until the datasets issue lands.
+//! Training-set export. Built: [`segments`] — one labeled row per invocation (outcome, failure
+//! mode, conditions, context) as a Parquet file, written atomically. Not built yet: the LeRobot
+//! v3.0 export (signals aligned onto a fixed frame grid).
+
+pub mod segments;

@@ -45,6 +45,9 @@ pub const TRAINING: &[(&str, &str)] = &[
     ("watermark", include_str!("../sql/train_watermark.sql")),
 ];
 
+/// The SQL of `skillbase export segments` (one labeled row per invocation).
+pub const EXPORT_SEGMENTS_SQL: &str = include_str!("../sql/export_segments.sql");
+
 pub use ingest::lake::string_rows;
 
 /// Which state of the lake to read.

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod demo;
 pub mod execute;
+pub mod export;
 pub mod graph;
 pub mod ingest;
 pub mod input;
@@ -50,6 +51,9 @@ pub enum Command {
     Stats(sql::StatsArgs),
     /// Fit every evaluator from the lake into the next registry version; promote it if not worse on held-out runs.
     Retrain(retrain::RetrainArgs),
+    /// Export training sets from the lake: labeled skill segments.
+    #[command(subcommand)]
+    Export(export::ExportCommand),
     /// Lake maintenance: info, compact, vacuum.
     #[command(subcommand)]
     Lake(ingest::LakeCommand),
@@ -76,5 +80,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Ingest(a) => ingest::run(a),
         Command::Lake(c) => ingest::run_lake(c),
         Command::Retrain(a) => retrain::run(a),
+        Command::Export(c) => export::run(c),
     }
 }

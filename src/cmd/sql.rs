@@ -72,15 +72,20 @@ pub struct StatsArgs {
     pub common: LakeQueryArgs,
 }
 
-fn options(a: &LakeQueryArgs) -> SessionOptions {
-    let as_of = match &a.as_of {
+/// The session options of `--as-of`, `--design`, `--since`.
+pub fn session_options(as_of: &Option<String>, design: &Option<String>, since: &Option<String>) -> SessionOptions {
+    let as_of = match as_of {
         None => AsOf::Latest,
         Some(s) => match s.parse::<u64>() {
             Ok(v) => AsOf::Version(v),
             Err(_) => AsOf::Timestamp(s.clone()),
         },
     };
-    SessionOptions { as_of, design: a.design.clone(), since: a.since.clone() }
+    SessionOptions { as_of, design: design.clone(), since: since.clone() }
+}
+
+fn options(a: &LakeQueryArgs) -> SessionOptions {
+    session_options(&a.as_of, &a.design, &a.since)
 }
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
