@@ -8,6 +8,9 @@ use schema::format::{bundled_design, bundled_graph};
 use schema::log::{ChannelKind, InvocationEnd, Outcome};
 use std::collections::BTreeMap;
 
+/// What a log says of one invocation: (success, failure mode, failed conditions).
+type Logged = (bool, Option<String>, Vec<String>);
+
 #[test]
 fn segments_match_the_logged_invocations() {
     let tmp = tempfile::tempdir().unwrap();
@@ -29,7 +32,7 @@ fn segments_match_the_logged_invocations() {
         }
     }
     // what the logs say: (run, invocation) → (success, failure mode, failed conditions)
-    let mut logged: BTreeMap<(String, i64), (bool, Option<String>, Vec<String>)> = BTreeMap::new();
+    let mut logged: BTreeMap<(String, i64), Logged> = BTreeMap::new();
     for p in &files {
         let mut run = String::new();
         schema::logread::read_log(std::fs::File::open(p).unwrap(), |item| {
