@@ -140,6 +140,18 @@ async fn load(
 
 /// Opens a session over the lake at `location` (see the crate docs).
 pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContext, QueryError> {
+    // reading never creates a lake: a mistyped path is an error, not an empty lake
+    let local = if location.contains("://") {
+        location.strip_prefix("file://").map(std::path::PathBuf::from)
+    } else {
+        Some(std::path::PathBuf::from(location))
+    };
+    if let Some(p) = local.filter(|p| !p.exists()) {
+        return Err(QueryError::Option(format!(
+            "{}: no lake here (nothing ingested yet? `skillbase ingest RUNS… --lake {location}`)",
+            p.display()
+        )));
+    }
     let lake = Lake::open(location)?;
     let ctx = SessionContext::new();
     udf::register(&ctx);

@@ -160,6 +160,12 @@ fn analyses_match_counts_computed_from_the_recorded_runs() {
 fn writes_are_refused_and_bad_sql_names_its_position() {
     let dir = tempfile::tempdir().unwrap();
     let lake = dir.path().join("lake").display().to_string();
+    // reading never creates a lake: a missing one is an error naming it
+    match rt().block_on(query::open(&lake, &SessionOptions::default())) {
+        Err(e) => assert!(e.to_string().contains("no lake here"), "{e}"),
+        Ok(_) => panic!("a missing lake opened"),
+    }
+    std::fs::create_dir_all(&lake).unwrap(); // an empty lake directory opens, with empty tables
     let ctx = open(&lake, &SessionOptions::default());
     let target = dir.path().join("out.csv");
     for sql in [
