@@ -61,6 +61,17 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     assert!(t.contains("cumulative regret"), "{t}");
     let report = std::fs::read_to_string(dir.path().join("skillbase-demo/report.html")).unwrap();
     assert!(report.contains("<svg") && report.contains("Table I analog"), "{report}");
+    // the runs of the improved round name the evaluator version they were planned with
+    let o = run(&[
+        "sql",
+        "SELECT evaluator_version, count(*) AS n FROM runs GROUP BY evaluator_version ORDER BY evaluator_version",
+        "--lake",
+        "skillbase-demo/lake",
+        "--format",
+        "csv",
+    ]);
+    let t = text(&o);
+    assert!(t.contains(",8") && t.contains("evaluators/v1,8"), "{t}");
     let current = dir.path().join("skillbase-demo/registry/current");
     assert!(current.join("model.json").is_file());
     // the registry plans: fitted cost model, checks inserted

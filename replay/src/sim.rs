@@ -620,7 +620,11 @@ pub fn simulate_with<W: Write + Seek>(
         seed: spec.seed,
         start_time_ns: t0,
         robots: robots.clone(),
-        evaluator_version: String::new(),
+        evaluator_version: if plan.cost_model.starts_with("evaluators/") {
+            plan.cost_model.clone()
+        } else {
+            String::new()
+        },
         tags,
     };
     let to_json = |v: serde_json::Result<serde_json::Value>| v.map_err(RecorderError::Json);
