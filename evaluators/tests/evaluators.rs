@@ -153,16 +153,8 @@ fn retrain_is_idempotent_and_a_worse_model_is_not_promoted() {
     assert!(err.to_string().contains("lock"), "{err}");
 }
 
-/// Expected reward of an algorithm in a context under the hidden world.
-fn true_reward(w: &WorldConfig, arm: &str, cluttered: bool, kappa: f64) -> f64 {
-    let a = if arm == "bit_star" { &w.transit.bit_star } else { &w.transit.rrt_connect };
-    let mc = if cluttered { &a.cluttered } else { &a.free };
-    (1.0 - mc.p_fail) - kappa * mc.duration_factor
-}
-
 fn pull(w: &WorldConfig, arm: &str, cluttered: bool, rng: &mut ChaCha8Rng) -> (bool, f64) {
-    let a = if arm == "bit_star" { &w.transit.bit_star } else { &w.transit.rrt_connect };
-    let mc = if cluttered { &a.cluttered } else { &a.free };
+    let mc = w.motion(arm, cluttered);
     let s2 = (1.0 + mc.cv * mc.cv).ln();
     let ratio = LogNormal::new(mc.duration_factor.ln() - s2 / 2.0, s2.sqrt()).unwrap().sample(rng);
     (rng.random::<f64>() >= mc.p_fail, ratio)
@@ -182,8 +174,8 @@ fn bandit_regret_grows_sublinearly_over_4000_pulls() {
             let cluttered = rng.random::<f64>() < 0.4;
             let ctx = BanditContext { cluttered, near_structure: cluttered, layer: if cluttered { 5 } else { 1 } };
             let arm = if kind == "thompson" { ts.choose(&ctx, &mut rng) } else { lu.choose(&ctx) }.unwrap();
-            let best = arms.iter().map(|a| true_reward(&w, a, cluttered, kappa)).fold(f64::MIN, f64::max);
-            regret.push(regret.last().unwrap() + best - true_reward(&w, &arm, cluttered, kappa));
+            let best = arms.iter().map(|a| w.transit_reward(a, cluttered, kappa)).fold(f64::MIN, f64::max);
+            regret.push(regret.last().unwrap() + best - w.transit_reward(&arm, cluttered, kappa));
             let (success, ratio) = pull(&w, &arm, cluttered, &mut rng);
             let p = Pull { arm: &arm, ctx, success, ratio };
             ts.update(&p);

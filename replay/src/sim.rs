@@ -10,7 +10,7 @@
 //! and the signals (joint states, wrenches, commands, perception) are generated on that
 //! timeline at the configured rate and written in time order.
 
-use crate::world::{FailureInputs, MotionContext, WorldConfig};
+use crate::world::{FailureInputs, WorldConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, LogNormal, Normal};
@@ -415,9 +415,7 @@ pub fn simulate_with<W: Write + Seek>(
                 };
                 let dur = match act.skill.as_str() {
                     "Transit" => {
-                        let algo =
-                            if policy == "bit_star" { &world.transit.bit_star } else { &world.transit.rrt_connect };
-                        let mc: &MotionContext = if cluttered { &algo.cluttered } else { &algo.free };
+                        let mc = world.motion(&policy, cluttered);
                         nominal * lognormal(&mut rng, mc.duration_factor, mc.cv)
                     }
                     _ => match cv {

@@ -243,11 +243,7 @@ impl WorldConfig {
     pub fn failure_modes(&self, x: &FailureInputs) -> Vec<(&'static str, f64)> {
         let f = &self.failure;
         match x.skill {
-            "Transit" => {
-                let algo = if x.policy == "bit_star" { &self.transit.bit_star } else { &self.transit.rrt_connect };
-                let mc = if x.cluttered { &algo.cluttered } else { &algo.free };
-                vec![("planning_failed", mc.p_fail)]
-            }
+            "Transit" => vec![("planning_failed", self.motion(x.policy, x.cluttered).p_fail)],
             "Pick" => vec![("grasp_failed", f.pick.base), ("worn_brick", f.pick.per_use * x.brick_uses as f64)],
             "Place-Down" => {
                 let h = if x.supported {
@@ -268,6 +264,23 @@ impl WorldConfig {
             "Handover" => vec![("handover_dropped", f.handover.base)],
             _ => vec![],
         }
+    }
+
+    /// The motion planner model of a transit algorithm in a context.
+    pub fn motion(&self, policy: &str, cluttered: bool) -> &MotionContext {
+        let algo = if policy == "bit_star" { &self.transit.bit_star } else { &self.transit.rrt_connect };
+        if cluttered {
+            &algo.cluttered
+        } else {
+            &algo.free
+        }
+    }
+
+    /// Expected bandit reward of a transit algorithm in a context: success probability − κ ·
+    /// mean duration relative to nominal (the oracle the evaluators' bandit is measured against).
+    pub fn transit_reward(&self, policy: &str, cluttered: bool, kappa: f64) -> f64 {
+        let mc = self.motion(policy, cluttered);
+        (1.0 - mc.p_fail) - kappa * mc.duration_factor
     }
 
     /// The hidden failure probability of one attempt.

@@ -410,13 +410,6 @@ fn truth_vs_estimate(world: &WorldConfig, ev: &Evaluators, data: &evaluators::da
         .collect()
 }
 
-/// Expected reward of an algorithm in a context under the hidden world.
-fn true_reward(world: &WorldConfig, policy: &str, cluttered: bool, kappa: f64) -> f64 {
-    let algo = if policy == "bit_star" { &world.transit.bit_star } else { &world.transit.rrt_connect };
-    let mc = if cluttered { &algo.cluttered } else { &algo.free };
-    (1.0 - mc.p_fail) - kappa * mc.duration_factor
-}
-
 /// Per round: (transits, cumulative regret) of the logged transit algorithm choices.
 fn regret_by_round(
     world: &WorldConfig,
@@ -429,11 +422,11 @@ fn regret_by_round(
         let Some(&round) = run_round.get(&i.run_id) else { continue };
         let best = ["rrt_connect", "bit_star"]
             .iter()
-            .map(|p| true_reward(world, p, i.cluttered, kappa))
+            .map(|p| world.transit_reward(p, i.cluttered, kappa))
             .fold(f64::NEG_INFINITY, f64::max);
         let e = out.entry(round).or_default();
         e.0 += 1;
-        e.1 += best - true_reward(world, &i.policy, i.cluttered, kappa);
+        e.1 += best - world.transit_reward(&i.policy, i.cluttered, kappa);
     }
     out
 }
