@@ -16,38 +16,26 @@ pub enum ExportCommand {
 /// Arguments of `export segments`.
 #[derive(Debug, Args)]
 pub struct SegmentsArgs {
-    /// The lake.
-    #[arg(long, default_value = "skillbase-lake", env = "SKILLBASE_LAKE")]
-    pub lake: String,
+    /// Lake and runs.
+    #[command(flatten)]
+    pub select: super::sql::LakeSelect,
     /// Output Parquet file.
     #[arg(long)]
     pub out: PathBuf,
     /// Overwrite an existing output file.
     #[arg(long)]
     pub force: bool,
-    /// Read the lake as of a Delta version of its `files` registry or a time.
-    #[arg(long, value_name = "VERSION|TIME")]
-    pub as_of: Option<String>,
-    /// Only runs of this design.
-    #[arg(long)]
-    pub design: Option<String>,
-    /// Only runs that started at or after this time (RFC 3339 or YYYY-MM-DD).
-    #[arg(long, value_name = "TIME")]
-    pub since: Option<String>,
 }
 
 /// Runs an export.
 pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
     match c {
         ExportCommand::Segments(a) => {
-            let opts = datasets::segments::SegmentsOptions {
-                session: super::sql::session_options(&a.as_of, &a.design, &a.since),
-                force: a.force,
-            };
-            let bar = ProgressBar::new_spinner().with_message(format!("exporting segments of {}", a.lake));
+            let opts = datasets::segments::SegmentsOptions { session: a.select.session(), force: a.force };
+            let bar = ProgressBar::new_spinner().with_message(format!("exporting segments of {}", a.select.lake));
             bar.enable_steady_tick(std::time::Duration::from_millis(120));
             let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-            let r = rt.block_on(datasets::segments::export_segments(&a.lake, &a.out, &opts));
+            let r = rt.block_on(datasets::segments::export_segments(&a.select.lake, &a.out, &opts));
             bar.finish_and_clear();
             let r = r?;
             println!(

@@ -20,9 +20,9 @@ pub enum Format {
     Parquet,
 }
 
-/// Options shared by `sql` and `stats`.
+/// Which lake and which of its runs: shared by `sql`, `stats` and `export`.
 #[derive(Debug, Args)]
-pub struct LakeQueryArgs {
+pub struct LakeSelect {
     /// The lake.
     #[arg(long, default_value = "skillbase-lake", env = "SKILLBASE_LAKE")]
     pub lake: String,
@@ -36,6 +36,28 @@ pub struct LakeQueryArgs {
     /// Only runs that started at or after this time (RFC 3339 or YYYY-MM-DD).
     #[arg(long, value_name = "TIME")]
     pub since: Option<String>,
+}
+
+impl LakeSelect {
+    /// The session options of `--as-of`, `--design`, `--since`.
+    pub fn session(&self) -> SessionOptions {
+        let as_of = match &self.as_of {
+            None => AsOf::Latest,
+            Some(s) => match s.parse::<u64>() {
+                Ok(v) => AsOf::Version(v),
+                Err(_) => AsOf::Timestamp(s.clone()),
+            },
+        };
+        SessionOptions { as_of, design: self.design.clone(), since: self.since.clone() }
+    }
+}
+
+/// Options shared by `sql` and `stats`.
+#[derive(Debug, Args)]
+pub struct LakeQueryArgs {
+    /// Lake and runs.
+    #[command(flatten)]
+    pub select: LakeSelect,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     pub format: Format,
@@ -72,20 +94,8 @@ pub struct StatsArgs {
     pub common: LakeQueryArgs,
 }
 
-/// The session options of `--as-of`, `--design`, `--since`.
-pub fn session_options(as_of: &Option<String>, design: &Option<String>, since: &Option<String>) -> SessionOptions {
-    let as_of = match as_of {
-        None => AsOf::Latest,
-        Some(s) => match s.parse::<u64>() {
-            Ok(v) => AsOf::Version(v),
-            Err(_) => AsOf::Timestamp(s.clone()),
-        },
-    };
-    SessionOptions { as_of, design: design.clone(), since: since.clone() }
-}
-
 fn options(a: &LakeQueryArgs) -> SessionOptions {
-    session_options(&a.as_of, &a.design, &a.since)
+    a.select.session()
 }
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -152,7 +162,7 @@ pub fn run_sql(a: SqlArgs) -> anyhow::Result<ExitCode> {
     let rt = runtime()?;
     let Some(sql) = &a.query else { return shell(&rt, &a) };
     let result = rt.block_on(async {
-        let ctx = query::open(&a.common.lake, &options(&a.common)).await?;
+        let ctx = query::open(&a.common.select.lake, &options(&a.common)).await?;
         query::run_sql(&ctx, sql, a.allow_write).await
     });
     match result {
@@ -165,7 +175,7 @@ pub fn run_sql(a: SqlArgs) -> anyhow::Result<ExitCode> {
 pub fn run_stats(a: StatsArgs) -> anyhow::Result<ExitCode> {
     let rt = runtime()?;
     let result = rt.block_on(async {
-        let ctx = query::open(&a.common.lake, &options(&a.common)).await?;
+        let ctx = query::open(&a.common.select.lake, &options(&a.common)).await?;
         query::analysis(&ctx, &a.analysis).await
     });
     match result {
@@ -176,7 +186,7 @@ pub fn run_stats(a: StatsArgs) -> anyhow::Result<ExitCode> {
 
 /// The interactive shell: one session, statements run as they are completed by `;`.
 fn shell(rt: &tokio::runtime::Runtime, a: &SqlArgs) -> anyhow::Result<ExitCode> {
-    let ctx = match rt.block_on(query::open(&a.common.lake, &options(&a.common))) {
+    let ctx = match rt.block_on(query::open(&a.common.select.lake, &options(&a.common))) {
         Ok(c) => c,
         Err(e) => return fail(e),
     };
@@ -187,7 +197,7 @@ fn shell(rt: &tokio::runtime::Runtime, a: &SqlArgs) -> anyhow::Result<ExitCode> 
     }
     eprintln!(
         "skillbase sql on {} — end statements with ;  \\d lists tables, \\d NAME describes, \\q quits",
-        a.common.lake
+        a.common.select.lake
     );
     let mut buf = String::new();
     loop {
