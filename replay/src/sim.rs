@@ -439,13 +439,14 @@ pub fn simulate_with<W: Write + Seek>(
                 let detected = if act.inserted {
                     None
                 } else if failed {
-                    Some(match (act.skill.as_str(), check) {
-                        ("Transit", _) => true,
-                        (_, Some(_)) => rng.random::<f64>() < d.perception_tpr,
-                        ("Pick", None) => rng.random::<f64>() < d.pick_force_check,
-                        ("Handover", None) => rng.random::<f64>() < d.handover_force_check,
+                    // the skill's own force check first; an inserted perception check comes on top
+                    let own = match act.skill.as_str() {
+                        "Transit" => true,
+                        "Pick" => rng.random::<f64>() < d.pick_force_check,
+                        "Handover" => rng.random::<f64>() < d.handover_force_check,
                         _ => false,
-                    })
+                    };
+                    Some(own || (check.is_some() && rng.random::<f64>() < d.perception_tpr))
                 } else {
                     None
                 };
