@@ -32,8 +32,12 @@ use schema::plan::Plan;
 pub struct PlannerOptions {
     /// Search settings (λ, heuristic weight, budget).
     pub search: SearchOptions,
-    /// Insert perception checks after Pick/Place-* whose p_fail exceeds this (off when None).
+    /// Insert perception checks after Pick/Place-*/Handover whose probability of an unnoticed
+    /// failure exceeds this (off when None).
     pub verify_threshold: Option<f64>,
+    /// At most this fraction of makespan (TPG) for the inserted checks: the threshold is raised
+    /// (×1.25 at a time) until the checks fit, so the least valuable go first (None: no limit).
+    pub verify_budget: Option<f64>,
 }
 
 /// What planning cost.
@@ -67,8 +71,20 @@ pub fn plan(
     let t1 = std::time::Instant::now();
     let result = search::search(&problem, &opts.search)?;
     let t2 = std::time::Instant::now();
-    let mut plan = assemble::assemble(&problem, &result, cost, opts.search.lambda, opts.verify_threshold);
-    plan.tpg = Some(tpg::build(&plan, graph, &cell.library));
+    let build = |verify: Option<f64>| {
+        let mut p = assemble::assemble(&problem, &result, cost, opts.search.lambda, verify);
+        p.tpg = Some(tpg::build(&p, graph, &cell.library));
+        p
+    };
+    let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
+    let mut plan = build(opts.verify_threshold);
+    if let (Some(mut th), Some(budget)) = (opts.verify_threshold, opts.verify_budget) {
+        let limit = makespan(&build(None)) * (1.0 + budget.max(0.0));
+        while makespan(&plan) > limit + 1e-9 && plan.actions.iter().any(|a| a.inserted) && th < 1.0 {
+            th = (th * 1.25).max(1e-6);
+            plan = build(Some(th));
+        }
+    }
     Ok((
         plan,
         PlanStats {

@@ -305,6 +305,24 @@ fn verification_hook_inserts_checks_only_above_threshold() {
         plan(&g, &cell, &d, &RiskyPicks, &PlannerOptions { verify_threshold: Some(0.005), ..Default::default() })
             .unwrap();
     assert!(low.actions.iter().any(|a| a.skill == "DetectPlace"));
+    // a makespan budget drops the least valuable checks first
+    let ms = |p: &schema::plan::Plan| p.tpg.as_ref().unwrap().makespan_s;
+    let all = low.actions.iter().filter(|a| a.inserted).count();
+    let budget = 0.05;
+    let (capped, _) = plan(
+        &g,
+        &cell,
+        &d,
+        &RiskyPicks,
+        &PlannerOptions { verify_threshold: Some(0.005), verify_budget: Some(budget), ..Default::default() },
+    )
+    .unwrap();
+    let kept: Vec<_> = capped.actions.iter().filter(|a| a.inserted).collect();
+    assert!(ms(&low) > ms(&base) * (1.0 + budget), "the uncapped checks cost more than the budget");
+    assert!(ms(&capped) <= ms(&base) * (1.0 + budget) + 1e-9, "{} vs {}", ms(&capped), ms(&base));
+    assert!(kept.len() < all);
+    assert!(kept.iter().all(|a| a.skill == "DetectPick"), "the riskier picks keep their checks first");
+    assert!(capped.verify_threshold.unwrap() > 0.005, "the plan records the raised threshold");
 }
 
 fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {

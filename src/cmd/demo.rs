@@ -57,6 +57,10 @@ pub struct DemoArgs {
     /// Signal rate of the simulated logs (Hz; the evaluators do not need more).
     #[arg(long, default_value_t = 20)]
     pub signal_hz: u32,
+    /// Cap the makespan the improved plans' perception checks may add (fraction, e.g. 0.15;
+    /// default: no cap — checks wherever an unnoticed failure is likelier than 1%).
+    #[arg(long, value_name = "FRACTION")]
+    pub verify_budget: Option<f64>,
     /// Parallel simulation workers (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -174,7 +178,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 Some(e) => e,
                 None => &static_cost,
             };
-            let opts = planner_options(ev.as_ref());
+            let mut opts = planner_options(ev.as_ref());
+            if ev.is_some() {
+                opts.verify_budget = a.verify_budget;
+            }
             let (plan, _) = planner::plan(&d.loaded.graph, &d.loaded.cell, &d.design, cost, &opts)
                 .map_err(|e| anyhow::anyhow!("planning {}: {e}", d.name))?;
             let checks = plan.actions.iter().filter(|x| x.inserted).count();

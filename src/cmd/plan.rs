@@ -31,6 +31,10 @@ pub struct PlanArgs {
     /// (default with --evaluators: 0.01, applied to the probability that a failure goes unnoticed; without: no checks).
     #[arg(long, value_name = "P")]
     pub verify_threshold: Option<f64>,
+    /// Most makespan the inserted checks may add, as a fraction (e.g. 0.15; default: no limit): the
+    /// check threshold rises until they fit, the least valuable go first.
+    #[arg(long, value_name = "FRACTION")]
+    pub verify_budget: Option<f64>,
     /// Plan with fitted evaluators (a registry version directory such as skillbase-registry/current):
     /// fitted durations and failure probabilities, brick wear, perception checks where risky.
     #[arg(long, value_name = "DIR")]
@@ -64,6 +68,7 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
             ..Default::default()
         },
         verify_threshold: a.verify_threshold.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_THRESHOLD)),
+        verify_budget: a.verify_budget,
     };
     let static_cost = StaticCostModel::default();
     let cost: &dyn planner::CostModel = match &ev {
