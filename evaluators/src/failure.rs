@@ -135,7 +135,7 @@ pub struct FailureModel {
 }
 
 impl FailureModel {
-    /// Fits the model; `key` gives each invocation's skill key.
+    /// Fits the model on atomic invocations (skill keys from [`skill_key`]).
     pub fn fit(invs: &[Invocation]) -> FailureModel {
         let mut counts: BTreeMap<String, (u64, u64)> = BTreeMap::new();
         let mut leaves: BTreeMap<String, BTreeMap<String, (u64, u64)>> = BTreeMap::new();
