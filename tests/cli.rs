@@ -75,7 +75,7 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     let current = dir.path().join("skillbase-demo/registry/current");
     assert!(current.join("model.json").is_file());
     // the registry plans: fitted cost model, checks inserted
-    let o = run(&["plan", "--design", "hanger", "--evaluators", "skillbase-demo/registry/current"]);
+    let o = run(&["plan", "--design", "hanger", "--evaluators", "skillbase-demo/registry"]);
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     assert!(t.contains("cost model evaluators/v"), "{t}");

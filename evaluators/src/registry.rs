@@ -126,9 +126,20 @@ impl Registry {
     }
 }
 
-/// Loads an artifact from a version directory (or `current`) or a model.json file.
+/// Loads an artifact from a version directory (or `current`), a registry root (its `current`) or
+/// a model.json file.
 pub fn load(path: &Path) -> Result<Evaluators, RegistryError> {
-    let file = if path.is_dir() { path.join("model.json") } else { path.to_path_buf() };
+    let file = if path.is_dir() {
+        let own = path.join("model.json");
+        let current = path.join("current").join("model.json");
+        if !own.exists() && current.exists() {
+            current
+        } else {
+            own
+        }
+    } else {
+        path.to_path_buf()
+    };
     let text = std::fs::read_to_string(&file).map_err(io(&file))?;
     let e: Evaluators = serde_json::from_str(&text)
         .map_err(|err| RegistryError::Artifact { path: file.display().to_string(), message: err.to_string() })?;

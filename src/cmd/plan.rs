@@ -35,7 +35,7 @@ pub struct PlanArgs {
     /// check threshold rises until they fit, the least valuable go first.
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
-    /// Plan with fitted evaluators (a registry version directory such as skillbase-registry/current):
+    /// Plan with fitted evaluators (a registry, which uses its current version, or a version directory):
     /// fitted durations and failure probabilities, brick wear, perception checks where risky.
     #[arg(long, value_name = "DIR")]
     pub evaluators: Option<PathBuf>,

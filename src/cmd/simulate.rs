@@ -40,7 +40,7 @@ pub struct SimulateArgs {
     /// Parallel workers (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Fitted evaluators (e.g. skillbase-registry/current): plan with them (unless --plan) and let
+    /// Fitted evaluators (a registry such as skillbase-registry, or one of its versions): plan with them (unless --plan) and let
     /// the executor use their bandit and calibration corrector.
     #[arg(long, value_name = "DIR")]
     pub evaluators: Option<PathBuf>,
