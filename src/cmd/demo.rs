@@ -447,17 +447,18 @@ fn report_html(
     let (w, h, pad) = (520.0, 260.0, 40.0);
     let colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
     let rounds = stats.iter().map(|s| s.len()).max().unwrap_or(1).max(2);
-    let x = |r: usize| pad + (w - 2.0 * pad) * r as f64 / (rounds - 1) as f64;
+    let legend = 90.0; // room right of the success plot for the design names
+    let x = |r: usize| pad + (w - 2.0 * pad - legend) * r as f64 / (rounds - 1) as f64;
     let y = |v: f64| h - pad - (h - 2.0 * pad) * v;
     let mut svg1 = format!("<svg width='{w}' height='{h}' xmlns='http://www.w3.org/2000/svg'>");
-    svg1 += &format!("<line x1='{pad}' y1='{}' x2='{}' y2='{}' stroke='black'/>", y(0.0), w - pad, y(0.0));
+    svg1 += &format!("<line x1='{pad}' y1='{}' x2='{}' y2='{}' stroke='black'/>", y(0.0), w - pad - legend, y(0.0));
     svg1 += &format!("<line x1='{pad}' y1='{}' x2='{pad}' y2='{}' stroke='black'/>", y(0.0), y(1.0));
     for t in [0.0, 0.5, 0.9, 1.0] {
         svg1 += &format!(
             "<text x='4' y='{}' font-size='10'>{:.0}%</text><line x1='{pad}' x2='{}' y1='{}' y2='{}' stroke='#ddd'/>",
             y(t) + 3.0,
             t * 100.0,
-            w - pad,
+            w - pad - legend,
             y(t),
             y(t)
         );
@@ -480,7 +481,7 @@ fn report_html(
         svg1 += &format!("<polyline fill='none' stroke='{c}' stroke-width='2' points='{}'/>", pts.join(" "));
         svg1 += &format!(
             "<text x='{}' y='{}' font-size='11' fill='{c}'>{}</text>",
-            w - pad + 2.0,
+            w - pad - legend + 10.0,
             20.0 + 14.0 * k as f64,
             d.name
         );
