@@ -125,6 +125,19 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
         stats.search_makespan_s,
         if stats.greedy { " (budget reached: completed greedily)" } else { "" }
     );
+    let checks: Vec<&schema::plan::PlanAction> = plan.actions.iter().filter(|x| x.inserted).collect();
+    if !checks.is_empty() {
+        let mut by: std::collections::BTreeMap<&str, usize> = Default::default();
+        for c in &checks {
+            *by.entry(c.skill.as_str()).or_default() += 1;
+        }
+        println!(
+            "perception checks: {} inserted ({}) where an unnoticed failure is likelier than {}",
+            checks.len(),
+            by.iter().map(|(k, n)| format!("{k} ×{n}")).collect::<Vec<_>>().join(", "),
+            plan.verify_threshold.map(|t| format!("{t:.3}")).unwrap_or_default()
+        );
+    }
     for n in &plan.notes[..plan.notes.len().saturating_sub(1)] {
         println!("note: {n}");
     }

@@ -77,10 +77,6 @@ pub fn print_summary(c: &Evaluators) {
         m.beta_binomial.ece,
         if c.serving == evaluators::model::Serving::BetaBinomial { "  ← serves" } else { "" }
     );
-    println!(
-        "  predictions logged at planning      {:>9.5} {:>8.5} {:>8.5}  ({} invocations)",
-        m.logged_predictions.log_loss, m.logged_predictions.brier, m.logged_predictions.ece, m.logged_predictions.n
-    );
     if let Some(l) = &m.logistic {
         println!(
             "  logistic (linfa, Platt)            {:>9.5} {:>8.5} {:>8.5}{}",
@@ -90,6 +86,10 @@ pub fn print_summary(c: &Evaluators) {
             if c.serving == evaluators::model::Serving::Logistic { "  ← serves" } else { "" }
         );
     }
+    println!(
+        "  predictions logged at planning      {:>9.5} {:>8.5} {:>8.5}  ({} invocations)",
+        m.logged_predictions.log_loss, m.logged_predictions.brier, m.logged_predictions.ece, m.logged_predictions.n
+    );
     println!(
         "corrector: tool-offset prediction RMS {:.3} mm (uncorrected {:.3} mm), r = {:.4} mm², q = {:.5} mm²/s",
         m.corrector_rmse_mm, m.uncorrected_rmse_mm, c.corrector.r, c.corrector.q
