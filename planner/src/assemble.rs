@@ -67,6 +67,7 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
                 "Place-Down" | "Place-Up" => Some("DetectPlace"),
                 // the receiving arm's grasp check verifies a handover
                 "Handover" => Some("DetectPick"),
+                "Support-Top" | "Support-Bottom" => Some("DetectSupport"),
                 _ => None,
             };
             if let (Some(th), Some(check)) = (verify, check) {

@@ -89,7 +89,7 @@ pub fn fixed_duration_s(skill: &str) -> f64 {
         "Place-Up" => 3.5,
         "Support-Top" | "Support-Bottom" => 1.5,
         "Handover" => 3.0,
-        "DetectPick" | "DetectPlace" | "AnomalyCheck" => 1.0,
+        "DetectPick" | "DetectPlace" | "DetectSupport" | "AnomalyCheck" => 1.0,
         _ => 1.0,
     }
 }
@@ -109,7 +109,7 @@ impl CostModel for StaticCostModel {
     fn p_fail(&self, ctx: &SkillContext) -> f64 {
         match ctx.skill {
             "Transit" | "Translate" | "Rotate" => self.p_fail_transit,
-            "DetectPick" | "DetectPlace" | "AnomalyCheck" => 0.0,
+            "DetectPick" | "DetectPlace" | "DetectSupport" | "AnomalyCheck" => 0.0,
             _ => self.p_fail_contact,
         }
     }

@@ -855,7 +855,11 @@ pub fn simulate_with<W: Write + Seek>(
                     } else {
                         sig_rng.random_range(0.55..0.99)
                     };
-                    let kind = if act.skill == "DetectPick" { "pick_classifier" } else { "place_classifier" };
+                    let kind = match act.skill.as_str() {
+                        "DetectPick" => "pick_classifier",
+                        "DetectSupport" => "support_classifier",
+                        _ => "place_classifier",
+                    };
                     rec.perception(
                         t,
                         &act.robot,

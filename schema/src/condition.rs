@@ -77,6 +77,11 @@ pub const PREDICATES: &[PredicateDef] = &[
         doc: "perception confirmed the step's brick is placed correctly",
     },
     PredicateDef {
+        name: "verified_support",
+        args: &[Step],
+        doc: "perception confirmed the support robot holds the structure at the step's target",
+    },
+    PredicateDef {
         name: "no_anomaly",
         args: &[Step],
         doc: "the anomaly check found the structure intact after the step",

@@ -398,7 +398,7 @@ pub struct Perception {
     pub timestamp: Timestamp,
     /// Sensor name, e.g. `wrist_camera`.
     pub sensor: String,
-    /// What was measured: `tool_offset`, `pick_classifier`, `place_classifier`, `anomaly`.
+    /// What was measured: `tool_offset`, `pick_classifier`, `place_classifier`, `support_classifier`, `anomaly`.
     pub kind: String,
     /// Estimated tool offset in metres (for `tool_offset`).
     #[serde(default)]
@@ -604,7 +604,7 @@ pub fn json_schema(kind: ChannelKind) -> Value {
             "properties": {
                 "timestamp": timestamp_schema(),
                 "sensor": {"type": "string"},
-                "kind": {"enum": ["tool_offset", "pick_classifier", "place_classifier", "anomaly"]},
+                "kind": {"enum": ["tool_offset", "pick_classifier", "place_classifier", "support_classifier", "anomaly"]},
                 "offset": {"oneOf": [vec3_schema(), {"type": "null"}]},
                 "score": {"type": ["number", "null"], "minimum": 0, "maximum": 1},
                 "label": opt("boolean"),

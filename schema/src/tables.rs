@@ -288,7 +288,7 @@ pub const PERCEPTION: Table = Table {
         INV,
         LOG_NS,
         c("sensor", Str, false, "sensor"),
-        c("kind", Str, false, "`tool_offset`, `pick_classifier`, `place_classifier`, `anomaly`"),
+        c("kind", Str, false, "`tool_offset`, `pick_classifier`, `place_classifier`, `support_classifier`, `anomaly`"),
         c("offset_x", F64, true, "tool offset estimate x (m)"),
         c("offset_y", F64, true, "tool offset estimate y (m)"),
         c("offset_z", F64, true, "tool offset estimate z (m)"),
