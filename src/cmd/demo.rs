@@ -58,7 +58,7 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 20)]
     pub signal_hz: u32,
     /// Cap the makespan the improved plans' perception checks may add (fraction, e.g. 0.15;
-    /// default: no cap — checks wherever an unnoticed failure is likelier than 1%).
+    /// default: no cap — checks wherever an unnoticed failure is likelier than 0.5%).
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
     /// Parallel simulation workers (default: the number of cores).

@@ -151,7 +151,7 @@ pub fn bandit_kind(s: &str) -> BanditKind {
 }
 
 /// Default perception-check threshold (on the probability of an unnoticed failure) when planning with evaluators.
-pub const DEFAULT_VERIFY_THRESHOLD: f64 = 0.01;
+pub const DEFAULT_VERIFY_THRESHOLD: f64 = 0.005;
 /// Storage bricks tried per robot assignment when planning with evaluators (so wear can matter).
 pub const EVALUATOR_BRICKS_PER_ASSIGNMENT: usize = 3;
 
