@@ -33,7 +33,7 @@ pub struct RetrainArgs {
     pub force: bool,
 }
 
-/// Runs `retrain`: log lines on stdout (`retrain: …`), exit 0 = promoted or nothing new,
+/// Runs `retrain`: log lines on stdout (`TIME retrain: …`), exit 0 = promoted or nothing new,
 /// 3 = stored but not promoted, 75 = another retrain is running, 1 = error.
 pub fn run(a: RetrainArgs) -> anyhow::Result<ExitCode> {
     if !(0.0..1.0).contains(&a.holdout) {
@@ -43,8 +43,9 @@ pub fn run(a: RetrainArgs) -> anyhow::Result<ExitCode> {
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     match rt.block_on(evaluators::retrain::retrain(&a.lake, &a.registry, &opts)) {
         Ok(report) => {
+            let now = humantime::format_rfc3339_seconds(std::time::SystemTime::now());
             for l in &report.lines {
-                println!("retrain: {l}");
+                println!("{now} retrain: {l}");
             }
             if let Some(c) = &report.candidate {
                 print_summary(c);
@@ -55,7 +56,10 @@ pub fn run(a: RetrainArgs) -> anyhow::Result<ExitCode> {
             })
         }
         Err(RetrainError::Registry(evaluators::registry::RegistryError::Locked(p))) => {
-            eprintln!("retrain: {p}: another retrain is running; try again later");
+            eprintln!(
+                "{} retrain: {p}: another retrain is running; try again later",
+                humantime::format_rfc3339_seconds(std::time::SystemTime::now())
+            );
             Ok(ExitCode::from(EXIT_LOCKED))
         }
         Err(e) => Err(e.into()),
