@@ -1,7 +1,12 @@
 //! # datasets
 //!
-//! Training-set export. Built: [`segments`] — one labeled row per invocation (outcome, failure
-//! mode, conditions, context) as a Parquet file, written atomically. Not built yet: the LeRobot
-//! v3.0 export (signals aligned onto a fixed frame grid).
+//! Training-set export: [`segments`] — one labeled row per invocation (outcome, failure mode,
+//! conditions, context) as a Parquet file; [`lerobot`] — the lake's signals as a LeRobot v3.0
+//! dataset on a fixed frame grid, with skill outcome labels and [`language`] task strings. Both
+//! write atomically (temporary name, renamed at the end).
 
+pub mod language;
+pub mod lerobot;
 pub mod segments;
+
+pub use segments::ExportError;

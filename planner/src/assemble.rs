@@ -122,6 +122,7 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
             step_index: info.index,
             meta_skill: g.meta.clone(),
             brick_type: info.brick_type,
+            brick_label: info.label.clone(),
             brick,
             source,
             target: info.target,

@@ -48,6 +48,9 @@ pub const TRAINING: &[(&str, &str)] = &[
 /// The SQL of `skillbase export segments` (one labeled row per invocation).
 pub const EXPORT_SEGMENTS_SQL: &str = include_str!("../sql/export_segments.sql");
 
+/// The candidate episodes of `skillbase export lerobot` (runs, meta and atomic invocations).
+pub const EXPORT_EPISODES_SQL: &str = include_str!("../sql/export_episodes.sql");
+
 pub use ingest::lake::string_rows;
 
 /// Which state of the lake to read.

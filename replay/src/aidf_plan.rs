@@ -137,6 +137,7 @@ pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Pla
                         step_index,
                         meta_skill: meta.clone(),
                         brick_type,
+                        brick_label: String::new(),
                         brick: b.clone(),
                         source: BrickSource::Storage {
                             x: ci("pick_x", 0),

@@ -704,6 +704,8 @@ pub fn simulate_with<W: Write + Seek>(
                 ctx.insert("layer".into(), json!(s.target.z));
                 ctx.insert("supported".into(), json!(s.support.is_some()));
                 ctx.insert("brick_type".into(), json!(s.brick_type));
+                ctx.insert("brick_label".into(), json!(s.brick_label));
+                ctx.insert("target".into(), json!([s.target.x, s.target.y, s.target.z]));
                 let id = rec.begin_invocation(
                     t,
                     InvocationInfo {
@@ -775,6 +777,8 @@ pub fn simulate_with<W: Write + Seek>(
                 ctx.insert("goal".into(), json!(act.goal));
                 ctx.insert("near_structure".into(), json!(act.near_structure));
                 ctx.insert("brick_type".into(), json!(plan.steps[si].brick_type));
+                ctx.insert("brick_label".into(), json!(plan.steps[si].brick_label));
+                ctx.insert("target".into(), json!([plan.steps[si].target.x, plan.steps[si].target.y, plan.steps[si].target.z]));
                 ctx.insert("nominal_duration_s".into(), json!(act.nominal_duration_s));
                 ctx.insert("inserted".into(), json!(act.inserted));
                 ctx.insert("verified".into(), json!(a.verified));

@@ -105,6 +105,9 @@ pub struct PlanStep {
     pub meta_skill: String,
     /// Brick type id.
     pub brick_type: u32,
+    /// Brick type label from the library, e.g. `2x4` (empty when unknown).
+    #[serde(default)]
+    pub brick_label: String,
     /// Brick instance name (`b2_3`, or `b2_station1#4` for a station brick).
     pub brick: String,
     /// Where the brick comes from.

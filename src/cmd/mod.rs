@@ -51,7 +51,7 @@ pub enum Command {
     Stats(sql::StatsArgs),
     /// Fit every evaluator from the lake into the next registry version; promote it if not worse on held-out runs.
     Retrain(retrain::RetrainArgs),
-    /// Export training sets from the lake: labeled skill segments.
+    /// Export training sets from the lake: labeled skill segments, LeRobot v3.0 datasets.
     #[command(subcommand)]
     Export(export::ExportCommand),
     /// Lake maintenance: info, compact, vacuum.
