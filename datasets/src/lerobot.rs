@@ -9,7 +9,8 @@
 //!   is stale are trimmed from the episode's ends and counted, and an episode with a stale frame
 //!   in its middle is dropped and counted (its timestamps could not be spaced exactly 1/fps).
 //!   Commands are held: `action` is the latest commanded target, or the measured position before
-//!   an arm's first command.
+//!   an arm's first command. `frame_time_ns` keeps each frame's absolute time (join key back to
+//!   the lake's signal tables).
 //! - Splits are deterministic: an episode's split comes from the sha256 of its id (`run_id` or
 //!   `run_id/invocation_id`); episodes are written split by split, so `info.json`'s `splits` are
 //!   contiguous episode ranges.
@@ -382,6 +383,7 @@ struct Frames {
     episode_success: Vec<bool>,
     invocation_id: Vec<i64>,
     skill: Vec<String>,
+    time_ns: Vec<i64>,
     timestamp: Vec<f32>,
     frame_index: Vec<i64>,
     episode_index: Vec<i64>,
@@ -411,6 +413,7 @@ impl Frames {
             Arc::new(BooleanArray::from(f.episode_success)),
             Arc::new(Int64Array::from(f.invocation_id)),
             Arc::new(StringArray::from(f.skill)),
+            Arc::new(Int64Array::from(f.time_ns)),
             Arc::new(Float32Array::from(f.timestamp)),
             Arc::new(Int64Array::from(f.frame_index)),
             Arc::new(Int64Array::from(f.episode_index)),
@@ -431,6 +434,7 @@ fn frame_features(state_names: &[String], action_names: &[String]) -> Vec<(&'sta
         ("episode_success", "bool", Kind::Bool, 1, Value::Null),
         ("invocation_id", "int64", Kind::Int, 1, Value::Null),
         ("skill", "string", Kind::Float, 1, Value::Null),
+        ("frame_time_ns", "int64", Kind::Int, 1, Value::Null),
         ("timestamp", "float32", Kind::Float, 1, Value::Null),
         ("frame_index", "int64", Kind::Int, 1, Value::Null),
         ("episode_index", "int64", Kind::Int, 1, Value::Null),
@@ -461,6 +465,7 @@ fn episode_stats(f: &Frames, from: usize, to: usize, sdim: usize, adim: usize) -
         one(&mut f.success[from..to].iter().map(b)),
         one(&mut f.episode_success[from..to].iter().map(b)),
         one(&mut f.invocation_id[from..to].iter().map(|x| *x as f64)),
+        one(&mut f.time_ns[from..to].iter().map(|x| *x as f64)),
         one(&mut f.timestamp[from..to].iter().map(|x| *x as f64)),
         one(&mut f.frame_index[from..to].iter().map(|x| *x as f64)),
         one(&mut f.episode_index[from..to].iter().map(|x| *x as f64)),
@@ -1074,6 +1079,7 @@ async fn write_dataset(
                     frames.episode_success.push(success);
                     frames.invocation_id.push(inv);
                     frames.skill.push(skill);
+                    frames.time_ns.push(times[slot]);
                     frames.timestamp.push((fi as f64 / fps) as f32);
                     frames.frame_index.push(fi as i64);
                     frames.episode_index.push(episode_index);

@@ -25,6 +25,34 @@ pub enum BenchCommand {
     /// replicated; reused when present), each `stats` analysis and a signal aggregation timed in
     /// DataFusion and in DuckDB on the same Parquet files (`bench/query_duckdb.py`).
     Query(BenchQueryArgs),
+    /// LeRobot export speed: a lake of simulated runs (reused when present) exported with
+    /// `export lerobot`, frames written per second, against the `lerobot` package's own
+    /// `LeRobotDataset.create` + `add_frame` + `save_episode` path on the same frames
+    /// (`bench/export_lerobot_baseline.py`).
+    Export(BenchExportArgs),
+}
+
+/// Arguments of `bench export`.
+#[derive(Debug, Args)]
+pub struct BenchExportArgs {
+    /// Working directory (the lake is built once and reused).
+    #[arg(long, default_value = "skillbase-bench/export")]
+    pub dir: PathBuf,
+    /// Simulated runs in the lake (bundled designs in turn).
+    #[arg(long, default_value_t = 24)]
+    pub runs: u32,
+    /// Frames per second of the export.
+    #[arg(long, default_value_t = 20)]
+    pub fps: u32,
+    /// Repetitions of the skillbase export (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    /// The Python with `lerobot` for the baseline.
+    #[arg(long, env = "SKILLBASE_LEROBOT_PYTHON", default_value = "python3")]
+    pub python: String,
+    /// Frames the lerobot baseline writes (it is slow; frames/s are compared).
+    #[arg(long, default_value_t = 20_000)]
+    pub python_frames: u64,
 }
 
 /// Arguments of `bench query`.
@@ -90,6 +118,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Simulate(a) => bench_simulate(a),
         BenchCommand::Ingest(a) => bench_ingest(a),
         BenchCommand::Query(a) => bench_query(a),
+        BenchCommand::Export(a) => bench_export(a),
     }
 }
 
@@ -497,5 +526,110 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
         );
     }
     println!("(median of {} runs each; target skillbase/DuckDB <= 1.5x)", a.repeat.max(1));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Builds (or finds) the bench export lake: `runs` simulated runs of the bundled designs.
+fn bench_export_lake(a: &BenchExportArgs, rt: &tokio::runtime::Runtime) -> anyhow::Result<PathBuf> {
+    let lake = a.dir.join("lake");
+    let manifest = a.dir.join("manifest.json");
+    let want = serde_json::json!({ "runs": a.runs, "software_version": env!("CARGO_PKG_VERSION") });
+    if std::fs::read(&manifest).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        == Some(want.clone())
+    {
+        eprintln!("reusing the bench lake {}", lake.display());
+        return Ok(lake);
+    }
+    let _ = std::fs::remove_dir_all(&a.dir);
+    let logs = a.dir.join("logs");
+    std::fs::create_dir_all(&logs)?;
+    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let world = replay::WorldConfig::default_world();
+    let bar = indicatif::ProgressBar::new(u64::from(a.runs));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("simulating runs [{bar:30}] {pos}/{len} {elapsed_precise}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let mut files = vec![];
+    for (i, name) in load::bundled_design_names().iter().cycle().take(a.runs as usize).enumerate() {
+        let d = schema::format::bundled_design(name, &bundled.cell.library).expect("bundled design");
+        let (p, _) = plan(&bundled.graph, &bundled.cell, &d, &StaticCostModel::default(), &PlannerOptions::default())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let path = logs.join(format!("{name}-{i:03}.mcap"));
+        let w = std::io::BufWriter::new(std::fs::File::create(&path)?);
+        let spec = replay::RunSpec { seed: i as u64, run_index: i as u32, mode: replay::Mode::Tpg };
+        replay::simulate(w, &bundled.graph, &d, &p, &world, &spec)?;
+        files.push(path);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let l = lake.display().to_string();
+    rt.block_on(ingest::ingest(&l, &files, &ingest::IngestOptions::default(), &|_| {}))?;
+    std::fs::write(&manifest, serde_json::to_vec(&want)?)?;
+    Ok(lake)
+}
+
+fn bench_export(a: BenchExportArgs) -> anyhow::Result<ExitCode> {
+    if cfg!(debug_assertions) {
+        eprintln!("warning: this is a debug build; run `cargo run --release -- bench export` for meaningful numbers");
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let lake = bench_export_lake(&a, &rt)?.display().to_string();
+    let out = a.dir.join("dataset");
+    let opts = datasets::lerobot::LerobotOptions { fps: a.fps, force: true, ..Default::default() };
+    let mut times = vec![];
+    let mut report = None;
+    for k in 0..a.repeat.max(1) {
+        let bar = indicatif::ProgressBar::new_spinner().with_message(format!("export {}/{}", k + 1, a.repeat.max(1)));
+        bar.enable_steady_tick(std::time::Duration::from_millis(120));
+        let t = Instant::now();
+        let r = rt.block_on(datasets::lerobot::export_lerobot(&lake, &out, &opts, &|_, _| {}))?;
+        times.push(t.elapsed().as_secs_f64());
+        bar.finish_and_clear();
+        report = Some(r);
+    }
+    let r = report.expect("one export");
+    times.sort_by(f64::total_cmp);
+    let ours_s = times[times.len() / 2];
+    let ours = r.frames as f64 / ours_s;
+    println!(
+        "lake: {} runs → {} atomic episodes, {} frames at {} fps (state {} + action dims), {:.1} MB",
+        a.runs,
+        r.episodes,
+        r.frames,
+        a.fps,
+        "joints+wrench",
+        r.bytes as f64 / 1e6
+    );
+    println!("{:<44} {:>9} {:>9} {:>12}", "path", "frames", "seconds", "frames/s");
+    println!("{:<44} {:>9} {:>9.2} {:>12.0}", "(a) skillbase export lerobot (median)", r.frames, ours_s, ours);
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/export_lerobot_baseline.py");
+    let probe = std::process::Command::new(&a.python).args(["-c", "import lerobot.datasets.lerobot_dataset"]).output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        println!(
+            "(b) lerobot baseline skipped: {} cannot import lerobot (pip install lerobot==0.4.4; --python or SKILLBASE_LEROBOT_PYTHON)",
+            a.python
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let py_out = a.dir.join("lerobot-baseline");
+    let _ = std::fs::remove_dir_all(&py_out);
+    eprintln!("running the lerobot baseline on up to {} frames…", a.python_frames);
+    let o = std::process::Command::new(&a.python)
+        .arg(&script)
+        .arg(&out)
+        .arg(&py_out)
+        .arg(a.python_frames.to_string())
+        .env("HF_HUB_OFFLINE", "1")
+        .output()?;
+    if !o.status.success() {
+        anyhow::bail!("{}: {}", script.display(), String::from_utf8_lossy(&o.stderr));
+    }
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+    let (py_frames, py_s) = (v["frames"].as_u64().unwrap_or(0), v["seconds"].as_f64().unwrap_or(f64::NAN));
+    let py = py_frames as f64 / py_s;
+    println!("{:<44} {:>9} {:>9.2} {:>12.0}", "(b) lerobot create+add_frame+save_episode", py_frames, py_s, py);
+    println!("skillbase / lerobot frames per second: {:.1}x (target >= 20x)", ours / py);
     Ok(ExitCode::SUCCESS)
 }
