@@ -19,7 +19,7 @@
 use crate::language::{instruction, Semantics};
 use crate::segments::ExportError;
 use deltalake::arrow::array::{
-    Array, ArrayRef, AsArray, BooleanArray, BooleanBuilder, FixedSizeListArray, Float32Array, Float64Builder,
+    Array, ArrayRef, AsArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Builder,
     Int64Array, Int64Builder, ListBuilder, RecordBatch, StringArray, StringBuilder,
 };
 use deltalake::arrow::compute::{cast, concat_batches};
@@ -28,7 +28,7 @@ use deltalake::datafusion::prelude::{col, lit, SessionContext};
 use deltalake::parquet::arrow::ArrowWriter;
 use deltalake::parquet::basic::{Compression, ZstdLevel};
 use deltalake::parquet::file::properties::WriterProperties;
-use polars::prelude::{AnyValue, AsofJoinBy, AsofStrategy, Column as PlColumn, DataFrame as PlFrame, NamedFrom};
+use polars::prelude::{AnyValue, AsofJoinBy, AsofStrategy, Column as PlColumn, DataFrame as PlFrame};
 use serde_json::{json, Map, Value};
 use sha2::{Digest, Sha256};
 use std::collections::HashMap;
@@ -210,6 +210,14 @@ fn f64_lists(a: &ArrayRef) -> Result<(Vec<f64>, Vec<usize>), String> {
     Ok(((0..vals.len()).map(|i| vals.value(i)).collect(), offs))
 }
 
+/// The batches as one (their own schema: DataFusion may return views where the plan said Utf8).
+fn concat(schema: &Arc<Schema>, batches: &[RecordBatch]) -> Result<RecordBatch, deltalake::arrow::error::ArrowError> {
+    match batches.first() {
+        Some(b) => concat_batches(&b.schema(), batches),
+        None => Ok(RecordBatch::new_empty(schema.clone())),
+    }
+}
+
 fn column(b: &RecordBatch, name: &str) -> Result<ArrayRef, String> {
     b.column_by_name(name).cloned().ok_or_else(|| format!("column {name} missing"))
 }
@@ -248,7 +256,7 @@ fn asof_backward(
         )
         .map_err(perr)?;
     let rows = joined.column("row").map_err(perr)?.u32().map_err(perr)?;
-    Ok(rows.into_iter().collect())
+    Ok(rows.iter().collect())
 }
 
 /// One signal stream of a chunk of runs, sorted by (group, time).
@@ -653,7 +661,7 @@ async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<Vec<E
         .map_err(qerr("episodes"))?;
     let schema = Arc::new(df.schema().as_arrow().clone());
     let batches = df.collect().await.map_err(qerr("--where"))?;
-    let b = concat_batches(&schema, &batches).map_err(|e| ExportError::Query(query::QueryError::Sql(e.to_string())))?;
+    let b = concat(&schema, &batches).map_err(|e| ExportError::Query(query::QueryError::Sql(e.to_string())))?;
     let bad = |e: String| ExportError::Query(query::QueryError::Sql(format!("episodes: {e}")));
     let s = |n: &str| column(&b, n).and_then(|c| utf8(&c)).map_err(bad);
     let i = |n: &str| column(&b, n).and_then(|c| i64s(&c)).map_err(bad);
@@ -737,7 +745,7 @@ async fn load_stream(
         .map_err(qerr(&what))?;
     let schema = Arc::new(df.schema().as_arrow().clone());
     let batches = df.collect().await.map_err(qerr(&what))?;
-    let b = concat_batches(&schema, &batches).map_err(|e| qerr(&what)(e.into()))?;
+    let b = concat(&schema, &batches).map_err(|e| qerr(&what)(e.into()))?;
     let bad = |e: String| ExportError::Query(query::QueryError::Sql(format!("{what}: {e}")));
     let run = column(&b, "run_id").and_then(|c| utf8(&c)).map_err(bad)?;
     let robot = column(&b, "robot").and_then(|c| utf8(&c)).map_err(bad)?;
