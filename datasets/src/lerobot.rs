@@ -19,8 +19,8 @@
 use crate::language::{instruction, Semantics};
 use crate::segments::ExportError;
 use deltalake::arrow::array::{
-    Array, ArrayRef, AsArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Builder,
-    Int64Array, Int64Builder, ListBuilder, RecordBatch, StringArray, StringBuilder,
+    Array, ArrayRef, AsArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Builder, Int64Array, Int64Builder,
+    ListBuilder, RecordBatch, StringArray, StringBuilder,
 };
 use deltalake::arrow::compute::{cast, concat_batches};
 use deltalake::arrow::datatypes::{DataType, Field, Float64Type, Int64Type, Schema};
@@ -358,8 +358,7 @@ impl Aggregate {
     fn to_json(&self) -> Value {
         let n = self.count.max(1) as f64;
         let mean: Vec<f64> = self.sum_mean.iter().map(|s| s / n).collect();
-        let std: Vec<f64> =
-            self.sum_sq.iter().zip(&mean).map(|(s, m)| (s / n - m * m).max(0.0).sqrt()).collect();
+        let std: Vec<f64> = self.sum_sq.iter().zip(&mean).map(|(s, m)| (s / n - m * m).max(0.0).sqrt()).collect();
         let mut o = Map::new();
         o.insert("min".into(), extreme(self.kind, &self.min));
         o.insert("max".into(), extreme(self.kind, &self.max));
@@ -433,7 +432,10 @@ impl Frames {
 }
 
 /// The frame-level features in file order: (name, dtype, kind, dims, names).
-fn frame_features(state_names: &[String], action_names: &[String]) -> Vec<(&'static str, &'static str, Kind, usize, Value)> {
+fn frame_features(
+    state_names: &[String],
+    action_names: &[String],
+) -> Vec<(&'static str, &'static str, Kind, usize, Value)> {
     vec![
         ("observation.state", "float32", Kind::Float, state_names.len(), json!(state_names)),
         ("action", "float32", Kind::Float, action_names.len(), json!(action_names)),
@@ -562,8 +564,12 @@ impl EpisodeRows {
                 let a: ArrayRef = Arc::new(floats[k].finish());
                 // min/max keep the feature's own type, as lerobot writes them
                 let a = match (*stat, *kind) {
-                    ("min" | "max", Kind::Int) => cast(&a, &DataType::List(Arc::new(Field::new("item", DataType::Int64, true)))),
-                    ("min" | "max", Kind::Bool) => cast(&a, &DataType::List(Arc::new(Field::new("item", DataType::Boolean, true)))),
+                    ("min" | "max", Kind::Int) => {
+                        cast(&a, &DataType::List(Arc::new(Field::new("item", DataType::Int64, true))))
+                    }
+                    ("min" | "max", Kind::Bool) => {
+                        cast(&a, &DataType::List(Arc::new(Field::new("item", DataType::Boolean, true))))
+                    }
                     _ => Ok(a),
                 }
                 .map_err(|e| e.to_string())?;
@@ -625,10 +631,7 @@ pub fn parse_split(s: &str) -> Result<Vec<(String, f64)>, String> {
         let (name, frac) = part
             .split_once('=')
             .ok_or_else(|| format!("--split {s:?}: {part:?} is not NAME=FRACTION (e.g. train=0.9,val=0.1)"))?;
-        let f: f64 = frac
-            .trim()
-            .parse()
-            .map_err(|_| format!("--split {s:?}: {frac:?} is not a number"))?;
+        let f: f64 = frac.trim().parse().map_err(|_| format!("--split {s:?}: {frac:?} is not a number"))?;
         if !(0.0..=1.0).contains(&f) {
             return Err(format!("--split {s:?}: fraction {f} of {name:?} is not in [0, 1]"));
         }
@@ -699,7 +702,8 @@ async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<Vec<E
 
 /// The robots of the lake with their joint names (from their first joint-state row).
 async fn robot_joints(ctx: &SessionContext) -> Result<Vec<(String, Vec<String>)>, ExportError> {
-    let sql = "SELECT robot, first_value(names ORDER BY log_ns) AS names FROM joint_states GROUP BY robot ORDER BY robot";
+    let sql =
+        "SELECT robot, first_value(names ORDER BY log_ns) AS names FROM joint_states GROUP BY robot ORDER BY robot";
     let batches = query::run_sql(ctx, sql, false).await?;
     let mut out = vec![];
     for b in &batches {
@@ -782,7 +786,12 @@ async fn load_stream(
 }
 
 /// Aligns `stream` onto `queries` (group, time, slot) and returns the matched row per slot.
-fn align(queries: &[(i64, i64, usize)], n_slots: usize, stream: &Stream, tol: Option<i64>) -> Result<Vec<Option<u32>>, String> {
+fn align(
+    queries: &[(i64, i64, usize)],
+    n_slots: usize,
+    stream: &Stream,
+    tol: Option<i64>,
+) -> Result<Vec<Option<u32>>, String> {
     let keys: Vec<(i64, i64)> = queries.iter().map(|q| (q.0, q.1)).collect();
     let rows = asof_backward(&keys, &stream.keys, tol)?;
     let mut out = vec![None; n_slots];
@@ -844,10 +853,9 @@ pub async fn export_lerobot(
         .iter()
         .map(|(name, dtype, _, dims, _)| {
             let t = match *dtype {
-                "float32" if *name == "observation.state" || *name == "action" => DataType::FixedSizeList(
-                    Arc::new(Field::new("element", DataType::Float32, true)),
-                    *dims as i32,
-                ),
+                "float32" if *name == "observation.state" || *name == "action" => {
+                    DataType::FixedSizeList(Arc::new(Field::new("element", DataType::Float32, true)), *dims as i32)
+                }
                 "float32" => DataType::Float32,
                 "bool" => DataType::Boolean,
                 "int64" => DataType::Int64,
@@ -857,8 +865,7 @@ pub async fn export_lerobot(
         })
         .collect();
     let schema = Arc::new(Schema::new(fields));
-    let stat_features: Vec<(&str, Kind)> =
-        features.iter().filter(|f| f.1 != "string").map(|f| (f.0, f.2)).collect();
+    let stat_features: Vec<(&str, Kind)> = features.iter().filter(|f| f.1 != "string").map(|f| (f.0, f.2)).collect();
 
     // splits: deterministic by episode id, written split by split
     let mut by_split: Vec<Vec<&Episode>> = vec![vec![]; opts.split.len()];
@@ -871,7 +878,18 @@ pub async fn export_lerobot(
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(tmp.join("meta")).map_err(|e| werr(&tmp)(e.to_string()))?;
     let result = write_dataset(
-        &ctx, opts, &tmp, &by_split, &robot_names, nrob, sdim, adim, &schema, &features, &stat_features, progress,
+        &ctx,
+        opts,
+        &tmp,
+        &by_split,
+        &robot_names,
+        nrob,
+        sdim,
+        adim,
+        &schema,
+        &features,
+        &stat_features,
+        progress,
         episodes.len() as u64,
     )
     .await;
@@ -1076,7 +1094,10 @@ async fn write_dataset(
                         match active {
                             Some(i) => (
                                 i,
-                                skills.get(&(e.run_id.clone(), i)).map(|s| s.0.clone()).unwrap_or_else(|| "unknown".into()),
+                                skills
+                                    .get(&(e.run_id.clone(), i))
+                                    .map(|s| s.0.clone())
+                                    .unwrap_or_else(|| "unknown".into()),
                             ),
                             None => (-1, "idle".into()),
                         }

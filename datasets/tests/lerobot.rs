@@ -120,8 +120,9 @@ fn data_files(root: &Path) -> Vec<PathBuf> {
 }
 
 fn strings(b: &RecordBatch, name: &str) -> Vec<Option<String>> {
-    let a = deltalake::arrow::compute::cast(b.column_by_name(name).unwrap(), &deltalake::arrow::datatypes::DataType::Utf8)
-        .unwrap();
+    let a =
+        deltalake::arrow::compute::cast(b.column_by_name(name).unwrap(), &deltalake::arrow::datatypes::DataType::Utf8)
+            .unwrap();
     let s = a.as_string::<i32>();
     (0..s.len()).map(|i| s.is_valid(i).then(|| s.value(i).to_string())).collect()
 }
@@ -145,9 +146,7 @@ fn vectors(b: &RecordBatch, name: &str) -> Vec<Vec<f32>> {
 /// SKILLBASE_REQUIRE_PYTHON=1 turns a missing one into a failure.
 fn lerobot_python() -> Option<String> {
     let python = std::env::var("SKILLBASE_LEROBOT_PYTHON").unwrap_or_else(|_| "python3".into());
-    let probe = std::process::Command::new(&python)
-        .args(["-c", "import lerobot.datasets.lerobot_dataset"])
-        .output();
+    let probe = std::process::Command::new(&python).args(["-c", "import lerobot.datasets.lerobot_dataset"]).output();
     if probe.as_ref().is_ok_and(|o| o.status.success()) {
         return Some(python);
     }
@@ -180,7 +179,8 @@ fn lerobot_export_reproduces_the_logged_signals_and_labels() {
     assert_eq!(r.splits.iter().map(|s| s.1).sum::<u64>(), r.episodes);
     assert!(r.splits[1].1 > 0, "a 10 % validation split of {} episodes is empty", r.episodes);
 
-    let info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
     assert_eq!(info["codebase_version"], "v3.0");
     assert_eq!(info["total_frames"].as_u64().unwrap(), r.frames);
     assert_eq!(info["total_episodes"].as_u64().unwrap(), r.episodes);
@@ -212,7 +212,8 @@ fn lerobot_export_reproduces_the_logged_signals_and_labels() {
             let (ep, fi, ix, t) =
                 (ints(&b, "episode_index"), ints(&b, "frame_index"), ints(&b, "index"), ints(&b, "frame_time_ns"));
             let ts = b.column_by_name("timestamp").unwrap().as_primitive::<Float32Type>().values().to_vec();
-            let (done, success, ep_success) = (bools(&b, "next.done"), bools(&b, "next.success"), bools(&b, "episode_success"));
+            let (done, success, ep_success) =
+                (bools(&b, "next.done"), bools(&b, "next.success"), bools(&b, "episode_success"));
             for i in 0..b.num_rows() {
                 let (e, k, t) = (ep[i].unwrap(), fi[i].unwrap(), t[i].unwrap());
                 assert_eq!(ix[i].unwrap() as u64, frames, "index is the global frame number");
@@ -256,7 +257,8 @@ fn lerobot_export_reproduces_the_logged_signals_and_labels() {
     assert!(last_of.values().any(|v| !v.2), "some atomic invocation failed in 6 runs");
 
     // stats.json covers the written frames
-    let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/stats.json")).unwrap()).unwrap();
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/stats.json")).unwrap()).unwrap();
     assert_eq!(stats["observation.state"]["count"][0].as_u64().unwrap(), r.frames);
     assert_eq!(stats["observation.state"]["mean"].as_array().unwrap().len(), state_dim);
     assert_eq!(stats["index"]["max"][0].as_u64().unwrap(), r.frames - 1);
@@ -273,13 +275,11 @@ fn lerobot_export_reproduces_the_logged_signals_and_labels() {
         ..Default::default()
     };
     let r1 = rt.block_on(export_lerobot(&lake, &out, &one, &|_, _| {})).unwrap();
-    let metas = logged
-        .invocations
-        .iter()
-        .filter(|((run, _), v)| v.0 == "meta" && logged.design[run] == "tower")
-        .count();
+    let metas =
+        logged.invocations.iter().filter(|((run, _), v)| v.0 == "meta" && logged.design[run] == "tower").count();
     assert!(r1.episodes > 0 && r1.episodes as usize <= metas, "{} of {metas}", r1.episodes);
-    let info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
     assert_eq!(info["features"]["observation.state"]["shape"][0].as_u64().unwrap() as usize, joints + 6);
     assert_eq!(info["total_episodes"].as_u64().unwrap(), r1.episodes);
     let bad = LerobotOptions { where_sql: Some("no_such_column = 1".into()), force: true, ..Default::default() };
@@ -287,9 +287,18 @@ fn lerobot_export_reproduces_the_logged_signals_and_labels() {
     assert!(e.contains("--where") && e.contains("no_such_column"), "{e}");
     assert!(out.join("meta/info.json").exists(), "a failed export leaves the previous dataset in place");
 
+    // a tolerance below the signal period: stale frames are trimmed or their episodes dropped,
+    // and every candidate is accounted for
+    let strict = LerobotOptions { fps, tolerance_ms: 20.0, force: true, ..Default::default() };
+    let rs = rt.block_on(export_lerobot(&lake, &out, &strict, &|_, _| {})).unwrap();
+    assert_eq!(rs.candidates, rs.episodes + rs.episodes_dropped_gap + rs.episodes_dropped_empty);
+    assert!(rs.episodes_dropped_gap + rs.episodes_dropped_empty > 0, "{rs:?}");
+    assert!(rs.frames_dropped_stale > 0 && rs.frames < r.frames, "{rs:?}");
+
     // the real lerobot package opens it offline and iterates every frame
     let Some(python) = lerobot_python() else { return };
-    let r = rt.block_on(export_lerobot(&lake, &out, &LerobotOptions { fps, force: true, ..Default::default() }, &|_, _| {}))
+    let r = rt
+        .block_on(export_lerobot(&lake, &out, &LerobotOptions { fps, force: true, ..Default::default() }, &|_, _| {}))
         .unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/lerobot_open.py");
     let o = std::process::Command::new(&python)

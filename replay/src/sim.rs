@@ -778,7 +778,10 @@ pub fn simulate_with<W: Write + Seek>(
                 ctx.insert("near_structure".into(), json!(act.near_structure));
                 ctx.insert("brick_type".into(), json!(plan.steps[si].brick_type));
                 ctx.insert("brick_label".into(), json!(plan.steps[si].brick_label));
-                ctx.insert("target".into(), json!([plan.steps[si].target.x, plan.steps[si].target.y, plan.steps[si].target.z]));
+                ctx.insert(
+                    "target".into(),
+                    json!([plan.steps[si].target.x, plan.steps[si].target.y, plan.steps[si].target.z]),
+                );
                 ctx.insert("nominal_duration_s".into(), json!(act.nominal_duration_s));
                 ctx.insert("inserted".into(), json!(act.inserted));
                 ctx.insert("verified".into(), json!(a.verified));

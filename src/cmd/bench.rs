@@ -594,12 +594,11 @@ fn bench_export(a: BenchExportArgs) -> anyhow::Result<ExitCode> {
     let ours_s = times[times.len() / 2];
     let ours = r.frames as f64 / ours_s;
     println!(
-        "lake: {} runs → {} atomic episodes, {} frames at {} fps (state {} + action dims), {:.1} MB",
+        "lake: {} runs → {} atomic episodes, {} frames at {} fps (both arms: joints + wrench → state, targets → action), {:.1} MB",
         a.runs,
         r.episodes,
         r.frames,
         a.fps,
-        "joints+wrench",
         r.bytes as f64 / 1e6
     );
     println!("{:<44} {:>9} {:>9} {:>12}", "path", "frames", "seconds", "frames/s");
