@@ -484,6 +484,10 @@ fn episode_stats(f: &Frames, from: usize, to: usize, sdim: usize, adim: usize) -
     ]
 }
 
+/// One feature's per-episode stats columns: (name, kind, the float stats in [`STAT_FLOATS`]
+/// order, count).
+type StatColumns = (String, Kind, Vec<ListBuilder<Float64Builder>>, ListBuilder<Int64Builder>);
+
 /// The episodes-table rows being collected (one parquet file, `meta/episodes/chunk-000/file-000`).
 struct EpisodeRows {
     episode_index: Int64Builder,
@@ -494,7 +498,7 @@ struct EpisodeRows {
     from: Int64Builder,
     to: Int64Builder,
     /// Per stats feature: min, max, mean, std, count, quantiles.
-    stats: Vec<(String, Kind, Vec<ListBuilder<Float64Builder>>, ListBuilder<Int64Builder>)>,
+    stats: Vec<StatColumns>,
     meta_chunk: Int64Builder,
     meta_file: Int64Builder,
     split: StringBuilder,

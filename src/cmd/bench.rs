@@ -90,6 +90,10 @@ pub struct BenchIngestArgs {
     /// Run the Python baseline on only the first N files (it is slow; MB/s are compared).
     #[arg(long)]
     pub python_files: Option<usize>,
+    /// `ingest --buffer-rows` for (b): rows buffered before a write (less: lower peak RSS, more
+    /// and smaller Parquet files).
+    #[arg(long, default_value_t = ingest::IngestOptions::default().max_buffered_rows)]
+    pub buffer_rows: usize,
 }
 
 /// Arguments of `bench simulate`.
@@ -332,10 +336,9 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
     let b = bar("ingest");
     let t = Instant::now();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let opts = ingest::IngestOptions { max_buffered_rows: a.buffer_rows, ..Default::default() };
     let reports =
-        rt.block_on(ingest::ingest(&lake.display().to_string(), &files, &ingest::IngestOptions::default(), &|p| {
-            b.set_position(p.bytes_done)
-        }))?;
+        rt.block_on(ingest::ingest(&lake.display().to_string(), &files, &opts, &|p| b.set_position(p.bytes_done)))?;
     let ing_s = t.elapsed().as_secs_f64();
     b.finish_and_clear();
     let ing_rss = ingest::bench::peak_rss();
@@ -362,7 +365,7 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
     row("(a) raw decode", raw_s, raw.bytes, raw.messages, rss(raw_rss));
     row(&format!("(a) raw decode, {threads} threads"), raw_par_s, raw_par.bytes, raw_par.messages, "-".into());
     row(&format!("(b) skillbase ingest, {threads} thr"), ing_s, total, raw.messages, rss(ing_rss));
-    println!("  {rows} rows into {}", lake.display());
+    println!("  {rows} rows into {} (--buffer-rows {})", lake.display(), a.buffer_rows);
     println!(
         "ingest / raw decode throughput: {:.2}x against one thread (target >= 0.5x), {:.2}x against {threads} threads",
         raw_s / ing_s,
