@@ -3,11 +3,12 @@
 //! frame time, frames are spaced exactly 1/fps, the labels match the logged outcomes; and the real
 //! `lerobot` package opens the result (SKILLBASE_LEROBOT_PYTHON; CI sets it, see .ci/run).
 
+mod common;
+
 use datasets::lerobot::{export_lerobot, EpisodeLevel, LerobotOptions, RobotSelection};
 use deltalake::arrow::array::{Array, AsArray, RecordBatch};
 use deltalake::arrow::datatypes::{Float32Type, Int64Type};
 use deltalake::parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use schema::format::{bundled_design, bundled_graph};
 use schema::log::{ChannelKind, InvocationEnd, JointCommand, JointStates, Outcome, Wrench};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -82,27 +83,6 @@ fn read_logs(files: &[PathBuf]) -> Logged {
     out
 }
 
-fn simulate(dir: &Path) -> Vec<PathBuf> {
-    let (graph, cell) = bundled_graph();
-    let mut world = replay::WorldConfig::default_world();
-    world.signal_rate_hz = 20;
-    let mut files = vec![];
-    for name in ["tower", "hanger"] {
-        let d = bundled_design(name, &cell.library).unwrap();
-        let (plan, _) =
-            planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
-                .unwrap();
-        for k in 0..3u32 {
-            let p = dir.join(format!("{name}-{k}.mcap"));
-            let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
-            let spec = replay::RunSpec { seed: 70 + u64::from(k), run_index: k, mode: replay::Mode::Tpg };
-            replay::simulate(f, &graph, &d, &plan, &world, &spec).unwrap();
-            files.push(p);
-        }
-    }
-    files
-}
-
 fn read_parquet(p: &Path) -> Vec<RecordBatch> {
     let r = ParquetRecordBatchReaderBuilder::try_new(std::fs::File::open(p).unwrap()).unwrap().build().unwrap();
     r.map(|b| b.unwrap()).collect()
@@ -161,7 +141,7 @@ fn lerobot_python() -> Option<String> {
 #[test]
 fn lerobot_export_reproduces_the_logged_signals_and_labels() {
     let tmp = tempfile::tempdir().unwrap();
-    let files = simulate(tmp.path());
+    let files = common::simulate_runs(tmp.path(), &["tower", "hanger"], 3, 20, 70);
     let logged = read_logs(&files);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
     let lake = tmp.path().join("lake").display().to_string();

@@ -1,10 +1,11 @@
 //! `export segments` against the MCAP sources: every ended invocation is one row, with the
 //! outcome label, failure mode and failed conditions the log recorded.
 
+mod common;
+
 use deltalake::arrow::array::{Array, AsArray};
 use deltalake::arrow::datatypes::Int64Type;
 use deltalake::parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use schema::format::{bundled_design, bundled_graph};
 use schema::log::{ChannelKind, InvocationEnd, Outcome};
 use std::collections::BTreeMap;
 
@@ -14,23 +15,7 @@ type Logged = (bool, Option<String>, Vec<String>);
 #[test]
 fn segments_match_the_logged_invocations() {
     let tmp = tempfile::tempdir().unwrap();
-    let (graph, cell) = bundled_graph();
-    let mut world = replay::WorldConfig::default_world();
-    world.signal_rate_hz = 5;
-    let mut files = vec![];
-    for name in ["tower", "hanger"] {
-        let d = bundled_design(name, &cell.library).unwrap();
-        let (plan, _) =
-            planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
-                .unwrap();
-        for k in 0..6u32 {
-            let p = tmp.path().join(format!("{name}-{k}.mcap"));
-            let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
-            let spec = replay::RunSpec { seed: 40 + u64::from(k), run_index: k, mode: replay::Mode::Tpg };
-            replay::simulate(f, &graph, &d, &plan, &world, &spec).unwrap();
-            files.push(p);
-        }
-    }
+    let files = common::simulate_runs(tmp.path(), &["tower", "hanger"], 6, 5, 40);
     // what the logs say: (run, invocation) → (success, failure mode, failed conditions)
     let mut logged: BTreeMap<(String, i64), Logged> = BTreeMap::new();
     for p in &files {
