@@ -9,7 +9,6 @@ use deltalake::parquet::file::properties::{EnabledStatistics, WriterProperties};
 use deltalake::protocol::SaveMode;
 use deltalake::DeltaTable;
 use schema::tables::{self, Table};
-use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -66,9 +65,6 @@ pub struct Lake {
     pub url: url::Url,
     /// The local directory, for local lakes.
     pub local: Option<PathBuf>,
-    /// Tables this handle has written, with the state their last write returned: the next
-    /// append continues from it instead of reopening the table and replaying its whole log.
-    written: Arc<std::sync::Mutex<HashMap<&'static str, DeltaTable>>>,
 }
 
 fn delta(table: &str) -> impl FnOnce(deltalake::DeltaTableError) -> LakeError + '_ {
@@ -89,14 +85,14 @@ impl Lake {
             if let Some(p) = &local {
                 std::fs::create_dir_all(p).map_err(|e| LakeError::Location(format!("{}: {e}", p.display())))?;
             }
-            return Ok(Lake { url, local, written: Default::default() });
+            return Ok(Lake { url, local });
         }
         let p = PathBuf::from(location);
         std::fs::create_dir_all(&p).map_err(|e| LakeError::Location(format!("{location}: {e}")))?;
         let abs = p.canonicalize().map_err(|e| LakeError::Location(format!("{location}: {e}")))?;
         let url = url::Url::from_directory_path(&abs)
             .map_err(|_| LakeError::Location(format!("{location}: not a directory path")))?;
-        Ok(Lake { url, local: Some(abs), written: Default::default() })
+        Ok(Lake { url, local: Some(abs) })
     }
 
     /// URL of a table.
@@ -140,20 +136,14 @@ impl Lake {
         if batches.iter().all(|b| b.num_rows() == 0) {
             return Ok(());
         }
-        let cached = self.written.lock().expect("table cache").remove(t.name);
-        let table = match cached {
-            Some(tb) => tb,
-            None => self.table(t).await?,
-        };
-        // a commit of another process in between is resolved by delta-rs' conflict checker
-        let table = table
+        let table = self.table(t).await?;
+        table
             .write(batches)
             .with_save_mode(SaveMode::Append)
             .with_partition_columns(t.partition_by.iter().copied())
             .with_writer_properties(writer_properties())
             .await
             .map_err(delta(t.name))?;
-        self.written.lock().expect("table cache").insert(t.name, table);
         Ok(())
     }
 
@@ -194,7 +184,6 @@ impl Lake {
         if shas.is_empty() {
             return Ok(());
         }
-        self.written.lock().expect("table cache").remove(t.name);
         let table = self.table(t).await?;
         let list = shas
             .iter()
@@ -221,7 +210,6 @@ impl Lake {
     /// Rewrites a table's small Parquet files into files of about `target_bytes` (one commit;
     /// readers see the same rows before and after). Returns (files removed, files added).
     pub async fn compact(&self, t: &Table, target_bytes: u64) -> Result<(u64, u64), LakeError> {
-        self.written.lock().expect("table cache").remove(t.name);
         let table = self.table(t).await?;
         let (_, m) = table
             .optimize()
