@@ -417,19 +417,7 @@ fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow:
     let _ = std::fs::remove_dir_all(&a.dir);
     let logs = a.dir.join("seed-logs");
     std::fs::create_dir_all(&logs)?;
-    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let world = replay::WorldConfig::default_world();
-    let mut files = vec![];
-    for (i, name) in load::bundled_design_names().iter().cycle().take(12).enumerate() {
-        let d = schema::format::bundled_design(name, &bundled.cell.library).expect("bundled design");
-        let (p, _) = plan(&bundled.graph, &bundled.cell, &d, &StaticCostModel::default(), &PlannerOptions::default())
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let path = logs.join(format!("{name}-{i:02}.mcap"));
-        let w = std::io::BufWriter::new(std::fs::File::create(&path)?);
-        let spec = replay::RunSpec { seed: i as u64, run_index: i as u32, mode: replay::Mode::Tpg };
-        replay::simulate(w, &bundled.graph, &d, &p, &world, &spec)?;
-        files.push(path);
-    }
+    let files = simulate_bundled_runs(&logs, 12)?;
     let l = lake.display().to_string();
     rt.block_on(ingest::ingest(&l, &files, &ingest::IngestOptions::default(), &|_| {}))?;
     let bar = indicatif::ProgressBar::new(a.invocations);
@@ -532,6 +520,32 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Simulates `n` TPG runs of the bundled designs in turn (seed = run index) into `logs`.
+fn simulate_bundled_runs(logs: &std::path::Path, n: usize) -> anyhow::Result<Vec<PathBuf>> {
+    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let world = replay::WorldConfig::default_world();
+    let bar = indicatif::ProgressBar::new(n as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("simulating runs [{bar:30}] {pos}/{len} {elapsed_precise}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let mut files = vec![];
+    for (i, name) in load::bundled_design_names().iter().cycle().take(n).enumerate() {
+        let d = schema::format::bundled_design(name, &bundled.cell.library).expect("bundled design");
+        let (p, _) = plan(&bundled.graph, &bundled.cell, &d, &StaticCostModel::default(), &PlannerOptions::default())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let path = logs.join(format!("{name}-{i:03}.mcap"));
+        let w = std::io::BufWriter::new(std::fs::File::create(&path)?);
+        let spec = replay::RunSpec { seed: i as u64, run_index: i as u32, mode: replay::Mode::Tpg };
+        replay::simulate(w, &bundled.graph, &d, &p, &world, &spec)?;
+        files.push(path);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(files)
+}
+
 /// Builds (or finds) the bench export lake: `runs` simulated runs of the bundled designs.
 fn bench_export_lake(a: &BenchExportArgs, rt: &tokio::runtime::Runtime) -> anyhow::Result<PathBuf> {
     let lake = a.dir.join("lake");
@@ -546,27 +560,7 @@ fn bench_export_lake(a: &BenchExportArgs, rt: &tokio::runtime::Runtime) -> anyho
     let _ = std::fs::remove_dir_all(&a.dir);
     let logs = a.dir.join("logs");
     std::fs::create_dir_all(&logs)?;
-    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let world = replay::WorldConfig::default_world();
-    let bar = indicatif::ProgressBar::new(u64::from(a.runs));
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("simulating runs [{bar:30}] {pos}/{len} {elapsed_precise}")
-            .unwrap()
-            .progress_chars("=> "),
-    );
-    let mut files = vec![];
-    for (i, name) in load::bundled_design_names().iter().cycle().take(a.runs as usize).enumerate() {
-        let d = schema::format::bundled_design(name, &bundled.cell.library).expect("bundled design");
-        let (p, _) = plan(&bundled.graph, &bundled.cell, &d, &StaticCostModel::default(), &PlannerOptions::default())
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let path = logs.join(format!("{name}-{i:03}.mcap"));
-        let w = std::io::BufWriter::new(std::fs::File::create(&path)?);
-        let spec = replay::RunSpec { seed: i as u64, run_index: i as u32, mode: replay::Mode::Tpg };
-        replay::simulate(w, &bundled.graph, &d, &p, &world, &spec)?;
-        files.push(path);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
+    let files = simulate_bundled_runs(&logs, a.runs as usize)?;
     let l = lake.display().to_string();
     rt.block_on(ingest::ingest(&l, &files, &ingest::IngestOptions::default(), &|_| {}))?;
     std::fs::write(&manifest, serde_json::to_vec(&want)?)?;
