@@ -11,7 +11,23 @@ use std::process::ExitCode;
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// mimalloc's `purge_delay` option (`mi_option_purge_delay` in mimalloc 3's `mimalloc.h`; the
+/// Rust bindings name no constant for it).
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
+/// Returns freed memory to the OS at once instead of after mimalloc's default 10 ms (100 ms for
+/// arenas): ingest frees a Parquet write's buffers while the next decode allocates, and the delay
+/// kept both resident (peak RSS of `bench ingest` ~580 → ~430 MiB). `MIMALLOC_PURGE_DELAY` in the
+/// environment still wins.
+fn tune_allocator() {
+    if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
+        // SAFETY: sets a plain integer option; mimalloc reads it on its next purge.
+        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 0) };
+    }
+}
+
 fn main() -> ExitCode {
+    tune_allocator();
     let cli = cmd::Cli::parse();
     match cmd::run(cli) {
         Ok(code) => code,

@@ -7,6 +7,7 @@ use deltalake::kernel::StructType;
 use deltalake::parquet::basic::{Compression, ZstdLevel};
 use deltalake::parquet::file::properties::{EnabledStatistics, WriterProperties};
 use deltalake::protocol::SaveMode;
+use deltalake::writer::{DeltaWriter, RecordBatchWriter};
 use deltalake::DeltaTable;
 use schema::tables::{self, Table};
 use std::path::PathBuf;
@@ -46,6 +47,9 @@ fn writer_properties() -> WriterProperties {
         .set_max_row_group_row_count(Some(64 * 1024))
         .build()
 }
+
+/// Parquet files of one append roll over at this size (bytes).
+pub const TARGET_FILE_BYTES: u64 = 128 * 1024 * 1024;
 
 /// Size of one table.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -131,19 +135,25 @@ impl Lake {
         Ok(table)
     }
 
-    /// Appends batches to a table in one Delta commit (zstd Parquet with page statistics).
+    /// Appends batches to a table in one Delta commit (zstd Parquet with page statistics). The
+    /// batches stream through delta-rs' `RecordBatchWriter` (one file per date partition, rolled
+    /// at [`TARGET_FILE_BYTES`]) instead of a DataFusion write plan: the same files and commit,
+    /// without planning and buffering a write per call.
     pub async fn append(&self, t: &Table, batches: Vec<RecordBatch>) -> Result<(), LakeError> {
         if batches.iter().all(|b| b.num_rows() == 0) {
             return Ok(());
         }
-        let table = self.table(t).await?;
-        table
-            .write(batches)
-            .with_save_mode(SaveMode::Append)
-            .with_partition_columns(t.partition_by.iter().copied())
+        let mut table = self.table(t).await?;
+        let mut w = RecordBatchWriter::for_table(&table)
+            .map_err(delta(t.name))?
             .with_writer_properties(writer_properties())
-            .await
-            .map_err(delta(t.name))?;
+            .with_target_file_size(TARGET_FILE_BYTES);
+        for b in batches {
+            if b.num_rows() > 0 {
+                w.write(b).await.map_err(delta(t.name))?;
+            }
+        }
+        w.flush_and_commit(&mut table).await.map_err(delta(t.name))?;
         Ok(())
     }
 
