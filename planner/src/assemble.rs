@@ -6,10 +6,37 @@ use crate::problem::Problem;
 use crate::search::SearchResult;
 use schema::plan::{BrickSource, Plan, PlanAction, PlanStep, PLAN_FORMAT, PLAN_VERSION};
 use sha2::{Digest, Sha256};
+use std::collections::BTreeSet;
 
-/// Builds the plan of `result`; `verify` inserts DetectPick/DetectPlace after Pick/Place-*
-/// actions whose p_fail exceeds the threshold.
-pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda: f64, verify: Option<f64>) -> Plan {
+/// Which actions get a perception check: those whose probability of an unnoticed failure exceeds
+/// `threshold`, except the ones in `skip`.
+#[derive(Debug, Clone, Default)]
+pub struct Verify {
+    /// Check where an unnoticed failure is likelier than this.
+    pub threshold: f64,
+    /// Checked actions, as (step index, index in the meta skill), left without their check.
+    pub skip: BTreeSet<(u32, usize)>,
+}
+
+/// A perception check the plan holds: the action it verifies and what it protects against.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckInfo {
+    /// The checked action as (step index, index in the meta skill).
+    pub key: (u32, usize),
+    /// Probability that the checked action fails unnoticed without the check.
+    pub p_undetected: f64,
+}
+
+/// Builds the plan of `result` and lists its checks; `verify` inserts DetectPick/DetectPlace/
+/// DetectSupport after the Pick/Place-*/Handover/Support-* actions it selects.
+pub fn assemble(
+    p: &Problem,
+    result: &SearchResult,
+    cost: &dyn CostModel,
+    lambda: f64,
+    verify: Option<&Verify>,
+) -> (Plan, Vec<CheckInfo>) {
+    let mut checks = vec![];
     let mut steps = vec![];
     let mut actions: Vec<PlanAction> = vec![];
     let mut station_serial = vec![0u32; p.bricks.len()];
@@ -70,7 +97,7 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
                 "Support-Top" | "Support-Bottom" => Some("DetectSupport"),
                 _ => None,
             };
-            if let (Some(th), Some(check)) = (verify, check) {
+            if let (Some(v), Some(check)) = (verify, check) {
                 let actx = SkillContext {
                     skill: &a.skill,
                     meta_skill: &g.meta,
@@ -86,7 +113,10 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
                     goal: &a.goal,
                     near_structure: a.near_structure,
                 };
-                if cost.p_undetected(&actx) > th && p.graph.skill(check).is_some() {
+                let p_und = cost.p_undetected(&actx);
+                let key = (info.index, a.index_in_meta);
+                if p_und > v.threshold && !v.skip.contains(&key) && p.graph.skill(check).is_some() {
+                    checks.push(CheckInfo { key, p_undetected: p_und });
                     let policy =
                         p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
                     let ctx = SkillContext { skill: check, policy: &policy, goal: "inspect", ..actx.clone() };
@@ -149,7 +179,7 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
         skill_graph_hash: p.graph.content_hash(),
         cost_model: cost.name(),
         lambda,
-        verify_threshold: verify,
+        verify_threshold: verify.map(|v| v.threshold),
         steps,
         actions,
         tpg: None,
@@ -157,5 +187,5 @@ pub fn assemble(p: &Problem, result: &SearchResult, cost: &dyn CostModel, lambda
     };
     let digest = Sha256::digest(serde_json::to_vec(&plan).expect("plan serializes"));
     plan.plan_id = format!("plan-{}-{}", plan.design, &hex::encode(digest)[..12]);
-    plan
+    (plan, checks)
 }

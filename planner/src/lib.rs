@@ -35,8 +35,9 @@ pub struct PlannerOptions {
     /// Insert perception checks after Pick/Place-*/Handover whose probability of an unnoticed
     /// failure exceeds this (off when None).
     pub verify_threshold: Option<f64>,
-    /// At most this fraction of makespan (TPG) for the inserted checks: the threshold is raised
-    /// (×1.25 at a time) until the checks fit, so the least valuable go first (None: no limit).
+    /// At most this fraction of makespan (TPG) for the inserted checks: checks are dropped least
+    /// valuable (lowest probability of an unnoticed failure) first, keeping those whose removal
+    /// would not shorten the makespan (off the critical path), until the plan fits (None: no limit).
     pub verify_budget: Option<f64>,
 }
 
@@ -71,18 +72,40 @@ pub fn plan(
     let t1 = std::time::Instant::now();
     let result = search::search(&problem, &opts.search)?;
     let t2 = std::time::Instant::now();
-    let build = |verify: Option<f64>| {
-        let mut p = assemble::assemble(&problem, &result, cost, opts.search.lambda, verify);
+    let build = |verify: Option<&assemble::Verify>| {
+        let (mut p, checks) = assemble::assemble(&problem, &result, cost, opts.search.lambda, verify);
         p.tpg = Some(tpg::build(&p, graph, &cell.library));
-        p
+        (p, checks)
     };
     let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
-    let mut plan = build(opts.verify_threshold);
-    if let (Some(mut th), Some(budget)) = (opts.verify_threshold, opts.verify_budget) {
-        let limit = makespan(&build(None)) * (1.0 + budget.max(0.0));
-        while makespan(&plan) > limit + 1e-9 && plan.actions.iter().any(|a| a.inserted) && th < 1.0 {
-            th = (th * 1.25).max(1e-6);
-            plan = build(Some(th));
+    let mut verify = opts.verify_threshold.map(|threshold| assemble::Verify { threshold, ..Default::default() });
+    let (mut plan, checks) = build(verify.as_ref());
+    if let (Some(v), Some(budget)) = (verify.as_mut(), opts.verify_budget) {
+        let limit = makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9;
+        // least valuable first; a check whose removal does not shorten the makespan (it is off
+        // the critical path) costs nothing and stays
+        let mut order = checks;
+        order.sort_by(|a, b| a.p_undetected.total_cmp(&b.p_undetected).then(a.key.cmp(&b.key)));
+        for c in &order {
+            if makespan(&plan) <= limit {
+                break;
+            }
+            v.skip.insert(c.key);
+            let (candidate, _) = build(Some(v));
+            if makespan(&candidate) < makespan(&plan) - 1e-9 {
+                plan = candidate;
+            } else {
+                v.skip.remove(&c.key);
+            }
+        }
+        // checks that only cost time together: drop the least valuable until the plan fits
+        for c in &order {
+            if makespan(&plan) <= limit {
+                break;
+            }
+            if v.skip.insert(c.key) {
+                plan = build(Some(v)).0;
+            }
         }
     }
     Ok((

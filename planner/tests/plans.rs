@@ -322,7 +322,7 @@ fn verification_hook_inserts_checks_only_above_threshold() {
     assert!(ms(&capped) <= ms(&base) * (1.0 + budget) + 1e-9, "{} vs {}", ms(&capped), ms(&base));
     assert!(kept.len() < all);
     assert!(kept.iter().all(|a| a.skill == "DetectPick"), "the riskier picks keep their checks first");
-    assert!(capped.verify_threshold.unwrap() > 0.005, "the plan records the raised threshold");
+    assert_eq!(capped.verify_threshold, Some(0.005), "the plan records the threshold its checks passed");
 }
 
 fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {

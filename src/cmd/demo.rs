@@ -57,8 +57,8 @@ pub struct DemoArgs {
     /// Signal rate of the simulated logs (Hz; the evaluators do not need more).
     #[arg(long, default_value_t = 20)]
     pub signal_hz: u32,
-    /// Cap the makespan the improved plans' perception checks may add (fraction, e.g. 0.15;
-    /// default: no cap — checks wherever an unnoticed failure is likelier than 0.5%).
+    /// Cap on the makespan the improved plans' perception checks may add (fraction; default 0.15;
+    /// a large value such as 10 puts a check wherever an unnoticed failure is likelier than 0.5%).
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
     /// Parallel simulation workers (default: the number of cores).
@@ -179,8 +179,8 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 None => &static_cost,
             };
             let mut opts = planner_options(ev.as_ref());
-            if ev.is_some() {
-                opts.verify_budget = a.verify_budget;
+            if let (Some(_), Some(b)) = (&ev, a.verify_budget) {
+                opts.verify_budget = Some(b);
             }
             let (plan, _) = planner::plan(&d.loaded.graph, &d.loaded.cell, &d.design, cost, &opts)
                 .map_err(|e| anyhow::anyhow!("planning {}: {e}", d.name))?;

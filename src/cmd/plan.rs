@@ -31,8 +31,8 @@ pub struct PlanArgs {
     /// (default with --evaluators: 0.005, applied to the probability that a failure goes unnoticed; without: no checks).
     #[arg(long, value_name = "P")]
     pub verify_threshold: Option<f64>,
-    /// Most makespan the inserted checks may add, as a fraction (e.g. 0.15; default: no limit): the
-    /// check threshold rises until they fit, the least valuable go first.
+    /// Most makespan the inserted checks may add, as a fraction (default with --evaluators: 0.15;
+    /// without: no limit): the least valuable checks go first, those off the critical path stay.
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
     /// Plan with fitted evaluators (a registry, which uses its current version, or a version directory):
@@ -68,7 +68,7 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
             ..Default::default()
         },
         verify_threshold: a.verify_threshold.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_THRESHOLD)),
-        verify_budget: a.verify_budget,
+        verify_budget: a.verify_budget.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_BUDGET)),
     };
     let static_cost = StaticCostModel::default();
     let cost: &dyn planner::CostModel = match &ev {

@@ -156,16 +156,20 @@ pub fn bandit_kind(s: &str) -> BanditKind {
 
 /// Default perception-check threshold (on the probability of an unnoticed failure) when planning with evaluators.
 pub const DEFAULT_VERIFY_THRESHOLD: f64 = 0.005;
+/// Default cap on the makespan the checks add when planning with evaluators (fraction).
+pub const DEFAULT_VERIFY_BUDGET: f64 = 0.15;
 /// Storage bricks tried per robot assignment when planning with evaluators (so wear can matter).
 pub const EVALUATOR_BRICKS_PER_ASSIGNMENT: usize = 3;
 
 /// Planner options for planning with (or without) evaluators: checks above
-/// [`DEFAULT_VERIFY_THRESHOLD`] and several bricks per assignment with them, the defaults without.
+/// [`DEFAULT_VERIFY_THRESHOLD`] within [`DEFAULT_VERIFY_BUDGET`] and several bricks per assignment
+/// with them, the defaults without.
 pub fn planner_options(ev: Option<&Evaluators>) -> planner::PlannerOptions {
     let mut o = planner::PlannerOptions::default();
     if ev.is_some() {
         o.search.bricks_per_assignment = EVALUATOR_BRICKS_PER_ASSIGNMENT;
         o.verify_threshold = Some(DEFAULT_VERIFY_THRESHOLD);
+        o.verify_budget = Some(DEFAULT_VERIFY_BUDGET);
     }
     o
 }
