@@ -15,19 +15,25 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 /// Rust bindings name no constant for it).
 const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
-/// Returns freed memory to the OS at once instead of after mimalloc's default 10 ms (100 ms for
-/// arenas): ingest frees a Parquet write's buffers while the next decode allocates, and the delay
-/// kept both resident (peak RSS of `bench ingest` ~580 → ~430 MiB). `MIMALLOC_PURGE_DELAY` in the
-/// environment still wins.
-fn tune_allocator() {
+/// Keeps peak memory down (`bench ingest`: ~570 → ~390 MiB): transparent huge pages off for
+/// this process (mimalloc is also built with `no_thp`; with them memory was faulted in 2 MiB at
+/// a time and ~15% of ingest's time went to zeroing pages), and freed memory returned to the OS
+/// after 10 ms instead of mimalloc's default 1 s, during which a flushed Parquet write's buffers
+/// stayed resident next to the next batch. `MIMALLOC_PURGE_DELAY` in the environment still wins.
+fn tune_memory() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: prctl(PR_SET_THP_DISABLE) takes integer arguments and only sets a process flag.
+    unsafe {
+        libc::prctl(libc::PR_SET_THP_DISABLE, 1, 0, 0, 0);
+    }
     if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
         // SAFETY: sets a plain integer option; mimalloc reads it on its next purge.
-        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 0) };
+        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 10) };
     }
 }
 
 fn main() -> ExitCode {
-    tune_allocator();
+    tune_memory();
     let cli = cmd::Cli::parse();
     match cmd::run(cli) {
         Ok(code) => code,
