@@ -36,8 +36,9 @@ pub struct PlannerOptions {
     /// failure exceeds this (off when None).
     pub verify_threshold: Option<f64>,
     /// At most this fraction of makespan (TPG) for the inserted checks: checks are dropped least
-    /// valuable (lowest probability of an unnoticed failure) first, keeping those whose removal
-    /// would not shorten the makespan (off the critical path), until the plan fits (None: no limit).
+    /// valuable per second first (probability of an unnoticed failure over the makespan the check
+    /// adds alone), keeping those whose removal would not shorten the makespan (off the critical
+    /// path), until the plan fits (None: no limit).
     pub verify_budget: Option<f64>,
 }
 
@@ -82,10 +83,22 @@ pub fn plan(
     let (mut plan, checks) = build(verify.as_ref());
     if let (Some(v), Some(budget)) = (verify.as_mut(), opts.verify_budget) {
         let limit = makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9;
-        // least valuable first; a check whose removal does not shorten the makespan (it is off
-        // the critical path) costs nothing and stays
-        let mut order = checks;
-        order.sort_by(|a, b| a.p_undetected.total_cmp(&b.p_undetected).then(a.key.cmp(&b.key)));
+        // least value per second first: value = the unnoticed-failure probability the check
+        // removes, cost = the makespan it adds on its own; a check whose removal does not shorten
+        // the makespan (it is off the critical path) costs nothing and stays
+        let full = makespan(&plan);
+        let mut order: Vec<(assemble::CheckInfo, f64)> = checks
+            .into_iter()
+            .map(|c| {
+                v.skip.insert(c.key);
+                let saving = full - makespan(&build(Some(v)).0);
+                v.skip.remove(&c.key);
+                (c, saving)
+            })
+            .collect();
+        let per_second = |(c, saving): &(assemble::CheckInfo, f64)| c.p_undetected / saving.max(1e-9);
+        order.sort_by(|a, b| per_second(a).total_cmp(&per_second(b)).then(a.0.key.cmp(&b.0.key)));
+        let order: Vec<assemble::CheckInfo> = order.into_iter().map(|(c, _)| c).collect();
         for c in &order {
             if makespan(&plan) <= limit {
                 break;
