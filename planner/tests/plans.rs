@@ -323,6 +323,17 @@ fn verification_hook_inserts_checks_only_above_threshold() {
     assert!(kept.len() < all);
     assert!(kept.iter().all(|a| a.skill == "DetectPick"), "the riskier picks keep their checks first");
     assert_eq!(capped.verify_threshold, Some(0.005), "the plan records the threshold its checks passed");
+    // no budget at all: the plan is as fast as without checks, yet keeps the checks that run off
+    // the critical path (in hanger one arm works while the other waits for it)
+    let d = bundled_design("hanger", &cell.library).unwrap();
+    let o = |b: Option<f64>| PlannerOptions { verify_threshold: Some(0.005), verify_budget: b, ..Default::default() };
+    let (bare, _) = plan(&g, &cell, &d, &RiskyPicks, &PlannerOptions::default()).unwrap();
+    let (every, _) = plan(&g, &cell, &d, &RiskyPicks, &o(None)).unwrap();
+    let (free, _) = plan(&g, &cell, &d, &RiskyPicks, &o(Some(0.0))).unwrap();
+    let n = |p: &schema::plan::Plan| p.actions.iter().filter(|a| a.inserted).count();
+    assert!(ms(&every) > ms(&bare) + 1e-9, "checks on the critical path cost time");
+    assert!(ms(&free) <= ms(&bare) + 1e-9, "{} vs {}", ms(&free), ms(&bare));
+    assert!(n(&free) > 0 && n(&free) < n(&every), "{} of {} checks kept", n(&free), n(&every));
 }
 
 fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {
