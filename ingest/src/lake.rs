@@ -37,15 +37,25 @@ pub enum LakeError {
     Location(String),
 }
 
-/// Parquet settings of every file the lake writes: zstd, page statistics, row groups of 64 Ki
-/// rows (big enough for scans; the writer holds one row group per file in memory, unbounded it
-/// held the whole write).
-fn writer_properties() -> WriterProperties {
-    WriterProperties::builder()
+/// Parquet settings of every file the lake writes for `t`: zstd, page statistics, row groups of
+/// 64 Ki rows (big enough for scans; the writer holds one row group per file in memory,
+/// unbounded it held the whole write), and dictionary encoding only for top-level string columns
+/// (ids, names, outcomes repeat; signal floats and timestamps almost never do, and trying a
+/// dictionary on them cost ~5% of ingest time in the Parquet interner).
+fn writer_properties(t: &Table) -> WriterProperties {
+    use deltalake::arrow::datatypes::DataType;
+    use deltalake::parquet::schema::types::ColumnPath;
+    let mut b = WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::default()))
         .set_statistics_enabled(EnabledStatistics::Page)
         .set_max_row_group_row_count(Some(64 * 1024))
-        .build()
+        .set_dictionary_enabled(false);
+    for f in t.arrow_schema().fields() {
+        if matches!(f.data_type(), DataType::Utf8 | DataType::LargeUtf8 | DataType::Utf8View) {
+            b = b.set_column_dictionary_enabled(ColumnPath::from(f.name().as_str()), true);
+        }
+    }
+    b.build()
 }
 
 /// Parquet files of one append roll over at this size (bytes).
@@ -146,7 +156,7 @@ impl Lake {
         let mut table = self.table(t).await?;
         let mut w = RecordBatchWriter::for_table(&table)
             .map_err(delta(t.name))?
-            .with_writer_properties(writer_properties())
+            .with_writer_properties(writer_properties(t))
             .with_target_file_size(TARGET_FILE_BYTES);
         for b in batches {
             if b.num_rows() > 0 {
@@ -224,7 +234,7 @@ impl Lake {
         let (_, m) = table
             .optimize()
             .with_target_size(std::num::NonZeroU64::new(target_bytes.max(1)).expect("positive"))
-            .with_writer_properties(writer_properties())
+            .with_writer_properties(writer_properties(t))
             .await
             .map_err(delta(t.name))?;
         Ok((m.num_files_removed, m.num_files_added))
