@@ -39,9 +39,9 @@ pub enum LakeError {
 
 /// Parquet settings of every file the lake writes for `t`: zstd, page statistics, row groups of
 /// 64 Ki rows (big enough for scans; the writer holds one row group per file in memory,
-/// unbounded it held the whole write), and dictionary encoding only for top-level string columns
-/// (ids, names, outcomes repeat; signal floats and timestamps almost never do, and trying a
-/// dictionary on them cost ~5% of ingest time in the Parquet interner).
+/// unbounded it held the whole write), and dictionary encoding only for top-level string and
+/// binary columns (ids, names, outcomes, foreign schemas repeat; signal floats and timestamps
+/// almost never do, and trying a dictionary on them cost ~5% of ingest time in the interner).
 fn writer_properties(t: &Table) -> WriterProperties {
     use deltalake::arrow::datatypes::DataType;
     use deltalake::parquet::schema::types::ColumnPath;
@@ -51,7 +51,10 @@ fn writer_properties(t: &Table) -> WriterProperties {
         .set_max_row_group_row_count(Some(64 * 1024))
         .set_dictionary_enabled(false);
     for f in t.arrow_schema().fields() {
-        if matches!(f.data_type(), DataType::Utf8 | DataType::LargeUtf8 | DataType::Utf8View) {
+        if matches!(
+            f.data_type(),
+            DataType::Utf8 | DataType::LargeUtf8 | DataType::Utf8View | DataType::Binary | DataType::LargeBinary
+        ) {
             b = b.set_column_dictionary_enabled(ColumnPath::from(f.name().as_str()), true);
         }
     }
