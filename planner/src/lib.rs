@@ -81,8 +81,8 @@ pub fn plan(
     let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
     let mut verify = opts.verify_threshold.map(|threshold| assemble::Verify { threshold, ..Default::default() });
     let (mut plan, checks) = build(verify.as_ref());
-    if let (Some(v), Some(budget)) = (verify.as_mut(), opts.verify_budget) {
-        let limit = makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9;
+    let limit = opts.verify_budget.map(|budget| makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9);
+    if let (Some(v), Some(limit)) = (verify.as_mut(), limit.filter(|l| makespan(&plan) > *l)) {
         // least value per second first: value = the unnoticed-failure probability the check
         // removes, cost = the makespan it adds on its own; a check whose removal does not shorten
         // the makespan (it is off the critical path) costs nothing and stays
