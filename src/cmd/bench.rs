@@ -3,7 +3,7 @@
 use clap::{Args, Subcommand};
 use planner::{plan, PlannerOptions, StaticCostModel};
 use schema::load::{self, InputSpec};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -408,13 +408,10 @@ fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow:
     let want = serde_json::json!({
         "invocations": a.invocations, "signal_rows": a.signal_rows, "software_version": env!("CARGO_PKG_VERSION")
     });
-    if std::fs::read(&manifest).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        == Some(want.clone())
-    {
+    if reuse_bench_lake(&a.dir, &want) {
         eprintln!("reusing the bench lake {}", lake.display());
         return Ok(lake);
     }
-    let _ = std::fs::remove_dir_all(&a.dir);
     let logs = a.dir.join("seed-logs");
     std::fs::create_dir_all(&logs)?;
     let files = simulate_bundled_runs(&logs, 12)?;
@@ -546,18 +543,28 @@ fn simulate_bundled_runs(logs: &std::path::Path, n: usize) -> anyhow::Result<Vec
     Ok(files)
 }
 
+/// True when `dir/manifest.json` says the lake in `dir` was built for `want`; otherwise clears
+/// `dir` for a rebuild.
+fn reuse_bench_lake(dir: &Path, want: &serde_json::Value) -> bool {
+    let manifest = dir.join("manifest.json");
+    if std::fs::read(&manifest).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok()).as_ref()
+        == Some(want)
+    {
+        return true;
+    }
+    let _ = std::fs::remove_dir_all(dir);
+    false
+}
+
 /// Builds (or finds) the bench export lake: `runs` simulated runs of the bundled designs.
 fn bench_export_lake(a: &BenchExportArgs, rt: &tokio::runtime::Runtime) -> anyhow::Result<PathBuf> {
     let lake = a.dir.join("lake");
     let manifest = a.dir.join("manifest.json");
     let want = serde_json::json!({ "runs": a.runs, "software_version": env!("CARGO_PKG_VERSION") });
-    if std::fs::read(&manifest).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        == Some(want.clone())
-    {
+    if reuse_bench_lake(&a.dir, &want) {
         eprintln!("reusing the bench lake {}", lake.display());
         return Ok(lake);
     }
-    let _ = std::fs::remove_dir_all(&a.dir);
     let logs = a.dir.join("logs");
     std::fs::create_dir_all(&logs)?;
     let files = simulate_bundled_runs(&logs, a.runs as usize)?;
