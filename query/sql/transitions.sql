@@ -3,10 +3,21 @@
 -- the meta level (the next meta skill of the run, e.g. PickAndPlace → PickAndPlace). s_j's outcome
 -- says whether the transition succeeded. An invocation that failed ends its robot's sequence
 -- (its run), so it has no successor.
-WITH ordered AS (
+--
+-- A lane is what orders a sequence: the robot for atomic invocations, the whole run for meta
+-- ones. The window runs over each run's rows ordered by level, lane and start time, and the
+-- successor counts only while it is in the same level and lane. (One window partition per run,
+-- not per run × level × lane: DataFusion's window operator pays per partition, and this is the
+-- same pairing with a third as many partitions.)
+WITH laned AS (
+  SELECT *, CASE WHEN kind = 'atomic' THEN robot ELSE '' END AS lane FROM skill_outcomes
+),
+ordered AS (
   SELECT
-    run_id, design, kind AS level, robot, invocation_id AS from_id, skill AS from_skill,
+    run_id, design, kind AS level, lane, robot, invocation_id AS from_id, skill AS from_skill,
     step_index AS from_step, outcome AS from_outcome,
+    LEAD(kind) OVER w AS to_level,
+    LEAD(lane) OVER w AS to_lane,
     LEAD(invocation_id) OVER w AS to_id,
     LEAD(skill) OVER w AS to_skill,
     LEAD(step_index) OVER w AS to_step,
@@ -14,15 +25,12 @@ WITH ordered AS (
     LEAD(failure_mode) OVER w AS to_failure_mode,
     LEAD(predicted_p_fail) OVER w AS to_predicted_p_fail,
     LEAD(start_ns) OVER w AS to_start_ns
-  FROM skill_outcomes
-  WINDOW w AS (
-    PARTITION BY run_id, kind, CASE WHEN kind = 'atomic' THEN robot ELSE '' END
-    ORDER BY start_ns, invocation_id
-  )
+  FROM laned
+  WINDOW w AS (PARTITION BY run_id ORDER BY kind, lane, start_ns, invocation_id)
 )
 SELECT
   run_id, design, level, robot, from_id, from_skill, from_step, to_id, to_skill, to_step,
   to_outcome, to_failure_mode, to_predicted_p_fail, to_start_ns,
   CASE WHEN to_outcome = 'success' THEN 1 ELSE 0 END AS to_success
 FROM ordered
-WHERE to_id IS NOT NULL AND from_outcome = 'success'
+WHERE to_id IS NOT NULL AND from_outcome = 'success' AND to_level = level AND to_lane = lane

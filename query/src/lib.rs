@@ -15,7 +15,7 @@ pub mod udf;
 
 use deltalake::datafusion::arrow::array::RecordBatch;
 use deltalake::datafusion::error::DataFusionError;
-use deltalake::datafusion::prelude::{col, lit, SessionContext};
+use deltalake::datafusion::prelude::{col, lit, SessionConfig, SessionContext};
 use deltalake::DeltaTable;
 use ingest::lake::Lake;
 use schema::tables;
@@ -141,6 +141,30 @@ async fn load(
     Ok(table)
 }
 
+/// Engine settings of every session, each overridable through its `DATAFUSION_*` environment
+/// variable (e.g. `DATAFUSION_EXECUTION_BATCH_SIZE=4096`); measured with `skillbase bench query`.
+const TUNED: &[(&str, &str)] = &[
+    // the joins here rarely prune anything (every visible row has its run), so the filters the
+    // hash joins push into the scans are pure cost: 20–30% of the analyses' time
+    ("datafusion.optimizer.enable_dynamic_filter_pushdown", "false"),
+    // a build side of up to a few million rows is collected once instead of both sides being
+    // hash-repartitioned: the signal join stops shuffling its 50 M probe rows (~20%)
+    ("datafusion.optimizer.hash_join_single_partition_threshold_rows", "4000000"),
+    ("datafusion.optimizer.hash_join_single_partition_threshold", "268435456"),
+];
+
+/// The session configuration: DataFusion's defaults, then [`TUNED`], then `DATAFUSION_*` variables.
+pub fn session_config() -> Result<SessionConfig, QueryError> {
+    let env = |e: DataFusionError| QueryError::Option(format!("DATAFUSION_* environment: {e}"));
+    let mut config = SessionConfig::from_env().map_err(env)?;
+    for (key, value) in TUNED {
+        if std::env::var_os(key.to_uppercase().replace('.', "_")).is_none() {
+            config.options_mut().set(key, value).map_err(env)?;
+        }
+    }
+    Ok(config)
+}
+
 /// Opens a session over the lake at `location` (see the crate docs).
 pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContext, QueryError> {
     // reading never creates a lake: a mistyped path is an error, not an empty lake
@@ -156,7 +180,7 @@ pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContex
         )));
     }
     let lake = Lake::open(location)?;
-    let ctx = SessionContext::new();
+    let ctx = SessionContext::new_with_config(session_config()?);
     udf::register(&ctx);
     // the commit point decides the state: a version of `files` maps to its commit time
     let (files_version, at) = match &opts.as_of {
@@ -313,4 +337,19 @@ async fn named(
 pub async fn lake_version(location: &str) -> Result<Option<u64>, QueryError> {
     let lake = Lake::open(location)?;
     Ok(lake.versions().await?.into_iter().find(|(t, _)| *t == tables::FILES.name).and_then(|(_, v)| v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sessions_carry_the_tuned_engine_settings() {
+        let config = session_config().unwrap();
+        let o = config.options();
+        // unless the environment says otherwise (it does not in the test runs)
+        assert!(!o.optimizer.enable_join_dynamic_filter_pushdown);
+        assert_eq!(o.optimizer.hash_join_single_partition_threshold_rows, 4_000_000);
+        assert_eq!(o.optimizer.hash_join_single_partition_threshold, 256 << 20);
+    }
 }
