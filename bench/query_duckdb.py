@@ -2,7 +2,8 @@
 
 Usage: python query_duckdb.py LAKE_DIR SQL_DIR SIGNAL_SQL REPEAT
 Registers every lake table as a view over its active Parquet files (Python `deltalake` lists
-them; hive partitioning gives the partition columns), the visible-row views and the views of
+them; hive partitioning gives the partition columns), the visible-row views (unfiltered where the
+registry's row counts show every row is visible, as in skillbase's session) and the views of
 SQL_DIR (skill_outcomes, transitions, bricks, arms) exactly as skillbase defines them, then times
 each stats_*.sql analysis and SIGNAL_SQL (median of REPEAT runs). The statistical functions are
 DuckDB macros: beta_mean and Wilson exact; beta_lower/beta_upper a normal approximation (they
@@ -46,8 +47,18 @@ def main(lake, sql_dir, signal_sql, repeat):
             con.execute(f"CREATE VIEW {raw} AS SELECT * FROM read_parquet([{listed}], hive_partitioning = true)")
         else:
             con.execute(f"CREATE VIEW {raw} AS SELECT NULL::VARCHAR AS file_sha256 WHERE false")
+    # as skillbase's session does: a table holding exactly the rows its visible files registered
+    # (files.rows summed over the visible files) is read without the per-row registry filter
+    expected = {}
+    for (rows,) in con.execute(f"SELECT rows FROM files WHERE sha256 IN ({VISIBLE})").fetchall():
+        for t, n in json.loads(rows).items():
+            expected[t] = expected.get(t, 0) + n
     for name in TABLES[:-1]:
-        con.execute(f"CREATE VIEW {name} AS SELECT * FROM lake_{name} WHERE file_sha256 IN ({VISIBLE})")
+        (total,) = con.execute(f"SELECT COUNT(*) FROM lake_{name}").fetchone()
+        if total == expected.get(name, 0):
+            con.execute(f"CREATE VIEW {name} AS SELECT * FROM lake_{name}")
+        else:
+            con.execute(f"CREATE VIEW {name} AS SELECT * FROM lake_{name} WHERE file_sha256 IN ({VISIBLE})")
     for view in ["skill_outcomes", "transitions", "bricks", "arms"]:
         with open(os.path.join(sql_dir, f"{view}.sql")) as f:
             con.execute(f"CREATE VIEW {view} AS {f.read()}")

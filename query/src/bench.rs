@@ -3,7 +3,8 @@
 //! Every replica copies the template runs' `runs`, `invocations` and `files` rows (and, until the
 //! signal target is reached, their `wrenches` rows) with the run id and the file sha256 suffixed
 //! by the replica number, so replicas are distinct runs with their own registered files. The
-//! rows keep their real distributions (skills, outcomes, durations, forces).
+//! rows keep their real distributions (skills, outcomes, durations, forces). A replica's `files`
+//! row counts the rows the replica really has, as ingest's would.
 
 use deltalake::datafusion::arrow::array::{Array, ArrayRef, AsArray, RecordBatch, StringArray};
 use deltalake::datafusion::arrow::compute::cast;
@@ -65,6 +66,33 @@ async fn template(lake: &Lake, t: &Table) -> Result<Vec<RecordBatch>, LakeError>
     b.iter().filter(|b| b.num_rows() > 0).map(|b| conform(t, b)).collect()
 }
 
+/// The `files` batch with each `rows` JSON cut to the tables a replica copies (`copied`).
+fn replica_rows(b: &RecordBatch, copied: &[&str]) -> RecordBatch {
+    let schema = b.schema();
+    let cols: Vec<ArrayRef> = schema
+        .fields()
+        .iter()
+        .zip(b.columns())
+        .map(|(f, c)| {
+            if f.name() != "rows" {
+                return c.clone();
+            }
+            let s = c.as_string::<i32>();
+            let out: StringArray = (0..s.len())
+                .map(|i| {
+                    let all: serde_json::Map<String, serde_json::Value> =
+                        serde_json::from_str(s.value(i)).unwrap_or_default();
+                    let kept: serde_json::Map<_, _> =
+                        all.into_iter().filter(|(t, _)| copied.contains(&t.as_str())).collect();
+                    Some(serde_json::Value::Object(kept).to_string())
+                })
+                .collect();
+            Arc::new(out) as ArrayRef
+        })
+        .collect();
+    RecordBatch::try_new(schema, cols).expect("same schema")
+}
+
 /// Replicates the lake's runs until it holds at least `invocations` invocations and
 /// `signal_rows` wrench rows; `progress` gets the invocations written so far.
 pub async fn replicate(
@@ -94,19 +122,23 @@ pub async fn replicate(
         k += 1;
         let suffix = format!("~{k:06}");
         let key = ["run_id", "file_sha256"];
+        let mut copied = vec![];
         if have.invocations < invocations {
             p_runs.extend(runs.iter().map(|b| suffixed(b, &key, &suffix)));
             p_inv.extend(inv.iter().map(|b| suffixed(b, &key, &suffix)));
-            p_files.extend(files.iter().map(|b| suffixed(b, &["sha256", "run_id", "path"], &suffix)));
+            copied.extend(["runs", "invocations"]);
             have.runs += n_runs;
             have.invocations += n_inv;
             pending += n_inv;
         }
         if have.signal_rows < signal_rows {
             p_wr.extend(wr.iter().map(|b| suffixed(b, &key, &suffix)));
+            copied.push("wrenches");
             have.signal_rows += n_wr;
             pending += n_wr;
         }
+        p_files
+            .extend(files.iter().map(|b| replica_rows(&suffixed(b, &["sha256", "run_id", "path"], &suffix), &copied)));
         if pending >= flush_rows {
             write(&lake, runs_t, inv_t, wr_t, files_t, &mut p_runs, &mut p_inv, &mut p_wr, &mut p_files).await?;
             pending = 0;

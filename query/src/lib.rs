@@ -210,8 +210,13 @@ pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContex
         let raw = if t.name == "files" { "files".to_string() } else { format!("lake_{}", t.name) };
         ctx.register_table(raw.as_str(), provider).map_err(sql_err)?;
     }
+    let clean = fully_visible(&ctx).await?;
     for t in tables::TABLES.iter().filter(|t| t.name != "files") {
-        let sql = format!("SELECT * FROM lake_{} WHERE file_sha256 IN ({})", t.name, tables::VISIBLE_FILES_SQL);
+        let sql = if clean.contains(t.name) {
+            format!("SELECT * FROM lake_{}", t.name)
+        } else {
+            format!("SELECT * FROM lake_{} WHERE file_sha256 IN ({})", t.name, tables::VISIBLE_FILES_SQL)
+        };
         let mut df = ctx.sql(&sql).await.map_err(sql_err)?;
         if t.name == "runs" {
             if let Some(d) = &opts.design {
@@ -242,6 +247,35 @@ pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContex
         ctx.register_table(*name, df.into_view()).map_err(sql_err)?;
     }
     Ok(ctx)
+}
+
+/// The tables whose every row is visible, so their views need no per-row registry filter.
+///
+/// Exact, from counts alone: the visible files' `rows` (what ingest wrote per table for each file)
+/// add up to the rows of the table's visible files; when that sum equals the table's row count
+/// (Delta statistics, no scan), no row of an unregistered, failed or superseded file is left. An
+/// interrupted batch's orphans, a replaced truncated copy not yet deleted or another ingest's
+/// uncommitted rows make the counts differ, and that table keeps the filter.
+async fn fully_visible(ctx: &SessionContext) -> Result<std::collections::BTreeSet<&'static str>, QueryError> {
+    let sql = format!("SELECT rows FROM files WHERE sha256 IN ({})", tables::VISIBLE_FILES_SQL);
+    let mut expected: std::collections::BTreeMap<String, u64> = Default::default();
+    for row in string_rows(&ctx.sql(&sql).await.map_err(sql_err)?.collect().await.map_err(sql_err)?) {
+        let counts: std::collections::BTreeMap<String, u64> =
+            row[0].as_deref().and_then(|j| serde_json::from_str(j).ok()).unwrap_or_default();
+        for (t, n) in counts {
+            *expected.entry(t).or_default() += n;
+        }
+    }
+    let mut clean = std::collections::BTreeSet::new();
+    for t in tables::TABLES.iter().filter(|t| t.name != "files") {
+        let sql = format!("SELECT COUNT(*) FROM lake_{}", t.name);
+        let batches = ctx.sql(&sql).await.map_err(sql_err)?.collect().await.map_err(sql_err)?;
+        let total = string_rows(&batches)[0][0].as_deref().and_then(|n| n.parse::<u64>().ok());
+        if total == Some(expected.get(t.name).copied().unwrap_or(0)) {
+            clean.insert(t.name);
+        }
+    }
+    Ok(clean)
 }
 
 /// True when `sql` only reads: one or more SELECT / WITH / EXPLAIN / SHOW / DESCRIBE / VALUES

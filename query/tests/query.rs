@@ -216,3 +216,52 @@ fn stats_transitions_puts_the_hidden_riskiest_transition_on_top() {
     assert!(meta[2].as_deref().unwrap().contains("Handover"), "top meta transition: {meta:?}");
     assert!(num(&atomic, 5) > 0.25, "{atomic:?}");
 }
+
+/// Rows no visible file registered — an interrupted batch's — stay out of the views, and a clean
+/// lake's views see every row (the count shortcut of `query::open` in both directions).
+#[test]
+fn rows_of_unregistered_files_stay_invisible() {
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = simulate(tmp.path(), 3);
+    let lake = tmp.path().join("lake").display().to_string();
+    let files: Vec<PathBuf> = runs.iter().map(|r| r.0.clone()).collect();
+    rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let recorded: usize = runs.iter().map(|r| ends(&r.0).len()).sum();
+    let count = |ctx: &Ctx, t: &str| num(&rows(ctx, &format!("SELECT COUNT(*) FROM {t}"))[0], 0) as usize;
+    let ctx = open(&lake, &SessionOptions::default());
+    assert_eq!(count(&ctx, "invocations"), recorded);
+    assert_eq!(count(&ctx, "lake_invocations"), recorded);
+    // an interrupted batch: the first run's rows again under an unregistered file sha256
+    let l = ingest::lake::Lake::open(&lake).unwrap();
+    let t = schema::tables::table("invocations").unwrap();
+    let sql = "SELECT * FROM invocations WHERE run_id = (SELECT MIN(run_id) FROM invocations)";
+    let orphan: Vec<_> = rt()
+        .block_on(l.query(&["invocations"], sql))
+        .unwrap()
+        .into_iter()
+        .filter(|b| b.num_rows() > 0)
+        .map(|b| {
+            let i = b.schema().index_of("file_sha256").unwrap();
+            let mut cols = b.columns().to_vec();
+            let sha: deltalake::arrow::array::StringArray = (0..b.num_rows()).map(|_| Some("0".repeat(64))).collect();
+            cols[i] = std::sync::Arc::new(sha);
+            let schema = std::sync::Arc::new(t.arrow_schema());
+            let cols = schema
+                .fields()
+                .iter()
+                .map(|f| {
+                    let c = &cols[b.schema().index_of(f.name()).unwrap()];
+                    deltalake::arrow::compute::cast(c, f.data_type()).unwrap()
+                })
+                .collect();
+            deltalake::arrow::array::RecordBatch::try_new(schema, cols).unwrap()
+        })
+        .collect();
+    let n_orphans: usize = orphan.iter().map(|b| b.num_rows()).sum();
+    assert!(n_orphans > 0);
+    rt().block_on(l.append(t, orphan)).unwrap();
+    let ctx = open(&lake, &SessionOptions::default());
+    assert_eq!(count(&ctx, "lake_invocations"), recorded + n_orphans);
+    assert_eq!(count(&ctx, "invocations"), recorded, "orphan rows must stay invisible");
+    assert_eq!(count(&ctx, "skill_outcomes"), recorded);
+}

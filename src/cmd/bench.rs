@@ -406,7 +406,7 @@ fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow:
     let lake = a.dir.join("lake");
     let manifest = a.dir.join("manifest.json");
     let want = serde_json::json!({
-        "invocations": a.invocations, "signal_rows": a.signal_rows, "software_version": env!("CARGO_PKG_VERSION")
+        "invocations": a.invocations, "replica_rows": "copied tables only", "signal_rows": a.signal_rows, "software_version": env!("CARGO_PKG_VERSION")
     });
     if reuse_bench_lake(&a.dir, &want) {
         eprintln!("reusing the bench lake {}", lake.display());
