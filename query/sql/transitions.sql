@@ -5,18 +5,18 @@
 -- (its run), so it has no successor.
 --
 -- A lane is what orders a sequence: the robot for atomic invocations, the whole run for meta
--- ones. The window runs over each run's rows ordered by level, lane and start time, and the
--- successor counts only while it is in the same level and lane. (One window partition per run,
--- not per run × level × lane: DataFusion's window operator pays per partition, and this is the
--- same pairing with a third as many partitions.)
+-- ones. The window runs over each run's rows ordered by lane and start time, and the successor
+-- counts only while it is in the same lane (the last row of a lane has none). One window
+-- partition per run, not per run × level × robot, and one LEAD per column a query uses:
+-- DataFusion's window operator pays per partition and per expression, and this is the same
+-- pairing at about half the cost.
 WITH laned AS (
-  SELECT *, CASE WHEN kind = 'atomic' THEN robot ELSE '' END AS lane FROM skill_outcomes
+  SELECT *, CASE WHEN kind = 'atomic' THEN 'atomic ' || robot ELSE 'meta' END AS lane FROM skill_outcomes
 ),
 ordered AS (
   SELECT
     run_id, design, kind AS level, lane, robot, invocation_id AS from_id, skill AS from_skill,
     step_index AS from_step, outcome AS from_outcome,
-    LEAD(kind) OVER w AS to_level,
     LEAD(lane) OVER w AS to_lane,
     LEAD(invocation_id) OVER w AS to_id,
     LEAD(skill) OVER w AS to_skill,
@@ -26,11 +26,11 @@ ordered AS (
     LEAD(predicted_p_fail) OVER w AS to_predicted_p_fail,
     LEAD(start_ns) OVER w AS to_start_ns
   FROM laned
-  WINDOW w AS (PARTITION BY run_id ORDER BY kind, lane, start_ns, invocation_id)
+  WINDOW w AS (PARTITION BY run_id ORDER BY lane, start_ns, invocation_id)
 )
 SELECT
   run_id, design, level, robot, from_id, from_skill, from_step, to_id, to_skill, to_step,
   to_outcome, to_failure_mode, to_predicted_p_fail, to_start_ns,
   CASE WHEN to_outcome = 'success' THEN 1 ELSE 0 END AS to_success
 FROM ordered
-WHERE to_id IS NOT NULL AND from_outcome = 'success' AND to_level = level AND to_lane = lane
+WHERE from_outcome = 'success' AND to_lane = lane
