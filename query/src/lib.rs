@@ -203,8 +203,9 @@ pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContex
         table
             .update_datafusion_session(&ctx.state())
             .map_err(|e| QueryError::Table { table: t.name.into(), message: e.to_string() })?;
-        // the scan settings follow the session's: no row-level Parquet filters (pushdown_filters
-        // off) — late materialization costs more than it saves on these scans (~40% of them)
+        // the scan settings follow the session's: filters skip files by Delta statistics but
+        // are not pushed into the Parquet reader (pushdown_filters off) — its row-level late
+        // materialization cost ~half the time of these scans
         let provider = table
             .table_provider()
             .with_session(std::sync::Arc::new(ctx.state()))
