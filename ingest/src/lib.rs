@@ -266,75 +266,54 @@ pub async fn ingest(
         let mut batch_reports: Vec<FileReport> = vec![];
         // the previous write runs while the next files are decoded
         let mut inflight: Option<tokio::task::JoinHandle<Result<(), LakeError>>> = None;
-        for group in chunk.chunks(workers) {
-            let group_sizes = &sizes[offset..offset + group.len()];
-            offset += group.len();
-            let decode_group = || {
-                std::thread::scope(|sc| {
-                    let handles: Vec<_> = group
-                        .iter()
-                        .zip(group_sizes)
-                        .map(|(path, &size)| {
-                            let done = &done;
-                            sc.spawn(move || read_file(path, size, done, opts.max_buffered_rows))
-                        })
-                        .collect();
-                    handles.into_iter().map(|h| h.join().expect("decode thread panicked")).collect()
-                })
-            };
-            // decoding blocks: tell a multi-threaded runtime so (a current-thread one just waits)
-            let decoded: Vec<(FileReport, Option<ReadFile>)> =
-                if tokio::runtime::Handle::current().runtime_flavor() == tokio::runtime::RuntimeFlavor::CurrentThread {
-                    decode_group()
-                } else {
-                    tokio::task::block_in_place(decode_group)
-                };
-            for (mut report, read) in decoded {
-                let size = report.size;
-                if let Some(read) = read {
-                    let name = report.path.clone();
-                    let sha = report.sha256.clone();
-                    match (&read.verdict, &read.run_id) {
-                        _ if done.contains(&sha) => {} // the same file twice in this batch
-                        (decode::Verdict::Corrupt { at, message }, _) => {
-                            report.status = FileStatus::Failed(format!("{name}: byte {at}: {message}"))
-                        }
-                        // a complete copy of a run ingested only up to a cut replaces it
-                        (decode::Verdict::Complete, Some(r)) if known_runs.get(r).is_some_and(|k| k.2) => {
-                            report.supersedes = Some(known_runs[r].1.clone());
-                            report.status = FileStatus::Ingested;
-                        }
-                        (_, Some(r)) if known_runs.contains_key(r) => {
-                            report.status = FileStatus::DuplicateRun(format!(
-                                "{name}: run {r} was already ingested from {}",
-                                known_runs[r].0
-                            ))
-                        }
-                        _ => report.status = FileStatus::Ingested,
+        let chunk_sizes = sizes[offset..offset + chunk.len()].to_vec();
+        offset += chunk.len();
+        let mut decoder = Decoder::start(chunk, chunk_sizes, &done, workers, opts.max_buffered_rows);
+        while let Some((mut report, read)) = decoder.next().await {
+            let size = report.size;
+            if let Some(read) = read {
+                let name = report.path.clone();
+                let sha = report.sha256.clone();
+                match (&read.verdict, &read.run_id) {
+                    _ if done.contains(&sha) => {} // the same file twice in this batch
+                    (decode::Verdict::Corrupt { at, message }, _) => {
+                        report.status = FileStatus::Failed(format!("{name}: byte {at}: {message}"))
                     }
-                    if report.status == FileStatus::Ingested {
-                        if let decode::Verdict::Truncated { at } = read.verdict {
-                            report.status = FileStatus::Truncated(format!(
-                                "{name}: cut off at byte {size}; ingested what the file held up to byte {at}"
-                            ));
-                        }
-                        report.rows = read.counts;
-                        if let Some(r) = &read.run_id {
-                            let truncated = matches!(read.verdict, decode::Verdict::Truncated { .. });
-                            known_runs.insert(r.clone(), (name.clone(), sha.clone(), truncated));
-                        }
-                        done.insert(sha);
-                        for (t, b) in read.spill {
-                            pending_rows += b.num_rows();
-                            pending.entry(t).or_default().push(b);
-                        }
+                    // a complete copy of a run ingested only up to a cut replaces it
+                    (decode::Verdict::Complete, Some(r)) if known_runs.get(r).is_some_and(|k| k.2) => {
+                        report.supersedes = Some(known_runs[r].1.clone());
+                        report.status = FileStatus::Ingested;
+                    }
+                    (_, Some(r)) if known_runs.contains_key(r) => {
+                        report.status = FileStatus::DuplicateRun(format!(
+                            "{name}: run {r} was already ingested from {}",
+                            known_runs[r].0
+                        ))
+                    }
+                    _ => report.status = FileStatus::Ingested,
+                }
+                if report.status == FileStatus::Ingested {
+                    if let decode::Verdict::Truncated { at } = read.verdict {
+                        report.status = FileStatus::Truncated(format!(
+                            "{name}: cut off at byte {size}; ingested what the file held up to byte {at}"
+                        ));
+                    }
+                    report.rows = read.counts;
+                    if let Some(r) = &read.run_id {
+                        let truncated = matches!(read.verdict, decode::Verdict::Truncated { .. });
+                        known_runs.insert(r.clone(), (name.clone(), sha.clone(), truncated));
+                    }
+                    done.insert(sha);
+                    for (t, b) in read.spill {
+                        pending_rows += b.num_rows();
+                        pending.entry(t).or_default().push(b);
                     }
                 }
-                batch_reports.push(report);
-                prog.files_done += 1;
-                prog.bytes_done += size;
-                progress(&prog);
             }
+            batch_reports.push(report);
+            prog.files_done += 1;
+            prog.bytes_done += size;
+            progress(&prog);
             if pending_rows >= opts.max_buffered_rows {
                 if let Some(h) = inflight.take() {
                     join(h).await?;
@@ -400,6 +379,100 @@ struct ReadFile {
     run_id: Option<String>,
     counts: BTreeMap<&'static str, usize>,
     spill: Vec<(&'static str, RecordBatch)>,
+}
+
+/// What a decode thread hands back for one file.
+type Decoded = (FileReport, Option<ReadFile>);
+
+/// Decodes a batch's files on `workers` threads and hands them out in the given order. A thread
+/// takes the next file as soon as it is free (no waiting for the slowest file of a group), and
+/// at most `workers + 1` files are decoded ahead of the consumer, so memory stays bounded.
+struct Decoder {
+    jobs: Option<std::sync::mpsc::Sender<usize>>,
+    results: tokio::sync::mpsc::UnboundedReceiver<(usize, Decoded)>,
+    held: BTreeMap<usize, Decoded>,
+    next: usize,
+    sent: usize,
+    n: usize,
+}
+
+impl Decoder {
+    /// Starts the threads on `files` (with their `sizes`), skipping the sha256s in `done`.
+    fn start(files: &[PathBuf], sizes: Vec<u64>, done: &HashSet<String>, workers: usize, max_rows: usize) -> Self {
+        let (job_tx, job_rx) = std::sync::mpsc::channel::<usize>();
+        let (res_tx, results) = tokio::sync::mpsc::unbounded_channel();
+        let job_rx = std::sync::Arc::new(std::sync::Mutex::new(job_rx));
+        let files = std::sync::Arc::new(files.to_vec());
+        let sizes = std::sync::Arc::new(sizes);
+        let done = std::sync::Arc::new(done.clone());
+        for _ in 0..workers.min(files.len()) {
+            let (job_rx, res_tx) = (job_rx.clone(), res_tx.clone());
+            let (files, sizes, done) = (files.clone(), sizes.clone(), done.clone());
+            std::thread::spawn(move || loop {
+                let Ok(i) = job_rx.lock().map_err(|_| ()).and_then(|rx| rx.recv().map_err(|_| ())) else {
+                    return; // the batch is over
+                };
+                let path = &files[i];
+                let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    read_file(path, sizes[i], &done, max_rows)
+                }))
+                .unwrap_or_else(|p| {
+                    let why = p
+                        .downcast_ref::<String>()
+                        .cloned()
+                        .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                        .unwrap_or_default();
+                    let report = FileReport {
+                        path: path.display().to_string(),
+                        sha256: String::new(),
+                        size: sizes[i],
+                        status: FileStatus::Failed(format!("{}: the decoder crashed: {why}", path.display())),
+                        run_id: None,
+                        rows: BTreeMap::new(),
+                        malformed: vec![],
+                        supersedes: None,
+                    };
+                    (report, None)
+                });
+                if res_tx.send((i, out)).is_err() {
+                    return;
+                }
+            });
+        }
+        let mut d = Decoder { jobs: Some(job_tx), results, held: BTreeMap::new(), next: 0, sent: 0, n: files.len() };
+        for _ in 0..(workers + 1).min(d.n) {
+            d.send_one();
+        }
+        d
+    }
+
+    fn send_one(&mut self) {
+        if self.sent < self.n {
+            if let Some(j) = &self.jobs {
+                let _ = j.send(self.sent);
+            }
+            self.sent += 1;
+        }
+        if self.sent == self.n {
+            self.jobs = None; // idle threads end
+        }
+    }
+
+    /// The next file's result, in the given order; `None` after the last.
+    async fn next(&mut self) -> Option<Decoded> {
+        if self.next == self.n {
+            return None;
+        }
+        loop {
+            if let Some(r) = self.held.remove(&self.next) {
+                self.next += 1;
+                self.send_one();
+                return Some(r);
+            }
+            let (i, r) = self.results.recv().await.expect("decode threads answer every file they take");
+            self.held.insert(i, r);
+        }
+    }
 }
 
 /// Hashes and (unless already ingested) decodes one file; runs on a decode thread.
