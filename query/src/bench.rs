@@ -41,24 +41,28 @@ fn conform(t: &Table, b: &RecordBatch) -> Result<RecordBatch, LakeError> {
     RecordBatch::try_new(schema, cols).map_err(|e| err(t.name, e))
 }
 
-/// The batch with `suffix` appended to every value of the named string columns.
-fn suffixed(b: &RecordBatch, columns: &[&str], suffix: &str) -> RecordBatch {
+/// The batch with every non-null value of the named string columns replaced by `f(value)`.
+fn map_strings(b: &RecordBatch, columns: &[&str], f: impl Fn(&str) -> String) -> RecordBatch {
     let schema = b.schema();
     let cols: Vec<ArrayRef> = schema
         .fields()
         .iter()
         .zip(b.columns())
-        .map(|(f, c)| {
-            if !columns.contains(&f.name().as_str()) {
+        .map(|(field, c)| {
+            if !columns.contains(&field.name().as_str()) {
                 return c.clone();
             }
             let s = c.as_string::<i32>();
-            let out: StringArray =
-                (0..s.len()).map(|i| s.is_valid(i).then(|| format!("{}{suffix}", s.value(i)))).collect();
+            let out: StringArray = (0..s.len()).map(|i| s.is_valid(i).then(|| f(s.value(i)))).collect();
             Arc::new(out) as ArrayRef
         })
         .collect();
     RecordBatch::try_new(schema, cols).expect("same schema")
+}
+
+/// The batch with `suffix` appended to every value of the named string columns.
+fn suffixed(b: &RecordBatch, columns: &[&str], suffix: &str) -> RecordBatch {
+    map_strings(b, columns, |v| format!("{v}{suffix}"))
 }
 
 async fn template(lake: &Lake, t: &Table) -> Result<Vec<RecordBatch>, LakeError> {
@@ -68,29 +72,11 @@ async fn template(lake: &Lake, t: &Table) -> Result<Vec<RecordBatch>, LakeError>
 
 /// The `files` batch with each `rows` JSON cut to the tables a replica copies (`copied`).
 fn replica_rows(b: &RecordBatch, copied: &[&str]) -> RecordBatch {
-    let schema = b.schema();
-    let cols: Vec<ArrayRef> = schema
-        .fields()
-        .iter()
-        .zip(b.columns())
-        .map(|(f, c)| {
-            if f.name() != "rows" {
-                return c.clone();
-            }
-            let s = c.as_string::<i32>();
-            let out: StringArray = (0..s.len())
-                .map(|i| {
-                    let all: serde_json::Map<String, serde_json::Value> =
-                        serde_json::from_str(s.value(i)).unwrap_or_default();
-                    let kept: serde_json::Map<_, _> =
-                        all.into_iter().filter(|(t, _)| copied.contains(&t.as_str())).collect();
-                    Some(serde_json::Value::Object(kept).to_string())
-                })
-                .collect();
-            Arc::new(out) as ArrayRef
-        })
-        .collect();
-    RecordBatch::try_new(schema, cols).expect("same schema")
+    map_strings(b, &["rows"], |v| {
+        let all: serde_json::Map<String, serde_json::Value> = serde_json::from_str(v).unwrap_or_default();
+        let kept: serde_json::Map<_, _> = all.into_iter().filter(|(t, _)| copied.contains(&t.as_str())).collect();
+        serde_json::Value::Object(kept).to_string()
+    })
 }
 
 /// Replicates the lake's runs until it holds at least `invocations` invocations and
