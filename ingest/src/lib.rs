@@ -66,6 +66,22 @@ pub struct FileReport {
     pub supersedes: Option<String>,
 }
 
+impl FileReport {
+    /// A report of `path` (`size` bytes) with `status` and nothing read yet.
+    fn new(path: String, size: u64, status: FileStatus) -> FileReport {
+        FileReport {
+            path,
+            sha256: String::new(),
+            size,
+            status,
+            run_id: None,
+            rows: BTreeMap::new(),
+            malformed: vec![],
+            supersedes: None,
+        }
+    }
+}
+
 /// Progress of an ingest.
 #[derive(Debug, Clone, Default)]
 pub struct Progress {
@@ -422,17 +438,8 @@ impl Decoder {
                         .cloned()
                         .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
                         .unwrap_or_default();
-                    let report = FileReport {
-                        path: path.display().to_string(),
-                        sha256: String::new(),
-                        size: sizes[i],
-                        status: FileStatus::Failed(format!("{}: the decoder crashed: {why}", path.display())),
-                        run_id: None,
-                        rows: BTreeMap::new(),
-                        malformed: vec![],
-                        supersedes: None,
-                    };
-                    (report, None)
+                    let failed = FileStatus::Failed(format!("{}: the decoder crashed: {why}", path.display()));
+                    (FileReport::new(path.display().to_string(), sizes[i], failed), None)
                 });
                 if res_tx.send((i, out)).is_err() {
                     return;
@@ -478,16 +485,7 @@ impl Decoder {
 /// Hashes and (unless already ingested) decodes one file; runs on a decode thread.
 fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) -> (FileReport, Option<ReadFile>) {
     let name = path.display().to_string();
-    let mut report = FileReport {
-        path: name.clone(),
-        sha256: String::new(),
-        size,
-        status: FileStatus::Skipped,
-        run_id: None,
-        rows: BTreeMap::new(),
-        malformed: vec![],
-        supersedes: None,
-    };
+    let mut report = FileReport::new(name.clone(), size, FileStatus::Skipped);
     let sha = match sha256_file(path) {
         Err(e) => {
             report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
