@@ -67,8 +67,9 @@ pub struct BenchQueryArgs {
     /// Signal (wrench) rows in the lake.
     #[arg(long, default_value_t = 50_000_000)]
     pub signal_rows: u64,
-    /// Repetitions per query (the median is reported).
-    #[arg(long, default_value_t = 3)]
+    /// Repetitions per query (the median is reported; the analyses take 0.05–0.2 s, so fewer
+    /// than ~7 leave the ratios to the machine's noise).
+    #[arg(long, default_value_t = 7)]
     pub repeat: usize,
     /// Python with `duckdb` and `deltalake` for the comparison (skipped if it lacks them).
     #[arg(long, env = "SKILLBASE_PYTHON", default_value = "python3")]
