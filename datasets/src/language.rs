@@ -80,6 +80,7 @@ pub fn instruction(s: &Semantics) -> String {
             "DetectPick" => format!("check that {r0} holds {brick}"),
             "DetectPlace" => format!("check that {brick} sits{at}"),
             "DetectSupport" => format!("check that {r0} supports the structure{at}"),
+            "AnomalyCheck" => format!("compare the structure with its model after placing {brick}"),
             other => format!("run {other} with {r0}"),
         },
         other => format!("{} {brick} with {r0}", other.replace('_', " ")),

@@ -4,7 +4,7 @@
 use crate::cost::{CostModel, SkillContext};
 use crate::problem::Problem;
 use crate::search::SearchResult;
-use schema::plan::{BrickSource, Plan, PlanAction, PlanStep, PLAN_FORMAT, PLAN_VERSION};
+use schema::plan::{BrickSource, Plan, PlanAction, PlanStep, PLAN_FORMAT, PLAN_VERSION, STRUCTURE_CHECK};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeSet;
 
@@ -18,17 +18,27 @@ pub struct Verify {
     pub skip: BTreeSet<(u32, usize)>,
 }
 
+/// Share of failures a per-action perception check is assumed to catch when the planner values
+/// the structure check behind it.
+pub const CHECK_RECALL: f64 = 0.9;
+
+/// `CheckInfo::key` index of a step's structure check (AnomalyCheck after its last action).
+pub const STRUCTURE_KEY: usize = usize::MAX;
+
 /// A perception check the plan holds: the action it verifies and what it protects against.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CheckInfo {
-    /// The checked action as (step index, index in the meta skill).
+    /// The checked action as (step index, index in the meta skill); index [`STRUCTURE_KEY`] for
+    /// the step's structure check.
     pub key: (u32, usize),
-    /// Probability that the checked action fails unnoticed without the check.
+    /// Probability that the checked action fails unnoticed without the check (structure check:
+    /// that the step leaves a defect its per-action checks miss).
     pub p_undetected: f64,
 }
 
 /// Builds the plan of `result` and lists its checks; `verify` inserts DetectPick/DetectPlace/
-/// DetectSupport after the Pick/Place-*/Handover/Support-* actions it selects.
+/// DetectSupport after the Pick/Place-*/Handover/Support-* actions it selects, and an AnomalyCheck
+/// after a step whose defect would otherwise go unnoticed with probability above the threshold.
 pub fn assemble(
     p: &Problem,
     result: &SearchResult,
@@ -64,6 +74,8 @@ pub fn assemble(
         let mut ids = vec![];
         let mut p_ok = 1.0;
         let mut dur = 0.0;
+        // probability that the step leaves a defect no per-action check notices
+        let mut residual = 0.0;
         for a in &g.actions {
             let robot = p.arms[a.arm].name.clone();
             let id = actions.len();
@@ -115,7 +127,9 @@ pub fn assemble(
                 };
                 let p_und = cost.p_undetected(&actx);
                 let key = (info.index, a.index_in_meta);
-                if p_und > v.threshold && !v.skip.contains(&key) && p.graph.skill(check).is_some() {
+                let checked = p_und > v.threshold && !v.skip.contains(&key) && p.graph.skill(check).is_some();
+                residual += if checked { p_und * (1.0 - CHECK_RECALL) } else { p_und };
+                if checked {
                     checks.push(CheckInfo { key, p_undetected: p_und });
                     let policy =
                         p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
@@ -146,6 +160,55 @@ pub fn assemble(
                     dur += d;
                     p_ok *= 1.0 - pf;
                 }
+            }
+        }
+        // the structure check: a third-view comparison after the step, run by its primary arm
+        let key = (info.index, STRUCTURE_KEY);
+        let primary = g.actions.iter().rev().find(|a| a.role == 0);
+        if let (Some(v), Some(last), Some(skill)) = (verify, primary, p.graph.skill(STRUCTURE_CHECK)) {
+            if residual > v.threshold && !v.skip.contains(&key) {
+                checks.push(CheckInfo { key, p_undetected: residual });
+                let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
+                let robot = p.arms[last.arm].name.clone();
+                let ctx = SkillContext {
+                    skill: STRUCTURE_CHECK,
+                    meta_skill: &g.meta,
+                    robot: &robot,
+                    policy: &policy,
+                    brick: Some(&brick),
+                    brick_type: info.brick_type,
+                    brick_uses: 0,
+                    layer: info.target.z,
+                    supported: g.support.is_some(),
+                    step_index: info.index,
+                    motion_s: 0.0,
+                    goal: "inspect",
+                    near_structure: last.near_structure,
+                };
+                let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
+                let id = actions.len();
+                actions.push(PlanAction {
+                    id,
+                    step_index: info.index,
+                    meta_skill: g.meta.clone(),
+                    index_in_meta: last.index_in_meta,
+                    skill: STRUCTURE_CHECK.to_string(),
+                    robot: robot.clone(),
+                    role: roles.first().cloned().unwrap_or_default(),
+                    policy: policy.clone(),
+                    brick: Some(brick.clone()),
+                    goal: "inspect".into(),
+                    goal_joints: last.q.clone(),
+                    goal_xyz: last.xyz,
+                    expected_duration_s: d,
+                    p_fail: pf,
+                    inserted: true,
+                    nominal_duration_s: crate::cost::nominal_duration_s(&ctx),
+                    near_structure: last.near_structure,
+                });
+                ids.push(id);
+                dur += d;
+                p_ok *= 1.0 - pf;
             }
         }
         steps.push(PlanStep {

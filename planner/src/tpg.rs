@@ -74,7 +74,8 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
             first[a.id] = push("leave", d * ZONE_FRACTION, true);
             lastn[a.id] = push("depart", d * (1.0 - ZONE_FRACTION), false);
         } else {
-            let z = plate_zone(&a.goal) || (a.inserted && was_in);
+            // a structure check holds the structure's region: later steps there wait for it
+            let z = plate_zone(&a.goal) || (a.inserted && was_in) || a.skill == schema::plan::STRUCTURE_CHECK;
             first[a.id] = push("whole", d, z);
             lastn[a.id] = first[a.id];
         }

@@ -20,10 +20,10 @@ use schema::log::{
     self, ConditionResult, InvocationInfo, InvocationKind, JointCommand, JointState, JointStates, LogLevel, Outcome,
     Perception, Timestamp, Vector3, Wrench,
 };
-use schema::plan::{Plan, PlanAction};
+use schema::plan::{Plan, PlanAction, STRUCTURE_CHECK};
 use schema::recorder::{Recorder, RecorderError, RecorderOptions, RunAttachments, RunEnd, RunInfo};
 use serde_json::{json, Map};
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::io::{Seek, Write};
 
 /// How the plan is executed.
@@ -133,6 +133,8 @@ pub struct RunResult {
     pub attempts: u32,
     /// Failed attempts.
     pub failures: u32,
+    /// AnomalyCheck alarms that found a defect, which the intervention repaired.
+    pub repairs: u32,
     /// Messages written.
     pub messages: u64,
 }
@@ -165,6 +167,9 @@ struct Attempt {
     verified: bool,
     brick_uses: u32,
     cluttered: bool,
+    /// An AnomalyCheck's alarm: the steps whose defects the intervention repaired (empty: a false
+    /// alarm); None when the check found nothing or the action is not a structure check.
+    alarm: Option<Vec<u32>>,
     // filled by the schedule pass
     start_s: f64,
 }
@@ -346,6 +351,9 @@ pub fn simulate_with<W: Write + Seek>(
     let mut step_ok: BTreeMap<u32, bool> = BTreeMap::new();
     let mut ended: Option<String> = None;
     let mut uses_this_run: HashMap<String, u32> = HashMap::new();
+    // steps holding an undetected defect, and how many AnomalyCheck alarms repaired one
+    let mut defect_steps: BTreeSet<u32> = BTreeSet::new();
+    let mut repairs = 0u32;
     'steps: for step in &plan.steps {
         let mut ok = true;
         let target_z = step.target.z;
@@ -354,7 +362,8 @@ pub fn simulate_with<W: Write + Seek>(
         while i < step.actions.len() {
             let act: &PlanAction = &plan.actions[step.actions[i]];
             // a perception check right after this action verifies it
-            let check = step.actions.get(i + 1).map(|&n| &plan.actions[n]).filter(|n| n.inserted);
+            let check =
+                step.actions.get(i + 1).map(|&n| &plan.actions[n]).filter(|n| n.inserted && n.skill != STRUCTURE_CHECK);
             let skill = graph.skill(&act.skill);
             let ri = robot_index(&act.robot).unwrap();
             let me = act.robot.clone();
@@ -413,7 +422,7 @@ pub fn simulate_with<W: Write + Seek>(
                     "Handover" => Some((1.0, 0.1)),
                     _ => None,
                 };
-                let dur = match act.skill.as_str() {
+                let mut dur = match act.skill.as_str() {
                     "Transit" => {
                         let mc = world.motion(&policy, cluttered);
                         nominal * lognormal(&mut rng, mc.duration_factor, mc.cv)
@@ -423,6 +432,30 @@ pub fn simulate_with<W: Write + Seek>(
                         None => nominal,
                     },
                 };
+                // a structure check finds the defects the structure holds (or raises a false
+                // alarm); either way execution pauses for the intervention
+                let alarm = (act.skill == STRUCTURE_CHECK).then(|| {
+                    if state.defects > 0 {
+                        (rng.random::<f64>() < d.structure_tpr).then(|| std::mem::take(&mut defect_steps))
+                    } else {
+                        (rng.random::<f64>() < d.structure_fpr).then(BTreeSet::new)
+                    }
+                });
+                let alarm: Option<Vec<u32>> = alarm.flatten().map(|steps| steps.into_iter().collect());
+                if let Some(fixed) = &alarm {
+                    dur += d.repair_s;
+                    if !fixed.is_empty() {
+                        repairs += 1;
+                        state.defects = 0;
+                        for s in fixed {
+                            if *s == step.step_index {
+                                ok = true;
+                            } else {
+                                step_ok.insert(*s, true);
+                            }
+                        }
+                    }
+                }
                 let modes = world.failure_modes(&FailureInputs {
                     skill: &act.skill,
                     policy: &policy,
@@ -502,6 +535,7 @@ pub fn simulate_with<W: Write + Seek>(
                 }
                 if undetected {
                     state.defects += 1;
+                    defect_steps.insert(step.step_index);
                     ok = false;
                 }
                 // on the simulated state: a detected failure changed nothing, an undetected one
@@ -523,6 +557,7 @@ pub fn simulate_with<W: Write + Seek>(
                     verified: check.is_some(),
                     brick_uses: uses,
                     cluttered,
+                    alarm,
                     start_s: 0.0,
                 });
                 if (failed && detected == Some(true)) || false_alarm {
@@ -850,7 +885,47 @@ pub fn simulate_with<W: Write + Seek>(
                     )?;
                     messages += 1;
                 }
-                if act.inserted {
+                if act.skill == STRUCTURE_CHECK {
+                    // the third-view camera's comparison of the structure with its model
+                    let score = if a.alarm.is_some() {
+                        sig_rng.random_range(0.02..0.45)
+                    } else {
+                        sig_rng.random_range(0.55..0.99)
+                    };
+                    rec.perception(
+                        t,
+                        &act.robot,
+                        &Perception {
+                            timestamp: Timestamp::from_ns(t),
+                            sensor: "third_view_camera".into(),
+                            kind: "structure_anomaly".into(),
+                            offset: None,
+                            score: Some(score),
+                            label: Some(score >= 0.5),
+                            invocation_id: Some(inv_id[&k]),
+                        },
+                    )?;
+                    messages += 1;
+                    if let Some(fixed) = &a.alarm {
+                        let what = if fixed.is_empty() {
+                            "false alarm, nothing to repair".to_string()
+                        } else {
+                            let list: Vec<String> = fixed.iter().map(u32::to_string).collect();
+                            format!("re-seated the defective brick(s) of step(s) {}", list.join(", "))
+                        };
+                        rec.log(
+                            t,
+                            LogLevel::Warning,
+                            &act.robot,
+                            &format!(
+                                "AnomalyCheck after step {}: the structure differs from its model; paused {:.0} s \
+                                 for corrective intervention: {what}",
+                                act.step_index, world.detection.repair_s
+                            ),
+                        )?;
+                        messages += 1;
+                    }
+                } else if act.inserted {
                     // the verified action is the previous attempt of this robot's lane
                     let verified_failed = attempts[..k]
                         .iter()
@@ -1005,6 +1080,7 @@ pub fn simulate_with<W: Write + Seek>(
         makespan_s,
         attempts: attempts.len() as u32,
         failures,
+        repairs,
         messages,
     })
 }

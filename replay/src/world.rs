@@ -82,6 +82,29 @@ pub struct DetectionModel {
     pub perception_tpr: f64,
     /// Perception skills false positive rate (a false alarm repeats the checked action).
     pub perception_fpr: f64,
+    /// AnomalyCheck (third-view structure comparison): probability it finds a defect the
+    /// structure holds.
+    #[serde(default = "default_structure_tpr")]
+    pub structure_tpr: f64,
+    /// AnomalyCheck: probability of a false alarm on a structure without a defect.
+    #[serde(default = "default_structure_fpr")]
+    pub structure_fpr: f64,
+    /// Pause for corrective intervention after an AnomalyCheck alarm (s): the defective bricks are
+    /// re-seated (or, on a false alarm, the structure is looked over) before execution resumes.
+    #[serde(default = "default_repair_s")]
+    pub repair_s: f64,
+}
+
+fn default_structure_tpr() -> f64 {
+    0.9
+}
+
+fn default_structure_fpr() -> f64 {
+    0.02
+}
+
+fn default_repair_s() -> f64 {
+    30.0
 }
 
 /// Calibration drift of each arm's tool offset.

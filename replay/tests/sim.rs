@@ -130,6 +130,83 @@ fn baseline_plans_fail_like_table_one_and_small_designs_mostly_succeed() {
     }
 }
 
+/// Simulates `runs` runs of `p` in `world`; returns (successes, repairs, the log texts of all runs,
+/// structure-check durations, survival of successful runs == steps).
+fn structure_picture(
+    g: &schema::graph::SkillGraph,
+    d: &schema::design::Design,
+    p: &schema::plan::Plan,
+    world: &WorldConfig,
+    runs: u64,
+) -> (u32, u32, Vec<String>, Vec<f64>) {
+    let (mut ok, mut repairs, mut logs, mut check_s) = (0, 0, vec![], vec![]);
+    for seed in 0..runs {
+        let mut buf = Cursor::new(Vec::new());
+        let r =
+            simulate(&mut buf, g, d, p, world, &RunSpec { seed, run_index: seed as u32 % 5, mode: Mode::Tpg }).unwrap();
+        if r.outcome == schema::log::Outcome::Success {
+            ok += 1;
+            assert_eq!(r.survival_length, r.steps_total, "a successful run placed every brick without a defect");
+        }
+        repairs += r.repairs;
+        let mut starts = std::collections::HashMap::new();
+        schema::logread::read_log(Cursor::new(buf.into_inner()), |item| {
+            let schema::logread::LogItem::Message { channel, data, log_time, .. } = item else { return };
+            let v: serde_json::Value = serde_json::from_slice(data).unwrap_or_default();
+            if channel.topic.contains("log") {
+                if let Some(m) = v.get("message").and_then(|m| m.as_str()) {
+                    logs.push(m.to_string());
+                }
+            }
+            let id = v.get("invocation_id").and_then(|i| i.as_u64());
+            if channel.topic.ends_with("invocation/start")
+                && v.get("skill").and_then(|s| s.as_str()) == Some("AnomalyCheck")
+            {
+                starts.insert(id, log_time);
+            } else if channel.topic.ends_with("invocation/end") {
+                if let Some(t0) = starts.remove(&id) {
+                    check_s.push((log_time - t0) as f64 / 1e9);
+                }
+            }
+        });
+    }
+    (ok, repairs, logs, check_s)
+}
+
+#[test]
+fn structure_checks_find_missed_defects_and_the_repairs_save_runs() {
+    let (g, cell) = bundled_graph();
+    let d = planner::bench::synthetic_block(24, &cell.library);
+    // a cell whose wrist checks miss half the failures: defects slip through to the structure
+    let mut world = WorldConfig::default_world();
+    world.detection.perception_tpr = 0.5;
+    world.signal_rate_hz = 10;
+    let opts = PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
+    let (with, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &opts).unwrap();
+    let structure = |p: &schema::plan::Plan| p.actions.iter().filter(|a| a.skill == "AnomalyCheck").count();
+    assert_eq!(structure(&with), with.steps.len(), "threshold 0: a structure check after every step");
+    let mut bare_graph = g.clone();
+    bare_graph.skills.retain(|s| s.name != "AnomalyCheck");
+    let (without, _) = plan(&bare_graph, &cell, &d, &StaticCostModel::default(), &opts).unwrap();
+    assert_eq!(structure(&without), 0);
+    let runs = 40;
+    let (ok_with, repairs, logs, check_s) = structure_picture(&g, &d, &with, &world, runs);
+    let (ok_without, no_repairs, _, _) = structure_picture(&bare_graph, &d, &without, &world, runs);
+    notice(&format!(
+        "block24 with half-blind wrist checks: {ok_without}/{runs} succeed without structure checks, \
+         {ok_with}/{runs} with them ({repairs} repairs)"
+    ));
+    assert_eq!(no_repairs, 0);
+    assert!(repairs >= 5, "defects were found and repaired: {repairs}");
+    assert!(ok_with >= ok_without + 8, "repairs save runs: {ok_with} vs {ok_without}");
+    let repaired = logs.iter().filter(|m| m.contains("AnomalyCheck after step") && m.contains("re-seated")).count();
+    assert_eq!(repaired as u32, repairs, "every repair is logged");
+    // the intervention's pause is part of the check's logged duration
+    let paused = check_s.iter().filter(|s| **s >= world.detection.repair_s).count();
+    assert!(paused >= repairs as usize, "{paused} checks paused, {repairs} repairs");
+    assert!(check_s.iter().filter(|s| **s < 5.0).count() > check_s.len() / 2, "most checks find nothing");
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {

@@ -9,6 +9,10 @@ pub const PLAN_FORMAT: &str = "skillbase.plan";
 /// Plan format version.
 pub const PLAN_VERSION: u32 = 1;
 
+/// The step-level perception skill the planner inserts after a step's last action: a third-view
+/// comparison of the structure with its model that finds defects the per-action checks missed.
+pub const STRUCTURE_CHECK: &str = "AnomalyCheck";
+
 /// Where a step's brick comes from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]

@@ -76,6 +76,7 @@ struct RoundStats {
     makespan_seq: f64,
     checks: usize,
     check_overhead: f64,
+    repairs: u32,
     places: u64,
     misaligned: u64,
     evaluator: String,
@@ -217,6 +218,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 s.survival += f64::from(r.survival_length);
                 s.makespan_tpg += r.makespan_s;
                 s.makespan_seq += seq_makespan;
+                s.repairs += r.repairs;
                 run_round.insert(r.run_id.clone(), round);
                 files.push(path.clone());
             }
@@ -365,13 +367,23 @@ fn simulate_round(
 fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
     println!("\nTable I analog (simulated dual-arm cell; before = static cost model, after = fitted evaluators)");
     println!(
-        "{:<10} {:<7} {:>5} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>11}  cost model",
-        "design", "round", "runs", "success", "survival", "seq s", "TPG s", "checks", "overhead", "misaligned"
+        "{:<10} {:<7} {:>5} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>8} {:>11}  cost model",
+        "design",
+        "round",
+        "runs",
+        "success",
+        "survival",
+        "seq s",
+        "TPG s",
+        "checks",
+        "overhead",
+        "repairs",
+        "misaligned"
     );
     for (d, rounds) in designs.iter().zip(stats) {
         for (r, s) in rounds.iter().enumerate() {
             println!(
-                "{:<10} {:<7} {:>5} {:>7.0}% {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>6} / {:<4}  {}",
+                "{:<10} {:<7} {:>5} {:>7.0}% {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>8} {:>6} / {:<4}  {}",
                 d.name,
                 if r == 0 { "before".to_string() } else { format!("after{r}") },
                 s.runs,
@@ -381,6 +393,7 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
                 s.makespan_tpg,
                 s.checks,
                 100.0 * s.check_overhead,
+                s.repairs,
                 s.misaligned,
                 s.places,
                 s.evaluator
@@ -517,7 +530,7 @@ fn report_html(
     for (d, s) in designs.iter().zip(stats) {
         for (r, st) in s.iter().enumerate() {
             rows += &format!(
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{} / {}</td></tr>",
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{}</td><td>{} / {}</td></tr>",
                 d.name,
                 if r == 0 { "before".into() } else { format!("after {r}") },
                 st.runs,
@@ -527,6 +540,7 @@ fn report_html(
                 st.makespan_tpg,
                 st.checks,
                 100.0 * st.check_overhead,
+                st.repairs,
                 st.misaligned,
                 st.places
             );
@@ -542,7 +556,7 @@ fn report_html(
          <h1>skillbase closed-loop demo</h1>\
          <h2>Success rate per round</h2>{svg1}\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
-         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>misaligned / places</th></tr>{rows}</table>\
+         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th></tr>{rows}</table>\
          <h2>Transit algorithm regret</h2><ul>{reg}</ul></body></html>"
     )
 }
