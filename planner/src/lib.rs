@@ -80,45 +80,15 @@ pub fn plan(
     };
     let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
     let mut verify = opts.verify_threshold.map(|threshold| assemble::Verify { threshold, ..Default::default() });
-    let (mut plan, checks) = build(verify.as_ref());
+    let (mut plan, mut checks) = build(verify.as_ref());
     let limit = opts.verify_budget.map(|budget| makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9);
-    if let (Some(v), Some(limit)) = (verify.as_mut(), limit.filter(|l| makespan(&plan) > *l)) {
-        // least value per second first: value = the unnoticed-failure probability the check
-        // removes, cost = the makespan it adds on its own; a check whose removal does not shorten
-        // the makespan (it is off the critical path) costs nothing and stays
-        let full = makespan(&plan);
-        let mut order: Vec<(assemble::CheckInfo, f64)> = checks
-            .into_iter()
-            .map(|c| {
-                v.skip.insert(c.key);
-                let saving = full - makespan(&build(Some(v)).0);
-                v.skip.remove(&c.key);
-                (c, saving)
-            })
-            .collect();
-        let per_second = |(c, saving): &(assemble::CheckInfo, f64)| c.p_undetected / saving.max(1e-9);
-        order.sort_by(|a, b| per_second(a).total_cmp(&per_second(b)).then(a.0.key.cmp(&b.0.key)));
-        let order: Vec<assemble::CheckInfo> = order.into_iter().map(|(c, _)| c).collect();
-        for c in &order {
-            if makespan(&plan) <= limit {
-                break;
-            }
-            v.skip.insert(c.key);
-            let (candidate, _) = build(Some(v));
-            if makespan(&candidate) < makespan(&plan) - 1e-9 {
-                plan = candidate;
-            } else {
-                v.skip.remove(&c.key);
-            }
-        }
-        // checks that only cost time together: drop the least valuable until the plan fits
-        for c in &order {
-            if makespan(&plan) <= limit {
-                break;
-            }
-            if v.skip.insert(c.key) {
-                plan = build(Some(v)).0;
-            }
+    if let (Some(v), Some(limit)) = (verify.as_mut(), limit) {
+        // Dropping a step's per-action checks raises what its structure check is worth, so a
+        // structure check can appear while the plan is cut to the budget: repeat with the checks
+        // the plan then holds until it fits (each pass removes checks, so this ends).
+        while makespan(&plan) > limit && !checks.is_empty() {
+            fit_budget(&build, v, &mut plan, checks, limit);
+            checks = build(Some(v)).1;
         }
     }
     Ok((
@@ -131,4 +101,52 @@ pub fn plan(
             search_ms: (t2 - t1).as_secs_f64() * 1e3,
         },
     ))
+}
+
+/// One pass of cutting `plan`'s `checks` to the makespan `limit`: least value per second first
+/// (value = the unnoticed-failure probability a check removes, cost = the makespan it adds on its
+/// own). First only checks whose removal shortens the makespan go (one off the critical path costs
+/// nothing and stays); then, if the plan still does not fit, the least valuable ones that only cost
+/// time together.
+fn fit_budget(
+    build: &dyn Fn(Option<&assemble::Verify>) -> (Plan, Vec<assemble::CheckInfo>),
+    v: &mut assemble::Verify,
+    plan: &mut Plan,
+    checks: Vec<assemble::CheckInfo>,
+    limit: f64,
+) {
+    let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
+    let full = makespan(plan);
+    let mut order: Vec<(assemble::CheckInfo, f64)> = checks
+        .into_iter()
+        .map(|c| {
+            v.skip.insert(c.key);
+            let saving = full - makespan(&build(Some(v)).0);
+            v.skip.remove(&c.key);
+            (c, saving)
+        })
+        .collect();
+    let per_second = |(c, saving): &(assemble::CheckInfo, f64)| c.p_undetected / saving.max(1e-9);
+    order.sort_by(|a, b| per_second(a).total_cmp(&per_second(b)).then(a.0.key.cmp(&b.0.key)));
+    let order: Vec<assemble::CheckInfo> = order.into_iter().map(|(c, _)| c).collect();
+    for c in &order {
+        if makespan(plan) <= limit {
+            break;
+        }
+        v.skip.insert(c.key);
+        let (candidate, _) = build(Some(v));
+        if makespan(&candidate) < makespan(plan) - 1e-9 {
+            *plan = candidate;
+        } else {
+            v.skip.remove(&c.key);
+        }
+    }
+    for c in &order {
+        if makespan(plan) <= limit {
+            break;
+        }
+        if v.skip.insert(c.key) {
+            *plan = build(Some(v)).0;
+        }
+    }
 }

@@ -336,6 +336,36 @@ fn verification_hook_inserts_checks_only_above_threshold() {
     assert!(n(&free) > 0 && n(&free) < n(&every), "{} of {} checks kept", n(&free), n(&every));
 }
 
+#[test]
+fn structure_checks_close_steps_whose_defects_would_go_unnoticed() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let ms = |p: &schema::plan::Plan| p.tpg.as_ref().unwrap().makespan_s;
+    let count = |p: &schema::plan::Plan, skill: &str| p.actions.iter().filter(|a| a.skill == skill).count();
+    // threshold 0.02: each Pick (0.3) gets its check; what a step still leaves unnoticed is
+    // 0.3 × (1 − 0.9) + 0.01 (its unchecked place) = 0.04 > 0.02, so every step is closed by one
+    let o =
+        |t: f64, b: Option<f64>| PlannerOptions { verify_threshold: Some(t), verify_budget: b, ..Default::default() };
+    let (p, _) = plan(&g, &cell, &d, &RiskyPicks, &o(0.02, None)).unwrap();
+    assert_eq!(count(&p, "DetectPick"), 4);
+    assert_eq!(count(&p, "DetectPlace"), 0);
+    assert_eq!(count(&p, "AnomalyCheck"), 4);
+    for s in &p.steps {
+        let last = &p.actions[*s.actions.last().unwrap()];
+        assert_eq!(last.skill, "AnomalyCheck", "step {} ends with its structure check", s.step_index);
+        assert!(last.inserted && last.goal == "inspect");
+    }
+    // at 0.1 the same step leaves 0.04: no structure check
+    let (p, _) = plan(&g, &cell, &d, &RiskyPicks, &o(0.1, None)).unwrap();
+    assert_eq!(count(&p, "AnomalyCheck"), 0);
+    // a budget holds even when cutting per-action checks makes structure checks worth inserting
+    let (bare, _) = plan(&g, &cell, &d, &RiskyPicks, &PlannerOptions::default()).unwrap();
+    for budget in [0.0, 0.05, 0.1] {
+        let (capped, _) = plan(&g, &cell, &d, &RiskyPicks, &o(0.005, Some(budget))).unwrap();
+        assert!(ms(&capped) <= ms(&bare) * (1.0 + budget) + 1e-9, "budget {budget}: {} vs {}", ms(&capped), ms(&bare));
+    }
+}
+
 fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {
     (1..=n)
         .map(|z| schema::design::StorageBrick {

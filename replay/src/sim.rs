@@ -278,6 +278,9 @@ fn world_state(
     names.sort();
     let wear =
         names.iter().map(|n| (n.to_string(), rng.random_range(0..=world.wear.max_initial_uses) + run_index)).collect();
+    // the arms' calibration belongs to the cell, not to what it builds: its own stream, so every
+    // design run at the same run index meets the same offsets
+    let mut rng = ChaCha8Rng::seed_from_u64(mix(world.world_seed ^ 0xca1b_0ff5));
     let mut offsets: Vec<[f64; 2]> = robots
         .iter()
         .map(|_| {
