@@ -4,7 +4,7 @@
 use schema::graph::SkillGraph;
 use schema::lego::footprint;
 use schema::lego::LegoLibrary;
-use schema::plan::{Plan, Tpg, TpgEdge, TpgEdgeKind, TpgNode};
+use schema::plan::{Plan, Tpg, TpgEdge, TpgEdgeKind, TpgNode, STRUCTURE_CHECK};
 
 /// Studs around a footprint that count as the same workspace region.
 pub const WORKSPACE_MARGIN: i64 = 2;
@@ -75,7 +75,7 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
             lastn[a.id] = push("depart", d * (1.0 - ZONE_FRACTION), false);
         } else {
             // a structure check holds the structure's region: later steps there wait for it
-            let z = plate_zone(&a.goal) || (a.inserted && was_in) || a.skill == schema::plan::STRUCTURE_CHECK;
+            let z = plate_zone(&a.goal) || (a.inserted && was_in) || a.skill == STRUCTURE_CHECK;
             first[a.id] = push("whole", d, z);
             lastn[a.id] = first[a.id];
         }
@@ -86,9 +86,28 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
         e.from = lastn[e.from];
         e.to = first[e.to];
     }
-    // each robot's nodes in order
+    // each robot's nodes in order; a structure check is the third-view camera's: it starts once
+    // every arm of its step is done there, and the arm moves on meanwhile
+    let structure = |n: usize| acts[nodes[n].action].skill == STRUCTURE_CHECK;
     let mut last: std::collections::HashMap<&str, usize> = Default::default();
     for n in &nodes {
+        if structure(n.id) {
+            let step = acts[n.action].step_index;
+            for (&r, &prev) in &last {
+                if acts[nodes[prev].action].step_index == step {
+                    let (kind, reason) = if r == n.robot {
+                        (TpgEdgeKind::IntraRobot, String::new())
+                    } else {
+                        (
+                            TpgEdgeKind::Coupling,
+                            format!("the structure check of step {step} waits until {r} is done there"),
+                        )
+                    };
+                    edges.push(TpgEdge { from: prev, to: n.id, kind, reason });
+                }
+            }
+            continue;
+        }
         if let Some(&prev) = last.get(n.robot.as_str()) {
             edges.push(TpgEdge { from: prev, to: n.id, kind: TpgEdgeKind::IntraRobot, reason: String::new() });
         }
@@ -111,17 +130,25 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
         let Some(&entry) = nj.iter().find(|&&n| nodes[n].in_zone) else { continue };
         for i in 0..j {
             let si = &plan.steps[i];
-            if si.robots == sj.robots && si.robots.len() == 1 {
+            let ni = step_nodes(si);
+            let checked = ni.iter().any(|&n| structure(n));
+            if si.robots == sj.robots && si.robots.len() == 1 && !checked {
                 continue; // same single arm: already ordered
             }
             let Some(touching) = conflict(&cells[i], si.target.z, &cells[j], sj.target.z) else { continue };
-            let ni = step_nodes(si);
             for r in &si.robots {
                 let Some(&exit) = ni.iter().rev().find(|&&n| &nodes[n].robot == r && nodes[n].in_zone) else {
                     continue;
                 };
-                if nodes[exit].robot == nodes[entry].robot {
+                let same_arm = nodes[exit].robot == nodes[entry].robot;
+                if same_arm && !structure(exit) {
                     continue; // ordered by the robot's own chain
+                }
+                if same_arm {
+                    let reason =
+                        format!("step {} waits for the structure check of step {}", sj.step_index, si.step_index);
+                    edges.push(TpgEdge { from: exit, to: entry, kind: TpgEdgeKind::IntraRobot, reason });
+                    continue;
                 }
                 let (kind, reason) = if touching {
                     (

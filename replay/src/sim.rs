@@ -602,8 +602,15 @@ pub fn simulate_with<W: Write + Seek>(
         }
         Mode::Tpg => {
             let tpg = plan.tpg.as_ref().unwrap();
-            let actual: HashMap<usize, f64> =
-                by_action.iter().map(|(act, ks)| (*act, ks.iter().map(|&k| attempts[k].duration_s).sum())).collect();
+            // an alarm's intervention halts the whole cell: scheduled without it, then every node
+            // not yet started when the alarm is raised moves back by the pause
+            let pause = |k: usize| if attempts[k].alarm.is_some() { world.detection.repair_s } else { 0.0 };
+            let actual: HashMap<usize, f64> = by_action
+                .iter()
+                .map(|(act, ks)| (*act, ks.iter().map(|&k| attempts[k].duration_s - pause(k)).sum()))
+                .collect();
+            let paused: HashMap<usize, f64> =
+                by_action.iter().map(|(act, ks)| (*act, ks.iter().map(|&k| pause(k)).sum())).collect();
             let durs: Vec<f64> = tpg
                 .nodes
                 .iter()
@@ -619,6 +626,18 @@ pub fn simulate_with<W: Write + Seek>(
             let mut start = vec![0.0f64; tpg.nodes.len()];
             for v in 0..tpg.nodes.len() {
                 start[v] = preds[v].iter().map(|&u| start[u] + durs[u]).fold(0.0, f64::max);
+            }
+            let mut alarms: Vec<usize> =
+                (0..tpg.nodes.len()).filter(|&v| paused.get(&tpg.nodes[v].action).is_some_and(|p| *p > 0.0)).collect();
+            alarms.sort_by(|&a, &b| (start[a] + durs[a]).total_cmp(&(start[b] + durs[b])));
+            for a in alarms {
+                let raised = start[a] + durs[a];
+                let p = paused[&tpg.nodes[a].action];
+                for (v, s) in start.iter_mut().enumerate() {
+                    if v != a && *s >= raised - 1e-9 {
+                        *s += p;
+                    }
+                }
             }
             let mut action_start: HashMap<usize, f64> = HashMap::new();
             for n in &tpg.nodes {

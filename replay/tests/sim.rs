@@ -150,6 +150,9 @@ fn structure_picture(
         }
         repairs += r.repairs;
         let mut starts = std::collections::HashMap::new();
+        // (first-attempt start times, alarm pause windows) of this run, in ns
+        let (mut first_starts, mut pauses) = (vec![], vec![]);
+        let repair_ns = (world.detection.repair_s * 1e9) as u64;
         schema::logread::read_log(Cursor::new(buf.into_inner()), |item| {
             let schema::logread::LogItem::Message { channel, data, log_time, .. } = item else { return };
             let v: serde_json::Value = serde_json::from_slice(data).unwrap_or_default();
@@ -159,16 +162,31 @@ fn structure_picture(
                 }
             }
             let id = v.get("invocation_id").and_then(|i| i.as_u64());
-            if channel.topic.ends_with("invocation/start")
-                && v.get("skill").and_then(|s| s.as_str()) == Some("AnomalyCheck")
-            {
+            let skill = v.get("skill").and_then(|s| s.as_str());
+            if channel.topic.ends_with("invocation/start") && skill == Some("AnomalyCheck") {
                 starts.insert(id, log_time);
+            } else if channel.topic.ends_with("invocation/start")
+                && v.get("kind").and_then(|k| k.as_str()) == Some("atomic")
+                && v.pointer("/context/attempt").and_then(|a| a.as_u64()) == Some(0)
+            {
+                first_starts.push(log_time);
             } else if channel.topic.ends_with("invocation/end") {
                 if let Some(t0) = starts.remove(&id) {
                     check_s.push((log_time - t0) as f64 / 1e9);
+                    if log_time - t0 >= repair_ns {
+                        pauses.push((log_time - repair_ns, log_time));
+                    }
                 }
             }
         });
+        assert!(first_starts.len() > d.task.steps.len(), "every action's first attempt was seen");
+        // an alarm halts the whole cell: no action starts while the intervention lasts
+        for (from, to) in &pauses {
+            assert!(
+                !first_starts.iter().any(|t| t > from && t < to),
+                "seed {seed}: an action started during the pause {from}..{to}"
+            );
+        }
     }
     (ok, repairs, logs, check_s)
 }
