@@ -103,13 +103,16 @@ pub fn plan(
     ))
 }
 
+/// A plan built with a check selection, and the checks it holds.
+type Built = (Plan, Vec<assemble::CheckInfo>);
+
 /// One pass of cutting `plan`'s `checks` to the makespan `limit`: least value per second first
 /// (value = the unnoticed-failure probability a check removes, cost = the makespan it adds on its
 /// own). First only checks whose removal shortens the makespan go (one off the critical path costs
 /// nothing and stays); then, if the plan still does not fit, the least valuable ones that only cost
 /// time together.
 fn fit_budget(
-    build: &dyn Fn(Option<&assemble::Verify>) -> (Plan, Vec<assemble::CheckInfo>),
+    build: &dyn Fn(Option<&assemble::Verify>) -> Built,
     v: &mut assemble::Verify,
     plan: &mut Plan,
     checks: Vec<assemble::CheckInfo>,
