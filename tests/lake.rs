@@ -250,6 +250,13 @@ fn sql_and_stats_commands_print_formats_refuse_writes_and_exit_2_on_bad_sql() {
     assert!(o.status.success() && out.is_file(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = sb(&["stats", "runs"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("3 row(s)"), "{}", String::from_utf8_lossy(&o.stdout));
+    // the shell's \d works one-shot too
+    let o = sb(&["sql", "\\d runs"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("file_sha256"), "{}", String::from_utf8_lossy(&o.stdout));
+    let o = sb(&["sql", "\\d"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("transitions"), "{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(sb(&["sql", "\\d no_such_table"]).status.code(), Some(2));
     let o = sb(&["sql", "SELECT * FROM runs WHERE WHERE 1"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(

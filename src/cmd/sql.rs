@@ -161,6 +161,20 @@ pub fn run_sql(a: SqlArgs) -> anyhow::Result<ExitCode> {
     }
     let rt = runtime()?;
     let Some(sql) = &a.query else { return shell(&rt, &a) };
+    if sql.trim_start().starts_with('\\') {
+        // the shell's commands work one-shot too: `skillbase sql '\\d runs'`
+        let ctx = match rt.block_on(query::open(&a.common.select.lake, &options(&a.common))) {
+            Ok(c) => c,
+            Err(e) => return fail(e),
+        };
+        return match meta_command(&rt, &ctx, sql.trim()) {
+            Ok(_) => Ok(ExitCode::SUCCESS),
+            Err(e) => {
+                eprintln!("error: {e}");
+                Ok(ExitCode::from(2))
+            }
+        };
+    }
     let result = rt.block_on(async {
         let ctx = query::open(&a.common.select.lake, &options(&a.common)).await?;
         query::run_sql(&ctx, sql, a.allow_write).await
@@ -181,6 +195,33 @@ pub fn run_stats(a: StatsArgs) -> anyhow::Result<ExitCode> {
     match result {
         Ok(b) => emit(&b, a.common.format, &a.common.out).map(|_| ExitCode::SUCCESS),
         Err(e) => fail(e),
+    }
+}
+
+/// Runs a shell command (`\\d` lists tables and views, `\\d NAME` describes one, `\\q`); false
+/// for `\\q`.
+fn meta_command(
+    rt: &tokio::runtime::Runtime,
+    ctx: &deltalake::datafusion::prelude::SessionContext,
+    cmd: &str,
+) -> Result<bool, String> {
+    let mut parts = cmd.split_whitespace();
+    match (parts.next(), parts.next()) {
+        (Some("\\q"), _) => Ok(false),
+        (Some("\\d"), None) => {
+            for (name, kind, doc) in query::catalog() {
+                println!("  {name:<16} {kind:<6} {doc}");
+            }
+            Ok(true)
+        }
+        (Some("\\d"), Some(name)) => {
+            let cols = rt.block_on(query::describe(ctx, name)).map_err(|e| e.to_string())?;
+            for (c, t, null) in cols {
+                println!("  {c:<22} {t:<40} {}", if null { "null" } else { "not null" });
+            }
+            Ok(true)
+        }
+        _ => Err(format!("unknown command {cmd} (\\d, \\d NAME, \\q)")),
     }
 }
 
@@ -214,23 +255,10 @@ fn shell(rt: &tokio::runtime::Runtime, a: &SqlArgs) -> anyhow::Result<ExitCode> 
         let trimmed = line.trim();
         if buf.is_empty() && trimmed.starts_with('\\') {
             let _ = rl.add_history_entry(trimmed);
-            let mut parts = trimmed.split_whitespace();
-            match (parts.next(), parts.next()) {
-                (Some("\\q"), _) => break,
-                (Some("\\d"), None) => {
-                    for (name, kind, doc) in query::catalog() {
-                        println!("  {name:<16} {kind:<6} {doc}");
-                    }
-                }
-                (Some("\\d"), Some(name)) => match rt.block_on(query::describe(&ctx, name)) {
-                    Ok(cols) => {
-                        for (c, t, null) in cols {
-                            println!("  {c:<22} {t:<40} {}", if null { "null" } else { "not null" });
-                        }
-                    }
-                    Err(e) => eprintln!("error: {e}"),
-                },
-                _ => eprintln!("unknown command {trimmed} (\\d, \\d NAME, \\q)"),
+            match meta_command(rt, &ctx, trimmed) {
+                Ok(false) => break,
+                Ok(true) => {}
+                Err(e) => eprintln!("error: {e}"),
             }
             continue;
         }
