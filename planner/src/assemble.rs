@@ -36,6 +36,39 @@ pub struct CheckInfo {
     pub p_undetected: f64,
 }
 
+/// Gives steps a spare storage brick each, for the executor to reallocate when the planned
+/// brick's pick fails (the paper's b4 → b2): a brick of the step's type that no step uses, that the
+/// same picking arm reaches, least risky first. Steps whose pick is riskiest choose first; a spare
+/// serves one step only, so reallocating never takes a brick another step needs.
+fn assign_spares(p: &Problem, result: &SearchResult, steps: &mut [PlanStep]) {
+    let chosen: Vec<&crate::problem::Grounding> =
+        result.choices.iter().enumerate().map(|(k, &c)| &p.steps[k].groundings[c]).collect();
+    let mut taken: BTreeSet<usize> = chosen.iter().map(|g| g.brick).filter(|&b| !p.bricks[b].station).collect();
+    let pick_of = |g: &crate::problem::Grounding| g.actions.iter().find(|a| a.skill == "Pick").cloned();
+    let mut order: Vec<usize> = (0..chosen.len()).filter(|&k| !p.bricks[chosen[k].brick].station).collect();
+    let risk = |k: usize| pick_of(chosen[k]).map(|a| a.p_fail).unwrap_or(0.0);
+    order.sort_by(|&a, &b| risk(b).total_cmp(&risk(a)).then(a.cmp(&b)));
+    for k in order {
+        let g = chosen[k];
+        let Some(pick) = pick_of(g) else { continue };
+        let best = p.steps[k]
+            .groundings
+            .iter()
+            .filter(|o| o.arms == g.arms && o.meta == g.meta && !p.bricks[o.brick].station && !taken.contains(&o.brick))
+            .filter_map(|o| pick_of(o).filter(|a| a.arm == pick.arm).map(|a| (o.brick, a)))
+            .min_by(|x, y| x.1.p_fail.total_cmp(&y.1.p_fail).then(x.0.cmp(&y.0)));
+        if let Some((b, a)) = best {
+            taken.insert(b);
+            steps[k].alternates.push(schema::plan::BrickAlternate {
+                brick: p.bricks[b].name.clone(),
+                source: p.bricks[b].source.clone(),
+                pick_joints: a.q.clone(),
+                p_fail: a.p_fail,
+            });
+        }
+    }
+}
+
 /// Builds the plan of `result` and lists its checks; `verify` inserts DetectPick/DetectPlace/
 /// DetectSupport after the Pick/Place-*/Handover/Support-* actions it selects, and an AnomalyCheck
 /// after a step whose defect would otherwise go unnoticed with probability above the threshold.
@@ -45,6 +78,7 @@ pub fn assemble(
     cost: &dyn CostModel,
     lambda: f64,
     verify: Option<&Verify>,
+    spares: bool,
 ) -> (Plan, Vec<CheckInfo>) {
     let mut checks = vec![];
     let mut steps = vec![];
@@ -225,6 +259,7 @@ pub fn assemble(
             actions: ids,
             expected_duration_s: dur,
             p_fail: 1.0 - p_ok,
+            alternates: vec![],
         });
     }
     notes.push(format!(
@@ -234,6 +269,9 @@ pub fn assemble(
         result.duplicates,
         if result.greedy { "; expansion budget reached, completed greedily (best child first)" } else { "" }
     ));
+    if spares {
+        assign_spares(p, result, &mut steps);
+    }
     let mut plan = Plan {
         format: PLAN_FORMAT.into(),
         version: PLAN_VERSION,

@@ -40,6 +40,9 @@ pub struct PlannerOptions {
     /// adds alone), keeping those whose removal would not shorten the makespan (off the critical
     /// path), until the plan fits (None: no limit).
     pub verify_budget: Option<f64>,
+    /// Give each step a spare brick the executor picks when the planned one's pick fails
+    /// (`PlanStep::alternates`).
+    pub spares: bool,
 }
 
 /// What planning cost.
@@ -74,7 +77,7 @@ pub fn plan(
     let result = search::search(&problem, &opts.search)?;
     let t2 = std::time::Instant::now();
     let build = |verify: Option<&assemble::Verify>| {
-        let (mut p, checks) = assemble::assemble(&problem, &result, cost, opts.search.lambda, verify);
+        let (mut p, checks) = assemble::assemble(&problem, &result, cost, opts.search.lambda, verify, opts.spares);
         p.tpg = Some(tpg::build(&p, graph, &cell.library));
         (p, checks)
     };

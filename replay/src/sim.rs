@@ -170,6 +170,12 @@ struct Attempt {
     /// An AnomalyCheck's alarm: the steps whose defects the intervention repaired (empty: a false
     /// alarm); None when the check found nothing or the action is not a structure check.
     alarm: Option<Vec<u32>>,
+    /// The brick handled (the step's spare after a reallocation).
+    brick: Option<String>,
+    /// The Pick's joint goal when it differs from the plan's (a spare brick's).
+    goal_joints: Option<Vec<f64>>,
+    /// This failed pick moved the step to this spare brick.
+    reallocated_to: Option<String>,
     // filled by the schedule pass
     start_s: f64,
 }
@@ -352,6 +358,7 @@ pub fn simulate_with<W: Write + Seek>(
     let mut state = State::default();
     let mut attempts: Vec<Attempt> = vec![];
     let mut step_ok: BTreeMap<u32, bool> = BTreeMap::new();
+    let mut step_brick: HashMap<u32, String> = HashMap::new();
     let mut ended: Option<String> = None;
     let mut uses_this_run: HashMap<String, u32> = HashMap::new();
     // steps holding an undetected defect, and how many AnomalyCheck alarms repaired one
@@ -359,6 +366,10 @@ pub fn simulate_with<W: Write + Seek>(
     let mut repairs = 0u32;
     'steps: for step in &plan.steps {
         let mut ok = true;
+        // the step's brick: the planned one until a detected pick failure reallocates a spare
+        let mut brick_now = step.brick.clone();
+        let mut spares = step.alternates.iter();
+        let mut pick_joints: Option<Vec<f64>> = None;
         let target_z = step.target.z;
         let peer_of = |r: &str| step.robots.iter().find(|x| *x != r).cloned().unwrap_or_else(|| r.to_string());
         let mut i = 0;
@@ -371,8 +382,8 @@ pub fn simulate_with<W: Write + Seek>(
             let ri = robot_index(&act.robot).unwrap();
             let me = act.robot.clone();
             let peer = peer_of(&me);
-            let bind = |c: &schema::condition::Condition| {
-                let (me, peer, brick, st) = (me.clone(), peer.clone(), step.brick.clone(), step.step_index.to_string());
+            let bind_brick = |c: &schema::condition::Condition, brick: &str| {
+                let (me, peer, brick, st) = (me.clone(), peer.clone(), brick.to_string(), step.step_index.to_string());
                 let mut c = c.rename_robots(&|v| if v == "peer" { peer.clone() } else { me.clone() });
                 for a in c.args.iter_mut() {
                     if a == "brick" {
@@ -391,9 +402,10 @@ pub fn simulate_with<W: Write + Seek>(
                     || prev_goal.starts_with("support"));
             let mut attempt = 0u32;
             loop {
+                let brick = act.brick.as_ref().map(|_| brick_now.clone());
+                let bind = |c: &schema::condition::Condition| bind_brick(c, &brick_now);
                 let pre = skill.map(|s| check_all(&s.pre, &bind, &state)).unwrap_or_default();
-                let uses = act
-                    .brick
+                let uses = brick
                     .as_ref()
                     .map(|b| wear.get(b).copied().unwrap_or(0) + uses_this_run.get(b).copied().unwrap_or(0))
                     .unwrap_or(0);
@@ -531,7 +543,7 @@ pub fn simulate_with<W: Write + Seek>(
                         }
                     }
                     if act.skill == "Pick" {
-                        if let Some(b) = &act.brick {
+                        if let Some(b) = &brick {
                             *uses_this_run.entry(b.clone()).or_default() += 1;
                         }
                     }
@@ -561,12 +573,23 @@ pub fn simulate_with<W: Write + Seek>(
                     brick_uses: uses,
                     cluttered,
                     alarm,
+                    brick,
+                    goal_joints: if act.skill == "Pick" { pick_joints.clone() } else { None },
+                    reallocated_to: None,
                     start_s: 0.0,
                 });
                 if (failed && detected == Some(true)) || false_alarm {
                     if attempt >= world.max_retries {
                         ended = Some("aborted_after_retries".into());
                         break 'steps;
+                    }
+                    // a pick that failed (and was noticed) goes to the step's spare brick, if any
+                    if act.skill == "Pick" && failed {
+                        if let Some(spare) = spares.next() {
+                            brick_now = spare.brick.clone();
+                            pick_joints = Some(spare.pick_joints.clone());
+                            attempts.last_mut().expect("just pushed").reallocated_to = Some(spare.brick.clone());
+                        }
                     }
                     attempt += 1;
                     continue;
@@ -575,6 +598,7 @@ pub fn simulate_with<W: Write + Seek>(
             }
             i += 1;
         }
+        step_brick.insert(step.step_index, brick_now);
         step_ok.insert(step.step_index, ok);
         if state.defects > 0 && rng.random::<f64>() < f.collapse_per_step_after_defect {
             ended = Some("collapse".into());
@@ -703,6 +727,11 @@ pub fn simulate_with<W: Write + Seek>(
         Sample(usize),
     }
     let step_of: HashMap<u32, usize> = plan.steps.iter().enumerate().map(|(i, s)| (s.step_index, i)).collect();
+    let brick_of =
+        |s: &schema::plan::PlanStep| step_brick.get(&s.step_index).cloned().unwrap_or_else(|| s.brick.clone());
+    fn goal_of<'a>(plan: &'a Plan, a: &'a Attempt) -> &'a Vec<f64> {
+        a.goal_joints.as_ref().unwrap_or(&plan.actions[a.action].goal_joints)
+    }
     let mut meta_span: BTreeMap<usize, (f64, f64)> = BTreeMap::new();
     for a in &attempts {
         let si = step_of[&plan.actions[a.action].step_index];
@@ -742,7 +771,7 @@ pub fn simulate_with<W: Write + Seek>(
         let mut q = homes[ri].clone();
         for &k in lane {
             q_from[k] = q.clone();
-            let g = &plan.actions[attempts[k].action].goal_joints;
+            let g = attempts[k].goal_joints.as_ref().unwrap_or(&plan.actions[attempts[k].action].goal_joints);
             if attempts[k].outcome == Outcome::Success || attempts[k].detected != Some(true) {
                 q = g.clone();
             }
@@ -776,7 +805,7 @@ pub fn simulate_with<W: Write + Seek>(
                         meta_skill: Some(s.meta_skill.clone()),
                         robots: s.robots.clone(),
                         object: Some("lego_brick".into()),
-                        brick: Some(s.brick.clone()),
+                        brick: Some(brick_of(s)),
                         policy: None,
                         params: Map::new(),
                         predicted_p_fail: Some(s.p_fail),
@@ -809,13 +838,13 @@ pub fn simulate_with<W: Write + Seek>(
                 )?;
                 messages += 1;
                 let msg = if ok {
-                    format!("step {} placed ({})", s.step_index, s.brick)
+                    format!("step {} placed ({})", s.step_index, brick_of(s))
                 } else {
                     format!(
                         "step {}: {} ({})",
                         s.step_index,
                         if aborted { "aborted" } else { "placed with an undetected defect" },
-                        s.brick
+                        brick_of(s)
                     )
                 };
                 rec.log(t, if ok { LogLevel::Info } else { LogLevel::Warning }, "executor", &msg)?;
@@ -862,8 +891,8 @@ pub fn simulate_with<W: Write + Seek>(
                         verb: graph.skill(&act.skill).map(|s| s.verb.clone()).unwrap_or_default(),
                         meta_skill: Some(act.meta_skill.clone()),
                         robots: vec![act.robot.clone()],
-                        object: act.brick.as_ref().map(|_| "lego_brick".to_string()),
-                        brick: act.brick.clone(),
+                        object: a.brick.as_ref().map(|_| "lego_brick".to_string()),
+                        brick: a.brick.clone(),
                         policy: Some(a.policy.clone()),
                         params,
                         predicted_p_fail: Some(act.p_fail),
@@ -878,8 +907,8 @@ pub fn simulate_with<W: Write + Seek>(
                     &act.robot,
                     &JointCommand {
                         timestamp: Timestamp::from_ns(t),
-                        names: joint_names(act.goal_joints.len()),
-                        positions: act.goal_joints.clone(),
+                        names: joint_names(goal_of(plan, a).len()),
+                        positions: goal_of(plan, a).clone(),
                         velocities: vec![],
                         mode: if is_contact(&act.skill) { "compliant".into() } else { "position".into() },
                         invocation_id: Some(id),
@@ -982,10 +1011,11 @@ pub fn simulate_with<W: Write + Seek>(
                 rec.end_invocation(t, inv_id[&k], a.outcome, a.failure_mode.clone(), a.detected, a.post.clone())?;
                 messages += 1;
                 if a.outcome == Outcome::Failure {
-                    let how = match a.detected {
-                        Some(true) => "detected, retrying",
-                        Some(false) => "not detected",
-                        None => "",
+                    let how = match (a.detected, &a.reallocated_to) {
+                        (Some(true), Some(spare)) => format!("detected, retrying with the spare brick {spare}"),
+                        (Some(true), None) => "detected, retrying".to_string(),
+                        (Some(false), _) => "not detected".to_string(),
+                        (None, _) => String::new(),
                     };
                     rec.log(
                         t,
@@ -1012,7 +1042,7 @@ pub fn simulate_with<W: Write + Seek>(
                         Some(k) => {
                             let a = &attempts[k];
                             let act = &plan.actions[a.action];
-                            let goal = &act.goal_joints;
+                            let goal = goal_of(plan, a);
                             let from = &q_from[k];
                             let u = ((ts - a.start_s) / a.duration_s).clamp(0.0, 1.0);
                             let in_att = ts < a.start_s + a.duration_s;

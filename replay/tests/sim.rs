@@ -225,6 +225,80 @@ fn structure_checks_find_missed_defects_and_the_repairs_save_runs() {
     assert!(check_s.iter().filter(|s| **s < 5.0).count() > check_s.len() / 2, "most checks find nothing");
 }
 
+/// Every invocation start and end payload of a run, in log order: (topic suffix, payload).
+fn invocation_events(bytes: Vec<u8>) -> Vec<(String, serde_json::Value)> {
+    let mut out = vec![];
+    schema::logread::read_log(Cursor::new(bytes), |item| {
+        let schema::logread::LogItem::Message { channel, data, .. } = item else { return };
+        if let Some(kind) = channel.topic.strip_prefix("/skillbase/invocation/") {
+            out.push((kind.to_string(), serde_json::from_slice(data).unwrap()));
+        }
+    });
+    out
+}
+
+#[test]
+fn a_failed_pick_moves_the_step_to_its_spare_brick() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let opts = PlannerOptions { spares: true, ..Default::default() };
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &opts).unwrap();
+    let planned: Vec<&str> = p.steps.iter().map(|s| s.brick.as_str()).collect();
+    let spares: Vec<&str> = p.steps.iter().flat_map(|s| s.alternates.iter().map(|a| a.brick.as_str())).collect();
+    assert!(!spares.is_empty(), "tower's storage has bricks to spare");
+    for s in &p.steps {
+        for a in &s.alternates {
+            assert!(!planned.contains(&a.brick.as_str()), "spare {} is used by no step", a.brick);
+            assert_eq!(spares.iter().filter(|b| **b == a.brick).count(), 1, "spare {} serves one step", a.brick);
+            let kind = |b: &str| b.split('_').next().unwrap().to_string();
+            assert_eq!(kind(&a.brick), kind(&s.brick), "same brick type");
+        }
+    }
+    let (bare, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    assert!(bare.steps.iter().all(|s| s.alternates.is_empty()), "no spares unless asked");
+    // picks fail half the time and the force check always notices
+    let mut world = WorldConfig::default_world();
+    world.failure.pick.base = 0.5;
+    world.detection.pick_force_check = 1.0;
+    world.max_retries = 3;
+    world.signal_rate_hz = 10;
+    let mut reallocated = 0;
+    for seed in 0..12 {
+        let mut buf = Cursor::new(Vec::new());
+        simulate(&mut buf, &g, &d, &p, &world, &RunSpec { seed, run_index: 0, mode: Mode::Tpg }).unwrap();
+        let ev = invocation_events(buf.into_inner());
+        let ends: std::collections::HashMap<u64, &serde_json::Value> =
+            ev.iter().filter(|e| e.0 == "end").map(|e| (e.1["invocation_id"].as_u64().unwrap(), &e.1)).collect();
+        for s in &p.steps {
+            let Some(spare) = s.alternates.first() else { continue };
+            let picks: Vec<&serde_json::Value> = ev
+                .iter()
+                .filter(|e| e.0 == "start" && e.1["skill"] == "Pick" && e.1["step_index"] == s.step_index)
+                .map(|e| &e.1)
+                .collect();
+            let Some(first) = picks.first() else { continue };
+            assert_eq!(first["brick"], s.brick.as_str(), "the first pick takes the planned brick");
+            let failed = ends[&first["invocation_id"].as_u64().unwrap()]["outcome"] == "failure";
+            if failed && picks.len() > 1 {
+                reallocated += 1;
+                for later in &picks[1..] {
+                    assert_eq!(later["brick"], spare.brick.as_str(), "step {}: retries take the spare", s.step_index);
+                    assert_eq!(later["context"]["attempt"].as_u64().map(|a| a > 0), Some(true));
+                }
+                let place = ev
+                    .iter()
+                    .find(|e| e.0 == "start" && e.1["skill"] == "Place-Down" && e.1["step_index"] == s.step_index);
+                if let Some(place) = place {
+                    assert_eq!(place.1["brick"], spare.brick.as_str(), "the spare is the brick placed");
+                }
+            } else if !failed {
+                assert!(picks.iter().all(|x| x["brick"] == s.brick.as_str()));
+            }
+        }
+    }
+    assert!(reallocated >= 3, "failed picks were reallocated: {reallocated}");
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {

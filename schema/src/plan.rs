@@ -130,6 +130,23 @@ pub struct PlanStep {
     pub expected_duration_s: f64,
     /// Probability that some action of the step fails.
     pub p_fail: f64,
+    /// Spare bricks the executor may pick instead when a pick of `brick` fails (the plan uses
+    /// them nowhere else), least worn first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alternates: Vec<BrickAlternate>,
+}
+
+/// A spare brick for a step: reallocated to it by the executor when the planned brick's pick fails.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BrickAlternate {
+    /// Brick instance name.
+    pub brick: String,
+    /// Where it lies.
+    pub source: BrickSource,
+    /// Joint goal of the picking arm's Pick of this brick (rad).
+    pub pick_joints: Vec<f64>,
+    /// The cost model's pick failure probability for it.
+    pub p_fail: f64,
 }
 
 /// Kind of a TPG edge.

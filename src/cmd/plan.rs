@@ -69,6 +69,7 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
         },
         verify_threshold: a.verify_threshold.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_THRESHOLD)),
         verify_budget: a.verify_budget.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_BUDGET)),
+        spares: ev.is_some(),
     };
     let static_cost = StaticCostModel::default();
     let cost: &dyn planner::CostModel = match &ev {

@@ -170,6 +170,7 @@ pub fn planner_options(ev: Option<&Evaluators>) -> planner::PlannerOptions {
         o.search.bricks_per_assignment = EVALUATOR_BRICKS_PER_ASSIGNMENT;
         o.verify_threshold = Some(DEFAULT_VERIFY_THRESHOLD);
         o.verify_budget = Some(DEFAULT_VERIFY_BUDGET);
+        o.spares = true;
     }
     o
 }
