@@ -112,13 +112,13 @@ fn analyses_match_counts_computed_from_the_recorded_runs() {
 
     let stats = rows(&ctx, query::ANALYSES[0].1);
     let mut got = BTreeMap::new();
-    let mut last_p = f64::INFINITY;
+    let mut last_lo = f64::INFINITY;
     for r in &stats {
         let (n, f, p, lo, hi) = (num(r, 3), num(r, 4), num(r, 5), num(r, 6), num(r, 7));
         assert!((p - (f + 1.0) / (n + 2.0)).abs() < 1e-12, "Beta(1,1) posterior mean");
         assert!(lo < p && p < hi, "{lo} < {p} < {hi}");
-        assert!(p <= last_p, "sorted by risk");
-        last_p = p;
+        assert!(lo <= last_lo, "sorted by the risk the data supports (the interval's lower bound)");
+        last_lo = lo;
         got.insert((r[0].clone().unwrap(), r[1].clone().unwrap(), r[2].clone().unwrap()), (n as u64, f as u64));
     }
     assert_eq!(got, transitions);
