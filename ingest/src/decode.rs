@@ -74,19 +74,29 @@ pub fn decode<R: Read + Seek>(
     let mut malformed = vec![];
     let mut first_ns: Option<u64> = None;
     let mut pending_runs = 0usize;
+    // per file, not per message: the run id and partition date (until the run metadata changes)
+    // and each channel's robot
+    let mut run_cache: Option<(Option<String>, String)> = None;
+    let mut robot_of: std::collections::HashMap<u16, String> = Default::default();
     let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| {
         match item {
-            LogItem::Metadata { name, map } if name == log::RUN_METADATA => run_md = map.clone(),
+            LogItem::Metadata { name, map } if name == log::RUN_METADATA => {
+                run_md = map.clone();
+                run_cache = None;
+            }
             LogItem::Metadata { .. } | LogItem::Attachment { .. } => {}
             LogItem::Message { channel, log_time, publish_time, sequence, data } => {
-                let start = run_md
-                    .get("start_time_ns")
-                    .and_then(|s| s.parse::<u64>().ok())
-                    .unwrap_or(*first_ns.get_or_insert(log_time));
-                let date = date_of(start);
-                let run_id = run_md.get("run_id").cloned();
+                let first = *first_ns.get_or_insert(log_time);
+                let (run_id, date) = run_cache.get_or_insert_with(|| {
+                    let start =
+                        run_md.get("start_time_ns").and_then(|s| s.parse::<u64>().ok()).unwrap_or(first);
+                    (run_md.get("run_id").cloned(), date_of(start))
+                });
+                let (run_id, date) = (&*run_id, &*date);
                 let rid = run_id.as_deref().unwrap_or("");
-                let robot = channel.kind.and_then(|k| log::robot_of_topic(k, &channel.topic)).unwrap_or_default();
+                let robot: &str = robot_of.entry(channel.id).or_insert_with(|| {
+                    channel.kind.and_then(|k| log::robot_of_topic(k, &channel.topic)).unwrap_or_default()
+                });
                 let ns = log_time as i64;
                 let mut keep_raw = channel.kind.is_none() || run_id.is_none();
                 let mut parsed = true;
@@ -141,7 +151,7 @@ pub fn decode<R: Read + Seek>(
                                     Val::Bool(ctx("cluttered").and_then(|v| v.as_bool())),
                                     Val::String(Some(serde_json::Value::Object(i.context.clone()).to_string())),
                                     Val::Str(Some(sha256)),
-                                    Val::Str(Some(&date)),
+                                    Val::Str(Some(date)),
                                 ]);
                                 *counts.entry("invocations").or_default() += 1;
                                 let cond = rows.get_mut("conditions").unwrap();
@@ -158,7 +168,7 @@ pub fn decode<R: Read + Seek>(
                                             Val::Bool(Some(c.passed)),
                                             Val::F64(c.value),
                                             Val::Str(Some(sha256)),
-                                            Val::Str(Some(&date)),
+                                            Val::Str(Some(date)),
                                         ]);
                                         *counts.entry("conditions").or_default() += 1;
                                     }
@@ -178,13 +188,19 @@ pub fn decode<R: Read + Seek>(
                         }
                         ChannelKind::JointStates => {
                             if let Some(m) = parse!(JointStates) {
-                                let names: Vec<String> = m.joints.iter().map(|j| j.name.clone()).collect();
-                                let p: Vec<f64> = m.joints.iter().map(|j| j.position).collect();
-                                let v: Vec<f64> = m.joints.iter().map(|j| j.velocity).collect();
-                                let e: Vec<f64> = m.joints.iter().map(|j| j.effort).collect();
+                                let n = m.joints.len();
+                                let (mut p, mut v, mut e) =
+                                    (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+                                let mut names = Vec::with_capacity(n);
+                                for j in m.joints {
+                                    p.push(j.position);
+                                    v.push(j.velocity);
+                                    e.push(j.effort);
+                                    names.push(j.name);
+                                }
                                 rows.get_mut("joint_states").unwrap().push(&[
                                     Val::Str(Some(rid)),
-                                    Val::Str(Some(&robot)),
+                                    Val::Str(Some(robot)),
                                     Val::Int(m.invocation_id.map(|x| x as i64)),
                                     Val::Int(Some(ns)),
                                     Val::Strs(names),
@@ -192,7 +208,7 @@ pub fn decode<R: Read + Seek>(
                                     Val::F64s(&v),
                                     Val::F64s(&e),
                                     Val::Str(Some(sha256)),
-                                    Val::Str(Some(&date)),
+                                    Val::Str(Some(date)),
                                 ]);
                                 *counts.entry("joint_states").or_default() += 1;
                             }
@@ -201,7 +217,7 @@ pub fn decode<R: Read + Seek>(
                             if let Some(m) = parse!(Wrench) {
                                 rows.get_mut("wrenches").unwrap().push(&[
                                     Val::Str(Some(rid)),
-                                    Val::Str(Some(&robot)),
+                                    Val::Str(Some(robot)),
                                     Val::Int(m.invocation_id.map(|x| x as i64)),
                                     Val::Int(Some(ns)),
                                     Val::F64(Some(m.force.x)),
@@ -211,7 +227,7 @@ pub fn decode<R: Read + Seek>(
                                     Val::F64(Some(m.torque.y)),
                                     Val::F64(Some(m.torque.z)),
                                     Val::Str(Some(sha256)),
-                                    Val::Str(Some(&date)),
+                                    Val::Str(Some(date)),
                                 ]);
                                 *counts.entry("wrenches").or_default() += 1;
                             }
@@ -220,13 +236,13 @@ pub fn decode<R: Read + Seek>(
                             if let Some(m) = parse!(JointCommand) {
                                 rows.get_mut("commands").unwrap().push(&[
                                     Val::Str(Some(rid)),
-                                    Val::Str(Some(&robot)),
+                                    Val::Str(Some(robot)),
                                     Val::Int(m.invocation_id.map(|x| x as i64)),
                                     Val::Int(Some(ns)),
                                     Val::Str(Some(&m.mode)),
                                     Val::F64s(&m.positions),
                                     Val::Str(Some(sha256)),
-                                    Val::Str(Some(&date)),
+                                    Val::Str(Some(date)),
                                 ]);
                                 *counts.entry("commands").or_default() += 1;
                             }
@@ -235,7 +251,7 @@ pub fn decode<R: Read + Seek>(
                             if let Some(m) = parse!(Perception) {
                                 rows.get_mut("perception").unwrap().push(&[
                                     Val::Str(Some(rid)),
-                                    Val::Str(Some(&robot)),
+                                    Val::Str(Some(robot)),
                                     Val::Int(m.invocation_id.map(|x| x as i64)),
                                     Val::Int(Some(ns)),
                                     Val::Str(Some(&m.sensor)),
@@ -246,7 +262,7 @@ pub fn decode<R: Read + Seek>(
                                     Val::F64(m.score),
                                     Val::Bool(m.label),
                                     Val::Str(Some(sha256)),
-                                    Val::Str(Some(&date)),
+                                    Val::Str(Some(date)),
                                 ]);
                                 *counts.entry("perception").or_default() += 1;
                             }
@@ -260,7 +276,7 @@ pub fn decode<R: Read + Seek>(
                                     Val::Str(Some(&m.name)),
                                     Val::Str(Some(&m.message)),
                                     Val::Str(Some(sha256)),
-                                    Val::Str(Some(&date)),
+                                    Val::Str(Some(date)),
                                 ]);
                                 *counts.entry("logs").or_default() += 1;
                             }
