@@ -88,8 +88,7 @@ pub fn decode<R: Read + Seek>(
             LogItem::Message { channel, log_time, publish_time, sequence, data } => {
                 let first = *first_ns.get_or_insert(log_time);
                 let (run_id, date) = run_cache.get_or_insert_with(|| {
-                    let start =
-                        run_md.get("start_time_ns").and_then(|s| s.parse::<u64>().ok()).unwrap_or(first);
+                    let start = run_md.get("start_time_ns").and_then(|s| s.parse::<u64>().ok()).unwrap_or(first);
                     (run_md.get("run_id").cloned(), date_of(start))
                 });
                 let (run_id, date) = (&*run_id, &*date);

@@ -36,6 +36,32 @@ pub struct CheckInfo {
     pub p_undetected: f64,
 }
 
+/// The context of a check-related action of a step: (skill, robot, policy, goal) and whether it
+/// is near the structure.
+fn step_ctx<'a>(
+    info: &crate::problem::StepInfo,
+    g: &'a crate::problem::Grounding,
+    brick: &'a str,
+    (skill, robot, policy, goal): (&'a str, &'a str, &'a str, &'a str),
+    near_structure: bool,
+) -> SkillContext<'a> {
+    SkillContext {
+        skill,
+        meta_skill: &g.meta,
+        robot,
+        policy,
+        brick: Some(brick),
+        brick_type: info.brick_type,
+        brick_uses: 0,
+        layer: info.target.z,
+        supported: g.support.is_some(),
+        step_index: info.index,
+        motion_s: 0.0,
+        goal,
+        near_structure,
+    }
+}
+
 /// Gives steps a spare storage brick each, for the executor to reallocate when the planned
 /// brick's pick fails (the paper's b4 → b2): a brick of the step's type that no step uses, that the
 /// same picking arm reaches, least risky first. Steps whose pick is riskiest choose first; a spare
@@ -144,21 +170,7 @@ pub fn assemble(
                 _ => None,
             };
             if let (Some(v), Some(check)) = (verify, check) {
-                let actx = SkillContext {
-                    skill: &a.skill,
-                    meta_skill: &g.meta,
-                    robot: &robot,
-                    policy: &a.policy,
-                    brick: Some(&brick),
-                    brick_type: info.brick_type,
-                    brick_uses: 0,
-                    layer: info.target.z,
-                    supported: g.support.is_some(),
-                    step_index: info.index,
-                    motion_s: 0.0,
-                    goal: &a.goal,
-                    near_structure: a.near_structure,
-                };
+                let actx = step_ctx(info, g, &brick, (&a.skill, &robot, &a.policy, &a.goal), a.near_structure);
                 let p_und = cost.p_undetected(&actx);
                 let key = (info.index, a.index_in_meta);
                 let checked = p_und > v.threshold && !v.skip.contains(&key) && p.graph.skill(check).is_some();
@@ -204,21 +216,7 @@ pub fn assemble(
                 checks.push(CheckInfo { key, p_undetected: residual });
                 let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
                 let robot = p.arms[last.arm].name.clone();
-                let ctx = SkillContext {
-                    skill: STRUCTURE_CHECK,
-                    meta_skill: &g.meta,
-                    robot: &robot,
-                    policy: &policy,
-                    brick: Some(&brick),
-                    brick_type: info.brick_type,
-                    brick_uses: 0,
-                    layer: info.target.z,
-                    supported: g.support.is_some(),
-                    step_index: info.index,
-                    motion_s: 0.0,
-                    goal: "inspect",
-                    near_structure: last.near_structure,
-                };
+                let ctx = step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);
                 let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
                 let id = actions.len();
                 actions.push(PlanAction {

@@ -936,20 +936,35 @@ pub fn simulate_with<W: Write + Seek>(
                     )?;
                     messages += 1;
                 }
-                if act.skill == STRUCTURE_CHECK {
-                    // the third-view camera's comparison of the structure with its model
-                    let score = if a.alarm.is_some() {
-                        sig_rng.random_range(0.02..0.45)
-                    } else {
-                        sig_rng.random_range(0.55..0.99)
+                // a perception check's score: the third-view camera's structure comparison, or the
+                // wrist classifier on the previous attempt of this robot's lane (the verified one)
+                let reading = if act.skill == STRUCTURE_CHECK {
+                    Some(("third_view_camera", "structure_anomaly", a.alarm.is_some()))
+                } else if act.inserted {
+                    let verified_failed = attempts[..k]
+                        .iter()
+                        .rev()
+                        .find(|x| !plan.actions[x.action].inserted)
+                        .is_some_and(|x| x.outcome == Outcome::Failure);
+                    let kind = match act.skill.as_str() {
+                        "DetectPick" => "pick_classifier",
+                        "DetectSupport" => "support_classifier",
+                        _ => "place_classifier",
                     };
+                    Some(("wrist_camera", kind, verified_failed))
+                } else {
+                    None
+                };
+                if let Some((sensor, kind, negative)) = reading {
+                    let score =
+                        if negative { sig_rng.random_range(0.02..0.45) } else { sig_rng.random_range(0.55..0.99) };
                     rec.perception(
                         t,
                         &act.robot,
                         &Perception {
                             timestamp: Timestamp::from_ns(t),
-                            sensor: "third_view_camera".into(),
-                            kind: "structure_anomaly".into(),
+                            sensor: sensor.into(),
+                            kind: kind.into(),
                             offset: None,
                             score: Some(score),
                             label: Some(score >= 0.5),
@@ -957,54 +972,23 @@ pub fn simulate_with<W: Write + Seek>(
                         },
                     )?;
                     messages += 1;
-                    if let Some(fixed) = &a.alarm {
-                        let what = if fixed.is_empty() {
-                            "false alarm, nothing to repair".to_string()
-                        } else {
-                            let list: Vec<String> = fixed.iter().map(u32::to_string).collect();
-                            format!("re-seated the defective brick(s) of step(s) {}", list.join(", "))
-                        };
-                        rec.log(
-                            t,
-                            LogLevel::Warning,
-                            &act.robot,
-                            &format!(
-                                "AnomalyCheck after step {}: the structure differs from its model; paused {:.0} s \
-                                 for corrective intervention: {what}",
-                                act.step_index, world.detection.repair_s
-                            ),
-                        )?;
-                        messages += 1;
-                    }
-                } else if act.inserted {
-                    // the verified action is the previous attempt of this robot's lane
-                    let verified_failed = attempts[..k]
-                        .iter()
-                        .rev()
-                        .find(|x| !plan.actions[x.action].inserted)
-                        .is_some_and(|x| x.outcome == Outcome::Failure);
-                    let score = if verified_failed {
-                        sig_rng.random_range(0.02..0.45)
+                }
+                if let Some(fixed) = &a.alarm {
+                    let what = if fixed.is_empty() {
+                        "false alarm, nothing to repair".to_string()
                     } else {
-                        sig_rng.random_range(0.55..0.99)
+                        let list: Vec<String> = fixed.iter().map(u32::to_string).collect();
+                        format!("re-seated the defective brick(s) of step(s) {}", list.join(", "))
                     };
-                    let kind = match act.skill.as_str() {
-                        "DetectPick" => "pick_classifier",
-                        "DetectSupport" => "support_classifier",
-                        _ => "place_classifier",
-                    };
-                    rec.perception(
+                    rec.log(
                         t,
+                        LogLevel::Warning,
                         &act.robot,
-                        &Perception {
-                            timestamp: Timestamp::from_ns(t),
-                            sensor: "wrist_camera".into(),
-                            kind: kind.into(),
-                            offset: None,
-                            score: Some(score),
-                            label: Some(score >= 0.5),
-                            invocation_id: Some(inv_id[&k]),
-                        },
+                        &format!(
+                            "AnomalyCheck after step {}: the structure differs from its model; paused {:.0} s for \
+                             corrective intervention: {what}",
+                            act.step_index, world.detection.repair_s
+                        ),
                     )?;
                     messages += 1;
                 }
