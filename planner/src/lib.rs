@@ -90,8 +90,7 @@ pub fn plan(
         // structure check can appear while the plan is cut to the budget: repeat with the checks
         // the plan then holds until it fits (each pass removes checks, so this ends).
         while makespan(&plan) > limit && !checks.is_empty() {
-            fit_budget(&build, v, &mut plan, checks, limit);
-            checks = build(Some(v)).1;
+            checks = fit_budget(&build, v, &mut plan, checks, limit);
         }
     }
     Ok((
@@ -113,16 +112,17 @@ type Built = (Plan, Vec<assemble::CheckInfo>);
 /// (value = the unnoticed-failure probability a check removes, cost = the makespan it adds on its
 /// own). First only checks whose removal shortens the makespan go (one off the critical path costs
 /// nothing and stays); then, if the plan still does not fit, the least valuable ones that only cost
-/// time together.
+/// time together. Returns the checks `plan` then holds.
 fn fit_budget(
     build: &dyn Fn(Option<&assemble::Verify>) -> Built,
     v: &mut assemble::Verify,
     plan: &mut Plan,
     checks: Vec<assemble::CheckInfo>,
     limit: f64,
-) {
+) -> Vec<assemble::CheckInfo> {
     let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
     let full = makespan(plan);
+    let mut held = checks.clone();
     let mut order: Vec<(assemble::CheckInfo, f64)> = checks
         .into_iter()
         .map(|c| {
@@ -140,9 +140,10 @@ fn fit_budget(
             break;
         }
         v.skip.insert(c.key);
-        let (candidate, _) = build(Some(v));
+        let (candidate, now) = build(Some(v));
         if makespan(&candidate) < makespan(plan) - 1e-9 {
             *plan = candidate;
+            held = now;
         } else {
             v.skip.remove(&c.key);
         }
@@ -152,7 +153,8 @@ fn fit_budget(
             break;
         }
         if v.skip.insert(c.key) {
-            *plan = build(Some(v)).0;
+            (*plan, held) = build(Some(v));
         }
     }
+    held
 }
