@@ -398,7 +398,7 @@ pub struct Perception {
     pub timestamp: Timestamp,
     /// Sensor name, e.g. `wrist_camera`.
     pub sensor: String,
-    /// What was measured: `tool_offset`, `pick_classifier`, `place_classifier`, `support_classifier`, `anomaly`.
+    /// What was measured: `tool_offset`, `pick_classifier`, `place_classifier`, `support_classifier`, `structure_anomaly` (AnomalyCheck).
     pub kind: String,
     /// Estimated tool offset in metres (for `tool_offset`).
     #[serde(default)]
