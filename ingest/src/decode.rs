@@ -1,6 +1,9 @@
 //! One MCAP file → rows of every table, streaming, with damage classified.
 
 use crate::rows::{Rows, Val};
+use deltalake::arrow::array::{AsArray, Int64Array, RecordBatch};
+use deltalake::arrow::datatypes::Int64Type;
+use deltalake::arrow::error::ArrowError;
 use schema::log::{
     self, ChannelKind, InvocationEnd, JointCommand, JointStates, Log, Perception, RunEvent, RunEventKind, Wrench,
 };
@@ -8,6 +11,7 @@ use schema::logread::{read_log_with, read_summary_declarations, LogItem};
 use schema::tables;
 use std::collections::BTreeMap;
 use std::io::{Read, Seek};
+use std::sync::Arc;
 
 /// How a file ended up.
 #[derive(Debug, Clone, PartialEq)]
@@ -122,6 +126,8 @@ pub fn decode<R: Read + Seek>(
                                     Val::Str(Some(rid)),
                                     Val::Int(Some(i.invocation_id as i64)),
                                     Val::Int(i.parent_id.map(|p| p as i64)),
+                                    // linked once the file's invocations are all known
+                                    Val::Int(None),
                                     Val::Int(i.step_index.map(i64::from)),
                                     Val::Str(Some(match i.kind {
                                         log::InvocationKind::Atomic => "atomic",
@@ -353,6 +359,45 @@ pub fn decode<R: Read + Seek>(
         *counts.entry("runs").or_default() += 1;
     }
     Decoded { rows, verdict, run_id: run_md.get("run_id").cloned(), malformed, counts }
+}
+
+/// Fills `invocations.next_invocation_id` across one file's invocation batches: within a lane (a
+/// robot's atomic invocations, or the run's meta invocations) ordered by start time and id, each
+/// row points at the one after it; the last of a lane gets null. A file is one run, so this is
+/// the whole run's pairing, done once at ingest instead of a window over every run at query time.
+pub fn link_successors(batches: &mut [(&'static str, RecordBatch)]) -> Result<(), ArrowError> {
+    let col = |b: &RecordBatch, name: &str| b.column(b.schema().index_of(name).expect("invocations column")).clone();
+    let mut keys: Vec<(bool, String, i64, i64, usize, usize)> = vec![];
+    for (k, (t, b)) in batches.iter().enumerate() {
+        if *t != "invocations" {
+            continue;
+        }
+        let (kind, robot, start, id) = (col(b, "kind"), col(b, "robot"), col(b, "start_ns"), col(b, "invocation_id"));
+        let kind = kind.as_string::<i32>();
+        let robot = robot.as_string::<i32>();
+        let start = start.as_primitive::<Int64Type>();
+        let id = id.as_primitive::<Int64Type>();
+        for r in 0..b.num_rows() {
+            let meta = kind.value(r) == "meta";
+            let lane = if meta { String::new() } else { robot.value(r).to_string() };
+            keys.push((meta, lane, start.value(r), id.value(r), k, r));
+        }
+    }
+    keys.sort_unstable();
+    let mut next: BTreeMap<usize, Vec<Option<i64>>> = BTreeMap::new();
+    for (j, key) in keys.iter().enumerate() {
+        let succ = keys.get(j + 1).filter(|n| n.0 == key.0 && n.1 == key.1).map(|n| n.3);
+        let n = batches[key.4].1.num_rows();
+        next.entry(key.4).or_insert_with(|| vec![None; n])[key.5] = succ;
+    }
+    for (k, ids) in next {
+        let b = &batches[k].1;
+        let at = b.schema().index_of("next_invocation_id")?;
+        let mut cols = b.columns().to_vec();
+        cols[at] = Arc::new(Int64Array::from(ids));
+        batches[k].1 = RecordBatch::try_new(b.schema(), cols)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -61,6 +61,26 @@ fn writer_properties(t: &Table) -> WriterProperties {
     b.build()
 }
 
+/// Fails when an existing table's columns are not the ones `schema::tables` defines (a lake
+/// written by another skillbase version), naming the columns that differ.
+fn check_columns(t: &Table, table: &DeltaTable) -> Result<(), LakeError> {
+    let Ok(state) = table.snapshot() else { return Ok(()) };
+    let have: Vec<String> = state.schema().fields().map(|f| f.name().to_string()).collect();
+    let want: Vec<&str> = t.columns.iter().map(|c| c.name).collect();
+    if have.iter().map(String::as_str).eq(want.iter().copied()) {
+        return Ok(());
+    }
+    let missing: Vec<&str> = want.iter().copied().filter(|w| !have.iter().any(|h| h == w)).collect();
+    let extra: Vec<&str> = have.iter().map(String::as_str).filter(|h| !want.contains(h)).collect();
+    Err(LakeError::Location(format!(
+        "table {}: its columns are not this skillbase's (missing: [{}], unknown: [{}]); the lake was \
+         written by another version: ingest the logs into a new lake",
+        t.name,
+        missing.join(", "),
+        extra.join(", ")
+    )))
+}
+
 /// Parquet files of one append roll over at this size (bytes).
 pub const TARGET_FILE_BYTES: u64 = 128 * 1024 * 1024;
 
@@ -145,6 +165,7 @@ impl Lake {
                 table.load().await.map_err(delta(t.name))?;
             }
         }
+        check_columns(t, &table)?;
         Ok(table)
     }
 

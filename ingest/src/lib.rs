@@ -514,6 +514,10 @@ fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) ->
     };
     let mut d = decode::decode(f, &name, &sha, max_rows, &mut flush);
     flush(&mut d.rows);
+    if let Err(e) = decode::link_successors(&mut spill) {
+        report.status = FileStatus::Failed(format!("{name}: linking invocations to their successors: {e}"));
+        return (report, None);
+    }
     report.run_id = d.run_id.clone();
     report.malformed = d.malformed;
     (report, Some(ReadFile { verdict: d.verdict, run_id: d.run_id, counts: d.counts, spill }))

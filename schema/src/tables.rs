@@ -173,6 +173,12 @@ pub const INVOCATIONS: Table = Table {
         RUN,
         c("invocation_id", I64, false, "unique within the run"),
         c("parent_id", I64, true, "enclosing meta invocation"),
+        c(
+            "next_invocation_id",
+            I64,
+            true,
+            "the invocation this one hands over to (the `transitions` pairing): the same robot's next atomic invocation, or the run's next meta invocation, by start time; null for the last of its sequence",
+        ),
         c("step_index", I32, true, "1-based assembly step"),
         c("kind", Str, false, "`atomic` or `meta`"),
         c("skill", Str, false, "skill or meta skill name"),

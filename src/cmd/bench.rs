@@ -407,7 +407,9 @@ fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow:
     let lake = a.dir.join("lake");
     let manifest = a.dir.join("manifest.json");
     let want = serde_json::json!({
-        "invocations": a.invocations, "replica_rows": "copied tables only", "signal_rows": a.signal_rows, "software_version": env!("CARGO_PKG_VERSION")
+        "invocations": a.invocations, "replica_rows": "copied tables only", "signal_rows": a.signal_rows, "software_version": env!("CARGO_PKG_VERSION"),
+        // a lake of other columns is rebuilt, not reused
+        "invocation_columns": schema::tables::INVOCATIONS.columns.iter().map(|c| c.name).collect::<Vec<_>>()
     });
     if reuse_bench_lake(&a.dir, &want) {
         eprintln!("reusing the bench lake {}", lake.display());
