@@ -62,36 +62,43 @@ fn step_ctx<'a>(
     }
 }
 
-/// Gives steps a spare storage brick each, for the executor to reallocate when the planned
-/// brick's pick fails (the paper's b4 → b2): a brick of the step's type that no step uses, that the
-/// same picking arm reaches, least risky first. Steps whose pick is riskiest choose first; a spare
-/// serves one step only, so reallocating never takes a brick another step needs.
+/// Spare bricks listed per step (least risky first).
+pub const MAX_SPARES: usize = 3;
+
+/// Lists each step's spare storage bricks, for the executor to reallocate when the planned
+/// brick's pick fails (the paper's b4 → b2): bricks of the step's type that no step uses and the
+/// same picking arm reaches, least risky first, at most [`MAX_SPARES`]. The spares are a pool the
+/// steps share: several steps may list the same brick and the executor gives it to the first
+/// step whose pick fails (a spare is used once per run), so a few spare bricks in storage cover
+/// whichever picks fail instead of being tied to one step each.
 fn assign_spares(p: &Problem, result: &SearchResult, steps: &mut [PlanStep]) {
     let chosen: Vec<&crate::problem::Grounding> =
         result.choices.iter().enumerate().map(|(k, &c)| &p.steps[k].groundings[c]).collect();
-    let mut taken: BTreeSet<usize> = chosen.iter().map(|g| g.brick).filter(|&b| !p.bricks[b].station).collect();
+    let taken: BTreeSet<usize> = chosen.iter().map(|g| g.brick).filter(|&b| !p.bricks[b].station).collect();
     let pick_of = |g: &crate::problem::Grounding| g.actions.iter().find(|a| a.skill == "Pick").cloned();
-    let mut order: Vec<usize> = (0..chosen.len()).filter(|&k| !p.bricks[chosen[k].brick].station).collect();
-    let risk = |k: usize| pick_of(chosen[k]).map(|a| a.p_fail).unwrap_or(0.0);
-    order.sort_by(|&a, &b| risk(b).total_cmp(&risk(a)).then(a.cmp(&b)));
-    for k in order {
-        let g = chosen[k];
+    for (k, g) in chosen.iter().enumerate() {
+        if p.bricks[g.brick].station {
+            continue;
+        }
         let Some(pick) = pick_of(g) else { continue };
-        let best = p.steps[k]
+        let mut spares: Vec<(usize, crate::problem::ActionDraft)> = p.steps[k]
             .groundings
             .iter()
             .filter(|o| o.arms == g.arms && o.meta == g.meta && !p.bricks[o.brick].station && !taken.contains(&o.brick))
             .filter_map(|o| pick_of(o).filter(|a| a.arm == pick.arm).map(|a| (o.brick, a)))
-            .min_by(|x, y| x.1.p_fail.total_cmp(&y.1.p_fail).then(x.0.cmp(&y.0)));
-        if let Some((b, a)) = best {
-            taken.insert(b);
-            steps[k].alternates.push(schema::plan::BrickAlternate {
+            .collect();
+        spares.sort_by(|x, y| x.1.p_fail.total_cmp(&y.1.p_fail).then(x.0.cmp(&y.0)));
+        spares.dedup_by_key(|x| x.0);
+        steps[k].alternates = spares
+            .into_iter()
+            .take(MAX_SPARES)
+            .map(|(b, a)| schema::plan::BrickAlternate {
                 brick: p.bricks[b].name.clone(),
                 source: p.bricks[b].source.clone(),
                 pick_joints: a.q.clone(),
                 p_fail: a.p_fail,
-            });
-        }
+            })
+            .collect();
     }
 }
 
@@ -111,6 +118,9 @@ pub fn assemble(
     let mut actions: Vec<PlanAction> = vec![];
     let mut station_serial = vec![0u32; p.bricks.len()];
     let mut notes = vec![];
+    // probability the structure holds a defect no check has found yet: a structure check finds
+    // the defects of every step before it, so what earlier steps left unnoticed carries over
+    let mut unchecked = 0.0;
     for (k, &choice) in result.choices.iter().enumerate() {
         let info = &p.steps[k];
         let g = &info.groundings[choice];
@@ -212,8 +222,10 @@ pub fn assemble(
         let key = (info.index, STRUCTURE_KEY);
         let primary = g.actions.iter().rev().find(|a| a.role == 0);
         if let (Some(v), Some(last), Some(skill)) = (verify, primary, p.graph.skill(STRUCTURE_CHECK)) {
-            if residual > v.threshold && !v.skip.contains(&key) {
-                checks.push(CheckInfo { key, p_undetected: residual });
+            unchecked = 1.0 - (1.0 - unchecked) * (1.0 - residual);
+            if unchecked > v.threshold && !v.skip.contains(&key) {
+                checks.push(CheckInfo { key, p_undetected: unchecked });
+                unchecked *= 1.0 - CHECK_RECALL;
                 let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
                 let robot = p.arms[last.arm].name.clone();
                 let ctx = step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);

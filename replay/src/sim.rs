@@ -364,11 +364,12 @@ pub fn simulate_with<W: Write + Seek>(
     // steps holding an undetected defect, and how many AnomalyCheck alarms repaired one
     let mut defect_steps: BTreeSet<u32> = BTreeSet::new();
     let mut repairs = 0u32;
+    // spare bricks already reallocated this run (steps share the pool; each brick serves once)
+    let mut spent: HashSet<String> = HashSet::new();
     'steps: for step in &plan.steps {
         let mut ok = true;
         // the step's brick: the planned one until a detected pick failure reallocates a spare
         let mut brick_now = step.brick.clone();
-        let mut spares = step.alternates.iter();
         let mut pick_joints: Option<Vec<f64>> = None;
         let target_z = step.target.z;
         let peer_of = |r: &str| step.robots.iter().find(|x| *x != r).cloned().unwrap_or_else(|| r.to_string());
@@ -585,7 +586,7 @@ pub fn simulate_with<W: Write + Seek>(
                     }
                     // a pick that failed (and was noticed) goes to the step's spare brick, if any
                     if act.skill == "Pick" && failed {
-                        if let Some(spare) = spares.next() {
+                        if let Some(spare) = step.alternates.iter().find(|s| spent.insert(s.brick.clone())) {
                             brick_now = spare.brick.clone();
                             pick_joints = Some(spare.pick_joints.clone());
                             attempts.last_mut().expect("just pushed").reallocated_to = Some(spare.brick.clone());
@@ -732,12 +733,16 @@ pub fn simulate_with<W: Write + Seek>(
     fn goal_of<'a>(plan: &'a Plan, a: &'a Attempt) -> &'a Vec<f64> {
         a.goal_joints.as_ref().unwrap_or(&plan.actions[a.action].goal_joints)
     }
+    // an alarm's intervention is not part of the check: the check ends when it raises the
+    // alarm, and the cell's pause shows as a gap (and a warning line) before what follows
+    let logged_end =
+        |a: &Attempt| a.start_s + a.duration_s - if a.alarm.is_some() { world.detection.repair_s } else { 0.0 };
     let mut meta_span: BTreeMap<usize, (f64, f64)> = BTreeMap::new();
     for a in &attempts {
         let si = step_of[&plan.actions[a.action].step_index];
         let e = meta_span.entry(si).or_insert((f64::INFINITY, 0.0));
         e.0 = e.0.min(a.start_s);
-        e.1 = e.1.max(a.start_s + a.duration_s);
+        e.1 = e.1.max(logged_end(a));
     }
     let mut events: Vec<(u64, u8, usize, Ev)> = vec![];
     for (si, (s, e)) in &meta_span {
@@ -746,7 +751,7 @@ pub fn simulate_with<W: Write + Seek>(
     }
     for (k, a) in attempts.iter().enumerate() {
         events.push((ns(a.start_s), 3, k, Ev::Start(k)));
-        events.push((ns(a.start_s + a.duration_s), 0, k, Ev::End(k)));
+        events.push((ns(logged_end(a)), 0, k, Ev::End(k)));
     }
     let rate = world.signal_rate_hz as f64;
     let n_samples = (makespan_s * rate).floor() as usize + 1;
@@ -1028,14 +1033,14 @@ pub fn simulate_with<W: Write + Seek>(
                             let act = &plan.actions[a.action];
                             let goal = goal_of(plan, a);
                             let from = &q_from[k];
-                            let u = ((ts - a.start_s) / a.duration_s).clamp(0.0, 1.0);
-                            let in_att = ts < a.start_s + a.duration_s;
+                            let d = (logged_end(a) - a.start_s).max(1e-9);
+                            let u = ((ts - a.start_s) / d).clamp(0.0, 1.0);
+                            let in_att = ts < a.start_s + d;
                             // transits move the whole attempt; contact skills move in the first 40%
                             let span = if is_contact(&act.skill) { 0.4 } else { 1.0 };
                             let v = (u / span).min(1.0);
                             let blend = v * v * (3.0 - 2.0 * v);
-                            let dblend =
-                                if v < 1.0 && in_att { 6.0 * v * (1.0 - v) / (span * a.duration_s) } else { 0.0 };
+                            let dblend = if v < 1.0 && in_att { 6.0 * v * (1.0 - v) / (span * d) } else { 0.0 };
                             let reach_goal = a.outcome == Outcome::Success || a.detected != Some(true) || !in_att;
                             let q: Vec<f64> = from
                                 .iter()
