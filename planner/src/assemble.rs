@@ -88,7 +88,8 @@ fn assign_spares(p: &Problem, result: &SearchResult, steps: &mut [PlanStep]) {
             .filter_map(|o| pick_of(o).filter(|a| a.arm == pick.arm).map(|a| (o.brick, a)))
             .collect();
         spares.sort_by(|x, y| x.1.p_fail.total_cmp(&y.1.p_fail).then(x.0.cmp(&y.0)));
-        spares.dedup_by_key(|x| x.0);
+        let mut seen = BTreeSet::new();
+        spares.retain(|x| seen.insert(x.0));
         steps[k].alternates = spares
             .into_iter()
             .take(MAX_SPARES)

@@ -294,7 +294,7 @@ fn verification_hook_inserts_checks_only_above_threshold() {
     assert!(base.actions.iter().all(|a| !a.inserted), "off by default");
     let opts = PlannerOptions { verify_threshold: Some(0.1), ..Default::default() };
     let (p, _) = plan(&g, &cell, &d, &RiskyPicks, &opts).unwrap();
-    let inserted: Vec<_> = p.actions.iter().filter(|a| a.inserted).collect();
+    let inserted: Vec<_> = p.actions.iter().filter(|a| a.inserted && a.skill != "AnomalyCheck").collect();
     assert_eq!(inserted.len(), 4, "one DetectPick per step (Pick p_fail 0.3 > 0.1), no DetectPlace (0.01)");
     assert!(inserted.iter().all(|a| a.skill == "DetectPick"));
     for a in &inserted {
@@ -355,9 +355,12 @@ fn structure_checks_close_steps_whose_defects_would_go_unnoticed() {
         assert_eq!(last.skill, "AnomalyCheck", "step {} ends with its structure check", s.step_index);
         assert!(last.inserted && last.goal == "inspect");
     }
-    // at 0.1 the same step leaves 0.04: no structure check
+    // at 0.1 one step's 0.04 is not enough, but a structure check sees every step before it, so
+    // what the steps leave unchecked carries over: 0.04, 0.078, 0.115 > 0.1 closes the third
     let (p, _) = plan(&g, &cell, &d, &RiskyPicks, &o(0.1, None)).unwrap();
-    assert_eq!(count(&p, "AnomalyCheck"), 0);
+    assert_eq!(count(&p, "AnomalyCheck"), 1);
+    let closes = |s: &schema::plan::PlanStep| p.actions[*s.actions.last().unwrap()].skill == "AnomalyCheck";
+    assert_eq!(p.steps.iter().map(closes).collect::<Vec<_>>(), [false, false, true, false]);
     // a budget holds even when cutting per-action checks makes structure checks worth inserting
     let (bare, _) = plan(&g, &cell, &d, &RiskyPicks, &PlannerOptions::default()).unwrap();
     for budget in [0.0, 0.05, 0.1] {

@@ -219,9 +219,9 @@ fn structure_checks_find_missed_defects_and_the_repairs_save_runs() {
     assert!(ok_with >= ok_without + 8, "repairs save runs: {ok_with} vs {ok_without}");
     let repaired = logs.iter().filter(|m| m.contains("AnomalyCheck after step") && m.contains("re-seated")).count();
     assert_eq!(repaired as u32, repairs, "every repair is logged");
-    // the intervention's pause is part of the check's logged duration
+    // the intervention's pause is not part of the check's logged duration (it is a gap after it)
     let paused = check_s.iter().filter(|s| **s >= world.detection.repair_s).count();
-    assert!(paused >= repairs as usize, "{paused} checks paused, {repairs} repairs");
+    assert_eq!(paused, 0, "{paused} checks logged the pause, {repairs} repairs");
     assert!(check_s.iter().filter(|s| **s < 5.0).count() > check_s.len() / 2, "most checks find nothing");
 }
 
@@ -249,10 +249,17 @@ fn a_failed_pick_moves_the_step_to_its_spare_brick() {
     for s in &p.steps {
         for a in &s.alternates {
             assert!(!planned.contains(&a.brick.as_str()), "spare {} is used by no step", a.brick);
-            assert_eq!(spares.iter().filter(|b| **b == a.brick).count(), 1, "spare {} serves one step", a.brick);
             let kind = |b: &str| b.split('_').next().unwrap().to_string();
             assert_eq!(kind(&a.brick), kind(&s.brick), "same brick type");
         }
+        assert!(s.alternates.len() <= planner::assemble::MAX_SPARES);
+        assert!(s.alternates.windows(2).all(|w| w[0].p_fail <= w[1].p_fail), "least risky first");
+    }
+    for s in &p.steps {
+        let mut b: Vec<&str> = s.alternates.iter().map(|a| a.brick.as_str()).collect();
+        b.sort_unstable();
+        b.dedup();
+        assert_eq!(b.len(), s.alternates.len(), "step {} lists each spare once", s.step_index);
     }
     let (bare, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
     assert!(bare.steps.iter().all(|s| s.alternates.is_empty()), "no spares unless asked");
@@ -269,30 +276,31 @@ fn a_failed_pick_moves_the_step_to_its_spare_brick() {
         let ev = invocation_events(buf.into_inner());
         let ends: std::collections::HashMap<u64, &serde_json::Value> =
             ev.iter().filter(|e| e.0 == "end").map(|e| (e.1["invocation_id"].as_u64().unwrap(), &e.1)).collect();
+        // the spares this run used: each serves once; a noticed pick failure moves the step to
+        // its first spare no step has used yet (a failing spare moves it on to the next)
+        let mut spent: Vec<&str> = vec![];
         for s in &p.steps {
-            let Some(spare) = s.alternates.first() else { continue };
             let picks: Vec<&serde_json::Value> = ev
                 .iter()
                 .filter(|e| e.0 == "start" && e.1["skill"] == "Pick" && e.1["step_index"] == s.step_index)
                 .map(|e| &e.1)
                 .collect();
-            let Some(first) = picks.first() else { continue };
-            assert_eq!(first["brick"], s.brick.as_str(), "the first pick takes the planned brick");
-            let failed = ends[&first["invocation_id"].as_u64().unwrap()]["outcome"] == "failure";
-            if failed && picks.len() > 1 {
-                reallocated += 1;
-                for later in &picks[1..] {
-                    assert_eq!(later["brick"], spare.brick.as_str(), "step {}: retries take the spare", s.step_index);
-                    assert_eq!(later["context"]["attempt"].as_u64().map(|a| a > 0), Some(true));
+            let mut now = s.brick.as_str();
+            for (k, pick) in picks.iter().enumerate() {
+                assert_eq!(pick["brick"], now, "step {} pick {k}", s.step_index);
+                assert_eq!(pick["context"]["attempt"].as_u64().map(|a| a > 0), Some(k > 0));
+                if ends.get(&pick["invocation_id"].as_u64().unwrap()).is_some_and(|e| e["outcome"] == "failure") {
+                    if let Some(spare) = s.alternates.iter().find(|a| !spent.contains(&a.brick.as_str())) {
+                        spent.push(spare.brick.as_str());
+                        now = spare.brick.as_str();
+                        reallocated += 1;
+                    }
                 }
-                let place = ev
-                    .iter()
-                    .find(|e| e.0 == "start" && e.1["skill"] == "Place-Down" && e.1["step_index"] == s.step_index);
-                if let Some(place) = place {
-                    assert_eq!(place.1["brick"], spare.brick.as_str(), "the spare is the brick placed");
-                }
-            } else if !failed {
-                assert!(picks.iter().all(|x| x["brick"] == s.brick.as_str()));
+            }
+            let place =
+                ev.iter().find(|e| e.0 == "start" && e.1["skill"] == "Place-Down" && e.1["step_index"] == s.step_index);
+            if let Some(place) = place {
+                assert_eq!(place.1["brick"], now, "step {}: the brick placed is the last one picked", s.step_index);
             }
         }
     }
