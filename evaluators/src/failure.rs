@@ -1,9 +1,7 @@
 //! Hierarchical Beta-Binomial failure model.
 //!
-//! Four levels per skill: `skill` → `skill × support` → `… × robot` → `… × brick type × height
-//! band × near structure` (for transits the skill is `Transit/<algorithm>`). Support splits first:
-//! it changes a placement's physics most (an unsupported press deflects the layers below), and
-//! as a leaf feature its few supported contexts were pulled toward the unsupported majority. Each node's
+//! Four levels per skill: `skill` → `skill × robot` → `… × brick type` → `… × height band ×
+//! support × near structure` (for transits the skill is `Transit/<algorithm>`). Each node's
 //! posterior is Beta(f + κ·p̂, n − f + κ·(1 − p̂)) where p̂ is its parent's posterior mean, so
 //! sparse contexts shrink toward their parent. κ is an empirical-Bayes estimate per skill (method
 //! of moments over the skill's leaf contexts: the between-context variance of the failure rate
@@ -60,12 +58,12 @@ impl FailureContext<'_> {
     /// Node keys from the skill level to the leaf.
     pub fn keys(&self) -> [String; 4] {
         let l0 = self.skill.to_string();
-        let l1 = format!("{l0} | {}", if self.supported { "supported" } else { "unsupported" });
-        let l2 = format!("{l1} | {}", self.robot);
+        let l1 = format!("{l0} | {}", self.robot);
+        let l2 = format!("{l1} | type {}", self.brick_type);
         let l3 = format!(
-            "{l2} | type {}, layer {}, {}",
-            self.brick_type,
+            "{l2} | layer {}, {}, {}",
             height_band(self.layer),
+            if self.supported { "supported" } else { "unsupported" },
             if self.near_structure { "near" } else { "free" }
         );
         [l0, l1, l2, l3]
@@ -293,10 +291,10 @@ mod tests {
         assert!(sparse.p < 0.5, "one failure must not make the context certain: {sparse:?}");
         assert!(sparse.p > rich.p, "but it moves the estimate up: {sparse:?}");
         assert!(sparse.hi - sparse.lo > rich.hi - rich.lo, "and leaves it more uncertain");
-        // an unseen robot falls back to the deepest level it shares: skill × support
+        // an unseen robot falls back to the skill level
         let other = inv("Place-Down", "right_arm", 1, false);
         let e = m.estimate(&FailureContext::of(&other, "Place-Down"));
-        assert_eq!(e.level, 1);
+        assert_eq!(e.level, 0);
         assert!(e.lo < e.p && e.p < e.hi);
     }
 }
