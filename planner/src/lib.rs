@@ -109,8 +109,9 @@ pub fn plan(
 type Built = (Plan, Vec<assemble::CheckInfo>);
 
 /// One pass of cutting `plan`'s `checks` to the makespan `limit`: least value per second first
-/// (value = the unnoticed-failure probability a check removes, cost = the makespan it adds on its
-/// own). First only checks whose removal shortens the makespan go (one off the critical path costs
+/// (value = the unnoticed-failure probability a check removes, ×(1 − recall) for a per-action
+/// check whose step a structure check closes, as that one would find most of it; cost = the
+/// makespan it adds on its own). First only checks whose removal shortens the makespan go (one off the critical path costs
 /// nothing and stays); then, if the plan still does not fit, the least valuable ones that only cost
 /// time together. Returns the checks `plan` then holds.
 fn fit_budget(
@@ -132,7 +133,14 @@ fn fit_budget(
             (c, saving)
         })
         .collect();
-    let per_second = |(c, saving): &(assemble::CheckInfo, f64)| c.p_undetected / saving.max(1e-9);
+    // a per-action check in a step its structure check closes only adds what that check misses
+    let closed: std::collections::BTreeSet<u32> =
+        held.iter().filter(|c| c.key.1 == assemble::STRUCTURE_KEY).map(|c| c.key.0).collect();
+    let value = |c: &assemble::CheckInfo| {
+        let overlap = c.key.1 != assemble::STRUCTURE_KEY && closed.contains(&c.key.0);
+        c.p_undetected * if overlap { 1.0 - assemble::CHECK_RECALL } else { 1.0 }
+    };
+    let per_second = |(c, saving): &(assemble::CheckInfo, f64)| value(c) / saving.max(1e-9);
     order.sort_by(|a, b| per_second(a).total_cmp(&per_second(b)).then(a.0.key.cmp(&b.0.key)));
     let order: Vec<assemble::CheckInfo> = order.into_iter().map(|(c, _)| c).collect();
     for c in &order {
