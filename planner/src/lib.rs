@@ -111,9 +111,9 @@ type Built = (Plan, Vec<assemble::CheckInfo>);
 /// One pass of cutting `plan`'s `checks` to the makespan `limit`: least value per second first
 /// (value = the unnoticed-failure probability a check removes, ×(1 − recall) for a per-action
 /// check whose step a structure check closes, as that one would find most of it; cost = the
-/// makespan it adds on its own). First only checks whose removal shortens the makespan go (one off the critical path costs
-/// nothing and stays); then, if the plan still does not fit, the least valuable ones that only cost
-/// time together. Returns the checks `plan` then holds.
+/// makespan it adds on its own). First only checks whose removal shortens the makespan go (one
+/// off the critical path costs nothing and stays); then, if the plan still does not fit, the
+/// least valuable ones that only cost time together. Returns the checks `plan` then holds.
 fn fit_budget(
     build: &dyn Fn(Option<&assemble::Verify>) -> Built,
     v: &mut assemble::Verify,
