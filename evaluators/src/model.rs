@@ -92,6 +92,14 @@ pub struct Evaluators {
     /// Per skill key: (failures of unverified invocations whose detection is known, detected):
     /// how often the skill's own checks (force) notice its failures.
     pub detection: BTreeMap<String, (u64, u64)>,
+    /// Per perception check (DetectPick, …): (successes it verified, of them retried): how often
+    /// it raises a false alarm (a verified success is retried only on the check's word).
+    #[serde(default)]
+    pub false_alarms: BTreeMap<String, (u64, u64)>,
+    /// Attempts an action gets before the run aborts, as the logs show it: one more than the
+    /// attempt index of a noticed failure that was not retried (0 when no log shows the limit).
+    #[serde(default)]
+    pub max_attempts: u32,
     /// Held-out scores.
     pub metrics: Metrics,
 }
@@ -173,6 +181,7 @@ impl Evaluators {
                 e.1 += d as u64;
             }
         }
+        let (false_alarms, max_attempts) = retries(invs);
         let mut e = Evaluators {
             format: FORMAT.into(),
             version: 0,
@@ -195,6 +204,8 @@ impl Evaluators {
             serving: Serving::BetaBinomial,
             clutter,
             detection,
+            false_alarms,
+            max_attempts,
             metrics: Metrics {
                 static_model: score(&[], &[]),
                 beta_binomial: score(&[], &[]),
@@ -284,6 +295,14 @@ impl Evaluators {
         (d as f64 + 1.0) / (n as f64 + 2.0)
     }
 
+    /// Probability that perception check `check` flags a success as a failure (posterior mean,
+    /// prior mean 1 − the planner's assumed check recall).
+    pub fn p_false_alarm(&self, check: &str) -> f64 {
+        let (n, k) = self.false_alarms.get(check).copied().unwrap_or((0, 0));
+        let prior = 1.0 - planner::assemble::CHECK_RECALL;
+        (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
+    }
+
     /// Whether a transit in this context is predicted to be cluttered (most logged ones were).
     pub fn predicts_cluttered(&self, near: bool, layer: i64) -> bool {
         self.clutter.get(&clutter_key(near, layer)).is_some_and(|(n, c)| *c * 2 > *n)
@@ -357,4 +376,42 @@ impl CostModel for Evaluators {
     fn p_undetected(&self, ctx: &SkillContext) -> f64 {
         self.p_fail(ctx) * (1.0 - self.p_detect(ctx.skill, ctx.policy))
     }
+
+    fn false_alarm(&self, check: &str) -> f64 {
+        self.p_false_alarm(check)
+    }
+
+    fn max_attempts(&self) -> Option<u32> {
+        (self.max_attempts > 0).then_some(self.max_attempts)
+    }
+}
+
+/// Pseudo-checks of the false-alarm prior, whose mean is the error rate the planner assumes for
+/// a check's recall (1 − `planner::assemble::CHECK_RECALL`).
+const FALSE_ALARM_PRIOR_N: f64 = 10.0;
+
+/// False alarms per perception check and the attempt limit, from the logged retries: the next
+/// attempt of the same action (run, step, skill, robot) after a verified success means the check
+/// flagged it; a noticed failure with no next attempt means the action had used up its attempts.
+fn retries(invs: &[Invocation]) -> (BTreeMap<String, (u64, u64)>, u32) {
+    let key =
+        |i: &Invocation, attempt: i64| (i.run_id.clone(), i.step_index, i.skill.clone(), i.robot.clone(), attempt);
+    let attempts: std::collections::HashSet<_> =
+        invs.iter().filter(|i| !i.inserted).map(|i| key(i, i.attempt)).collect();
+    let mut false_alarms: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+    let mut max_attempts = 0u32;
+    for i in invs.iter().filter(|i| !i.inserted) {
+        let retried = attempts.contains(&key(i, i.attempt + 1));
+        if i.verified && !i.failed {
+            if let Some(check) = planner::assemble::check_for(&i.skill) {
+                let e = false_alarms.entry(check.to_string()).or_default();
+                e.0 += 1;
+                e.1 += retried as u64;
+            }
+        }
+        if i.failed && i.detected == Some(true) && !retried {
+            max_attempts = max_attempts.max(u32::try_from(i.attempt + 1).unwrap_or(0));
+        }
+    }
+    (false_alarms, max_attempts)
 }

@@ -34,6 +34,35 @@ pub struct CheckInfo {
     /// Probability that the checked action fails unnoticed without the check (structure check:
     /// that the step leaves a defect its per-action checks miss).
     pub p_undetected: f64,
+    /// Probability the check adds of aborting the run, by spending the action's attempts on false
+    /// alarms ([`abort_harm`]; 0 for a structure check, whose alarm pauses but is not retried).
+    pub harm: f64,
+}
+
+/// The perception check that verifies `skill`, if any: DetectPick after a Pick (and after a
+/// Handover, the receiving arm's grasp), DetectPlace after a Place-*, DetectSupport after a
+/// Support-*.
+pub fn check_for(skill: &str) -> Option<&'static str> {
+    match skill {
+        "Pick" | "Handover" => Some("DetectPick"),
+        "Place-Down" | "Place-Up" => Some("DetectPlace"),
+        "Support-Top" | "Support-Bottom" => Some("DetectSupport"),
+        _ => None,
+    }
+}
+
+/// What a per-action `check` adds to the probability that the run aborts: an attempt ends in a
+/// retry when its failure is noticed (by the skill itself, `p_fail − p_undetected`, or by the
+/// check, assumed [`CHECK_RECALL`]) or when the check raises a false alarm on a success, and
+/// the run aborts when all `cost.max_attempts()` attempts do: q_with^R − q_without^R. Zero when
+/// the cost model knows no attempt limit.
+pub fn abort_harm(cost: &dyn CostModel, check: &str, p_fail: f64, p_undetected: f64) -> f64 {
+    let Some(r) = cost.max_attempts().filter(|r| *r > 0) else { return 0.0 };
+    let p_fail = p_fail.clamp(0.0, 1.0);
+    let noticed = (p_fail - p_undetected).max(0.0);
+    let with = (noticed + p_undetected * CHECK_RECALL + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0);
+    let r = i32::try_from(r).unwrap_or(i32::MAX);
+    (with.powi(r) - noticed.powi(r)).max(0.0)
 }
 
 /// The context of a check-related action of a step: (skill, robot, policy, goal) and whether it
@@ -172,22 +201,19 @@ pub fn assemble(
             ids.push(id);
             p_ok *= 1.0 - a.p_fail;
             dur += a.duration_s;
-            let check = match a.skill.as_str() {
-                "Pick" => Some("DetectPick"),
-                "Place-Down" | "Place-Up" => Some("DetectPlace"),
-                // the receiving arm's grasp check verifies a handover
-                "Handover" => Some("DetectPick"),
-                "Support-Top" | "Support-Bottom" => Some("DetectSupport"),
-                _ => None,
-            };
-            if let (Some(v), Some(check)) = (verify, check) {
+            if let (Some(v), Some(check)) = (verify, check_for(&a.skill)) {
                 let actx = step_ctx(info, g, &brick, (&a.skill, &robot, &a.policy, &a.goal), a.near_structure);
                 let p_und = cost.p_undetected(&actx);
+                let harm = abort_harm(cost, check, cost.p_fail(&actx), p_und);
                 let key = (info.index, a.index_in_meta);
-                let checked = p_und > v.threshold && !v.skip.contains(&key) && p.graph.skill(check).is_some();
+                // a check that aborts more runs by its false alarms than it saves is left out
+                let checked = p_und > v.threshold
+                    && p_und * CHECK_RECALL > harm
+                    && !v.skip.contains(&key)
+                    && p.graph.skill(check).is_some();
                 residual += if checked { p_und * (1.0 - CHECK_RECALL) } else { p_und };
                 if checked {
-                    checks.push(CheckInfo { key, p_undetected: p_und });
+                    checks.push(CheckInfo { key, p_undetected: p_und, harm });
                     let policy =
                         p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
                     let ctx = SkillContext { skill: check, policy: &policy, goal: "inspect", ..actx.clone() };
@@ -225,7 +251,7 @@ pub fn assemble(
         if let (Some(v), Some(last), Some(skill)) = (verify, primary, p.graph.skill(STRUCTURE_CHECK)) {
             unchecked = 1.0 - (1.0 - unchecked) * (1.0 - residual);
             if unchecked > v.threshold && !v.skip.contains(&key) {
-                checks.push(CheckInfo { key, p_undetected: unchecked });
+                checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0 });
                 unchecked *= 1.0 - CHECK_RECALL;
                 let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
                 let robot = p.arms[last.arm].name.clone();

@@ -54,6 +54,16 @@ pub trait CostModel: Send + Sync {
     fn p_undetected(&self, ctx: &SkillContext) -> f64 {
         self.p_fail(ctx)
     }
+    /// Probability that the inserted perception check `check` (DetectPick, DetectPlace, …) flags
+    /// a success as a failure, so the action is retried. Default: 0 (checks cost only time).
+    fn false_alarm(&self, _check: &str) -> f64 {
+        0.0
+    }
+    /// Attempts an action gets before the run is aborted (None: no limit known, and a check's
+    /// false alarms are not charged with the aborts they cause).
+    fn max_attempts(&self) -> Option<u32> {
+        None
+    }
 }
 
 /// Risk of a failure probability: −ln(1 − p).

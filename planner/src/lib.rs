@@ -33,12 +33,14 @@ pub struct PlannerOptions {
     /// Search settings (λ, heuristic weight, budget).
     pub search: SearchOptions,
     /// Insert perception checks after Pick/Place-*/Handover whose probability of an unnoticed
-    /// failure exceeds this (off when None).
+    /// failure exceeds this (off when None), unless the cost model expects the check's false
+    /// alarms to abort more runs than it saves (`CostModel::false_alarm`, `max_attempts`).
     pub verify_threshold: Option<f64>,
     /// At most this fraction of makespan (TPG) for the inserted checks: checks are dropped least
-    /// valuable per second first (probability of an unnoticed failure over the makespan the check
-    /// adds alone), keeping those whose removal would not shorten the makespan (off the critical
-    /// path), until the plan fits (None: no limit).
+    /// valuable per second first (probability of an unnoticed failure it removes, less the
+    /// aborts its false alarms add, over the makespan the check adds alone), keeping those whose
+    /// removal would not shorten the makespan (off the critical path), until the plan fits
+    /// (None: no limit).
     pub verify_budget: Option<f64>,
     /// Give each step a spare brick the executor picks when the planned one's pick fails
     /// (`PlanStep::alternates`).
@@ -84,6 +86,21 @@ pub fn plan(
     let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
     let mut verify = opts.verify_threshold.map(|threshold| assemble::Verify { threshold, ..Default::default() });
     let (mut plan, mut checks) = build(verify.as_ref());
+    if let Some(v) = verify.as_mut() {
+        // a per-action check in a step its structure check closes adds only what that one
+        // misses; where that is less than the aborts its false alarms cause, it goes (dropping
+        // one can only add structure checks, so this ends)
+        loop {
+            let closed = closed_steps(&checks);
+            let harmful: Vec<(u32, usize)> =
+                checks.iter().filter(|c| check_value(c, &closed) <= 0.0).map(|c| c.key).collect();
+            if harmful.is_empty() {
+                break;
+            }
+            v.skip.extend(harmful);
+            (plan, checks) = build(Some(v));
+        }
+    }
     let limit = opts.verify_budget.map(|budget| makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9);
     if let (Some(v), Some(limit)) = (verify.as_mut(), limit) {
         // Dropping a step's per-action checks raises what its structure check is worth, so a
@@ -105,13 +122,24 @@ pub fn plan(
     ))
 }
 
+/// Steps a structure check closes among `checks`.
+fn closed_steps(checks: &[assemble::CheckInfo]) -> std::collections::BTreeSet<u32> {
+    checks.iter().filter(|c| c.key.1 == assemble::STRUCTURE_KEY).map(|c| c.key.0).collect()
+}
+
+/// What a check is worth: the unnoticed-failure probability it removes (×(1 − recall) for a
+/// per-action check in a step a structure check closes, as that one would find most of it)
+/// minus the aborts its false alarms add.
+fn check_value(c: &assemble::CheckInfo, closed: &std::collections::BTreeSet<u32>) -> f64 {
+    let overlap = c.key.1 != assemble::STRUCTURE_KEY && closed.contains(&c.key.0);
+    c.p_undetected * assemble::CHECK_RECALL * if overlap { 1.0 - assemble::CHECK_RECALL } else { 1.0 } - c.harm
+}
+
 /// A plan built with a check selection, and the checks it holds.
 type Built = (Plan, Vec<assemble::CheckInfo>);
 
 /// One pass of cutting `plan`'s `checks` to the makespan `limit`: least value per second first
-/// (value = the unnoticed-failure probability a check removes, ×(1 − recall) for a per-action
-/// check whose step a structure check closes, as that one would find most of it; cost = the
-/// makespan it adds on its own). First only checks whose removal shortens the makespan go (one
+/// (value: [`check_value`]; cost = the makespan it adds on its own). First only checks whose removal shortens the makespan go (one
 /// off the critical path costs nothing and stays); then, if the plan still does not fit, the
 /// least valuable ones that only cost time together. Returns the checks `plan` then holds.
 fn fit_budget(
@@ -133,14 +161,8 @@ fn fit_budget(
             (c, saving)
         })
         .collect();
-    // a per-action check in a step its structure check closes only adds what that check misses
-    let closed: std::collections::BTreeSet<u32> =
-        held.iter().filter(|c| c.key.1 == assemble::STRUCTURE_KEY).map(|c| c.key.0).collect();
-    let value = |c: &assemble::CheckInfo| {
-        let overlap = c.key.1 != assemble::STRUCTURE_KEY && closed.contains(&c.key.0);
-        c.p_undetected * if overlap { 1.0 - assemble::CHECK_RECALL } else { 1.0 }
-    };
-    let per_second = |(c, saving): &(assemble::CheckInfo, f64)| value(c) / saving.max(1e-9);
+    let closed = closed_steps(&held);
+    let per_second = |(c, saving): &(assemble::CheckInfo, f64)| check_value(c, &closed) / saving.max(1e-9);
     order.sort_by(|a, b| per_second(a).total_cmp(&per_second(b)).then(a.0.key.cmp(&b.0.key)));
     let order: Vec<assemble::CheckInfo> = order.into_iter().map(|(c, _)| c).collect();
     for c in &order {

@@ -369,6 +369,65 @@ fn structure_checks_close_steps_whose_defects_would_go_unnoticed() {
     }
 }
 
+/// [`RiskyPicks`] whose perception checks raise false alarms, in a cell that aborts a run after
+/// `attempts` noticed failures or alarms of one action.
+struct AlarmingChecks {
+    false_alarm: f64,
+    attempts: Option<u32>,
+}
+
+impl planner::CostModel for AlarmingChecks {
+    fn name(&self) -> String {
+        "alarming-checks/test".into()
+    }
+    fn duration_s(&self, ctx: &planner::SkillContext) -> f64 {
+        RiskyPicks.duration_s(ctx)
+    }
+    fn p_fail(&self, ctx: &planner::SkillContext) -> f64 {
+        RiskyPicks.p_fail(ctx)
+    }
+    fn false_alarm(&self, _check: &str) -> f64 {
+        self.false_alarm
+    }
+    fn max_attempts(&self) -> Option<u32> {
+        self.attempts
+    }
+}
+
+#[test]
+fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let count = |p: &schema::plan::Plan, skill: &str| p.actions.iter().filter(|a| a.skill == skill).count();
+    let o = PlannerOptions { verify_threshold: Some(0.02), ..Default::default() };
+    let run = |false_alarm: f64, attempts: Option<u32>| {
+        plan(&g, &cell, &d, &AlarmingChecks { false_alarm, attempts }, &o).unwrap().0
+    };
+    // every step is closed by a structure check (see above), so a Pick's check adds only what
+    // that one misses: 0.3 × 0.9 × 0.1 = 0.027. Its cost: each retry of the Pick (its failure
+    // caught, 0.27, or a false alarm on a success) spends an attempt, and three abort the run.
+    // Without false alarms that is 0.27³ = 0.0197 < 0.027: the check stays
+    let p = run(0.0, Some(3));
+    assert_eq!((count(&p, "DetectPick"), count(&p, "AnomalyCheck")), (4, 4));
+    // with 5% false alarms (0.27 + 0.7 × 0.05)³ = 0.0284 > 0.027: it goes, the structure check stays
+    let p = run(0.05, Some(3));
+    assert_eq!((count(&p, "DetectPick"), count(&p, "AnomalyCheck")), (0, 4));
+    // a cell with more attempts, or none known, keeps it
+    assert_eq!(count(&run(0.05, Some(4)), "DetectPick"), 4);
+    assert_eq!(count(&run(0.05, None), "DetectPick"), 4);
+    // the harm itself: q_with^R − q_without^R
+    let h =
+        planner::assemble::abort_harm(&AlarmingChecks { false_alarm: 0.05, attempts: Some(3) }, "DetectPick", 0.3, 0.3);
+    assert!((h - (0.27f64 + 0.7 * 0.05).powi(3)).abs() < 1e-12, "{h}");
+    let h = planner::assemble::abort_harm(
+        &AlarmingChecks { false_alarm: 0.05, attempts: Some(3) },
+        "DetectPick",
+        0.1,
+        0.03,
+    );
+    assert!((h - ((0.07f64 + 0.027 + 0.9 * 0.05).powi(3) - 0.07f64.powi(3))).abs() < 1e-12, "{h}");
+}
+
 fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {
     (1..=n)
         .map(|z| schema::design::StorageBrick {
