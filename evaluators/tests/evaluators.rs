@@ -279,3 +279,46 @@ fn the_planner_moves_off_a_worn_brick_when_an_alternative_exists() {
     let p_after = second.actions.iter().find(|a| a.skill == "Pick" && a.step_index == 1).unwrap().p_fail;
     assert!(p_after < p_before + 0.3 - 0.05, "{p_after} vs {p_before}");
 }
+
+#[test]
+fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
+    // runs with a check after every Pick, Place and Support: their retries show the checks'
+    // false alarms, and the noticed failures that were not retried show the attempt limit
+    let tmp = tempfile::tempdir().unwrap();
+    let (graph, cell) = bundled_graph();
+    let d = bundled_design("hanger", &cell.library).unwrap();
+    let opts = planner::PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
+    let (plan, _) = planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), &opts).unwrap();
+    assert!(
+        plan.actions.iter().any(|a| a.skill == "DetectPick") && plan.actions.iter().any(|a| a.skill == "DetectPlace")
+    );
+    let mut w = world();
+    w.failure.pick.per_use = 0.02; // worn bricks: noticed pick failures often use up every attempt
+    let mut files = vec![];
+    for k in 0..150u32 {
+        let p = tmp.path().join(format!("hanger-{k}.mcap"));
+        let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
+        let spec = RunSpec { seed: 9000 + u64::from(k), run_index: k % 25, mode: Mode::Tpg };
+        replay::simulate(f, &graph, &d, &plan, &w, &spec).unwrap();
+        files.push(p);
+    }
+    let lake = tmp.path().join("lake").display().to_string();
+    let rt = rt();
+    rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let data = rt.block_on(evaluators::data::load(&lake, query::AsOf::Latest)).unwrap();
+    let (train, holdout) = data.split(0.0);
+    let e = Evaluators::fit(&train, &holdout, 0.5, "test");
+    assert_eq!(e.max_attempts, w.max_retries + 1, "attempt limit");
+    assert_eq!(planner::CostModel::max_attempts(&e), Some(w.max_retries + 1));
+    for check in ["DetectPick", "DetectPlace"] {
+        let (n, k) = e.false_alarms[check];
+        let p = e.p_false_alarm(check);
+        eprintln!("{check}: {k} false alarms in {n} verified successes, estimate {p:.4}");
+        assert!(n >= 400, "{check}: {n} verified successes");
+        assert!((p - w.detection.perception_fpr).abs() < 0.02, "{check}: {p:.4} vs {}", w.detection.perception_fpr);
+    }
+    // an empty lake knows no limit (so no check is charged with aborts) and assumes 1 − recall
+    let none = Evaluators::fit(&Default::default(), &Default::default(), 0.5, "test");
+    assert_eq!(planner::CostModel::max_attempts(&none), None);
+    assert!((none.p_false_alarm("DetectPick") - (1.0 - planner::assemble::CHECK_RECALL)).abs() < 1e-12);
+}
