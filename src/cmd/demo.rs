@@ -79,6 +79,8 @@ struct RoundStats {
     repairs: u32,
     places: u64,
     misaligned: u64,
+    /// Failed runs by why they ended: (aborted after retries, collapsed, completed with defects).
+    lost: (u32, u32, u32),
     evaluator: String,
 }
 
@@ -219,6 +221,12 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 s.makespan_tpg += r.makespan_s;
                 s.makespan_seq += seq_makespan;
                 s.repairs += r.repairs;
+                match r.reason.as_str() {
+                    "aborted_after_retries" => s.lost.0 += 1,
+                    "collapse" => s.lost.1 += 1,
+                    "completed_with_defects" => s.lost.2 += 1,
+                    _ => {}
+                }
                 run_round.insert(r.run_id.clone(), round);
                 files.push(path.clone());
             }
@@ -367,7 +375,7 @@ fn simulate_round(
 fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
     println!("\nTable I analog (simulated dual-arm cell; before = static cost model, after = fitted evaluators)");
     println!(
-        "{:<10} {:<7} {:>5} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>8} {:>11}  cost model",
+        "{:<10} {:<7} {:>5} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>8} {:>11} {:>9}  cost model",
         "design",
         "round",
         "runs",
@@ -378,12 +386,13 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
         "checks",
         "overhead",
         "repairs",
-        "misaligned"
+        "misaligned",
+        "lost a/c/d"
     );
     for (d, rounds) in designs.iter().zip(stats) {
         for (r, s) in rounds.iter().enumerate() {
             println!(
-                "{:<10} {:<7} {:>5} {:>7.0}% {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>8} {:>6} / {:<4}  {}",
+                "{:<10} {:<7} {:>5} {:>7.0}% {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>8} {:>6} / {:<4} {:>9}  {}",
                 d.name,
                 if r == 0 { "before".to_string() } else { format!("after{r}") },
                 s.runs,
@@ -396,6 +405,7 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
                 s.repairs,
                 s.misaligned,
                 s.places,
+                format!("{}/{}/{}", s.lost.0, s.lost.1, s.lost.2),
                 s.evaluator
             );
         }
@@ -530,7 +540,7 @@ fn report_html(
     for (d, s) in designs.iter().zip(stats) {
         for (r, st) in s.iter().enumerate() {
             rows += &format!(
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{}</td><td>{} / {}</td></tr>",
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{}</td><td>{} / {}</td><td>{} / {} / {}</td></tr>",
                 d.name,
                 if r == 0 { "before".into() } else { format!("after {r}") },
                 st.runs,
@@ -542,7 +552,10 @@ fn report_html(
                 100.0 * st.check_overhead,
                 st.repairs,
                 st.misaligned,
-                st.places
+                st.places,
+                st.lost.0,
+                st.lost.1,
+                st.lost.2
             );
         }
     }
@@ -556,7 +569,7 @@ fn report_html(
          <h1>skillbase closed-loop demo</h1>\
          <h2>Success rate per round</h2>{svg1}\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
-         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th></tr>{rows}</table>\
+         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th></tr>{rows}</table>\
          <h2>Transit algorithm regret</h2><ul>{reg}</ul></body></html>"
     )
 }
