@@ -34,8 +34,9 @@ pub struct CheckInfo {
     /// Probability that the checked action fails unnoticed without the check (structure check:
     /// that the step leaves a defect its per-action checks miss).
     pub p_undetected: f64,
-    /// Probability the check adds of aborting the run, by spending the action's attempts on false
-    /// alarms ([`abort_harm`]; 0 for a structure check, whose alarm pauses but is not retried).
+    /// Probability the check adds of aborting the run, by spending the action's attempts on
+    /// retries: the failures it catches and its false alarms ([`abort_harm`]; 0 for a structure
+    /// check, whose alarm pauses the run but retries nothing).
     pub harm: f64,
 }
 
@@ -206,7 +207,7 @@ pub fn assemble(
                 let p_und = cost.p_undetected(&actx);
                 let harm = abort_harm(cost, check, cost.p_fail(&actx), p_und);
                 let key = (info.index, a.index_in_meta);
-                // a check that aborts more runs by its false alarms than it saves is left out
+                // a check whose retries abort more runs than its catches save is left out
                 let checked = p_und > v.threshold
                     && p_und * CHECK_RECALL > harm
                     && !v.skip.contains(&key)
