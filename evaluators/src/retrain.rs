@@ -120,6 +120,18 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
         candidate.metrics.logistic.as_ref().map(|s| format!("{:.5}", s.log_loss)).unwrap_or("none".into()),
         candidate.metrics.static_model.log_loss
     ));
+    let alarms: Vec<String> = ["DetectPick", "DetectPlace", "DetectSupport"]
+        .iter()
+        .map(|c| {
+            let (n, k) = candidate.false_alarms.get(*c).copied().unwrap_or((0, 0));
+            format!("{c}={:.4}({k}/{n})", candidate.p_false_alarm(c))
+        })
+        .collect();
+    lines.push(format!(
+        "retries max_attempts={} false_alarms {}",
+        if candidate.max_attempts > 0 { candidate.max_attempts.to_string() } else { "unknown".into() },
+        alarms.join(" ")
+    ));
     let (decision, candidate) = submit(&reg, candidate, &holdout)?;
     lines.push(match &decision {
         Decision::Promoted { version, previous } => format!(
