@@ -120,7 +120,7 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
         candidate.metrics.logistic.as_ref().map(|s| format!("{:.5}", s.log_loss)).unwrap_or("none".into()),
         candidate.metrics.static_model.log_loss
     ));
-    let alarms: Vec<String> = ["DetectPick", "DetectPlace", "DetectSupport"]
+    let alarms: Vec<String> = planner::assemble::PER_ACTION_CHECKS
         .iter()
         .map(|c| {
             let (n, k) = candidate.false_alarms.get(*c).copied().unwrap_or((0, 0));

@@ -40,14 +40,17 @@ pub struct CheckInfo {
     pub harm: f64,
 }
 
+/// The per-action perception checks [`check_for`] inserts.
+pub const PER_ACTION_CHECKS: [&str; 3] = ["DetectPick", "DetectPlace", "DetectSupport"];
+
 /// The perception check that verifies `skill`, if any: DetectPick after a Pick (and after a
 /// Handover, the receiving arm's grasp), DetectPlace after a Place-*, DetectSupport after a
 /// Support-*.
 pub fn check_for(skill: &str) -> Option<&'static str> {
     match skill {
-        "Pick" | "Handover" => Some("DetectPick"),
-        "Place-Down" | "Place-Up" => Some("DetectPlace"),
-        "Support-Top" | "Support-Bottom" => Some("DetectSupport"),
+        "Pick" | "Handover" => Some(PER_ACTION_CHECKS[0]),
+        "Place-Down" | "Place-Up" => Some(PER_ACTION_CHECKS[1]),
+        "Support-Top" | "Support-Bottom" => Some(PER_ACTION_CHECKS[2]),
         _ => None,
     }
 }

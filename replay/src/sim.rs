@@ -17,8 +17,8 @@ use rand_distr::{Distribution, LogNormal, Normal};
 use schema::design::Design;
 use schema::graph::SkillGraph;
 use schema::log::{
-    self, ConditionResult, InvocationInfo, InvocationKind, JointCommand, JointState, JointStates, LogLevel, Outcome,
-    Perception, Timestamp, Vector3, Wrench,
+    self, reason, ConditionResult, InvocationInfo, InvocationKind, JointCommand, JointState, JointStates, LogLevel,
+    Outcome, Perception, Timestamp, Vector3, Wrench,
 };
 use schema::plan::{Plan, PlanAction, STRUCTURE_CHECK};
 use schema::recorder::{Recorder, RecorderError, RecorderOptions, RunAttachments, RunEnd, RunInfo};
@@ -581,7 +581,7 @@ pub fn simulate_with<W: Write + Seek>(
                 });
                 if (failed && detected == Some(true)) || false_alarm {
                     if attempt >= world.max_retries {
-                        ended = Some("aborted_after_retries".into());
+                        ended = Some(reason::ABORTED_AFTER_RETRIES.into());
                         break 'steps;
                     }
                     // a pick that failed (and was noticed) goes to the step's spare brick, if any
@@ -602,15 +602,20 @@ pub fn simulate_with<W: Write + Seek>(
         step_brick.insert(step.step_index, brick_now);
         step_ok.insert(step.step_index, ok);
         if state.defects > 0 && rng.random::<f64>() < f.collapse_per_step_after_defect {
-            ended = Some("collapse".into());
+            ended = Some(reason::COLLAPSE.into());
             break;
         }
     }
     let survival = step_ok.values().filter(|v| **v).count() as u32;
     let steps_total = plan.steps.len() as u32;
     let all_ok = ended.is_none() && step_ok.len() == plan.steps.len() && step_ok.values().all(|v| *v);
-    let reason =
-        ended.clone().unwrap_or_else(|| if all_ok { "completed".into() } else { "completed_with_defects".into() });
+    let reason = ended.clone().unwrap_or_else(|| {
+        if all_ok {
+            reason::COMPLETED.into()
+        } else {
+            reason::COMPLETED_WITH_DEFECTS.into()
+        }
+    });
 
     // ---- schedule pass ----
     let mut by_action: BTreeMap<usize, Vec<usize>> = BTreeMap::new();

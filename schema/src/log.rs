@@ -315,9 +315,22 @@ pub struct RunEvent {
     /// Number of steps in the task.
     #[serde(default)]
     pub steps_total: Option<u32>,
-    /// Why the run ended (end only), e.g. `completed`, `collapse`, `aborted_after_retries`.
+    /// Why the run ended (end only), e.g. `completed`, `collapse`, `aborted_after_retries`
+    /// (the simulated cell's reasons are in [`reason`]).
     #[serde(default)]
     pub reason: Option<String>,
+}
+
+/// The `reason`s the simulated cell ends a run with.
+pub mod reason {
+    /// Every step placed, no defect left.
+    pub const COMPLETED: &str = "completed";
+    /// Every step done, but a defect nothing found is still in the structure.
+    pub const COMPLETED_WITH_DEFECTS: &str = "completed_with_defects";
+    /// The structure collapsed on an undetected defect.
+    pub const COLLAPSE: &str = "collapse";
+    /// One action used up its attempts on noticed failures and false alarms.
+    pub const ABORTED_AFTER_RETRIES: &str = "aborted_after_retries";
 }
 
 /// One joint of Foxglove `JointStates`.

@@ -221,10 +221,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 s.makespan_tpg += r.makespan_s;
                 s.makespan_seq += seq_makespan;
                 s.repairs += r.repairs;
+                use schema::log::reason;
                 match r.reason.as_str() {
-                    "aborted_after_retries" => s.lost.0 += 1,
-                    "collapse" => s.lost.1 += 1,
-                    "completed_with_defects" => s.lost.2 += 1,
+                    reason::ABORTED_AFTER_RETRIES => s.lost.0 += 1,
+                    reason::COLLAPSE => s.lost.1 += 1,
+                    reason::COMPLETED_WITH_DEFECTS => s.lost.2 += 1,
                     _ => {}
                 }
                 run_round.insert(r.run_id.clone(), round);
