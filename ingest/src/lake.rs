@@ -61,6 +61,29 @@ fn writer_properties(t: &Table) -> WriterProperties {
     b.build()
 }
 
+/// The partition values shared by every row of `b`, if it has one string value per partition
+/// column (None for a batch spanning partitions, or a null, which `write` handles).
+fn single_partition(
+    t: &Table,
+    b: &RecordBatch,
+) -> Option<indexmap::IndexMap<String, delta_kernel::expressions::Scalar>> {
+    use deltalake::arrow::array::{Array, AsArray};
+    let mut values = indexmap::IndexMap::new();
+    for name in t.partition_by {
+        let col = b.column_by_name(name)?;
+        let col = col.as_string_opt::<i32>()?;
+        if col.null_count() > 0 {
+            return None;
+        }
+        let first = col.value(0);
+        if col.iter().any(|v| v != Some(first)) {
+            return None;
+        }
+        values.insert(name.to_string(), delta_kernel::expressions::Scalar::String(first.to_string()));
+    }
+    Some(values)
+}
+
 /// Fails when an existing table's columns are not the ones `schema::tables` defines (a lake
 /// written by another skillbase version), naming the columns that differ.
 fn check_columns(t: &Table, table: &DeltaTable) -> Result<(), LakeError> {
@@ -183,8 +206,18 @@ impl Lake {
             .with_writer_properties(writer_properties(t))
             .with_target_file_size(TARGET_FILE_BYTES);
         for b in batches {
-            if b.num_rows() > 0 {
-                w.write(b).await.map_err(delta(t.name))?;
+            if b.num_rows() == 0 {
+                continue;
+            }
+            match single_partition(t, &b) {
+                // the usual case (a batch of one run's rows): written as it is, where `write`
+                // would sort it by partition and copy every column (`take`) to split it
+                Some(values) => {
+                    w.write_partition(b, &values, deltalake::writer::WriteMode::Default)
+                        .await
+                        .map_err(delta(t.name))?;
+                }
+                None => w.write(b).await.map_err(delta(t.name))?,
             }
         }
         w.flush_and_commit(&mut table).await.map_err(delta(t.name))?;

@@ -156,6 +156,7 @@ pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: im
     let mut report = ReadReport::default();
     let mut reader = LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
     let mut decl = preloaded;
+    let mut chunks = ChunkDecoder::default();
     let mut offset: u64 = 8; // after the leading magic
     let mut eof = false;
     while let Some(ev) = reader.next_event() {
@@ -207,24 +208,17 @@ pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: im
                     }
                 };
                 match record {
-                    Record::Chunk { header, data } => {
-                        let inner: Result<Vec<Record<'_>>, _> = match mcap::read::ChunkReader::new(header, &data) {
-                            Ok(r) => r.collect(),
-                            Err(e) => Err(e),
-                        };
-                        match inner {
-                            Ok(records) => {
-                                report.chunks += 1;
-                                for r in records {
-                                    handle(r, rec_offset, &mut decl, &mut report, &mut visit);
-                                }
+                    Record::Chunk { header, data } => match chunks.records(&header, &data) {
+                        Ok(records) => {
+                            report.chunks += 1;
+                            for r in records {
+                                handle(r, rec_offset, &mut decl, &mut report, &mut visit);
                             }
-                            Err(e) => report.problems.push(ReadProblem {
-                                offset: rec_offset,
-                                message: format!("corrupt chunk skipped: {e}"),
-                            }),
                         }
-                    }
+                        Err(e) => report
+                            .problems
+                            .push(ReadProblem { offset: rec_offset, message: format!("corrupt chunk skipped: {e}") }),
+                    },
                     Record::Footer(_) => {
                         report.complete = true;
                     }
@@ -241,6 +235,69 @@ pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: im
     }
     let _ = op::FOOTER;
     report
+}
+
+/// Unpacks chunks into their records with one zstd context and one buffer for the whole file.
+///
+/// `mcap::read::ChunkReader` creates a decompression context per chunk (a `cpuid` probe each,
+/// slow under virtualisation), copies the compressed bytes into its reader and every record out
+/// of it; here a chunk is decompressed once into a reused buffer and its records borrow from it.
+#[derive(Default)]
+struct ChunkDecoder {
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
+    buf: Vec<u8>,
+}
+
+impl ChunkDecoder {
+    /// All records of a chunk, or why none of them can be trusted (bad compression, CRC
+    /// mismatch, a record running past the end).
+    fn records<'a>(
+        &'a mut self,
+        header: &mcap::records::ChunkHeader,
+        data: &'a [u8],
+    ) -> Result<Vec<Record<'a>>, String> {
+        let size = usize::try_from(header.uncompressed_size)
+            .map_err(|_| format!("uncompressed size {} does not fit in memory", header.uncompressed_size))?;
+        let bytes: &[u8] = match header.compression.as_str() {
+            "" => data,
+            "zstd" => {
+                let z = match &mut self.zstd {
+                    Some(z) => z,
+                    empty => empty.insert(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?),
+                };
+                self.buf.clear();
+                self.buf.reserve(size);
+                let n = z.decompress_to_buffer(data, &mut self.buf).map_err(|e| format!("zstd: {e}"))?;
+                &self.buf[..n]
+            }
+            other => return Err(format!("unsupported chunk compression {other:?}")),
+        };
+        if bytes.len() != size {
+            return Err(format!("chunk holds {} bytes, its header says {size}", bytes.len()));
+        }
+        if header.uncompressed_crc != 0 {
+            let crc = crc32fast::hash(bytes);
+            if crc != header.uncompressed_crc {
+                return Err(format!(
+                    "CRC mismatch: computed {crc:#010x}, header says {:#010x}",
+                    header.uncompressed_crc
+                ));
+            }
+        }
+        let mut out = vec![];
+        let mut pos = 0usize;
+        while pos < bytes.len() {
+            let head = bytes.get(pos..pos + 9).ok_or_else(|| format!("record header cut off at chunk byte {pos}"))?;
+            let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+            let body = usize::try_from(len)
+                .ok()
+                .and_then(|n| bytes.get(pos + 9..(pos + 9).checked_add(n)?))
+                .ok_or_else(|| format!("record of {len} bytes at chunk byte {pos} runs past the chunk"))?;
+            out.push(mcap::parse_record(head[0], body).map_err(|e| format!("record at chunk byte {pos}: {e}"))?);
+            pos += 9 + body.len();
+        }
+        Ok(out)
+    }
 }
 
 fn handle(
