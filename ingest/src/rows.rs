@@ -51,22 +51,43 @@ pub struct Rows {
     pub len: usize,
 }
 
+/// How big a column's last batch was on this thread: (rows, list values, bytes of string data).
+#[derive(Debug, Clone, Copy, Default)]
+struct Size {
+    rows: usize,
+    values: usize,
+    bytes: usize,
+}
+
+thread_local! {
+    /// Per table, the sizes of the columns of the batch this thread finished last. A decode
+    /// thread reads one file after another of much the same shape, so the next file's builders
+    /// start at that size instead of doubling up to it (each doubling copied the column and
+    /// touched fresh pages: ~a quarter of ingest's page faults).
+    static LAST: std::cell::RefCell<std::collections::HashMap<&'static str, Vec<Size>>> = Default::default();
+}
+
 impl Rows {
-    /// Empty builders for `table`.
+    /// Empty builders for `table`, sized like the last batch of it this thread finished.
     pub fn new(table: &'static Table) -> Rows {
+        let last = LAST.with(|l| l.borrow().get(table.name).cloned()).unwrap_or_default();
         let cols = table
             .columns
             .iter()
-            .map(|c| match c.ty {
-                ColType::Str => Col::Str(StringBuilder::new()),
-                ColType::I64 => Col::I64(Int64Builder::new()),
-                ColType::I32 => Col::I32(Int32Builder::new()),
-                ColType::F64 => Col::F64(Float64Builder::new()),
-                ColType::Bool => Col::Bool(BooleanBuilder::new()),
-                ColType::Time => Col::Time(TimestampMicrosecondBuilder::new().with_timezone("UTC")),
-                ColType::Bytes => Col::Bytes(BinaryBuilder::new()),
-                ColType::F64List => Col::F64List(ListBuilder::new(Float64Builder::new())),
-                ColType::StrList => Col::StrList(ListBuilder::new(StringBuilder::new())),
+            .enumerate()
+            .map(|(i, c)| {
+                let Size { rows: n, values: v, bytes: b } = last.get(i).copied().unwrap_or_default();
+                match c.ty {
+                    ColType::Str => Col::Str(StringBuilder::with_capacity(n, b)),
+                    ColType::I64 => Col::I64(Int64Builder::with_capacity(n)),
+                    ColType::I32 => Col::I32(Int32Builder::with_capacity(n)),
+                    ColType::F64 => Col::F64(Float64Builder::with_capacity(n)),
+                    ColType::Bool => Col::Bool(BooleanBuilder::with_capacity(n)),
+                    ColType::Time => Col::Time(TimestampMicrosecondBuilder::with_capacity(n).with_timezone("UTC")),
+                    ColType::Bytes => Col::Bytes(BinaryBuilder::with_capacity(n, b)),
+                    ColType::F64List => Col::F64List(ListBuilder::with_capacity(Float64Builder::with_capacity(v), n)),
+                    ColType::StrList => Col::StrList(ListBuilder::with_capacity(StringBuilder::with_capacity(v, b), n)),
+                }
             })
             .collect();
         Rows { table, cols, len: 0 }
@@ -126,9 +147,27 @@ impl Rows {
             })
             .collect();
         self.len = 0;
+        LAST.with(|l| l.borrow_mut().insert(self.table.name, arrays.iter().map(|a| size_of(a)).collect()));
         Some(
             RecordBatch::try_new(Arc::new(self.table.arrow_schema()), arrays)
                 .expect("builders follow the table schema"),
         )
+    }
+}
+
+/// The [`Size`] of a finished column.
+fn size_of(a: &ArrayRef) -> Size {
+    use deltalake::arrow::array::{Array, AsArray};
+    use deltalake::arrow::datatypes::DataType;
+    let rows = a.len();
+    match a.data_type() {
+        DataType::Utf8 => Size { rows, values: 0, bytes: a.as_string::<i32>().value_data().len() },
+        DataType::Binary => Size { rows, values: 0, bytes: a.as_binary::<i32>().value_data().len() },
+        DataType::List(_) => {
+            let values = a.as_list::<i32>().values();
+            let bytes = values.as_string_opt::<i32>().map(|s| s.value_data().len()).unwrap_or(0);
+            Size { rows, values: values.len(), bytes }
+        }
+        _ => Size { rows, values: 0, bytes: 0 },
     }
 }
