@@ -275,16 +275,21 @@ pub async fn ingest(
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0)
     );
     let workers = opts.threads.max(1);
-    let mut offset = 0usize;
-    for chunk in files.chunks(opts.batch_files.max(1)) {
+    let chunks: Vec<&[PathBuf]> = files.chunks(opts.batch_files.max(1)).collect();
+    let chunk_sizes = |k: usize| {
+        let from = k * opts.batch_files.max(1);
+        sizes[from..from + chunks[k].len()].to_vec()
+    };
+    // The previous write runs while the next files are decoded: at most one write task (which
+    // may end with its batch's commit) and one buffer filling, so memory stays bounded.
+    let mut inflight: Option<tokio::task::JoinHandle<Result<(), LakeError>>> = None;
+    let mut next_decoder =
+        chunks.first().map(|c| Decoder::start(c, chunk_sizes(0), &done, workers, opts.max_buffered_rows));
+    for k in 0..chunks.len() {
         let mut pending: BTreeMap<&'static str, Vec<RecordBatch>> = BTreeMap::new();
         let mut pending_rows = 0usize;
         let mut batch_reports: Vec<FileReport> = vec![];
-        // the previous write runs while the next files are decoded
-        let mut inflight: Option<tokio::task::JoinHandle<Result<(), LakeError>>> = None;
-        let chunk_sizes = sizes[offset..offset + chunk.len()].to_vec();
-        offset += chunk.len();
-        let mut decoder = Decoder::start(chunk, chunk_sizes, &done, workers, opts.max_buffered_rows);
+        let mut decoder = next_decoder.take().expect("each batch's decoder is started before it");
         while let Some((mut report, read)) = decoder.next().await {
             let size = report.size;
             if let Some(read) = read {
@@ -339,11 +344,11 @@ pub async fn ingest(
                 pending_rows = 0;
             }
         }
-        if let Some(h) = inflight.take() {
-            join(h).await?;
+        // the next batch's files start decoding while this one's last rows are written
+        if let Some(c) = chunks.get(k + 1) {
+            next_decoder = Some(Decoder::start(c, chunk_sizes(k + 1), &done, workers, opts.max_buffered_rows));
         }
-        write_pending(&lake, std::mem::take(&mut pending)).await?;
-        // the commit point: register the batch's files
+        // the commit point: register the batch's files, after all of its rows are written
         let mut reg = Rows::new(&FILES);
         let now_us = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -374,10 +379,22 @@ pub async fn ingest(
                 Val::Str(r.supersedes.as_deref()),
             ]);
         }
-        if let Some(b) = reg.finish() {
-            lake.append(&FILES, vec![b]).await?;
+        let registry = reg.finish();
+        if let Some(h) = inflight.take() {
+            join(h).await?;
         }
+        let (l, p) = (lake.clone(), std::mem::take(&mut pending));
+        inflight = Some(tokio::spawn(async move {
+            write_pending(&l, p).await?;
+            if let Some(b) = registry {
+                l.append(&FILES, vec![b]).await?;
+            }
+            Ok(())
+        }));
         reports.extend(batch_reports);
+    }
+    if let Some(h) = inflight.take() {
+        join(h).await?;
     }
     if reports.iter().any(|r| r.supersedes.is_some()) {
         clean_orphans(&lake).await?; // the replaced truncated copies' rows
