@@ -15,11 +15,13 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 /// Rust bindings name no constant for it).
 const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
-/// Keeps peak memory down (`bench ingest`: ~570 → ~390 MiB): transparent huge pages off for
-/// this process (mimalloc is also built with `no_thp`; with them memory was faulted in 2 MiB at
-/// a time and ~15% of ingest's time went to zeroing pages), and freed memory returned to the OS
-/// after 10 ms instead of mimalloc's default 1 s, during which a flushed Parquet write's buffers
-/// stayed resident next to the next batch. `MIMALLOC_PURGE_DELAY` in the environment still wins.
+/// Keeps peak memory down: transparent huge pages off for this process (mimalloc is also built
+/// with `no_thp`; with them memory was faulted in 2 MiB at a time and ~15% of ingest's time went
+/// to zeroing pages), and freed memory returned to the OS after 100 ms instead of mimalloc's
+/// default 1 s, during which a flushed Parquet write's buffers stay resident next to the next
+/// batch. Measured with `skillbase bench ingest` (peak RSS, wall time): 1 s 554 MiB 14.9 s,
+/// 200 ms 466 MiB 15.6 s, 100 ms 443 MiB 16.3 s, 10 ms 390 MiB 17.2 s (re-faulting the pages
+/// cost 25% of the CPU time in the kernel). `MIMALLOC_PURGE_DELAY` in the environment still wins.
 fn tune_memory() {
     #[cfg(target_os = "linux")]
     // SAFETY: prctl(PR_SET_THP_DISABLE) takes integer arguments and only sets a process flag.
@@ -28,7 +30,7 @@ fn tune_memory() {
     }
     if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
         // SAFETY: sets a plain integer option; mimalloc reads it on its next purge.
-        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 10) };
+        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 100) };
     }
 }
 
