@@ -160,3 +160,43 @@ fn summary_counts_outcomes_and_run_end() {
     assert!(s.channels.iter().any(|c| c.schema_name == "foxglove.JointStates" && c.messages > 0));
     assert!(s.bad_payloads.is_empty());
 }
+
+/// The same messages rewritten by the `mcap` writer into uncompressed chunks.
+fn uncompressed_copy(bytes: &[u8]) -> Vec<u8> {
+    let mut out = Cursor::new(Vec::new());
+    let mut w = mcap::WriteOptions::new().compression(None).chunk_size(Some(16 * 1024)).create(&mut out).unwrap();
+    for m in mcap::MessageStream::new(bytes).unwrap() {
+        w.write(&m.unwrap()).unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    out.into_inner()
+}
+
+#[test]
+fn uncompressed_chunks_read_like_the_mcap_reader_and_a_flipped_byte_fails_their_crc() {
+    let bytes = uncompressed_copy(&record(16 * 1024, Some(2), "tower"));
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert!(summary.chunk_indexes.iter().all(|c| c.compression.is_empty()), "the copy's chunks are uncompressed");
+    assert!(summary.chunk_indexes.len() > 3);
+    let theirs = mcap::MessageStream::new(&bytes).unwrap().count();
+    let mut ours = 0;
+    let report = read_log(Cursor::new(&bytes), |item| ours += matches!(item, LogItem::Message { .. }) as usize);
+    assert!(report.problems.is_empty(), "{:?}", report.problems);
+    assert_eq!((ours, report.chunks), (theirs, summary.chunk_indexes.len() as u64));
+    assert_eq!(ends_with_logread(&bytes).0, ends_with_mcap_reader(&bytes));
+
+    // a byte inside the third chunk's records: its CRC no longer matches, and only it is lost
+    let mut damaged = bytes.clone();
+    let victim = &summary.chunk_indexes[2];
+    let in_chunk = summary.stream_chunk(&bytes, victim).unwrap().count();
+    damaged[(victim.chunk_start_offset + victim.chunk_length / 2) as usize] ^= 0x01;
+    let mut cur = Cursor::new(&damaged[..]);
+    let decl = read_summary_declarations(&mut cur).unwrap();
+    let mut n = 0;
+    let report = read_log_with(cur, decl, |item| n += matches!(item, LogItem::Message { .. }) as usize);
+    assert_eq!(report.problems.len(), 1, "{:?}", report.problems);
+    assert_eq!(report.problems[0].offset, victim.chunk_start_offset);
+    assert!(report.problems[0].message.contains("CRC mismatch"), "{}", report.problems[0].message);
+    assert_eq!(n, theirs - in_chunk);
+}
