@@ -540,12 +540,25 @@ fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) ->
     (report, Some(ReadFile { verdict: d.verdict, run_id: d.run_id, counts: d.counts, spill }))
 }
 
+/// Appends each table's batches, the tables concurrently: they are separate Delta logs, and
+/// Parquet encoding is CPU work, so each table gets its own task (a table that fails leaves rows
+/// no registry entry names; the next ingest's orphan cleanup deletes them, as after a kill).
 async fn write_pending(lake: &Lake, pending: BTreeMap<&'static str, Vec<RecordBatch>>) -> Result<(), LakeError> {
-    for (t, batches) in pending {
-        let table = tables::table(t).expect("known table");
-        lake.append(table, batches).await?;
+    let tasks: Vec<_> = pending
+        .into_iter()
+        .map(|(t, batches)| {
+            let lake = lake.clone();
+            tokio::spawn(async move { lake.append(tables::table(t).expect("known table"), batches).await })
+        })
+        .collect();
+    let mut first = Ok(());
+    for h in tasks {
+        let r = join(h).await;
+        if first.is_ok() {
+            first = r;
+        }
     }
-    Ok(())
+    first
 }
 
 /// Compacts every table of the lake (under the ingest lock, so never during an ingest) into
