@@ -17,11 +17,13 @@ const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
 /// Keeps peak memory down: transparent huge pages off for this process (mimalloc is also built
 /// with `no_thp`; with them memory was faulted in 2 MiB at a time and ~15% of ingest's time went
-/// to zeroing pages), and freed memory returned to the OS after 100 ms instead of mimalloc's
+/// to zeroing pages), and freed memory returned to the OS after 50 ms instead of mimalloc's
 /// default 1 s, during which a flushed Parquet write's buffers stay resident next to the next
-/// batch. Measured with `skillbase bench ingest` (peak RSS, wall time): 1 s 554 MiB 14.9 s,
-/// 200 ms 466 MiB 15.6 s, 100 ms 443 MiB 16.3 s, 10 ms 390 MiB 17.2 s (re-faulting the pages
-/// cost 25% of the CPU time in the kernel). `MIMALLOC_PURGE_DELAY` in the environment still wins.
+/// batch. Measured on `skillbase bench ingest`'s log set (peak RSS, wall time), with the tables
+/// written concurrently: 200 ms 480–510 MiB 14.4–15.3 s, 100 ms 426–518 MiB 15.4–15.7 s (over
+/// the 512 MiB budget once), 50 ms 421–457 MiB 15.5–16.2 s; before that 10 ms gave 390 MiB but
+/// 17.2 s, re-faulting pages with 25% of the CPU time in the kernel. `MIMALLOC_PURGE_DELAY` in
+/// the environment still wins.
 fn tune_memory() {
     #[cfg(target_os = "linux")]
     // SAFETY: prctl(PR_SET_THP_DISABLE) takes integer arguments and only sets a process flag.
@@ -30,7 +32,7 @@ fn tune_memory() {
     }
     if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
         // SAFETY: sets a plain integer option; mimalloc reads it on its next purge.
-        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 100) };
+        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 50) };
     }
 }
 
