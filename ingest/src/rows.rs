@@ -147,7 +147,7 @@ impl Rows {
             })
             .collect();
         self.len = 0;
-        LAST.with(|l| l.borrow_mut().insert(self.table.name, arrays.iter().map(|a| size_of(a)).collect()));
+        LAST.with(|l| l.borrow_mut().insert(self.table.name, arrays.iter().map(size_of).collect()));
         Some(
             RecordBatch::try_new(Arc::new(self.table.arrow_schema()), arrays)
                 .expect("builders follow the table schema"),
