@@ -127,17 +127,18 @@ pub fn read_summary_declarations<R: Read + Seek>(src: &mut R) -> Option<Declarat
         src.read_exact(&mut buf).ok()?;
         let mut decl = Declarations::default();
         let mut dummy = ReadReport::default();
-        let mut pos = 0usize;
-        while pos + 9 <= buf.len() {
-            let opcode = buf[pos];
-            let n = u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().ok()?) as usize;
-            let body = buf.get(pos + 9..pos + 9 + n)?;
+        for framed in framed_records(&buf) {
+            let (opcode, body) = match framed {
+                Ok((_, opcode, body)) => (opcode, body),
+                // fewer than a header's bytes left over: ignored, as before
+                Err((at, _)) if buf.len() - at < 9 => break,
+                Err(_) => return None,
+            };
             if let Ok(r) = mcap::parse_record(opcode, body) {
                 if matches!(r, Record::Schema { .. } | Record::Channel(_)) {
                     handle(r, 0, &mut decl, &mut dummy, &mut |_| {});
                 }
             }
-            pos += 9 + n;
         }
         Some(decl)
     })();
@@ -284,20 +285,36 @@ impl ChunkDecoder {
                 ));
             }
         }
-        let mut out = vec![];
-        let mut pos = 0usize;
-        while pos < bytes.len() {
-            let head = bytes.get(pos..pos + 9).ok_or_else(|| format!("record header cut off at chunk byte {pos}"))?;
-            let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
-            let body = usize::try_from(len)
-                .ok()
-                .and_then(|n| bytes.get(pos + 9..(pos + 9).checked_add(n)?))
-                .ok_or_else(|| format!("record of {len} bytes at chunk byte {pos} runs past the chunk"))?;
-            out.push(mcap::parse_record(head[0], body).map_err(|e| format!("record at chunk byte {pos}: {e}"))?);
-            pos += 9 + body.len();
-        }
-        Ok(out)
+        framed_records(bytes)
+            .map(|framed| {
+                let (pos, opcode, body) = framed.map_err(|(_, e)| e)?;
+                mcap::parse_record(opcode, body).map_err(|e| format!("record at chunk byte {pos}: {e}"))
+            })
+            .collect()
     }
+}
+
+/// The records packed back to back in `bytes` (a chunk's contents or a summary section) as
+/// (offset, opcode, body), each framed by its opcode byte and little-endian u64 length; an error
+/// (with the record's offset) where a record runs past the end, and the walk ends there.
+fn framed_records(bytes: &[u8]) -> impl Iterator<Item = Result<(usize, u8, &[u8]), (usize, String)>> {
+    let mut pos = 0usize;
+    std::iter::from_fn(move || {
+        if pos >= bytes.len() {
+            return None;
+        }
+        let at = pos;
+        pos = bytes.len(); // an error ends the walk
+        let Some(head) = bytes.get(at..at + 9) else {
+            return Some(Err((at, format!("record header cut off at byte {at}"))));
+        };
+        let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+        let Some(body) = usize::try_from(len).ok().and_then(|n| bytes.get(at + 9..(at + 9).checked_add(n)?)) else {
+            return Some(Err((at, format!("record of {len} bytes at byte {at} runs past the end"))));
+        };
+        pos = at + 9 + body.len();
+        Some(Ok((at, head[0], body)))
+    })
 }
 
 fn handle(
