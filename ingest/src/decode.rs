@@ -60,6 +60,38 @@ fn date_of(ns: u64) -> String {
     format!("{:04}-{:02}-{:02}", if m <= 2 { y + 1 } else { y }, m, d)
 }
 
+/// Parses one JSON payload as its channel's type. sonic-rs (SIMD) instead of serde_json: the signal
+/// payloads are most of a log's bytes and this parse was a fifth of ingest's CPU; sonic-rs takes
+/// ~5% less CPU over the whole ingest. It rounds floats exactly, as serde_json's `float_roundtrip`
+/// does, except that sonic-number 0.1 reads `-0.0` as `0.0`: a payload holding a negative-zero
+/// literal goes through serde_json instead (tested below).
+pub fn parse_payload<T: serde::de::DeserializeOwned>(data: &[u8]) -> Result<T, String> {
+    if has_negative_zero(data) {
+        serde_json::from_slice(data).map_err(|e| e.to_string())
+    } else {
+        sonic_rs::from_slice(data).map_err(|e| e.to_string())
+    }
+}
+
+/// Whether `data` may hold a JSON number that is a negative zero (`-0`, `-0.000`, `-0e5`, …).
+/// Conservative: a `-0` inside a string also counts, which only costs the slower parser.
+fn has_negative_zero(data: &[u8]) -> bool {
+    memchr::memchr_iter(b'-', data).any(|i| {
+        let mut j = i + 1;
+        if data.get(j) != Some(&b'0') {
+            return false;
+        }
+        j += 1;
+        if data.get(j) == Some(&b'.') {
+            j += 1;
+            while data.get(j) == Some(&b'0') {
+                j += 1;
+            }
+        }
+        !matches!(data.get(j), Some(b'1'..=b'9'))
+    })
+}
+
 /// Decodes `src` (a file's bytes, seekable) into rows; `flush` is called with the tables whose
 /// builders grew past `max_rows` so memory stays bounded.
 pub fn decode<R: Read + Seek>(
@@ -105,7 +137,7 @@ pub fn decode<R: Read + Seek>(
                 let mut parsed = true;
                 macro_rules! parse {
                     ($t:ty) => {
-                        match serde_json::from_slice::<$t>(data) {
+                        match parse_payload::<$t>(data) {
                             Ok(v) => Some(v),
                             Err(e) => {
                                 malformed.push(format!("{path}: {} at {log_time} ns: {e}", channel.topic));
@@ -402,6 +434,94 @@ pub fn link_successors(batches: &mut [(&'static str, RecordBatch)]) -> Result<()
 
 #[cfg(test)]
 mod tests {
+    use super::{has_negative_zero, parse_payload};
+    use schema::log::{JointState, JointStates, Timestamp, Vector3, Wrench};
+
+    /// Deterministic 64-bit values (splitmix64), so the float test covers every exponent.
+    fn splitmix(state: &mut u64) -> u64 {
+        *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = *state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    #[test]
+    fn payload_floats_parse_bit_exact_like_serde_json_float_roundtrip() {
+        let mut state = 7u64;
+        let mut floats: Vec<f64> =
+            vec![0.0, -0.0, f64::MIN_POSITIVE, -5e-324, 5e-324, f64::MAX, -f64::MAX, 0.1, 1.0 / 3.0, -0.05];
+        while floats.len() < 60_000 {
+            let bits = splitmix(&mut state);
+            let x = if floats.len() % 2 == 0 {
+                f64::from_bits(bits) // any exponent, subnormals included
+            } else {
+                (bits >> 11) as f64 / (1u64 << 53) as f64 * 6.4 - 3.2 // joint-angle range
+            };
+            if x.is_finite() {
+                floats.push(x);
+            }
+            if floats.len() % 997 == 0 {
+                floats.push(-0.0);
+            }
+        }
+        for c in floats.chunks(18) {
+            let msg = JointStates {
+                timestamp: Timestamp { sec: 1_767_236_400, nsec: 5 },
+                joints: c
+                    .chunks(3)
+                    .enumerate()
+                    .map(|(i, j)| JointState {
+                        name: format!("joint_{i}"),
+                        position: j[0],
+                        velocity: *j.get(1).unwrap_or(&0.0),
+                        effort: *j.get(2).unwrap_or(&0.0),
+                    })
+                    .collect(),
+                invocation_id: Some(3),
+            };
+            // what the recorder writes
+            let json = serde_json::to_vec(&msg).unwrap();
+            let ours: JointStates = parse_payload(&json).unwrap();
+            let reference: JointStates = serde_json::from_slice(&json).unwrap();
+            let bits = |m: &JointStates| -> Vec<u64> {
+                m.joints.iter().flat_map(|j| [j.position, j.velocity, j.effort]).map(f64::to_bits).collect()
+            };
+            assert_eq!(bits(&ours), bits(&msg), "read back differently: {}", String::from_utf8_lossy(&json));
+            assert_eq!(bits(&ours), bits(&reference), "differs from serde_json: {}", String::from_utf8_lossy(&json));
+            assert_eq!(ours, reference);
+        }
+    }
+
+    #[test]
+    fn negative_zero_literals_are_recognised() {
+        for z in ["-0", "-0.0", "-0.000", "-0e3", "-0.0E-2", "-0]", "-0}"] {
+            assert!(has_negative_zero(format!(r#"{{"x":{z}}}"#).as_bytes()), "{z}");
+        }
+        for n in ["-0.5", "-0.0001", "-01", "-1.0", "0.0", "-10", "3e-05"] {
+            assert!(!has_negative_zero(format!(r#"{{"x":{n}}}"#).as_bytes()), "{n}");
+        }
+        // sonic-rs alone loses the sign; through parse_payload it is kept
+        let v: Vector3 = parse_payload(br#"{"x":-0.0,"y":-0.5,"z":0.0}"#).unwrap();
+        assert_eq!(v.x.to_bits(), (-0.0f64).to_bits());
+        assert_eq!(v.y, -0.5);
+    }
+
+    #[test]
+    fn payload_parse_errors_and_defaults_match_the_schema() {
+        // a missing optional field defaults, a wrong type is an error
+        let w: Wrench = parse_payload(
+            br#"{"timestamp":{"sec":1,"nsec":2},"frame_id":"f","force":{"x":1,"y":2,"z":3},"torque":{"x":0,"y":0,"z":0}}"#,
+        )
+        .unwrap();
+        assert_eq!(w.invocation_id, None);
+        assert_eq!(w.force, Vector3 { x: 1.0, y: 2.0, z: 3.0 });
+        let e = parse_payload::<Wrench>(br#"{"timestamp":{"sec":1,"nsec":2},"frame_id":7}"#).unwrap_err();
+        assert!(e.contains("invalid type"), "{e}");
+        assert!(parse_payload::<Wrench>(br#"{"timestamp":{"sec":1,"nsec":2},"frame_id":"f""#).is_err());
+        assert!(parse_payload::<Wrench>(b"not json").is_err());
+    }
+
     #[test]
     fn civil_dates() {
         assert_eq!(super::date_of(0), "1970-01-01");

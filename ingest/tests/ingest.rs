@@ -267,3 +267,44 @@ fn compact_and_vacuum_keep_every_row_and_shrink_the_file_count() {
     assert_eq!(on_disk("invocations"), added);
     assert_eq!(counts(&lake), before, "same rows after vacuum");
 }
+
+/// `parse_payload` (sonic-rs) reads every payload of a recorded run exactly as serde_json does:
+/// floats bit for bit, maps in order, optional fields defaulted.
+#[test]
+fn every_recorded_payload_parses_exactly_as_serde_json_reads_it() {
+    use schema::log::{
+        ChannelKind, InvocationEnd, InvocationStart, JointCommand, JointStates, Log, Perception, RunEvent, Wrench,
+    };
+    use schema::logread::{read_log_with, LogItem};
+    fn same<T: serde::de::DeserializeOwned + PartialEq + std::fmt::Debug + serde::Serialize>(data: &[u8]) {
+        let ours: T = ingest::decode::parse_payload(data).unwrap();
+        let reference: T = serde_json::from_slice(data).unwrap();
+        assert_eq!(ours, reference);
+        // and bit for bit, floats included (PartialEq has 0.0 == -0.0)
+        assert_eq!(serde_json::to_vec(&ours).unwrap(), serde_json::to_vec(&reference).unwrap());
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = example(dir.path(), "hanger", 11, Some(3));
+    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+    read_log_with(std::fs::File::open(&path).unwrap(), Default::default(), |item| {
+        if let LogItem::Message { channel, data, .. } = item {
+            let Some(kind) = channel.kind else { return };
+            match kind {
+                ChannelKind::Run => same::<RunEvent>(data),
+                ChannelKind::InvocationStart => same::<InvocationStart>(data),
+                ChannelKind::InvocationEnd => same::<InvocationEnd>(data),
+                ChannelKind::JointStates => same::<JointStates>(data),
+                ChannelKind::Wrench => same::<Wrench>(data),
+                ChannelKind::Command => same::<JointCommand>(data),
+                ChannelKind::Perception => same::<Perception>(data),
+                ChannelKind::Log => same::<Log>(data),
+            }
+            *seen.entry(format!("{kind:?}")).or_default() += 1;
+        }
+    });
+    // every kind the recorder writes was compared, the signals many times
+    for kind in ["Run", "InvocationStart", "InvocationEnd", "JointStates", "Wrench", "Command", "Log"] {
+        assert!(seen.get(kind).copied().unwrap_or(0) > 0, "no {kind} payloads in {seen:?}");
+    }
+    assert!(seen["JointStates"] > 100, "{seen:?}");
+}
