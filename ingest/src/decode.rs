@@ -453,7 +453,7 @@ mod tests {
             vec![0.0, -0.0, f64::MIN_POSITIVE, -5e-324, 5e-324, f64::MAX, -f64::MAX, 0.1, 1.0 / 3.0, -0.05];
         while floats.len() < 60_000 {
             let bits = splitmix(&mut state);
-            let x = if floats.len() % 2 == 0 {
+            let x = if floats.len().is_multiple_of(2) {
                 f64::from_bits(bits) // any exponent, subnormals included
             } else {
                 (bits >> 11) as f64 / (1u64 << 53) as f64 * 6.4 - 3.2 // joint-angle range
@@ -461,7 +461,7 @@ mod tests {
             if x.is_finite() {
                 floats.push(x);
             }
-            if floats.len() % 997 == 0 {
+            if floats.len().is_multiple_of(997) {
                 floats.push(-0.0);
             }
         }
