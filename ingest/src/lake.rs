@@ -39,7 +39,10 @@ pub enum LakeError {
 
 /// Parquet settings of every file the lake writes for `t`: zstd, page statistics, row groups of
 /// 64 Ki rows (big enough for scans; the writer holds one row group per file in memory,
-/// unbounded it held the whole write), and dictionary encoding only for top-level string and
+/// unbounded it held the whole write), data pages of 256 KiB instead of parquet's 1 MiB (each
+/// page's encode and compress buffers grow from empty, and at 1 MiB much of ingest's page-fault
+/// time, ~13% of its CPU, was under their growth: 256 KiB ingests the benchmark set ~8% faster
+/// with 1.5 s less kernel time and the same lake size; 128 KiB was no faster), and dictionary encoding only for top-level string and
 /// binary columns (ids, names, outcomes, foreign schemas repeat; signal floats and timestamps
 /// almost never do, and trying a dictionary on them cost ~5% of ingest time in the interner).
 fn writer_properties(t: &Table) -> WriterProperties {
@@ -49,6 +52,7 @@ fn writer_properties(t: &Table) -> WriterProperties {
         .set_compression(Compression::ZSTD(ZstdLevel::default()))
         .set_statistics_enabled(EnabledStatistics::Page)
         .set_max_row_group_row_count(Some(64 * 1024))
+        .set_data_page_size_limit(256 * 1024)
         .set_dictionary_enabled(false);
     for f in t.arrow_schema().fields() {
         if matches!(
