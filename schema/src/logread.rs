@@ -267,7 +267,11 @@ impl ChunkDecoder {
                     empty => empty.insert(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?),
                 };
                 self.buf.clear();
-                self.buf.reserve(size);
+                // a damaged header can claim any size: failing to reserve it rejects the chunk
+                // instead of aborting the process
+                self.buf.try_reserve(size).map_err(|e| {
+                    format!("chunk header claims {size} bytes uncompressed, which cannot be allocated ({e})")
+                })?;
                 let n = z.decompress_to_buffer(data, &mut self.buf).map_err(|e| format!("zstd: {e}"))?;
                 &self.buf[..n]
             }

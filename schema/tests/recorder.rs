@@ -200,3 +200,26 @@ fn uncompressed_chunks_read_like_the_mcap_reader_and_a_flipped_byte_fails_their_
     assert!(report.problems[0].message.contains("CRC mismatch"), "{}", report.problems[0].message);
     assert_eq!(n, theirs - in_chunk);
 }
+
+#[test]
+fn a_chunk_header_claiming_a_petabyte_is_reported_not_allocated() {
+    let bytes = record(16 * 1024, Some(2), "tower");
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let victim = &summary.chunk_indexes[1];
+    assert_eq!(victim.compression, "zstd");
+    let in_chunk = summary.stream_chunk(&bytes, victim).unwrap().count();
+    let total = mcap::MessageStream::new(&bytes).unwrap().count();
+    // chunk record: opcode, length, message start and end times, then the uncompressed size
+    let at = (victim.chunk_start_offset + 1 + 8 + 16) as usize;
+    let mut damaged = bytes.clone();
+    damaged[at..at + 8].copy_from_slice(&(1u64 << 50).to_le_bytes());
+    // the channels the lost chunk declared are known from the summary, as in ingest
+    let mut cur = Cursor::new(&damaged[..]);
+    let decl = read_summary_declarations(&mut cur).unwrap();
+    let mut n = 0;
+    let report = read_log_with(cur, decl, |item| n += matches!(item, LogItem::Message { .. }) as usize);
+    assert_eq!(report.problems.len(), 1, "{:?}", report.problems);
+    assert_eq!(report.problems[0].offset, victim.chunk_start_offset);
+    assert!(report.problems[0].message.contains("cannot be allocated"), "{}", report.problems[0].message);
+    assert_eq!(n, total - in_chunk, "only the damaged chunk is lost");
+}
