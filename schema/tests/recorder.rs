@@ -191,14 +191,21 @@ fn uncompressed_chunks_read_like_the_mcap_reader_and_a_flipped_byte_fails_their_
     let victim = &summary.chunk_indexes[2];
     let in_chunk = summary.stream_chunk(&bytes, victim).unwrap().count();
     damaged[(victim.chunk_start_offset + victim.chunk_length / 2) as usize] ^= 0x01;
-    let mut cur = Cursor::new(&damaged[..]);
+    assert_only_chunk_lost(&damaged, victim.chunk_start_offset, "CRC mismatch", theirs - in_chunk);
+}
+
+/// Reads `damaged` as ingest does (declarations from the summary, so the channels a lost chunk
+/// declared stay known) and checks that exactly one problem, at `offset` and saying `says`, was
+/// reported and `messages` messages were still read.
+fn assert_only_chunk_lost(damaged: &[u8], offset: u64, says: &str, messages: usize) {
+    let mut cur = Cursor::new(damaged);
     let decl = read_summary_declarations(&mut cur).unwrap();
     let mut n = 0;
     let report = read_log_with(cur, decl, |item| n += matches!(item, LogItem::Message { .. }) as usize);
     assert_eq!(report.problems.len(), 1, "{:?}", report.problems);
-    assert_eq!(report.problems[0].offset, victim.chunk_start_offset);
-    assert!(report.problems[0].message.contains("CRC mismatch"), "{}", report.problems[0].message);
-    assert_eq!(n, theirs - in_chunk);
+    assert_eq!(report.problems[0].offset, offset);
+    assert!(report.problems[0].message.contains(says), "{}", report.problems[0].message);
+    assert_eq!(n, messages, "only the damaged chunk is lost");
 }
 
 #[test]
@@ -213,13 +220,5 @@ fn a_chunk_header_claiming_a_petabyte_is_reported_not_allocated() {
     let at = (victim.chunk_start_offset + 1 + 8 + 16) as usize;
     let mut damaged = bytes.clone();
     damaged[at..at + 8].copy_from_slice(&(1u64 << 50).to_le_bytes());
-    // the channels the lost chunk declared are known from the summary, as in ingest
-    let mut cur = Cursor::new(&damaged[..]);
-    let decl = read_summary_declarations(&mut cur).unwrap();
-    let mut n = 0;
-    let report = read_log_with(cur, decl, |item| n += matches!(item, LogItem::Message { .. }) as usize);
-    assert_eq!(report.problems.len(), 1, "{:?}", report.problems);
-    assert_eq!(report.problems[0].offset, victim.chunk_start_offset);
-    assert!(report.problems[0].message.contains("cannot be allocated"), "{}", report.problems[0].message);
-    assert_eq!(n, total - in_chunk, "only the damaged chunk is lost");
+    assert_only_chunk_lost(&damaged, victim.chunk_start_offset, "cannot be allocated", total - in_chunk);
 }
