@@ -435,24 +435,16 @@ pub fn link_successors(batches: &mut [(&'static str, RecordBatch)]) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::{has_negative_zero, parse_payload};
+    use rand::{Rng, SeedableRng};
     use schema::log::{JointState, JointStates, Timestamp, Vector3, Wrench};
-
-    /// Deterministic 64-bit values (splitmix64), so the float test covers every exponent.
-    fn splitmix(state: &mut u64) -> u64 {
-        *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = *state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
 
     #[test]
     fn payload_floats_parse_bit_exact_like_serde_json_float_roundtrip() {
-        let mut state = 7u64;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut floats: Vec<f64> =
             vec![0.0, -0.0, f64::MIN_POSITIVE, -5e-324, 5e-324, f64::MAX, -f64::MAX, 0.1, 1.0 / 3.0, -0.05];
         while floats.len() < 60_000 {
-            let bits = splitmix(&mut state);
+            let bits: u64 = rng.random();
             let x = if floats.len().is_multiple_of(2) {
                 f64::from_bits(bits) // any exponent, subnormals included
             } else {
