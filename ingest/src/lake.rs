@@ -42,8 +42,8 @@ pub enum LakeError {
 /// unbounded it held the whole write), data pages of 256 KiB instead of parquet's 1 MiB (each
 /// page's encode and compress buffers grow from empty, and at 1 MiB much of ingest's page-fault
 /// time, ~13% of its CPU, was under their growth: 256 KiB ingests the benchmark set ~8% faster
-/// with 1.5 s less kernel time and the same lake size; 128 KiB was no faster), and dictionary encoding only for top-level string and
-/// binary columns (ids, names, outcomes, foreign schemas repeat; signal floats and timestamps
+/// with 1.5 s less kernel time and the same lake size; 128 KiB was no faster), and dictionary
+/// encoding only for top-level string and binary columns (ids, names, outcomes, foreign schemas repeat; signal floats and timestamps
 /// almost never do, and trying a dictionary on them cost ~5% of ingest time in the interner).
 fn writer_properties(t: &Table) -> WriterProperties {
     use deltalake::arrow::datatypes::DataType;
