@@ -43,8 +43,9 @@ pub enum LakeError {
 /// page's encode and compress buffers grow from empty, and at 1 MiB much of ingest's page-fault
 /// time, ~13% of its CPU, was under their growth: 256 KiB ingests the benchmark set ~8% faster
 /// with 1.5 s less kernel time and the same lake size; 128 KiB was no faster), and dictionary
-/// encoding only for top-level string and binary columns (ids, names, outcomes, foreign schemas repeat; signal floats and timestamps
-/// almost never do, and trying a dictionary on them cost ~5% of ingest time in the interner).
+/// encoding only for top-level string and binary columns (ids, names, outcomes, foreign schemas
+/// repeat; signal floats and timestamps almost never do, and trying a dictionary on them cost ~5%
+/// of ingest time in the interner).
 fn writer_properties(t: &Table) -> WriterProperties {
     use deltalake::arrow::datatypes::DataType;
     use deltalake::parquet::schema::types::ColumnPath;
