@@ -499,27 +499,45 @@ impl Decoder {
     }
 }
 
+/// Files up to this size are read into memory once for both the hash and the decode.
+const READ_WHOLE_MAX: u64 = 16 << 20;
+
+/// A file's bytes, in memory or on disk.
+trait ReadSeek: Read + std::io::Seek {}
+impl<T: Read + std::io::Seek> ReadSeek for T {}
+
 /// Hashes and (unless already ingested) decodes one file; runs on a decode thread.
 fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) -> (FileReport, Option<ReadFile>) {
     let name = path.display().to_string();
     let mut report = FileReport::new(name.clone(), size, FileStatus::Skipped);
-    let sha = match sha256_file(path) {
+    // a small file is read once, hashed and decoded from memory; a large one is streamed twice
+    // (hash, then decode) so memory stays bounded
+    let whole = if size <= READ_WHOLE_MAX { Some(std::fs::read(path)) } else { None };
+    let sha = match &whole {
+        Some(Ok(bytes)) => Ok(hex::encode(Sha256::digest(bytes))),
+        Some(Err(e)) => Err(std::io::Error::new(e.kind(), e.to_string())),
+        None => sha256_file(path).map(|(sha, _)| sha),
+    };
+    let sha = match sha {
         Err(e) => {
             report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
             return (report, None);
         }
-        Ok((sha, _)) => sha,
+        Ok(sha) => sha,
     };
     report.sha256 = sha.clone();
     if done.contains(&sha) {
         return (report, None);
     }
-    let f = match std::fs::File::open(path) {
-        Ok(f) => std::io::BufReader::with_capacity(1 << 20, f),
-        Err(e) => {
-            report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
-            return (report, None);
-        }
+    let src: Box<dyn ReadSeek> = match whole {
+        Some(Ok(bytes)) => Box::new(std::io::Cursor::new(bytes)),
+        _ => match std::fs::File::open(path) {
+            Ok(f) => Box::new(f),
+            Err(e) => {
+                report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
+                return (report, None);
+            }
+        },
     };
     let mut spill: Vec<(&'static str, RecordBatch)> = vec![];
     let mut flush = |rows: &mut BTreeMap<&'static str, Rows>| {
@@ -529,7 +547,7 @@ fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) ->
             }
         }
     };
-    let mut d = decode::decode(f, &name, &sha, max_rows, &mut flush);
+    let mut d = decode::decode(src, &name, &sha, max_rows, &mut flush);
     flush(&mut d.rows);
     if let Err(e) = decode::link_successors(&mut spill) {
         report.status = FileStatus::Failed(format!("{name}: linking invocations to their successors: {e}"));
