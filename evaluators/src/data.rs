@@ -88,6 +88,8 @@ pub struct RunRow {
     pub design: String,
     /// `success`, `failure` or None (cut off).
     pub outcome: Option<String>,
+    /// Why the run ended (`schema::log::reason`), None if cut off.
+    pub reason: Option<String>,
 }
 
 /// Everything the evaluators are fitted from.
@@ -186,7 +188,7 @@ const INV_COLS: &[&str] = &[
     "context",
 ];
 const OFF_COLS: &[&str] = &["run_id", "run_start_ns", "robot", "log_ns", "offset_x", "offset_y"];
-const RUN_COLS: &[&str] = &["run_id", "start_ns", "design", "outcome", "survival_length", "steps_total"];
+const RUN_COLS: &[&str] = &["run_id", "start_ns", "design", "outcome", "survival_length", "steps_total", "reason"];
 
 fn residual(ctx: &Value) -> Option<f64> {
     let v = |k: &str, i: usize| ctx.get(k).and_then(|a| a.get(i)).and_then(Value::as_f64);
@@ -250,6 +252,7 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             start_ns: r.i64("start_ns")?,
             design: r.s("design"),
             outcome: r.get("outcome").map(str::to_string),
+            reason: r.get("reason").map(str::to_string),
         });
     }
     let mut h = Sha256::new();

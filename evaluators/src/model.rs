@@ -2,7 +2,7 @@
 
 use crate::bandit::{self, BanditContext, LinUcb, Thompson};
 use crate::classifier::{Classifier, Features};
-use crate::data::{Invocation, TrainingData};
+use crate::data::{Invocation, RunRow, TrainingData};
 use crate::durations::DurationModel;
 use crate::failure::{height_band, skill_key, FailureContext, FailureModel};
 use crate::kalman::CorrectorModel;
@@ -181,7 +181,7 @@ impl Evaluators {
                 e.1 += d as u64;
             }
         }
-        let (false_alarms, max_attempts) = retries(invs);
+        let (false_alarms, max_attempts) = retries(invs, &train.runs);
         let mut e = Evaluators {
             format: FORMAT.into(),
             version: 0,
@@ -392,8 +392,10 @@ const FALSE_ALARM_PRIOR_N: f64 = 10.0;
 
 /// False alarms per perception check and the attempt limit, from the logged retries: the next
 /// attempt of the same action (run, step, skill, robot) after a verified success means the check
-/// flagged it; a noticed failure with no next attempt means the action had used up its attempts.
-fn retries(invs: &[Invocation]) -> (BTreeMap<String, (u64, u64)>, u32) {
+/// flagged it; a noticed failure with no next attempt means the action had used up its attempts,
+/// and so does the action that ended a run `aborted_after_retries` (its last attempt may have been
+/// a false alarm on a success, which nothing else marks).
+fn retries(invs: &[Invocation], runs: &[RunRow]) -> (BTreeMap<String, (u64, u64)>, u32) {
     let key =
         |i: &Invocation, attempt: i64| (i.run_id.clone(), i.step_index, i.skill.clone(), i.robot.clone(), attempt);
     let attempts: std::collections::HashSet<_> =
@@ -412,6 +414,13 @@ fn retries(invs: &[Invocation]) -> (BTreeMap<String, (u64, u64)>, u32) {
         if i.failed && i.detected == Some(true) && !retried {
             max_attempts = max_attempts.max(u32::try_from(i.attempt + 1).unwrap_or(0));
         }
+    }
+    // no action gets more attempts than the limit, and the one that ended an aborted run used
+    // them all: once a run aborted, the highest attempt logged anywhere is the last allowed one
+    let aborted = runs.iter().any(|r| r.reason.as_deref() == Some(schema::log::reason::ABORTED_AFTER_RETRIES));
+    if aborted {
+        let highest = invs.iter().filter(|i| !i.inserted).map(|i| i.attempt).max().unwrap_or(0);
+        max_attempts = max_attempts.max(u32::try_from(highest + 1).unwrap_or(0));
     }
     (false_alarms, max_attempts)
 }

@@ -322,3 +322,42 @@ fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
     assert_eq!(planner::CostModel::max_attempts(&none), None);
     assert!((none.p_false_alarm("DetectPick") - (1.0 - planner::assemble::CHECK_RECALL)).abs() < 1e-12);
 }
+
+#[test]
+fn an_abort_on_false_alarms_alone_shows_the_attempt_limit() {
+    // nothing ever fails and the checks raise many false alarms: every abort ends on a verified
+    // success that was flagged once too often, and no noticed failure marks the limit
+    let tmp = tempfile::tempdir().unwrap();
+    let (graph, cell) = bundled_graph();
+    let d = bundled_design("hanger", &cell.library).unwrap();
+    let opts = planner::PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
+    let (plan, _) = planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), &opts).unwrap();
+    let mut w = world();
+    let f = &mut w.failure;
+    (f.pick.base, f.pick.per_use) = (0.0, 0.0);
+    (f.place_down.base, f.place_down.per_mm_offset, f.place_down.per_layer_unsupported) = (0.0, 0.0, 0.0);
+    (f.place_up.base, f.place_up.per_mm_offset) = (0.0, 0.0);
+    (f.support.base, f.handover.base) = (0.0, 0.0);
+    for m in [&mut w.transit.rrt_connect, &mut w.transit.bit_star] {
+        (m.free.p_fail, m.cluttered.p_fail) = (0.0, 0.0);
+    }
+    w.detection.perception_fpr = 0.4;
+    let mut files = vec![];
+    for k in 0..30u32 {
+        let p = tmp.path().join(format!("hanger-{k}.mcap"));
+        let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
+        let spec = RunSpec { seed: 7000 + u64::from(k), run_index: k, mode: Mode::Tpg };
+        replay::simulate(f, &graph, &d, &plan, &w, &spec).unwrap();
+        files.push(p);
+    }
+    let lake = tmp.path().join("lake").display().to_string();
+    let rt = rt();
+    rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let data = rt.block_on(evaluators::data::load(&lake, query::AsOf::Latest)).unwrap();
+    assert!(data.invocations.iter().all(|i| !i.failed), "a failure in a world where nothing fails");
+    let aborted = data.runs.iter().filter(|r| r.reason.as_deref() == Some("aborted_after_retries")).count();
+    assert!(aborted > 0, "no run aborted");
+    let (train, holdout) = data.split(0.0);
+    let e = Evaluators::fit(&train, &holdout, 0.5, "test");
+    assert_eq!(e.max_attempts, w.max_retries + 1, "attempt limit from {aborted} aborted runs");
+}
