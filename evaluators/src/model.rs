@@ -97,9 +97,13 @@ pub struct Evaluators {
     #[serde(default)]
     pub false_alarms: BTreeMap<String, (u64, u64)>,
     /// Attempts an action gets before the run aborts, as the logs show it: one more than the
-    /// attempt index of a noticed failure that was not retried (0 when no log shows the limit).
+    /// attempt index of a noticed failure that was not retried or of the last action of an aborted
+    /// run; before a log shows the limit, the lower bound the logged retries give (0: no retry).
     #[serde(default)]
     pub max_attempts: u32,
+    /// Whether a log showed the attempt limit itself (else `max_attempts` is a lower bound).
+    #[serde(default)]
+    pub max_attempts_logged: bool,
     /// Held-out scores.
     pub metrics: Metrics,
 }
@@ -181,7 +185,7 @@ impl Evaluators {
                 e.1 += d as u64;
             }
         }
-        let (false_alarms, max_attempts) = retries(invs, &train.runs);
+        let (false_alarms, max_attempts, max_attempts_logged) = retries(invs, &train.runs);
         let mut e = Evaluators {
             format: FORMAT.into(),
             version: 0,
@@ -206,6 +210,7 @@ impl Evaluators {
             detection,
             false_alarms,
             max_attempts,
+            max_attempts_logged,
             metrics: Metrics {
                 static_model: score(&[], &[]),
                 beta_binomial: score(&[], &[]),
@@ -394,8 +399,9 @@ const FALSE_ALARM_PRIOR_N: f64 = 10.0;
 /// attempt of the same action (run, step, skill, robot) after a verified success means the check
 /// flagged it; a noticed failure with no next attempt means the action had used up its attempts,
 /// and so does the action that ended a run `aborted_after_retries` (its last attempt may have been
-/// a false alarm on a success, which nothing else marks).
-fn retries(invs: &[Invocation], runs: &[RunRow]) -> (BTreeMap<String, (u64, u64)>, u32) {
+/// a false alarm on a success, which nothing else marks). Before either, the highest attempt
+/// logged gives a lower bound; the flag says whether the limit itself was logged.
+fn retries(invs: &[Invocation], runs: &[RunRow]) -> (BTreeMap<String, (u64, u64)>, u32, bool) {
     let key =
         |i: &Invocation, attempt: i64| (i.run_id.clone(), i.step_index, i.skill.clone(), i.robot.clone(), attempt);
     let attempts: std::collections::HashSet<_> =
@@ -416,11 +422,14 @@ fn retries(invs: &[Invocation], runs: &[RunRow]) -> (BTreeMap<String, (u64, u64)
         }
     }
     // no action gets more attempts than the limit, and the one that ended an aborted run used
-    // them all: once a run aborted, the highest attempt logged anywhere is the last allowed one
+    // them all: once a run aborted, the highest attempt logged anywhere is the last allowed one.
+    // Before any run aborted it is a lower bound, and the limit charged is the fewest attempts the
+    // logs allow rather than none (which would make every retry free)
     let aborted = runs.iter().any(|r| r.reason.as_deref() == Some(schema::log::reason::ABORTED_AFTER_RETRIES));
-    if aborted {
-        let highest = invs.iter().filter(|i| !i.inserted).map(|i| i.attempt).max().unwrap_or(0);
+    let logged = aborted || max_attempts > 0;
+    let highest = invs.iter().filter(|i| !i.inserted).map(|i| i.attempt).max().unwrap_or(0);
+    if logged || highest > 0 {
         max_attempts = max_attempts.max(u32::try_from(highest + 1).unwrap_or(0));
     }
-    (false_alarms, max_attempts)
+    (false_alarms, max_attempts, logged)
 }

@@ -129,7 +129,11 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
         .collect();
     lines.push(format!(
         "retries max_attempts={} false_alarms {}",
-        if candidate.max_attempts > 0 { candidate.max_attempts.to_string() } else { "unknown".into() },
+        match (candidate.max_attempts, candidate.max_attempts_logged) {
+            (0, _) => "unknown".to_string(),
+            (n, true) => n.to_string(),
+            (n, false) => format!("{n}(at least; no run aborted yet)"),
+        },
         alarms.join(" ")
     ));
     let (decision, candidate) = submit(&reg, candidate, &holdout)?;
