@@ -280,10 +280,9 @@ fn the_planner_moves_off_a_worn_brick_when_an_alternative_exists() {
     assert!(p_after < p_before + 0.3 - 0.05, "{p_after} vs {p_before}");
 }
 
-#[test]
-fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
-    // runs with a check after every Pick, Place and Support: their retries show the checks'
-    // false alarms, and the noticed failures that were not retried show the attempt limit
+/// The bundled hanger planned with a check after every checkable action, and the training data
+/// of `runs` of it simulated in `w` (seeds from `seed`, run indices `k % indices`).
+fn checked_hanger_data(w: &WorldConfig, runs: u32, seed: u64, indices: u32) -> evaluators::data::TrainingData {
     let tmp = tempfile::tempdir().unwrap();
     let (graph, cell) = bundled_graph();
     let d = bundled_design("hanger", &cell.library).unwrap();
@@ -292,20 +291,27 @@ fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
     assert!(
         plan.actions.iter().any(|a| a.skill == "DetectPick") && plan.actions.iter().any(|a| a.skill == "DetectPlace")
     );
-    let mut w = world();
-    w.failure.pick.per_use = 0.02; // worn bricks: noticed pick failures often use up every attempt
     let mut files = vec![];
-    for k in 0..150u32 {
+    for k in 0..runs {
         let p = tmp.path().join(format!("hanger-{k}.mcap"));
         let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
-        let spec = RunSpec { seed: 9000 + u64::from(k), run_index: k % 25, mode: Mode::Tpg };
-        replay::simulate(f, &graph, &d, &plan, &w, &spec).unwrap();
+        let spec = RunSpec { seed: seed + u64::from(k), run_index: k % indices, mode: Mode::Tpg };
+        replay::simulate(f, &graph, &d, &plan, w, &spec).unwrap();
         files.push(p);
     }
     let lake = tmp.path().join("lake").display().to_string();
     let rt = rt();
     rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
-    let data = rt.block_on(evaluators::data::load(&lake, query::AsOf::Latest)).unwrap();
+    rt.block_on(evaluators::data::load(&lake, query::AsOf::Latest)).unwrap()
+}
+
+#[test]
+fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
+    // runs with a check after every Pick, Place and Support: their retries show the checks'
+    // false alarms, and the noticed failures that were not retried show the attempt limit
+    let mut w = world();
+    w.failure.pick.per_use = 0.02; // worn bricks: noticed pick failures often use up every attempt
+    let data = checked_hanger_data(&w, 150, 9000, 25);
     let (train, holdout) = data.split(0.0);
     let e = Evaluators::fit(&train, &holdout, 0.5, "test");
     assert_eq!(e.max_attempts, w.max_retries + 1, "attempt limit");
@@ -327,11 +333,6 @@ fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
 fn an_abort_on_false_alarms_alone_shows_the_attempt_limit() {
     // nothing ever fails and the checks raise many false alarms: every abort ends on a verified
     // success that was flagged once too often, and no noticed failure marks the limit
-    let tmp = tempfile::tempdir().unwrap();
-    let (graph, cell) = bundled_graph();
-    let d = bundled_design("hanger", &cell.library).unwrap();
-    let opts = planner::PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
-    let (plan, _) = planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), &opts).unwrap();
     let mut w = world();
     let f = &mut w.failure;
     (f.pick.base, f.pick.per_use) = (0.0, 0.0);
@@ -342,22 +343,20 @@ fn an_abort_on_false_alarms_alone_shows_the_attempt_limit() {
         (m.free.p_fail, m.cluttered.p_fail) = (0.0, 0.0);
     }
     w.detection.perception_fpr = 0.4;
-    let mut files = vec![];
-    for k in 0..30u32 {
-        let p = tmp.path().join(format!("hanger-{k}.mcap"));
-        let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
-        let spec = RunSpec { seed: 7000 + u64::from(k), run_index: k, mode: Mode::Tpg };
-        replay::simulate(f, &graph, &d, &plan, &w, &spec).unwrap();
-        files.push(p);
-    }
-    let lake = tmp.path().join("lake").display().to_string();
-    let rt = rt();
-    rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
-    let data = rt.block_on(evaluators::data::load(&lake, query::AsOf::Latest)).unwrap();
+    let data = checked_hanger_data(&w, 30, 7000, 30);
     assert!(data.invocations.iter().all(|i| !i.failed), "a failure in a world where nothing fails");
     let aborted = data.runs.iter().filter(|r| r.reason.as_deref() == Some("aborted_after_retries")).count();
     assert!(aborted > 0, "no run aborted");
     let (train, holdout) = data.split(0.0);
     let e = Evaluators::fit(&train, &holdout, 0.5, "test");
     assert_eq!(e.max_attempts, w.max_retries + 1, "attempt limit from {aborted} aborted runs");
+    assert!(e.max_attempts_logged, "the aborted runs show the limit itself");
+    // without the aborted runs the retries only bound the limit from below
+    let mut kept = train.clone();
+    kept.runs.retain(|r| r.reason.as_deref() != Some("aborted_after_retries"));
+    let ids: std::collections::HashSet<String> = kept.runs.iter().map(|r| r.run_id.clone()).collect();
+    kept.invocations.retain(|i| ids.contains(&i.run_id));
+    let bound = Evaluators::fit(&kept, &holdout, 0.5, "test");
+    assert!(!bound.max_attempts_logged);
+    assert!((2..=w.max_retries + 1).contains(&bound.max_attempts), "lower bound {}", bound.max_attempts);
 }
