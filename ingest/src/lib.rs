@@ -512,26 +512,28 @@ fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) ->
     let mut report = FileReport::new(name.clone(), size, FileStatus::Skipped);
     // a small file is read once, hashed and decoded from memory; a large one is streamed twice
     // (hash, then decode) so memory stays bounded
-    let whole = if size <= READ_WHOLE_MAX { Some(std::fs::read(path)) } else { None };
-    let sha = match &whole {
-        Some(Ok(bytes)) => Ok(hex::encode(Sha256::digest(bytes))),
-        Some(Err(e)) => Err(std::io::Error::new(e.kind(), e.to_string())),
-        None => sha256_file(path).map(|(sha, _)| sha),
+    let hash = || -> std::io::Result<(String, Option<Vec<u8>>)> {
+        if size <= READ_WHOLE_MAX {
+            let bytes = std::fs::read(path)?;
+            Ok((hex::encode(Sha256::digest(&bytes)), Some(bytes)))
+        } else {
+            Ok((sha256_file(path)?.0, None))
+        }
     };
-    let sha = match sha {
+    let (sha, whole) = match hash() {
         Err(e) => {
             report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
             return (report, None);
         }
-        Ok(sha) => sha,
+        Ok(x) => x,
     };
     report.sha256 = sha.clone();
     if done.contains(&sha) {
         return (report, None);
     }
     let src: Box<dyn ReadSeek> = match whole {
-        Some(Ok(bytes)) => Box::new(std::io::Cursor::new(bytes)),
-        _ => match std::fs::File::open(path) {
+        Some(bytes) => Box::new(std::io::Cursor::new(bytes)),
+        None => match std::fs::File::open(path) {
             Ok(f) => Box::new(f),
             Err(e) => {
                 report.status = FileStatus::Failed(format!("{name}: cannot read: {e}"));
