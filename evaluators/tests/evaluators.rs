@@ -345,7 +345,8 @@ fn an_abort_on_false_alarms_alone_shows_the_attempt_limit() {
     w.detection.perception_fpr = 0.4;
     let data = checked_hanger_data(&w, 30, 7000, 30);
     assert!(data.invocations.iter().all(|i| !i.failed), "a failure in a world where nothing fails");
-    let aborted = data.runs.iter().filter(|r| r.reason.as_deref() == Some("aborted_after_retries")).count();
+    let aborted =
+        data.runs.iter().filter(|r| r.reason.as_deref() == Some(schema::log::reason::ABORTED_AFTER_RETRIES)).count();
     assert!(aborted > 0, "no run aborted");
     let (train, holdout) = data.split(0.0);
     let e = Evaluators::fit(&train, &holdout, 0.5, "test");
@@ -353,7 +354,7 @@ fn an_abort_on_false_alarms_alone_shows_the_attempt_limit() {
     assert!(e.max_attempts_logged, "the aborted runs show the limit itself");
     // without the aborted runs the retries only bound the limit from below
     let mut kept = train.clone();
-    kept.runs.retain(|r| r.reason.as_deref() != Some("aborted_after_retries"));
+    kept.runs.retain(|r| r.reason.as_deref() != Some(schema::log::reason::ABORTED_AFTER_RETRIES));
     let ids: std::collections::HashSet<String> = kept.runs.iter().map(|r| r.run_id.clone()).collect();
     kept.invocations.retain(|i| ids.contains(&i.run_id));
     let bound = Evaluators::fit(&kept, &holdout, 0.5, "test");

@@ -7,6 +7,6 @@ SELECT
   SUM(success) AS successes,
   AVG(duration_s) AS mean_duration_s,
   COALESCE(VAR_SAMP(duration_s), 0.0) AS var_duration_s
-FROM skill_outcomes
+FROM outcomes
 WHERE kind = 'atomic'
 GROUP BY skill, robot, COALESCE(cluttered, false), COALESCE(policy, '')

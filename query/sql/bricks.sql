@@ -6,6 +6,6 @@ SELECT
   COUNT(DISTINCT run_id) AS runs,
   MAX(brick_uses) AS max_prior_uses,
   MAX(end_ns) AS last_use_ns
-FROM skill_outcomes
+FROM outcomes
 WHERE kind = 'atomic' AND brick IS NOT NULL
 GROUP BY brick, object

@@ -8,6 +8,6 @@ SELECT
   wilson_lower(SUM(success), COUNT(*), 0.95) AS rate_lo,
   wilson_upper(SUM(success), COUNT(*), 0.95) AS rate_hi,
   AVG(duration_s) AS mean_duration_s
-FROM skill_outcomes
+FROM outcomes
 GROUP BY kind, skill, robot, layer, supported, cluttered
 ORDER BY success_rate ASC, n DESC, kind, skill, robot

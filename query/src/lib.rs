@@ -2,7 +2,7 @@
 //!
 //! SQL over the lake. [`open`] builds a DataFusion session in which every lake table is
 //! registered under its name as its *visible* rows (the rows of files the `files` registry counts,
-//! `schema::tables::VISIBLE_FILES_SQL`), plus the views `skill_outcomes`, `transitions`, `bricks`
+//! `schema::tables::VISIBLE_FILES_SQL`), plus the views `outcomes`, `skill_outcomes`, `transitions`, `bricks`
 //! and `arms`, and the statistical functions of [`udf`]. The views and the named analyses
 //! ([`ANALYSES`], behind `skillbase stats`) are `.sql` files in `query/sql/`, loaded as they are.
 //!
@@ -22,6 +22,7 @@ use schema::tables;
 
 /// The views, in dependency order: (name, SQL).
 pub const VIEWS: &[(&str, &str)] = &[
+    ("outcomes", include_str!("../sql/outcomes.sql")),
     ("skill_outcomes", include_str!("../sql/skill_outcomes.sql")),
     ("transitions", include_str!("../sql/transitions.sql")),
     ("bricks", include_str!("../sql/bricks.sql")),

@@ -264,4 +264,5 @@ fn rows_of_unregistered_files_stay_invisible() {
     assert_eq!(count(&ctx, "lake_invocations"), recorded + n_orphans);
     assert_eq!(count(&ctx, "invocations"), recorded, "orphan rows must stay invisible");
     assert_eq!(count(&ctx, "skill_outcomes"), recorded);
+    assert_eq!(count(&ctx, "outcomes"), recorded, "outcomes hides the orphans like invocations");
 }

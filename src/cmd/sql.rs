@@ -70,7 +70,7 @@ pub struct LakeQueryArgs {
 #[derive(Debug, Args)]
 pub struct SqlArgs {
     /// The SQL (tables: runs, invocations, conditions, joint_states, wrenches, commands,
-    /// perception, logs, messages, files; views: skill_outcomes, transitions, bricks, arms;
+    /// perception, logs, messages, files; views: outcomes, skill_outcomes, transitions, bricks, arms;
     /// functions: beta_mean/beta_lower/beta_upper, wilson_lower/wilson_upper). Without it, an
     /// interactive shell starts (statements end with `;`; `\d` lists tables, `\d NAME`
     /// describes one, `\q` quits; history in ~/.skillbase_history).
