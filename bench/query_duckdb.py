@@ -1,17 +1,18 @@
-"""DuckDB side of `skillbase bench query`: the same SQL on the same Parquet files.
+"""DuckDB side of `skillbase bench query`: the same SQL on the same Parquet files, in step.
 
-Usage: python query_duckdb.py LAKE_DIR SQL_DIR SIGNAL_SQL REPEAT
+Usage: python query_duckdb.py LAKE_DIR SQL_DIR
 Registers every lake table as a view over its active Parquet files (Python `deltalake` lists
 them; hive partitioning gives the partition columns), the visible-row views (unfiltered where the
 registry's row counts show every row is visible, as in skillbase's session) and the views of
-SQL_DIR (skill_outcomes, transitions, bricks, arms) exactly as skillbase defines them, then times
-each stats_*.sql analysis and SIGNAL_SQL (median of REPEAT runs). The statistical functions are
-DuckDB macros: beta_mean and Wilson exact; beta_lower/beta_upper a normal approximation (they
-run on the few aggregated rows only, off the hot path). Prints JSON {name: {seconds, rows}}.
+SQL_DIR (outcomes, skill_outcomes, transitions, bricks, arms) exactly as skillbase defines them,
+then prints {"ready": true} and serves: each stdin line is {"sql": "..."}, answered by one line
+{"seconds": s, "rows": n} (one timed execution) or {"error": "..."}. skillbase alternates its own
+runs with these, so both engines see the same moments of a shared, noisy machine. The
+statistical functions are DuckDB macros: beta_mean and Wilson exact; beta_lower/beta_upper a
+normal approximation (they run on the few aggregated rows only, off the hot path).
 """
 import json
 import os
-import statistics
 import sys
 import time
 
@@ -33,7 +34,7 @@ CREATE MACRO wilson_upper(s, n, level) AS least(1.0, ((s / n) + _wz(level) ^ 2 /
 """
 
 
-def main(lake, sql_dir, signal_sql, repeat):
+def main(lake, sql_dir):
     con = duckdb.connect()
     con.execute(f"SET threads TO {os.cpu_count()}")
     for stmt in MACROS.strip().split(";\n"):
@@ -59,26 +60,22 @@ def main(lake, sql_dir, signal_sql, repeat):
             con.execute(f"CREATE VIEW {name} AS SELECT * FROM lake_{name}")
         else:
             con.execute(f"CREATE VIEW {name} AS SELECT * FROM lake_{name} WHERE file_sha256 IN ({VISIBLE})")
-    for view in ["skill_outcomes", "transitions", "bricks", "arms"]:
+    for view in ["outcomes", "skill_outcomes", "transitions", "bricks", "arms"]:
         with open(os.path.join(sql_dir, f"{view}.sql")) as f:
             con.execute(f"CREATE VIEW {view} AS {f.read()}")
-    jobs = {}
-    for analysis in ["transitions", "skills", "bricks", "bandit", "runs"]:
-        with open(os.path.join(sql_dir, f"stats_{analysis}.sql")) as f:
-            jobs[analysis] = f.read()
-    with open(signal_sql) as f:
-        jobs["signal"] = f.read()
-    out = {}
-    for name, sql in jobs.items():
-        times = []
-        rows = 0
-        for _ in range(repeat):
+    print(json.dumps({"ready": True}), flush=True)
+    for line in sys.stdin:
+        if not line.strip():
+            continue
+        try:
+            sql = json.loads(line)["sql"]
             t0 = time.perf_counter()
             rows = len(con.execute(sql).fetchall())
-            times.append(time.perf_counter() - t0)
-        out[name] = {"seconds": statistics.median(times), "rows": rows}
-    print(json.dumps(out))
+            reply = {"seconds": time.perf_counter() - t0, "rows": rows}
+        except Exception as e:  # the bench reports it with the query's name
+            reply = {"error": str(e)}
+        print(json.dumps(reply), flush=True)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]))
+    main(sys.argv[1], sys.argv[2])

@@ -312,3 +312,44 @@ fn the_sql_shell_lists_describes_runs_statements_and_keeps_read_only() {
     let history = std::fs::read_to_string(dir.path().join(".skillbase_history")).unwrap();
     assert!(history.contains("FROM runs;"), "{history}");
 }
+
+/// `bench query` on a small lake: both engines run each job in turns, report the same row
+/// counts and a ratio; a `--sql` file is timed beside the analyses; an unknown `--only` name is
+/// refused with the job list.
+#[test]
+fn bench_query_times_both_engines_in_turns_and_extra_sql() {
+    let Some(py) = python("duckdb, deltalake") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let mine = dir.path().join("mine.sql");
+    std::fs::write(&mine, "SELECT skill, COUNT(*) AS n FROM outcomes WHERE success = 0 GROUP BY skill").unwrap();
+    let bench = |extra: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_skillbase"));
+        c.args(["bench", "query", "--invocations", "3000", "--signal-rows", "20000", "--repeat", "2"])
+            .arg("--dir")
+            .arg(dir.path().join("bench"))
+            .arg("--python")
+            .arg(&py)
+            .arg("--sql")
+            .arg(&mine)
+            .args(extra);
+        c.output().unwrap()
+    };
+    let o = bench(&["--only", "skills,mine"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    let rows: Vec<Vec<&str>> = out
+        .lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .filter(|w| w.len() == 6 && (w[0] == "skills" || w[0] == "mine"))
+        .collect();
+    assert_eq!(rows.iter().map(|w| w[0]).collect::<Vec<_>>(), ["skills", "mine"], "{out}");
+    for w in &rows {
+        assert_eq!(w[2], w[4], "both engines return the same rows: {out}");
+        assert!(w[2].parse::<u64>().unwrap() > 0, "{out}");
+        assert!(w[5].ends_with('x') && w[5].trim_end_matches('x').parse::<f64>().unwrap() > 0.0, "{out}");
+    }
+    assert!(!out.contains("bandit"), "--only leaves the other jobs out: {out}");
+    let o = bench(&["--only", "skills,nope"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("\"nope\"") && err.contains("mine"), "{err}");
+}

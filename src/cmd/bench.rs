@@ -23,7 +23,8 @@ pub enum BenchCommand {
     Ingest(BenchIngestArgs),
     /// Query speed: a lake of >= 1 M invocations and >= 50 M signal rows (simulated runs,
     /// replicated; reused when present), each `stats` analysis and a signal aggregation timed in
-    /// DataFusion and in DuckDB on the same Parquet files (`bench/query_duckdb.py`).
+    /// DataFusion and in DuckDB on the same Parquet files (`bench/query_duckdb.py`), the engines
+    /// taking turns.
     Query(BenchQueryArgs),
     /// LeRobot export speed: a lake of simulated runs (reused when present) exported with
     /// `export lerobot`, frames written per second, against the `lerobot` package's own
@@ -74,6 +75,14 @@ pub struct BenchQueryArgs {
     /// Python with `duckdb` and `deltalake` for the comparison (skipped if it lacks them).
     #[arg(long, env = "SKILLBASE_PYTHON", default_value = "python3")]
     pub python: String,
+    /// More SQL to time in both engines, named after the file (e.g. a rewrite of an analysis
+    /// beside the original); repeatable.
+    #[arg(long = "sql", value_name = "FILE")]
+    pub sql: Vec<PathBuf>,
+    /// Only these jobs (comma-separated: transitions, skills, bricks, bandit, runs, signal, and
+    /// the names of `--sql` files); default: all.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
 }
 
 /// Arguments of `bench ingest`.
@@ -467,33 +476,25 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
     );
     let mut jobs: Vec<(String, String)> = query::ANALYSES.iter().map(|(n, s)| (n.to_string(), s.to_string())).collect();
     jobs.push(("signal".into(), signal));
-    let mut ours = vec![];
-    for (name, sql) in &jobs {
-        let mut times = vec![];
-        let mut rows = 0;
-        for _ in 0..a.repeat.max(1) {
-            let t = Instant::now();
-            let b = rt.block_on(query::run_sql(&ctx, sql, false)).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
-            times.push(t.elapsed().as_secs_f64());
-            rows = b.iter().map(|b| b.num_rows()).sum::<usize>();
+    for path in &a.sql {
+        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        if name.is_empty() || jobs.iter().any(|(n, _)| *n == name) {
+            anyhow::bail!("--sql {}: name {name:?} is empty or already taken; rename the file", path.display());
         }
-        times.sort_by(f64::total_cmp);
-        ours.push((name.clone(), times[times.len() / 2], rows));
+        let sql = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("--sql {}: {e}", path.display()))?;
+        jobs.push((name, sql));
+    }
+    if let Some(unknown) = a.only.iter().find(|o| !jobs.iter().any(|(n, _)| n == *o)) {
+        let names: Vec<&str> = jobs.iter().map(|(n, _)| n.as_str()).collect();
+        anyhow::bail!("--only {unknown:?}: no such job (jobs: {})", names.join(", "));
+    }
+    if !a.only.is_empty() {
+        jobs.retain(|(n, _)| a.only.contains(n));
     }
     let probe = std::process::Command::new(&a.python).args(["-c", "import duckdb, deltalake"]).output();
-    let duck: Option<serde_json::Value> = if probe.is_ok_and(|o| o.status.success()) {
-        eprintln!("running the same SQL in DuckDB…");
-        let o = std::process::Command::new(&a.python)
-            .arg(root.join("bench/query_duckdb.py"))
-            .arg(&lake)
-            .arg(root.join("query/sql"))
-            .arg(root.join("bench/query_signal.sql"))
-            .arg(a.repeat.max(1).to_string())
-            .output()?;
-        if !o.status.success() {
-            anyhow::bail!("bench/query_duckdb.py: {}", String::from_utf8_lossy(&o.stderr));
-        }
-        Some(serde_json::from_slice(&o.stdout)?)
+    let mut duck = if probe.is_ok_and(|o| o.status.success()) {
+        eprintln!("opening the same lake in DuckDB (bench/query_duckdb.py)…");
+        Some(DuckServer::start(&a.python, &root.join("bench/query_duckdb.py"), &lake, &root.join("query/sql"))?)
     } else {
         println!(
             "(DuckDB comparison skipped: {} lacks duckdb/deltalake; pip install duckdb deltalake; --python)",
@@ -501,23 +502,131 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
         );
         None
     };
+    // the engines take turns, one execution each (who goes first alternates), so a slow moment
+    // of the shared machine hits both; the ratio is the median of those paired ratios
+    let repeat = a.repeat.max(1);
+    let bar = indicatif::ProgressBar::new((repeat * jobs.len()) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("timing [{bar:30}] {pos}/{len} {msg}").unwrap().progress_chars("=> "),
+    );
     println!(
-        "{:<14} {:>12} {:>10} {:>12} {:>10} {:>14}",
+        "{:<14} {:>12} {:>10} {:>12} {:>10} {:>17}",
         "query", "skillbase s", "rows", "DuckDB s", "rows", "skillbase/DuckDB"
     );
-    for (name, s, rows) in &ours {
-        let d = duck.as_ref().map(|d| &d[name]);
-        let ds = d.and_then(|d| d["seconds"].as_f64());
-        let dr = d.and_then(|d| d["rows"].as_u64());
-        println!(
-            "{name:<14} {s:>12.3} {rows:>10} {:>12} {:>10} {:>14}",
-            ds.map(|x| format!("{x:.3}")).unwrap_or("-".into()),
-            dr.map(|x| x.to_string()).unwrap_or("-".into()),
-            ds.map(|x| format!("{:.2}x", s / x)).unwrap_or("-".into())
+    for (name, sql) in &jobs {
+        bar.set_message(name.clone());
+        let (mut ours, mut theirs, mut ratios) = (vec![], vec![], vec![]);
+        let (mut rows, mut duck_rows) = (0, None);
+        for k in 0..repeat {
+            let mut run_ours = || -> anyhow::Result<f64> {
+                let t = Instant::now();
+                let b = rt.block_on(query::run_sql(&ctx, sql, false)).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+                rows = b.iter().map(|b| b.num_rows()).sum::<usize>();
+                Ok(t.elapsed().as_secs_f64())
+            };
+            let (o, d) = match duck.as_mut() {
+                None => (run_ours()?, None),
+                Some(server) if k % 2 == 0 => {
+                    let o = run_ours()?;
+                    (o, Some(server.time(name, sql)?))
+                }
+                Some(server) => {
+                    let d = server.time(name, sql)?;
+                    (run_ours()?, Some(d))
+                }
+            };
+            ours.push(o);
+            if let Some((ds, dr)) = d {
+                theirs.push(ds);
+                ratios.push(o / ds.max(1e-9));
+                duck_rows = Some(dr);
+            }
+            bar.inc(1);
+        }
+        let (s, ds, ratio) = (
+            median(&mut ours),
+            (!theirs.is_empty()).then(|| median(&mut theirs)),
+            (!ratios.is_empty()).then(|| median(&mut ratios)),
         );
+        bar.suspend(|| {
+            println!(
+                "{name:<14} {s:>12.3} {rows:>10} {:>12} {:>10} {:>17}",
+                ds.map(|x| format!("{x:.3}")).unwrap_or("-".into()),
+                duck_rows.map(|x| x.to_string()).unwrap_or("-".into()),
+                ratio.map(|x| format!("{x:.2}x")).unwrap_or("-".into())
+            )
+        });
     }
-    println!("(median of {} runs each; target skillbase/DuckDB <= 1.5x)", a.repeat.max(1));
+    bar.finish_and_clear();
+    println!(
+        "(median of {repeat} runs each, the engines taking turns; the ratio is the median of the paired ratios; target skillbase/DuckDB <= 1.5x)"
+    );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The median of `xs` (sorted in place; 0 when empty).
+fn median(xs: &mut [f64]) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs.get(xs.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// `bench/query_duckdb.py` kept running: the lake opened once in DuckDB, one timed query per request.
+struct DuckServer {
+    child: std::process::Child,
+    input: std::process::ChildStdin,
+    output: std::io::BufReader<std::process::ChildStdout>,
+}
+
+impl DuckServer {
+    /// Starts the script on `lake` with the views of `sql_dir` and waits until it is ready.
+    fn start(python: &str, script: &Path, lake: &Path, sql_dir: &Path) -> anyhow::Result<Self> {
+        let mut child = std::process::Command::new(python)
+            .arg(script)
+            .arg(lake)
+            .arg(sql_dir)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .map_err(|e| anyhow::anyhow!("{python} {}: {e}", script.display()))?;
+        let input = child.stdin.take().expect("piped stdin");
+        let output = std::io::BufReader::new(child.stdout.take().expect("piped stdout"));
+        let mut server = DuckServer { child, input, output };
+        let ready = server.reply(&"opening the lake")?;
+        if ready["ready"].as_bool() != Some(true) {
+            anyhow::bail!("{}: expected {{\"ready\": true}}, got {ready}", script.display());
+        }
+        Ok(server)
+    }
+
+    /// One line of the script's output as JSON (its stderr goes to ours).
+    fn reply(&mut self, what: &dyn std::fmt::Display) -> anyhow::Result<serde_json::Value> {
+        use std::io::BufRead;
+        let mut line = String::new();
+        if self.output.read_line(&mut line)? == 0 {
+            let status = self.child.wait()?;
+            anyhow::bail!("bench/query_duckdb.py ended ({status}) while running {what}; its error is above");
+        }
+        serde_json::from_str(&line).map_err(|e| anyhow::anyhow!("bench/query_duckdb.py, {what}: {e} in {line:?}"))
+    }
+
+    /// Runs `sql` once in DuckDB: (seconds, rows).
+    fn time(&mut self, name: &str, sql: &str) -> anyhow::Result<(f64, u64)> {
+        use std::io::Write;
+        writeln!(self.input, "{}", serde_json::json!({ "sql": sql }))?;
+        self.input.flush()?;
+        let r = self.reply(&name)?;
+        if let Some(e) = r["error"].as_str() {
+            anyhow::bail!("DuckDB, {name}: {e}");
+        }
+        Ok((r["seconds"].as_f64().unwrap_or(f64::NAN), r["rows"].as_u64().unwrap_or(0)))
+    }
+}
+
+impl Drop for DuckServer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 /// Simulates `n` TPG runs of the bundled designs in turn (seed = run index) into `logs`.
