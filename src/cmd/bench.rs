@@ -178,14 +178,14 @@ fn bench_plan(a: BenchPlanArgs) -> anyhow::Result<ExitCode> {
             times.push(t.elapsed().as_secs_f64() * 1e3);
             last = Some(r);
         }
-        times.sort_by(f64::total_cmp);
+        let median_ms = median(&mut times);
         match last.unwrap() {
             Ok((p, s)) => {
                 let t = p.tpg.as_ref().unwrap();
                 println!(
                     "{name:<24} {:>6} {:>10.2} {:>10.2} {:>10.2} {:>8} {:>7.2}",
                     d.task.steps.len(),
-                    times[times.len() / 2],
+                    median_ms,
                     times[0],
                     s.problem_ms,
                     if s.greedy { format!("{}g", s.expansions) } else { s.expansions.to_string() },
@@ -564,7 +564,7 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The median of `xs` (sorted in place; 0 when empty).
+/// The median of `xs` (the upper one of an even count; `xs` is left sorted; 0 when empty).
 fn median(xs: &mut [f64]) -> f64 {
     xs.sort_by(f64::total_cmp);
     xs.get(xs.len() / 2).copied().unwrap_or(0.0)
@@ -706,8 +706,7 @@ fn bench_export(a: BenchExportArgs) -> anyhow::Result<ExitCode> {
         report = Some(r);
     }
     let r = report.expect("one export");
-    times.sort_by(f64::total_cmp);
-    let ours_s = times[times.len() / 2];
+    let ours_s = median(&mut times);
     let ours = r.frames as f64 / ours_s;
     println!(
         "lake: {} runs → {} atomic episodes, {} frames at {} fps (both arms: joints + wrench → state, targets → action), {:.1} MB",
