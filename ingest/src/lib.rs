@@ -10,7 +10,7 @@
 //! that last commit is the batch's commit point. Rows whose `file_sha256` is not registered
 //! (a batch cut off by a crash) are invisible through the registry and are deleted at the start
 //! of the next ingest, so rerunning finishes the job. Ingests into one local lake are serialized
-//! by a lock file (`_skillbase/ingest.lock`, stale locks of dead processes are taken over).
+//! by an OS file lock on `_skillbase/ingest.lock` (the kernel releases it when its process dies).
 //!
 //! **Damage.** A truncated file is ingested up to its last complete chunk and marked
 //! `truncated`; a corrupt chunk or non-MCAP bytes reject the file with its path and byte offset;
@@ -152,46 +152,48 @@ pub fn collect_files(paths: &[PathBuf]) -> Vec<PathBuf> {
     out
 }
 
-struct LockGuard(Option<PathBuf>);
-
-impl Drop for LockGuard {
-    fn drop(&mut self) {
-        if let Some(p) = &self.0 {
-            let _ = std::fs::remove_file(p);
-        }
-    }
+/// The ingest lock while it is held: an OS file lock on `_skillbase/ingest.lock`, released when
+/// the file closes, which the kernel also does for a process that dies (even by `kill -9`).
+struct LockGuard {
+    _file: Option<std::fs::File>,
 }
 
+/// Takes the lake's ingest lock (local lakes; waits up to 10 minutes for a running ingest).
+///
+/// The lock is `flock`-style (`File::try_lock`), not the file's existence: a lock file that only
+/// exists could be taken over as "stale" by a second process in the moment between its creation
+/// and its holder writing a PID, so two ingests ran at once and registered the same files twice.
+/// The PID in the file only names the holder in the error.
 fn lock(lake: &Lake) -> Result<LockGuard, IngestError> {
-    let Some(root) = &lake.local else { return Ok(LockGuard(None)) };
+    let Some(root) = &lake.local else { return Ok(LockGuard { _file: None }) };
     let dir = root.join("_skillbase");
     std::fs::create_dir_all(&dir).map_err(|e| IngestError::Lock(format!("{}: {e}", dir.display())))?;
     let path = dir.join("ingest.lock");
+    let err = |e: std::io::Error| IngestError::Lock(format!("{}: {e}", path.display()));
+    let mut file =
+        std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(err)?;
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
     loop {
-        match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
-            Ok(mut f) => {
-                use std::io::Write;
-                let _ = write!(f, "{}", std::process::id());
-                return Ok(LockGuard(Some(path)));
+        match file.try_lock() {
+            Ok(()) => {
+                use std::io::{Seek, Write};
+                file.set_len(0).map_err(err)?;
+                file.rewind().map_err(err)?;
+                let _ = write!(file, "{}", std::process::id());
+                return Ok(LockGuard { _file: Some(file) });
             }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let holder: Option<u32> = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse().ok());
-                let alive = holder.is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
-                if !alive {
-                    let _ = std::fs::remove_file(&path); // stale: its process is gone
-                    continue;
-                }
+            Err(std::fs::TryLockError::WouldBlock) => {
                 if std::time::Instant::now() > deadline {
+                    let holder = std::fs::read_to_string(&path).unwrap_or_default();
                     return Err(IngestError::Lock(format!(
                         "{}: held by process {} for over 10 minutes",
                         path.display(),
-                        holder.unwrap_or(0)
+                        holder.trim()
                     )));
                 }
                 std::thread::sleep(std::time::Duration::from_millis(100));
             }
-            Err(e) => return Err(IngestError::Lock(format!("{}: {e}", path.display()))),
+            Err(std::fs::TryLockError::Error(e)) => return Err(err(e)),
         }
     }
 }
@@ -632,4 +634,33 @@ pub async fn row_counts(location: &str) -> Result<Vec<(&'static str, u64)>, Lake
         out.push((t.name, n));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{lock, Lake};
+    use std::time::{Duration, Instant};
+
+    /// A second taker waits for the holder whatever the lock file says: even when it names a
+    /// process that is gone (what the old existence-based lock took over as stale), and it gets
+    /// the lock as soon as the holder lets go.
+    #[test]
+    fn the_ingest_lock_excludes_a_second_taker_until_released() {
+        let dir = tempfile::tempdir().unwrap();
+        let lake = Lake::open(&dir.path().join("lake").display().to_string()).unwrap();
+        let held = lock(&lake).unwrap();
+        let file = dir.path().join("lake/_skillbase/ingest.lock");
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), std::process::id().to_string());
+        std::fs::write(&file, "4194304").unwrap(); // above Linux's pid_max: no such process
+        let t0 = Instant::now();
+        let waiter = std::thread::spawn(move || {
+            let _second = lock(&lake).unwrap();
+            t0.elapsed()
+        });
+        std::thread::sleep(Duration::from_millis(400));
+        assert!(!waiter.is_finished(), "the second taker got in while the lock was held");
+        drop(held);
+        let waited = waiter.join().unwrap();
+        assert!(waited >= Duration::from_millis(400), "{waited:?}");
+    }
 }
