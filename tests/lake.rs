@@ -349,6 +349,27 @@ fn bench_query_times_both_engines_in_turns_and_extra_sql() {
         assert!(w[5].ends_with('x') && w[5].trim_end_matches('x').parse::<f64>().unwrap() > 0.0, "{out}");
     }
     assert!(!out.contains("bandit"), "--only leaves the other jobs out: {out}");
+    // the default layout is compacted: one Parquet file per table partition, as `lake compact` leaves it
+    let invocation_files = |layout: &str| {
+        let o = Command::new(env!("CARGO_BIN_EXE_skillbase"))
+            .args(["lake", "info", "--lake"])
+            .arg(dir.path().join("bench/lake"))
+            .output()
+            .unwrap();
+        let info = String::from_utf8_lossy(&o.stdout).into_owned();
+        let w: Vec<String> = info
+            .lines()
+            .map(|l| l.split_whitespace().map(String::from).collect::<Vec<_>>())
+            .find(|w| w.first().is_some_and(|t| t == "invocations"))
+            .unwrap_or_else(|| panic!("{layout}: {info}"));
+        w[3].parse::<u64>().unwrap()
+    };
+    assert!(out.contains("(compacted layout)"), "{out}");
+    assert_eq!(invocation_files("compacted"), 1);
+    let o = bench(&["--only", "skills", "--layout", "appended"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && out.contains("(appended layout)"), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(invocation_files("appended") > 1, "the appended layout is rebuilt, not the compacted lake reused");
     let o = bench(&["--only", "skills,nope"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("\"nope\"") && err.contains("mine"), "{err}");

@@ -583,6 +583,9 @@ async fn write_pending(lake: &Lake, pending: BTreeMap<&'static str, Vec<RecordBa
     first
 }
 
+/// Default target Parquet file size of `compact`, in MiB.
+pub const DEFAULT_COMPACT_TARGET_MIB: u64 = 128;
+
 /// Compacts every table of the lake (under the ingest lock, so never during an ingest) into
 /// Parquet files of about `target_bytes`; returns (table, files removed, files added).
 pub async fn compact(location: &str, target_bytes: u64) -> Result<Vec<(&'static str, u64, u64)>, IngestError> {

@@ -83,6 +83,19 @@ pub struct BenchQueryArgs {
     /// the names of `--sql` files); default: all.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
+    /// File layout of the lake's tables: `compacted` (one `skillbase lake compact` after building,
+    /// as a maintained lake is kept) or `appended` (the many files of the appends that built it).
+    #[arg(long, value_enum, default_value_t = BenchLayout::Compacted)]
+    pub layout: BenchLayout,
+}
+
+/// The file layout `bench query` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchLayout {
+    /// Compacted by `skillbase lake compact` after building.
+    Compacted,
+    /// As the appends left it.
+    Appended,
 }
 
 /// Arguments of `bench ingest`.
@@ -418,7 +431,8 @@ fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow:
     let want = serde_json::json!({
         "invocations": a.invocations, "replica_rows": "copied tables only", "signal_rows": a.signal_rows, "software_version": env!("CARGO_PKG_VERSION"),
         // a lake of other columns is rebuilt, not reused
-        "invocation_columns": schema::tables::INVOCATIONS.columns.iter().map(|c| c.name).collect::<Vec<_>>()
+        "invocation_columns": schema::tables::INVOCATIONS.columns.iter().map(|c| c.name).collect::<Vec<_>>(),
+        "compacted": a.layout == BenchLayout::Compacted
     });
     if reuse_bench_lake(&a.dir, &want) {
         eprintln!("reusing the bench lake {}", lake.display());
@@ -442,6 +456,12 @@ fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow:
     }))?;
     bar.finish_and_clear();
     eprintln!("bench lake: {} runs, {} invocations, {} signal rows", got.runs, got.invocations, got.signal_rows);
+    if a.layout == BenchLayout::Compacted {
+        eprintln!("compacting the bench lake (skillbase lake compact)…");
+        let done = rt.block_on(ingest::compact(&l, ingest::DEFAULT_COMPACT_TARGET_MIB << 20))?;
+        let (removed, added) = done.iter().fold((0, 0), |(r, a), (_, dr, da)| (r + dr, a + da));
+        eprintln!("compacted: {removed} file(s) rewritten into {added}");
+    }
     std::fs::write(&manifest, serde_json::to_vec(&want)?)?;
     Ok(lake)
 }
@@ -469,8 +489,12 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let counts = ingest::lake::string_rows(&counts);
     println!(
-        "lake {}: {} invocations, {} signal rows (session opened in {open_s:.2} s)",
+        "lake {} ({} layout): {} invocations, {} signal rows (session opened in {open_s:.2} s)",
         lake.display(),
+        match a.layout {
+            BenchLayout::Compacted => "compacted",
+            BenchLayout::Appended => "appended",
+        },
         counts[0][0].as_deref().unwrap_or("?"),
         counts[0][1].as_deref().unwrap_or("?")
     );

@@ -44,7 +44,7 @@ pub struct CompactArgs {
     #[command(flatten)]
     lake: LakeArgs,
     /// Target Parquet file size in MiB.
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = ingest::DEFAULT_COMPACT_TARGET_MIB)]
     target_mib: u64,
 }
 
