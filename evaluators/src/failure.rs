@@ -5,7 +5,8 @@
 //! posterior is Beta(f + κ·p̂, n − f + κ·(1 − p̂)) where p̂ is its parent's posterior mean, so
 //! sparse contexts shrink toward their parent. κ is an empirical-Bayes estimate per skill (method
 //! of moments over the skill's leaf contexts: the between-context variance of the failure rate
-//! beyond the binomial noise); the skill level shrinks toward the pooled rate of all skills.
+//! beyond the binomial noise); the skill level shrinks toward the pooled rate of all skills
+//! (its prior failure pseudo-count at least Jeffreys' 0.5).
 
 use crate::data::Invocation;
 use serde::{Deserialize, Serialize};
@@ -17,6 +18,17 @@ const KAPPA_MIN: f64 = 2.0;
 const KAPPA_MAX: f64 = 5_000.0;
 /// Strength of the skill level's pull toward the pooled rate of all skills.
 const KAPPA_ROOT: f64 = 2.0;
+/// Least prior failure pseudo-count at the skill level (Jeffreys' 0.5). Two pseudo-observations
+/// at a pooled rate of 3% make a prior α of 0.06, which piles the prior at zero: a sparse skill
+/// with no failure yet (0 of 16 handovers) would get a 95% interval of [0, 0.03] while one in
+/// ten could still fail. With α ≥ 0.5 the interval of 0 in 16 reaches 0.13.
+const ALPHA_ROOT_MIN: f64 = 0.5;
+
+/// The skill level's prior Beta(α, β): κ pseudo-observations at the pooled rate, α at least
+/// Jeffreys' 0.5.
+fn root_prior(pooled: f64) -> (f64, f64) {
+    ((KAPPA_ROOT * pooled).max(ALPHA_ROOT_MIN), KAPPA_ROOT * (1.0 - pooled))
+}
 
 /// The height band of a layer: `1-2`, `3-4`, `5-8`, `9+`.
 pub fn height_band(layer: i64) -> &'static str {
@@ -167,15 +179,15 @@ impl FailureModel {
                     None => (pooled, k.as_str()),
                     Some((parent, _)) => (nodes[parent].mean(), k.split(" | ").next().expect("a skill")),
                 };
-                let kap = if level == 0 { KAPPA_ROOT } else { kappa.get(skill).copied().unwrap_or(KAPPA_MAX) };
+                let (a0, b0) = if level == 0 {
+                    root_prior(parent_p)
+                } else {
+                    let kap = kappa.get(skill).copied().unwrap_or(KAPPA_MAX);
+                    (kap * parent_p, kap * (1.0 - parent_p))
+                };
                 nodes.insert(
                     k.clone(),
-                    Node {
-                        n: *n,
-                        failures: *f,
-                        alpha: *f as f64 + kap * parent_p,
-                        beta: (*n - *f) as f64 + kap * (1.0 - parent_p),
-                    },
+                    Node { n: *n, failures: *f, alpha: *f as f64 + a0, beta: (*n - *f) as f64 + b0 },
                 );
             }
         }
@@ -197,8 +209,8 @@ impl FailureModel {
                 Estimate { p: n.mean(), lo, hi, level }
             }
             None => {
-                let prior =
-                    Node { n: 0, failures: 0, alpha: KAPPA_ROOT * self.pooled, beta: KAPPA_ROOT * (1.0 - self.pooled) };
+                let (alpha, beta) = root_prior(self.pooled);
+                let prior = Node { n: 0, failures: 0, alpha, beta };
                 let (lo, hi) = prior.interval(0.95);
                 Estimate { p: self.pooled, lo, hi, level: -1 }
             }
@@ -296,5 +308,21 @@ mod tests {
         let e = m.estimate(&FailureContext::of(&other, "Place-Down"));
         assert_eq!(e.level, 0);
         assert!(e.lo < e.p && e.p < e.hi);
+    }
+
+    #[test]
+    fn a_sparse_skill_without_failures_keeps_an_honest_interval() {
+        // 3000 picks at 3% set the pooled rate; 16 handovers, none failed yet
+        let mut v: Vec<Invocation> = (0..3000).map(|k| inv("Pick", "left_arm", 1, k % 33 == 0)).collect();
+        v.extend((0..16).map(|_| inv("Handover", "left_arm", 1, false)));
+        let m = FailureModel::fit(&v);
+        let (_, n, f, p, lo, hi) = m.skills().into_iter().find(|s| s.0 == "Handover").unwrap();
+        assert_eq!((n, f), (16, 0));
+        // 0 of 16 rules out neither 1 in 100 nor 1 in 10 (P(0 of 16 | 0.1) = 0.19)
+        assert!(hi > 0.1, "upper bound {hi:.4} would exclude a one-in-ten skill");
+        assert!(lo < 0.001 && p > 0.005 && p < 0.05, "{p:.4} [{lo:.4}, {hi:.4}]");
+        // a rich skill hardly feels the prior
+        let pick = m.skills().into_iter().find(|s| s.0 == "Pick").unwrap();
+        assert!((pick.3 - 91.0 / 3000.0).abs() < 0.001, "{pick:?}");
     }
 }

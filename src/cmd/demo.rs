@@ -272,8 +272,21 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     }
     let ev = ev.expect("at least one retrain");
     print_table(&designs, &stats);
-    let truth = truth_vs_estimate(&world, &ev, &data);
-    println!("\nper-skill failure probability: estimate (v{}) vs hidden truth over the logged invocations", ev.version);
+    // like with like: the truth over the invocations the serving model was fitted on (the lake as
+    // of its watermark, less its held-out runs), not over later rounds run with the corrector
+    let seen = match ev.watermark.lake_version {
+        Some(v) => rt.block_on(evaluators::data::load(&lake, query::AsOf::Version(v)))?,
+        None => data.clone(),
+    };
+    let held: std::collections::HashSet<&str> = ev.watermark.holdout_runs.iter().map(String::as_str).collect();
+    let fitted: Vec<&evaluators::data::Invocation> =
+        seen.invocations.iter().filter(|i| !held.contains(i.run_id.as_str())).collect();
+    let fitted_runs = seen.runs.iter().filter(|r| !held.contains(r.run_id.as_str())).count();
+    let truth = truth_vs_estimate(&world, &ev, &fitted);
+    println!(
+        "\nper-skill failure probability: estimate (v{}) vs hidden truth over the {fitted_runs} runs v{} was fitted on",
+        ev.version, ev.version
+    );
     println!("  {:<22} {:>9} {:>19} {:>9} {:>7}", "skill", "estimate", "95% interval", "truth", "n");
     for t in &truth {
         println!("  {:<22} {:>9.4} [{:>7.4}, {:>7.4}] {:>9.4} {:>7}", t.0, t.1, t.2, t.3, t.4, t.5);
@@ -416,11 +429,15 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
 /// (skill key, estimate, lo, hi, truth, n) per skill key.
 type TruthRow = (String, f64, f64, f64, f64, u64);
 
-/// Per skill key: the fitted estimate and the mean hidden failure probability of the logged
-/// invocations (the world's failure model at each invocation's logged context).
-fn truth_vs_estimate(world: &WorldConfig, ev: &Evaluators, data: &evaluators::data::TrainingData) -> Vec<TruthRow> {
+/// Per skill key: the fitted estimate and the mean hidden failure probability of the
+/// given invocations (the world's failure model at each invocation's logged context).
+fn truth_vs_estimate(
+    world: &WorldConfig,
+    ev: &Evaluators,
+    invocations: &[&evaluators::data::Invocation],
+) -> Vec<TruthRow> {
     let mut acc: BTreeMap<String, (f64, u64)> = BTreeMap::new();
-    for i in &data.invocations {
+    for i in invocations {
         let p = world.true_p_fail(&FailureInputs {
             skill: &i.skill,
             policy: &i.policy,
