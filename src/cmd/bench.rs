@@ -533,8 +533,10 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
     bar.set_style(
         indicatif::ProgressStyle::with_template("timing [{bar:30}] {pos}/{len} {msg}").unwrap().progress_chars("=> "),
     );
+    // the name column fits the longest job name (a `--sql` file may be named anything)
+    let w = jobs.iter().map(|(n, _)| n.chars().count()).max().unwrap_or(0).max(14);
     println!(
-        "{:<14} {:>12} {:>10} {:>12} {:>10} {:>17}",
+        "{:<w$} {:>12} {:>10} {:>12} {:>10} {:>17}",
         "query", "skillbase s", "rows", "DuckDB s", "rows", "skillbase/DuckDB"
     );
     for (name, sql) in &jobs {
@@ -574,7 +576,7 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
         );
         bar.suspend(|| {
             println!(
-                "{name:<14} {s:>12.3} {rows:>10} {:>12} {:>10} {:>17}",
+                "{name:<w$} {s:>12.3} {rows:>10} {:>12} {:>10} {:>17}",
                 ds.map(|x| format!("{x:.3}")).unwrap_or("-".into()),
                 duck_rows.map(|x| x.to_string()).unwrap_or("-".into()),
                 ratio.map(|x| format!("{x:.2}x")).unwrap_or("-".into())
