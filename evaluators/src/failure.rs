@@ -6,7 +6,7 @@
 //! sparse contexts shrink toward their parent. κ is an empirical-Bayes estimate per skill (method
 //! of moments over the skill's leaf contexts: the between-context variance of the failure rate
 //! beyond the binomial noise); the skill level shrinks toward the pooled rate of all skills
-//! (its prior failure pseudo-count at least Jeffreys' 0.5).
+//! (its interval's prior failure pseudo-count at least Jeffreys' 0.5).
 
 use crate::data::Invocation;
 use serde::{Deserialize, Serialize};
@@ -18,16 +18,19 @@ const KAPPA_MIN: f64 = 2.0;
 const KAPPA_MAX: f64 = 5_000.0;
 /// Strength of the skill level's pull toward the pooled rate of all skills.
 const KAPPA_ROOT: f64 = 2.0;
-/// Least prior failure pseudo-count at the skill level (Jeffreys' 0.5). Two pseudo-observations
-/// at a pooled rate of 3% make a prior α of 0.06, which piles the prior at zero: a sparse skill
-/// with no failure yet (0 of 16 handovers) would get a 95% interval of [0, 0.03] while one in
-/// ten could still fail. With α ≥ 0.5 the interval of 0 in 16 reaches 0.13.
+/// Least prior failure pseudo-count of a skill-level *interval* (Jeffreys' 0.5). Two
+/// pseudo-observations at a pooled rate of 3% make a prior α of 0.06, which piles the prior at
+/// zero: a sparse skill with no failure yet (0 of 16 handovers) would get a 95% interval of
+/// [0, 0.03] while one in ten could still fail; with α ≥ 0.5 it reaches 0.13. The point estimate
+/// keeps the empirical-Bayes prior: raising it too moved the planner's checks toward rarely seen
+/// skills and lost slightly more demo runs (28 design × world cells: 2692 → 2675 points).
 const ALPHA_ROOT_MIN: f64 = 0.5;
 
-/// The skill level's prior Beta(α, β): κ pseudo-observations at the pooled rate, α at least
-/// Jeffreys' 0.5.
-fn root_prior(pooled: f64) -> (f64, f64) {
-    ((KAPPA_ROOT * pooled).max(ALPHA_ROOT_MIN), KAPPA_ROOT * (1.0 - pooled))
+/// The interval of a skill-level node (or of the pooled prior): its posterior with the prior's
+/// failure pseudo-count raised to at least [`ALPHA_ROOT_MIN`].
+fn root_interval(n: &Node) -> (f64, f64) {
+    let prior_alpha = (n.alpha - n.failures as f64).max(ALPHA_ROOT_MIN);
+    Node { alpha: n.failures as f64 + prior_alpha, ..n.clone() }.interval(0.95)
 }
 
 /// The height band of a layer: `1-2`, `3-4`, `5-8`, `9+`.
@@ -179,15 +182,15 @@ impl FailureModel {
                     None => (pooled, k.as_str()),
                     Some((parent, _)) => (nodes[parent].mean(), k.split(" | ").next().expect("a skill")),
                 };
-                let (a0, b0) = if level == 0 {
-                    root_prior(parent_p)
-                } else {
-                    let kap = kappa.get(skill).copied().unwrap_or(KAPPA_MAX);
-                    (kap * parent_p, kap * (1.0 - parent_p))
-                };
+                let kap = if level == 0 { KAPPA_ROOT } else { kappa.get(skill).copied().unwrap_or(KAPPA_MAX) };
                 nodes.insert(
                     k.clone(),
-                    Node { n: *n, failures: *f, alpha: *f as f64 + a0, beta: (*n - *f) as f64 + b0 },
+                    Node {
+                        n: *n,
+                        failures: *f,
+                        alpha: *f as f64 + kap * parent_p,
+                        beta: (*n - *f) as f64 + kap * (1.0 - parent_p),
+                    },
                 );
             }
         }
@@ -205,13 +208,13 @@ impl FailureModel {
         }
         match best {
             Some((n, level)) => {
-                let (lo, hi) = n.interval(0.95);
+                let (lo, hi) = if level == 0 { root_interval(n) } else { n.interval(0.95) };
                 Estimate { p: n.mean(), lo, hi, level }
             }
             None => {
-                let (alpha, beta) = root_prior(self.pooled);
-                let prior = Node { n: 0, failures: 0, alpha, beta };
-                let (lo, hi) = prior.interval(0.95);
+                let prior =
+                    Node { n: 0, failures: 0, alpha: KAPPA_ROOT * self.pooled, beta: KAPPA_ROOT * (1.0 - self.pooled) };
+                let (lo, hi) = root_interval(&prior);
                 Estimate { p: self.pooled, lo, hi, level: -1 }
             }
         }
@@ -223,7 +226,7 @@ impl FailureModel {
             .iter()
             .filter(|(k, _)| !k.contains(" | "))
             .map(|(k, n)| {
-                let (lo, hi) = n.interval(0.95);
+                let (lo, hi) = root_interval(n);
                 (k.clone(), n.n, n.failures, n.mean(), lo, hi)
             })
             .collect()
@@ -320,7 +323,7 @@ mod tests {
         assert_eq!((n, f), (16, 0));
         // 0 of 16 rules out neither 1 in 100 nor 1 in 10 (P(0 of 16 | 0.1) = 0.19)
         assert!(hi > 0.1, "upper bound {hi:.4} would exclude a one-in-ten skill");
-        assert!(lo < 0.001 && p > 0.005 && p < 0.05, "{p:.4} [{lo:.4}, {hi:.4}]");
+        assert!(lo < 0.001 && lo <= p && p < 0.01, "{p:.4} [{lo:.4}, {hi:.4}]");
         // a rich skill hardly feels the prior
         let pick = m.skills().into_iter().find(|s| s.0 == "Pick").unwrap();
         assert!((pick.3 - 91.0 / 3000.0).abs() < 0.001, "{pick:?}");
