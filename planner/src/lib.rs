@@ -39,8 +39,9 @@ pub struct PlannerOptions {
     /// At most this fraction of makespan (TPG) for the inserted checks: checks are dropped least
     /// valuable per second first (probability of an unnoticed failure it removes, less the
     /// aborts its false alarms add, over the makespan the check adds alone), keeping those whose
-    /// removal would not shorten the makespan (off the critical path), until the plan fits
-    /// (None: no limit).
+    /// removal would not shorten the makespan (off the critical path), until the plan fits;
+    /// then skipped checks that became worth something (a per-action check in a step that lost
+    /// its structure check) go back in while the plan still fits (None: no limit).
     pub verify_budget: Option<f64>,
     /// Give each step a spare brick the executor picks when the planned one's pick fails
     /// (`PlanStep::alternates`).
@@ -109,6 +110,9 @@ pub fn plan(
         while makespan(&plan) > limit && !checks.is_empty() {
             checks = fit_budget(&build, v, &mut plan, checks, limit);
         }
+        // a step whose structure check the budget took has lost what made its per-action
+        // checks redundant: give skipped checks that are now worth something back if they fit
+        refill(&build, v, &mut plan, checks, limit);
     }
     Ok((
         plan,
@@ -133,6 +137,48 @@ fn closed_steps(checks: &[assemble::CheckInfo]) -> std::collections::BTreeSet<u3
 fn check_value(c: &assemble::CheckInfo, closed: &std::collections::BTreeSet<u32>) -> f64 {
     let overlap = c.key.1 != assemble::STRUCTURE_KEY && closed.contains(&c.key.0);
     c.p_undetected * assemble::CHECK_RECALL * if overlap { 1.0 - assemble::CHECK_RECALL } else { 1.0 } - c.harm
+}
+
+/// What the checks a plan holds are worth together ([`check_value`] summed).
+fn total_value(checks: &[assemble::CheckInfo]) -> f64 {
+    let closed = closed_steps(checks);
+    checks.iter().map(|c| check_value(c, &closed)).sum()
+}
+
+/// Puts skipped checks back while the plan fits `limit`, the one that adds the most value first,
+/// as long as each raises the plan's [`total_value`] and leaves no check in it worth nothing (a
+/// per-action check skipped because its step's structure check made it redundant is worth its
+/// full value again once the budget has taken that structure check). Returns the checks `plan`
+/// then holds.
+fn refill(
+    build: &dyn Fn(Option<&assemble::Verify>) -> Built,
+    v: &mut assemble::Verify,
+    plan: &mut Plan,
+    mut checks: Vec<assemble::CheckInfo>,
+    limit: f64,
+) -> Vec<assemble::CheckInfo> {
+    let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
+    loop {
+        let now = total_value(&checks);
+        let mut best: Option<(f64, (u32, usize), Built)> = None;
+        for key in v.skip.clone() {
+            v.skip.remove(&key);
+            let (candidate, held) = build(Some(v));
+            v.skip.insert(key);
+            let closed = closed_steps(&held);
+            let fits = makespan(&candidate) <= limit
+                && held.iter().any(|c| c.key == key)
+                && held.iter().all(|c| check_value(c, &closed) > 0.0);
+            let gain = total_value(&held) - now;
+            if fits && gain > 1e-12 && best.as_ref().is_none_or(|b| gain > b.0) {
+                best = Some((gain, key, (candidate, held)));
+            }
+        }
+        let Some((_, key, (candidate, held))) = best else { return checks };
+        v.skip.remove(&key);
+        *plan = candidate;
+        checks = held;
+    }
 }
 
 /// A plan built with a check selection, and the checks it holds.

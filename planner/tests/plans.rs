@@ -321,7 +321,9 @@ fn verification_hook_inserts_checks_only_above_threshold() {
     assert!(ms(&low) > ms(&base) * (1.0 + budget), "the uncapped checks cost more than the budget");
     assert!(ms(&capped) <= ms(&base) * (1.0 + budget) + 1e-9, "{} vs {}", ms(&capped), ms(&base));
     assert!(kept.len() < all);
-    assert!(kept.iter().all(|a| a.skill == "DetectPick"), "the riskier picks keep their checks first");
+    // the riskier picks keep their checks first (a structure check may fill what is left)
+    let per_action: Vec<_> = kept.iter().filter(|a| a.skill != "AnomalyCheck").collect();
+    assert!(!per_action.is_empty() && per_action.iter().all(|a| a.skill == "DetectPick"), "{kept:?}");
     assert_eq!(capped.verify_threshold, Some(0.005), "the plan records the threshold its checks passed");
     // no budget at all: the plan is as fast as without checks, yet keeps the checks that run off
     // the critical path (in hanger one arm works while the other waits for it)
@@ -492,4 +494,39 @@ fn overhanging_press_gets_a_support_chosen_by_the_planner() {
     assert!(s.support_chosen_by_planner);
     assert_eq!(s.support.map(|x| (x.x, x.y, x.z)), Some((20, 23, 2)));
     assert!(p.notes.iter().any(|n| n.contains("added a support")));
+}
+
+#[test]
+fn a_budget_cut_leaves_no_room_a_skipped_check_fits_in() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let ms = |p: &schema::plan::Plan| p.tpg.as_ref().unwrap().makespan_s;
+    let inserted = |p: &schema::plan::Plan| -> Vec<(u32, String)> {
+        p.actions.iter().filter(|a| a.inserted).map(|a| (a.step_index, a.skill.clone())).collect()
+    };
+    // every step is closed by a structure check, so the DetectPicks are skipped as redundant
+    // (their false alarms abort about as many runs as they save, see the test above)
+    let cost = AlarmingChecks { false_alarm: 0.05, attempts: Some(3) };
+    let (bare, _) = plan(&g, &cell, &d, &cost, &PlannerOptions::default()).unwrap();
+    let capped = |budget: f64| {
+        let o = PlannerOptions { verify_threshold: Some(0.005), verify_budget: Some(budget), ..Default::default() };
+        plan(&g, &cell, &d, &cost, &o).unwrap().0
+    };
+    for budget in [0.0, 0.05, 0.1, 0.15, 0.2] {
+        let p = capped(budget);
+        assert!(ms(&p) <= ms(&bare) * (1.0 + budget) + 1e-9, "budget {budget}: {} vs {}", ms(&p), ms(&bare));
+    }
+    // at 5% the cut to fit took every check (dropping them one at a time, the plan fit only
+    // when the last had gone); a structure check fits in what that left, and the step it no
+    // longer closes gets its DetectPick back where that one runs off the critical path
+    let p = capped(0.05);
+    assert!(inserted(&p).contains(&(3, "AnomalyCheck".into())), "{:?}", inserted(&p));
+    assert!(inserted(&p).contains(&(2, "DetectPick".into())), "{:?}", inserted(&p));
+    // with no budget at all, that DetectPick costs nothing and stays
+    assert_eq!(inserted(&capped(0.0)), [(2, "DetectPick".to_string())]);
+    // at 15% three structure checks fit; the fourth step's would not, and neither would its
+    // DetectPick
+    let p = capped(0.15);
+    let structure: Vec<u32> = inserted(&p).into_iter().filter(|(_, s)| s == "AnomalyCheck").map(|(k, _)| k).collect();
+    assert_eq!(structure, [2, 3, 4], "{:?}", inserted(&p));
 }
