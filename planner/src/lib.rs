@@ -148,15 +148,14 @@ fn total_value(checks: &[assemble::CheckInfo]) -> f64 {
 /// Puts skipped checks back while the plan fits `limit`, the one that adds the most value first,
 /// as long as each raises the plan's [`total_value`] and leaves no check in it worth nothing (a
 /// per-action check skipped because its step's structure check made it redundant is worth its
-/// full value again once the budget has taken that structure check). Returns the checks `plan`
-/// then holds.
+/// full value again once the budget has taken that structure check).
 fn refill(
     build: &dyn Fn(Option<&assemble::Verify>) -> Built,
     v: &mut assemble::Verify,
     plan: &mut Plan,
     mut checks: Vec<assemble::CheckInfo>,
     limit: f64,
-) -> Vec<assemble::CheckInfo> {
+) {
     let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
     loop {
         let now = total_value(&checks);
@@ -174,7 +173,7 @@ fn refill(
                 best = Some((gain, key, (candidate, held)));
             }
         }
-        let Some((_, key, (candidate, held))) = best else { return checks };
+        let Some((_, key, (candidate, held))) = best else { return };
         v.skip.remove(&key);
         *plan = candidate;
         checks = held;
