@@ -87,20 +87,24 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
         e.to = first[e.to];
     }
     // each robot's nodes in order; a structure check is the third-view camera's: it starts once
-    // every arm of its step is done there, and the arm moves on meanwhile
+    // every arm of its step has left the structure's region (its last node there in the step, or
+    // its last node of the step when it never entered), and the arm moves on meanwhile
     let structure = |n: usize| acts[nodes[n].action].skill == STRUCTURE_CHECK;
     let mut last: std::collections::HashMap<&str, usize> = Default::default();
+    let mut last_in_zone: std::collections::HashMap<&str, usize> = Default::default();
     for n in &nodes {
         if structure(n.id) {
             let step = acts[n.action].step_index;
+            let in_step = |m: usize| acts[nodes[m].action].step_index == step;
             for (&r, &prev) in &last {
-                if acts[nodes[prev].action].step_index == step {
+                if in_step(prev) {
+                    let prev = last_in_zone.get(r).copied().filter(|&z| in_step(z)).unwrap_or(prev);
                     let (kind, reason) = if r == n.robot {
                         (TpgEdgeKind::IntraRobot, String::new())
                     } else {
                         (
                             TpgEdgeKind::Coupling,
-                            format!("the structure check of step {step} waits until {r} is done there"),
+                            format!("the structure check of step {step} waits until {r} has left the region"),
                         )
                     };
                     edges.push(TpgEdge { from: prev, to: n.id, kind, reason });
@@ -112,6 +116,9 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
             edges.push(TpgEdge { from: prev, to: n.id, kind: TpgEdgeKind::IntraRobot, reason: String::new() });
         }
         last.insert(&n.robot, n.id);
+        if n.in_zone {
+            last_in_zone.insert(&n.robot, n.id);
+        }
     }
     // dependencies and workspace conflicts between steps done by different robots: every robot
     // of the earlier step must have left the region before the later step enters it

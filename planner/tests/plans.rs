@@ -357,6 +357,19 @@ fn structure_checks_close_steps_whose_defects_would_go_unnoticed() {
         assert_eq!(last.skill, "AnomalyCheck", "step {} ends with its structure check", s.step_index);
         assert!(last.inserted && last.goal == "inspect");
     }
+    // in the TPG the camera starts once the step's arm has left the structure's region: with its
+    // leave segment, not after the rest of the arm's way home, which runs alongside the check
+    let t = p.tpg.as_ref().unwrap();
+    let end = |n: &schema::plan::TpgNode| t.start_s[n.id] + n.duration_s;
+    for s in &p.steps {
+        let check = *s.actions.last().unwrap();
+        let node = t.nodes.iter().find(|n| n.action == check).unwrap();
+        let home = s.actions.iter().rev().find(|&&a| p.actions[a].goal == "home").unwrap();
+        let leave = t.nodes.iter().find(|n| n.action == *home && n.segment == "leave").unwrap();
+        let depart = t.nodes.iter().find(|n| n.action == *home && n.segment == "depart").unwrap();
+        assert!((t.start_s[node.id] - end(leave)).abs() < 1e-9, "step {}", s.step_index);
+        assert!(t.start_s[node.id] < end(depart) - 0.1, "step {}", s.step_index);
+    }
     // at 0.1 one step's 0.04 is not enough, but a structure check sees every step before it, so
     // what the steps leave unchecked carries over: 0.04, 0.078, 0.115 > 0.1 closes the third
     let (p, _) = plan(&g, &cell, &d, &RiskyPicks, &o(0.1, None)).unwrap();
@@ -522,11 +535,19 @@ fn a_budget_cut_leaves_no_room_a_skipped_check_fits_in() {
     let p = capped(0.05);
     assert!(inserted(&p).contains(&(3, "AnomalyCheck".into())), "{:?}", inserted(&p));
     assert!(inserted(&p).contains(&(2, "DetectPick".into())), "{:?}", inserted(&p));
-    // with no budget at all, that DetectPick costs nothing and stays
-    assert_eq!(inserted(&capped(0.0)), [(2, "DetectPick".to_string())]);
-    // at 15% three structure checks fit; the fourth step's would not, and neither would its
-    // DetectPick
+    // with no budget at all only a check off the critical path stays: step 2's structure check
+    // runs while step 3's arm is still on its way (the camera starts once step 2's arm has left
+    // the structure's region)
+    let p = capped(0.0);
+    assert_eq!(inserted(&p), [(2, "AnomalyCheck".to_string())]);
+    assert!((ms(&p) - ms(&bare)).abs() < 1e-9);
+    // at 15% all four structure checks fit (each waits only for the arms to leave the region,
+    // not for them to get home); no per-action check fits on top
     let p = capped(0.15);
-    let structure: Vec<u32> = inserted(&p).into_iter().filter(|(_, s)| s == "AnomalyCheck").map(|(k, _)| k).collect();
-    assert_eq!(structure, [2, 3, 4], "{:?}", inserted(&p));
+    assert_eq!(
+        inserted(&p),
+        (1..=4).map(|k| (k, "AnomalyCheck".to_string())).collect::<Vec<_>>(),
+        "{:?}",
+        inserted(&p)
+    );
 }
