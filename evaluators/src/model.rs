@@ -104,6 +104,10 @@ pub struct Evaluators {
     /// Whether a log showed the attempt limit itself (else `max_attempts` is a lower bound).
     #[serde(default)]
     pub max_attempts_logged: bool,
+    /// Step ends the structure went through holding a defect no check had had a chance to find,
+    /// and of them the ones where it collapsed: (exposures, collapses) ([`collapses`]).
+    #[serde(default)]
+    pub collapse: (u64, u64),
     /// Held-out scores.
     pub metrics: Metrics,
 }
@@ -186,6 +190,7 @@ impl Evaluators {
             }
         }
         let (false_alarms, max_attempts, max_attempts_logged) = retries(invs, &train.runs);
+        let collapse = collapses(invs, &train.runs);
         let mut e = Evaluators {
             format: FORMAT.into(),
             version: 0,
@@ -211,6 +216,7 @@ impl Evaluators {
             false_alarms,
             max_attempts,
             max_attempts_logged,
+            collapse,
             metrics: Metrics {
                 static_model: score(&[], &[]),
                 beta_binomial: score(&[], &[]),
@@ -308,6 +314,13 @@ impl Evaluators {
         (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
     }
 
+    /// Probability that a structure holding an unnoticed defect collapses by the end of a step
+    /// (posterior mean of [`Evaluators::collapse`] under a Jeffreys Beta(½, ½) prior).
+    pub fn p_collapse(&self) -> f64 {
+        let (n, k) = self.collapse;
+        (k as f64 + 0.5) / (n as f64 + 1.0)
+    }
+
     /// Whether a transit in this context is predicted to be cluttered (most logged ones were).
     pub fn predicts_cluttered(&self, near: bool, layer: i64) -> bool {
         self.clutter.get(&clutter_key(near, layer)).is_some_and(|(n, c)| *c * 2 > *n)
@@ -389,6 +402,62 @@ impl CostModel for Evaluators {
     fn max_attempts(&self) -> Option<u32> {
         (self.max_attempts > 0).then_some(self.max_attempts)
     }
+
+    fn collapse_per_step(&self) -> f64 {
+        self.p_collapse()
+    }
+}
+
+/// How often a structure holding an unnoticed defect collapses by the end of a step, from the
+/// logged runs: (exposures, collapses). Each run is walked in step order; once an unnoticed
+/// failure (failed, `detected` false) has left a defect, every step end counts as an exposure,
+/// and as a collapse when the run ended `collapse` at that step (its last one). A run leaves the
+/// count at the first structure check (AnomalyCheck) after the defect, since whether that one
+/// found and repaired it is not in the invocation rows; censoring there does not depend on
+/// whether the structure would have collapsed, so the rate stays unbiased.
+pub fn collapses(invs: &[Invocation], runs: &[RunRow]) -> (u64, u64) {
+    use schema::log::reason;
+    let reasons: BTreeMap<&str, &str> =
+        runs.iter().filter_map(|r| r.reason.as_deref().map(|x| (r.run_id.as_str(), x))).collect();
+    let mut by_run: BTreeMap<&str, Vec<&Invocation>> = BTreeMap::new();
+    for i in invs {
+        by_run.entry(i.run_id.as_str()).or_default().push(i);
+    }
+    let (mut exposures, mut falls) = (0u64, 0u64);
+    for (run, list) in by_run {
+        let last_step = list.iter().map(|i| i.step_index).max().unwrap_or(0);
+        let mut steps: BTreeMap<i64, Vec<&Invocation>> = BTreeMap::new();
+        for i in list {
+            steps.entry(i.step_index).or_default().push(i);
+        }
+        let mut defect = false;
+        for (step, acts) in steps {
+            let mut censored = false;
+            for i in acts {
+                if i.skill == schema::plan::STRUCTURE_CHECK && defect {
+                    censored = true;
+                }
+                if i.failed && i.detected == Some(false) && !i.inserted {
+                    defect = true;
+                }
+            }
+            if censored {
+                break;
+            }
+            // the run's last step ended (and the structure could fall) unless it aborted there or
+            // was cut off
+            let why = reasons.get(run).copied();
+            let ended = step < last_step
+                || matches!(why, Some(reason::COLLAPSE | reason::COMPLETED | reason::COMPLETED_WITH_DEFECTS));
+            if defect && ended {
+                exposures += 1;
+                if step == last_step && why == Some(reason::COLLAPSE) {
+                    falls += 1;
+                }
+            }
+        }
+    }
+    (exposures, falls)
 }
 
 /// Pseudo-checks of the false-alarm prior, whose mean is the error rate the planner assumes for

@@ -136,6 +136,11 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
         },
         alarms.join(" ")
     ));
+    let (exposures, falls) = candidate.collapse;
+    lines.push(format!(
+        "defects collapse_per_step={:.4}({falls}/{exposures} step ends with an unnoticed defect)",
+        candidate.p_collapse()
+    ));
     let (decision, candidate) = submit(&reg, candidate, &holdout)?;
     lines.push(match &decision {
         Decision::Promoted { version, previous } => format!(

@@ -112,6 +112,25 @@ fn per_skill_estimates_are_within_0_03_of_the_hidden_truth_after_200_runs() {
 }
 
 #[test]
+fn the_collapse_rate_of_a_defective_structure_is_recovered_from_the_runs() {
+    let data = rt().block_on(evaluators::data::load(lake(), query::AsOf::Latest)).unwrap();
+    let e = Evaluators::fit(&data, &Default::default(), 0.5, "test");
+    let (n, k) = e.collapse;
+    let truth = world().failure.collapse_per_step_after_defect;
+    let p = e.p_collapse();
+    eprintln!("collapse per step: {k}/{n} step ends, estimate {p:.4}, truth {truth}");
+    // the static plans check nothing, so every unnoticed failure exposes the structure
+    assert!(n >= 50, "{n} exposures");
+    let sd = (truth * (1.0 - truth) / n as f64).sqrt();
+    assert!((p - truth).abs() <= 3.0 * sd + 0.01, "estimate {p:.4} vs truth {truth} (sd {sd:.4})");
+    assert!((planner::CostModel::collapse_per_step(&e) - p).abs() < 1e-12);
+    // no logs, no exposures: the Jeffreys prior's mean
+    let none = Evaluators::fit(&Default::default(), &Default::default(), 0.5, "test");
+    assert_eq!(none.collapse, (0, 0));
+    assert!((none.p_collapse() - 0.5).abs() < 1e-12);
+}
+
+#[test]
 fn retrain_is_idempotent_and_a_worse_model_is_not_promoted() {
     let tmp = tempfile::tempdir().unwrap();
     let reg_dir = tmp.path().join("registry");

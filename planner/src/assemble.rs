@@ -285,6 +285,9 @@ pub fn assemble(
                 dur += d;
                 p_ok *= 1.0 - pf;
             }
+            // a defect still unnoticed at the step's end may bring the structure down before a
+            // later check can find it: only what stands is left for that check to catch
+            unchecked *= 1.0 - cost.collapse_per_step().clamp(0.0, 1.0);
         }
         steps.push(PlanStep {
             step_index: info.index,

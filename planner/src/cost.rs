@@ -64,6 +64,12 @@ pub trait CostModel: Send + Sync {
     fn max_attempts(&self) -> Option<u32> {
         None
     }
+    /// Probability that a structure holding an unnoticed defect collapses by the end of a step,
+    /// before a later structure check can find the defect. Default: 0 (a defect waits for the
+    /// next check).
+    fn collapse_per_step(&self) -> f64 {
+        0.0
+    }
 }
 
 /// Risk of a failure probability: −ln(1 − p).

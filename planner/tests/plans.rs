@@ -286,6 +286,25 @@ impl planner::CostModel for RiskyPicks {
     }
 }
 
+/// [`RiskyPicks`] in a cell whose defective structures collapse: half of them by the end of each
+/// step.
+struct FragileRiskyPicks;
+
+impl planner::CostModel for FragileRiskyPicks {
+    fn name(&self) -> String {
+        "fragile-risky-picks/test".into()
+    }
+    fn duration_s(&self, ctx: &planner::SkillContext) -> f64 {
+        RiskyPicks.duration_s(ctx)
+    }
+    fn p_fail(&self, ctx: &planner::SkillContext) -> f64 {
+        RiskyPicks.p_fail(ctx)
+    }
+    fn collapse_per_step(&self) -> f64 {
+        0.5
+    }
+}
+
 #[test]
 fn verification_hook_inserts_checks_only_above_threshold() {
     let (g, cell) = bundled_graph();
@@ -376,6 +395,15 @@ fn structure_checks_close_steps_whose_defects_would_go_unnoticed() {
     assert_eq!(count(&p, "AnomalyCheck"), 1);
     let closes = |s: &schema::plan::PlanStep| p.actions[*s.actions.last().unwrap()].skill == "AnomalyCheck";
     assert_eq!(p.steps.iter().map(closes).collect::<Vec<_>>(), [false, false, true, false]);
+    // where half the defective structures fall by a step's end, a later check finds only what
+    // still stands: 0.04 → 0.02, then 1 − 0.98 × 0.96 = 0.059 → 0.03, 0.068 → 0.034, 0.073: no
+    // step reaches 0.1, so no structure check is worth its time
+    let (p, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(0.1, None)).unwrap();
+    assert_eq!(count(&p, "AnomalyCheck"), 0);
+    // at 0.05 the second step's 0.059 closes it
+    let (p, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(0.05, None)).unwrap();
+    let closes = |s: &schema::plan::PlanStep| p.actions[*s.actions.last().unwrap()].skill == "AnomalyCheck";
+    assert_eq!(p.steps.iter().map(closes).collect::<Vec<_>>()[..2], [false, true]);
     // a budget holds even when cutting per-action checks makes structure checks worth inserting
     let (bare, _) = plan(&g, &cell, &d, &RiskyPicks, &PlannerOptions::default()).unwrap();
     for budget in [0.0, 0.05, 0.1] {
