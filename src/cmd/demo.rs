@@ -58,7 +58,7 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 20)]
     pub signal_hz: u32,
     /// Cap on the makespan the improved plans' perception checks may add (fraction; default 0.15;
-    /// a large value such as 10 puts a check wherever an unnoticed failure is likelier than 0.5%).
+    /// a large value such as 10 puts a check wherever an unnoticed failure is likelier than 0.2%).
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
     /// Parallel simulation workers (default: the number of cores).

@@ -28,7 +28,7 @@ pub struct PlanArgs {
     #[arg(long, default_value_t = 10.0)]
     pub lambda: f64,
     /// Insert DetectPick/DetectPlace after Pick/Place-*/Handover whose p_fail exceeds this
-    /// (default with --evaluators: 0.005, applied to the probability that a failure goes unnoticed; without: no checks),
+    /// (default with --evaluators: 0.002, applied to the probability that a failure goes unnoticed; without: no checks),
     /// unless the evaluators expect the check's false alarms to abort more runs than it saves.
     #[arg(long, value_name = "P")]
     pub verify_threshold: Option<f64>,

@@ -155,7 +155,7 @@ pub fn bandit_kind(s: &str) -> BanditKind {
 }
 
 /// Default perception-check threshold (on the probability of an unnoticed failure) when planning with evaluators.
-pub const DEFAULT_VERIFY_THRESHOLD: f64 = 0.005;
+pub const DEFAULT_VERIFY_THRESHOLD: f64 = 0.002;
 /// Default cap on the makespan the checks add when planning with evaluators (fraction).
 pub const DEFAULT_VERIFY_BUDGET: f64 = 0.15;
 /// Storage bricks tried per robot assignment when planning with evaluators (so wear can matter).
