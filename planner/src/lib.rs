@@ -84,7 +84,6 @@ pub fn plan(
         p.tpg = Some(tpg::build(&p, graph, &cell.library));
         (p, checks)
     };
-    let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
     let mut verify = opts.verify_threshold.map(|threshold| assemble::Verify { threshold, ..Default::default() });
     let (mut plan, mut checks) = build(verify.as_ref());
     if let Some(v) = verify.as_mut() {
@@ -126,6 +125,11 @@ pub fn plan(
     ))
 }
 
+/// The TPG makespan of `p` (0 without a TPG).
+fn makespan(p: &Plan) -> f64 {
+    p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0)
+}
+
 /// Steps a structure check closes among `checks`.
 fn closed_steps(checks: &[assemble::CheckInfo]) -> std::collections::BTreeSet<u32> {
     checks.iter().filter(|c| c.key.1 == assemble::STRUCTURE_KEY).map(|c| c.key.0).collect()
@@ -156,7 +160,6 @@ fn refill(
     mut checks: Vec<assemble::CheckInfo>,
     limit: f64,
 ) {
-    let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
     loop {
         let now = total_value(&checks);
         let mut best: Option<(f64, (u32, usize), Built)> = None;
@@ -194,7 +197,6 @@ fn fit_budget(
     checks: Vec<assemble::CheckInfo>,
     limit: f64,
 ) -> Vec<assemble::CheckInfo> {
-    let makespan = |p: &Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
     let full = makespan(plan);
     let mut held = checks.clone();
     let mut order: Vec<(assemble::CheckInfo, f64)> = checks
