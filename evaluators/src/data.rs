@@ -57,6 +57,9 @@ pub struct Invocation {
     pub verified: bool,
     /// Whether the failure was noticed (None for successes).
     pub detected: Option<bool>,
+    /// A structure check's verdict: true when it raised an alarm (None for other skills, or when
+    /// no reading was logged).
+    pub alarm: Option<bool>,
     /// Simulator ground truth, when the log carries it: the uncorrected calibration offset left
     /// at this invocation (mm). For evaluating against the truth only; no model reads it.
     pub sim_residual_offset_mm: Option<f64>,
@@ -186,6 +189,7 @@ const INV_COLS: &[&str] = &[
     "attempt",
     "cluttered",
     "context",
+    "alarm",
 ];
 const OFF_COLS: &[&str] = &["run_id", "run_start_ns", "robot", "log_ns", "offset_x", "offset_y"];
 const RUN_COLS: &[&str] = &["run_id", "start_ns", "design", "outcome", "survival_length", "steps_total", "reason"];
@@ -232,6 +236,7 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             inserted: cb("inserted"),
             verified: cb("verified"),
             detected: r.get("detected").map(|d| d == "true"),
+            alarm: r.get("alarm").map(|d| d == "true"),
             sim_residual_offset_mm: residual(&ctx_json),
         });
     }

@@ -285,6 +285,7 @@ mod tests {
             inserted: false,
             verified: false,
             detected: None,
+            alarm: None,
             sim_residual_offset_mm: None,
         }
     }

@@ -108,6 +108,19 @@ pub struct Evaluators {
     /// and of them the ones where it collapsed: (exposures, collapses) ([`collapses`]).
     #[serde(default)]
     pub collapse: (u64, u64),
+    /// Structure checks (AnomalyCheck) run while the structure held an unnoticed defect, and how
+    /// many of them raised the alarm ([`structure_recall`]).
+    #[serde(default)]
+    pub structure_recall: (u64, u64),
+    /// Per skill (and transit policy): failed invocations a perception check verified, and how
+    /// many of those failures were noticed (by the skill's own force check or the perception
+    /// check); with [`Evaluators::detection`] this gives the per-action checks' recall.
+    #[serde(default)]
+    pub verified_detection: BTreeMap<String, (u64, u64)>,
+    /// Per perception check: the share of the failures it guards against that it catches
+    /// ([`fit_recalls`]).
+    #[serde(default)]
+    pub recall: BTreeMap<String, f64>,
     /// Held-out scores.
     pub metrics: Metrics,
 }
@@ -182,15 +195,19 @@ impl Evaluators {
             e.1 += i.cluttered as u64;
         }
         let mut detection: BTreeMap<String, (u64, u64)> = BTreeMap::new();
-        for i in invs.iter().filter(|i| i.failed && !i.verified && !i.inserted) {
+        let mut verified_detection: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+        for i in invs.iter().filter(|i| i.failed && !i.inserted) {
             if let Some(d) = i.detected {
-                let e = detection.entry(skill_key(&i.skill, &i.policy)).or_default();
+                let map = if i.verified { &mut verified_detection } else { &mut detection };
+                let e = map.entry(skill_key(&i.skill, &i.policy)).or_default();
                 e.0 += 1;
                 e.1 += d as u64;
             }
         }
         let (false_alarms, max_attempts, max_attempts_logged) = retries(invs, &train.runs);
         let collapse = collapses(invs, &train.runs);
+        let structure_recall = structure_recall(invs);
+        let recall = fit_recalls(structure_recall, &verified_detection, &detection);
         let mut e = Evaluators {
             format: FORMAT.into(),
             version: 0,
@@ -217,6 +234,9 @@ impl Evaluators {
             max_attempts,
             max_attempts_logged,
             collapse,
+            recall,
+            structure_recall,
+            verified_detection,
             metrics: Metrics {
                 static_model: score(&[], &[]),
                 beta_binomial: score(&[], &[]),
@@ -321,6 +341,13 @@ impl Evaluators {
         (k as f64 + 0.5) / (n as f64 + 1.0)
     }
 
+    /// Share of the failures it guards against that perception check `check` catches (fitted,
+    /// [`Evaluators::recall`]; the planner's assumed [`planner::assemble::CHECK_RECALL`] for a
+    /// check not fitted).
+    pub fn p_recall(&self, check: &str) -> f64 {
+        self.recall.get(check).copied().unwrap_or(planner::assemble::CHECK_RECALL)
+    }
+
     /// Whether a transit in this context is predicted to be cluttered (most logged ones were).
     pub fn predicts_cluttered(&self, near: bool, layer: i64) -> bool {
         self.clutter.get(&clutter_key(near, layer)).is_some_and(|(n, c)| *c * 2 > *n)
@@ -406,6 +433,103 @@ impl CostModel for Evaluators {
     fn collapse_per_step(&self) -> f64 {
         self.p_collapse()
     }
+
+    fn check_recall(&self, check: &str) -> f64 {
+        self.p_recall(check)
+    }
+}
+
+/// Pseudo-checks of the recall prior (mode [`planner::assemble::CHECK_RECALL`]): a few dozen
+/// logged failures outweigh it.
+pub const RECALL_PRIOR_N: f64 = 10.0;
+
+/// Fits the recall of every perception check: the posterior mode of r under a Beta(1 +
+/// [`RECALL_PRIOR_N`] × CHECK_RECALL, 1 + [`RECALL_PRIOR_N`] × (1 − CHECK_RECALL)) prior. The
+/// structure check's alarms over a defect (`structure`) are binomial in r. A per-action check's
+/// verified failures count as noticed when the skill's own force check noticed them (d) or the
+/// check did (r): P = 1 − (1 − d)(1 − r), with d unknown but for the skill's unverified failures
+/// (`detection`, a Beta(1, 1) prior), so each skill's likelihood integrates d out over its
+/// posterior — a skill whose every failure was verified says little about r.
+fn fit_recalls(
+    structure: (u64, u64),
+    verified: &BTreeMap<String, (u64, u64)>,
+    detection: &BTreeMap<String, (u64, u64)>,
+) -> BTreeMap<String, f64> {
+    let mut out = BTreeMap::new();
+    out.insert(schema::plan::STRUCTURE_CHECK.to_string(), recall_mode(&[(vec![(0.0, 0.0)], structure)]));
+    for check in planner::assemble::PER_ACTION_CHECKS {
+        let groups: Vec<(Vec<(f64, f64)>, (u64, u64))> = verified
+            .iter()
+            .filter(|(key, _)| planner::assemble::check_for(key.split('/').next().unwrap_or(key)) == Some(check))
+            .map(|(key, &counts)| {
+                let (n, k) = detection.get(key).copied().unwrap_or((0, 0));
+                let d: Vec<(f64, f64)> = (0..200)
+                    .map(|j| {
+                        let d = (f64::from(j) + 0.5) / 200.0;
+                        (d, k as f64 * d.ln() + (n - k.min(n)) as f64 * (1.0 - d).ln())
+                    })
+                    .collect();
+                (d, counts)
+            })
+            .collect();
+        out.insert(check.to_string(), recall_mode(&groups));
+    }
+    out
+}
+
+/// The r on a grid of step 0.001 that maximises the recall prior times the likelihood of
+/// `groups`: (own-detection grid of (d, log weight), (n checked failures, k noticed)).
+fn recall_mode(groups: &[(Vec<(f64, f64)>, (u64, u64))]) -> f64 {
+    let prior = planner::assemble::CHECK_RECALL;
+    let (a, b) = (1.0 + RECALL_PRIOR_N * prior, 1.0 + RECALL_PRIOR_N * (1.0 - prior));
+    let log_post = |r: f64| {
+        let mut l = (a - 1.0) * r.ln() + (b - 1.0) * (1.0 - r).ln();
+        for (grid, (n, k)) in groups {
+            let terms: Vec<f64> = grid
+                .iter()
+                .map(|&(d, w)| {
+                    let miss = ((1.0 - d) * (1.0 - r)).clamp(1e-12, 1.0);
+                    w + *k as f64 * (1.0 - miss).max(1e-12).ln() + (n - k.min(n)) as f64 * miss.ln()
+                })
+                .collect();
+            let top = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            l += top + terms.iter().map(|t| (t - top).exp()).sum::<f64>().ln();
+        }
+        l
+    };
+    (1..1000).map(|i| f64::from(i) / 1000.0).max_by(|x, y| log_post(*x).total_cmp(&log_post(*y))).unwrap_or(prior)
+}
+
+/// How often a structure check (AnomalyCheck) raises the alarm when the structure holds an
+/// unnoticed defect, from the logged runs: (checks run over a defect, alarms). Each run is
+/// walked in step order, the step's actions before its structure check; an unnoticed failure
+/// (failed, `detected` false) leaves a defect until an alarm (whose intervention repairs every
+/// defect it finds). A check with no logged verdict is left out.
+pub fn structure_recall(invs: &[Invocation]) -> (u64, u64) {
+    let mut by_run: BTreeMap<&str, BTreeMap<i64, Vec<&Invocation>>> = BTreeMap::new();
+    for i in invs {
+        by_run.entry(i.run_id.as_str()).or_default().entry(i.step_index).or_default().push(i);
+    }
+    let (mut n, mut k) = (0u64, 0u64);
+    for steps in by_run.values() {
+        let mut defect = false;
+        for acts in steps.values() {
+            let (checks, rest): (Vec<&&Invocation>, Vec<&&Invocation>) =
+                acts.iter().partition(|i| i.skill == schema::plan::STRUCTURE_CHECK);
+            defect |= rest.iter().any(|i| i.failed && i.detected == Some(false) && !i.inserted);
+            for c in checks {
+                let Some(alarm) = c.alarm else { continue };
+                if defect {
+                    n += 1;
+                    k += alarm as u64;
+                }
+                if alarm {
+                    defect = false;
+                }
+            }
+        }
+    }
+    (n, k)
 }
 
 /// How often a structure holding an unnoticed defect collapses by the end of a step, from the

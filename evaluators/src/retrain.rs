@@ -141,6 +141,24 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
         "defects collapse_per_step={:.4}({falls}/{exposures} step ends with an unnoticed defect)",
         candidate.p_collapse()
     ));
+    let recalls: Vec<String> = planner::assemble::PER_ACTION_CHECKS
+        .iter()
+        .map(|c| {
+            let (n, k) = candidate
+                .verified_detection
+                .iter()
+                .filter(|(key, _)| planner::assemble::check_for(key.split('/').next().unwrap_or(key)) == Some(*c))
+                .fold((0, 0), |(n, k), (_, v)| (n + v.0, k + v.1));
+            format!("{c}={:.3}({k}/{n} checked failures noticed)", candidate.p_recall(c))
+        })
+        .collect();
+    let (n, k) = candidate.structure_recall;
+    lines.push(format!(
+        "checks recall {} {}={:.3}({k}/{n} checks over a defect alarmed)",
+        recalls.join(" "),
+        schema::plan::STRUCTURE_CHECK,
+        candidate.p_recall(schema::plan::STRUCTURE_CHECK)
+    ));
     let (decision, candidate) = submit(&reg, candidate, &holdout)?;
     lines.push(match &decision {
         Decision::Promoted { version, previous } => format!(

@@ -34,20 +34,29 @@ fn rt() -> tokio::runtime::Runtime {
 /// Simulates `runs` runs of each design into `dir` with the static plan (run index cycles so
 /// brick wear stays in the range a cell sees between brick replacements).
 fn simulate(dir: &std::path::Path, designs: &[&str], runs: u32, seed0: u64) -> Vec<PathBuf> {
+    simulate_in(dir, designs, runs, seed0, &world(), &planner::PlannerOptions::default())
+}
+
+/// [`simulate`] in world `w`, planned with `opts` (and the static cost model).
+fn simulate_in(
+    dir: &std::path::Path,
+    designs: &[&str],
+    runs: u32,
+    seed0: u64,
+    w: &WorldConfig,
+    opts: &planner::PlannerOptions,
+) -> Vec<PathBuf> {
     let (graph, cell) = bundled_graph();
-    let w = world();
     let mut files = vec![];
     for name in designs {
         let d = bundled_design(name, &cell.library).unwrap();
-        let (plan, _) =
-            planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
-                .unwrap();
+        let (plan, _) = planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), opts).unwrap();
         for k in 0..runs {
             let seed = seed0 + u64::from(k);
             let p = dir.join(format!("{name}-{seed}.mcap"));
             let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
             let spec = RunSpec { seed, run_index: k % 25, mode: Mode::Tpg };
-            replay::simulate(f, &graph, &d, &plan, &w, &spec).unwrap();
+            replay::simulate(f, &graph, &d, &plan, w, &spec).unwrap();
             files.push(p);
         }
     }
@@ -128,6 +137,53 @@ fn the_collapse_rate_of_a_defective_structure_is_recovered_from_the_runs() {
     let none = Evaluators::fit(&Default::default(), &Default::default(), 0.5, "test");
     assert_eq!(none.collapse, (0, 0));
     assert!((none.p_collapse() - 0.5).abs() < 1e-12);
+}
+
+#[test]
+fn the_recall_of_perception_checks_is_recovered_from_checked_runs() {
+    // a cell with poor checks: unchecked runs (which show how often each skill's own force check
+    // notices its failures), then runs planned with every check the hook knows — a DetectPick/
+    // DetectPlace/DetectSupport after each contact action and a structure check closing each step
+    let mut w = world();
+    w.detection.perception_tpr = 0.5;
+    w.detection.structure_tpr = 0.6;
+    w.detection.pick_force_check = 0.5;
+    w.failure.pick.base = 0.05;
+    w.failure.place_down.base = 0.06;
+    w.max_retries = 4;
+    let tmp = tempfile::tempdir().unwrap();
+    let checked = planner::PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
+    let mut files = simulate_in(tmp.path(), &["hanger"], 80, 4000, &w, &Default::default());
+    files.extend(simulate_in(tmp.path(), &["hanger"], 150, 5000, &w, &checked));
+    let lake = tmp.path().join("lake").display().to_string();
+    rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let data = rt().block_on(evaluators::data::load(&lake, query::AsOf::Latest)).unwrap();
+    let e = Evaluators::fit(&data, &Default::default(), 0.5, "test");
+    eprintln!("verified {:?}\nunverified {:?}", e.verified_detection, e.detection);
+    // `n` failures the check alone decides (those the skill's own check missed)
+    let near = |check: &str, truth: f64, n: f64| {
+        let r = e.p_recall(check);
+        let sd = (truth * (1.0 - truth) / n.max(1.0)).sqrt();
+        eprintln!("{check}: recall {r:.3} vs truth {truth} over {n:.0} failures only it could notice");
+        assert!((r - truth).abs() <= 3.0 * sd + 0.02, "{check}: {r:.3} vs {truth} (sd {sd:.3})");
+        assert!((planner::CostModel::check_recall(&e, check) - r).abs() < 1e-12);
+    };
+    let (n, k) = e.structure_recall;
+    assert!(n >= 40, "{k}/{n} structure checks over a defect");
+    near("AnomalyCheck", w.detection.structure_tpr, n as f64);
+    // places have no force check of their own: what is noticed is what DetectPlace found
+    let (n, k) = e.verified_detection["Place-Down"];
+    assert!(n >= 40, "{k}/{n} checked Place-Down failures");
+    near("DetectPlace", w.detection.perception_tpr, n as f64);
+    // a pick's own force check notices half its failures first; the recall is of the rest
+    let n = e.verified_detection["Pick"].0 as f64 * (1.0 - w.detection.pick_force_check);
+    assert!(n >= 20.0, "{n} checked Pick failures its force check missed");
+    near("DetectPick", w.detection.perception_tpr, n);
+    // no checked failures: the planner's assumption
+    let none = Evaluators::fit(&Default::default(), &Default::default(), 0.5, "test");
+    for c in ["AnomalyCheck", "DetectPick", "DetectPlace"] {
+        assert!((none.p_recall(c) - planner::assemble::CHECK_RECALL).abs() < 0.002, "{c}");
+    }
 }
 
 #[test]

@@ -18,8 +18,8 @@ pub struct Verify {
     pub skip: BTreeSet<(u32, usize)>,
 }
 
-/// Share of failures a per-action perception check is assumed to catch when the planner values
-/// the structure check behind it.
+/// Share of failures a perception check is assumed to catch when the cost model knows no better
+/// ([`CostModel::check_recall`]'s default).
 pub const CHECK_RECALL: f64 = 0.9;
 
 /// `CheckInfo::key` index of a step's structure check (AnomalyCheck after its last action).
@@ -38,6 +38,8 @@ pub struct CheckInfo {
     /// retries: the failures it catches and its false alarms ([`abort_harm`]; 0 for a structure
     /// check, whose alarm pauses the run but retries nothing).
     pub harm: f64,
+    /// Share of the failures it guards against that the check catches ([`CostModel::check_recall`]).
+    pub recall: f64,
 }
 
 /// The per-action perception checks [`check_for`] inserts.
@@ -57,14 +59,14 @@ pub fn check_for(skill: &str) -> Option<&'static str> {
 
 /// What a per-action `check` adds to the probability that the run aborts: an attempt ends in a
 /// retry when its failure is noticed (by the skill itself, `p_fail − p_undetected`, or by the
-/// check, assumed [`CHECK_RECALL`]) or when the check raises a false alarm on a success, and
+/// check, with the cost model's [`CostModel::check_recall`]) or when the check raises a false alarm on a success, and
 /// the run aborts when all `cost.max_attempts()` attempts do: q_with^R − q_without^R. Zero when
 /// the cost model knows no attempt limit.
 pub fn abort_harm(cost: &dyn CostModel, check: &str, p_fail: f64, p_undetected: f64) -> f64 {
     let Some(r) = cost.max_attempts().filter(|r| *r > 0) else { return 0.0 };
     let p_fail = p_fail.clamp(0.0, 1.0);
     let noticed = (p_fail - p_undetected).max(0.0);
-    let with = (noticed + p_undetected * CHECK_RECALL + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0);
+    let with = (noticed + p_undetected * cost.check_recall(check) + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0);
     let r = i32::try_from(r).unwrap_or(i32::MAX);
     (with.powi(r) - noticed.powi(r)).max(0.0)
 }
@@ -210,14 +212,15 @@ pub fn assemble(
                 let p_und = cost.p_undetected(&actx);
                 let harm = abort_harm(cost, check, cost.p_fail(&actx), p_und);
                 let key = (info.index, a.index_in_meta);
+                let recall = cost.check_recall(check).clamp(0.0, 1.0);
                 // a check whose retries abort more runs than its catches save is left out
                 let checked = p_und > v.threshold
-                    && p_und * CHECK_RECALL > harm
+                    && p_und * recall > harm
                     && !v.skip.contains(&key)
                     && p.graph.skill(check).is_some();
-                residual += if checked { p_und * (1.0 - CHECK_RECALL) } else { p_und };
+                residual += if checked { p_und * (1.0 - recall) } else { p_und };
                 if checked {
-                    checks.push(CheckInfo { key, p_undetected: p_und, harm });
+                    checks.push(CheckInfo { key, p_undetected: p_und, harm, recall });
                     let policy =
                         p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
                     let ctx = SkillContext { skill: check, policy: &policy, goal: "inspect", ..actx.clone() };
@@ -255,8 +258,9 @@ pub fn assemble(
         if let (Some(v), Some(last), Some(skill)) = (verify, primary, p.graph.skill(STRUCTURE_CHECK)) {
             unchecked = 1.0 - (1.0 - unchecked) * (1.0 - residual);
             if unchecked > v.threshold && !v.skip.contains(&key) {
-                checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0 });
-                unchecked *= 1.0 - CHECK_RECALL;
+                let recall = cost.check_recall(STRUCTURE_CHECK).clamp(0.0, 1.0);
+                checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0, recall });
+                unchecked *= 1.0 - recall;
                 let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
                 let robot = p.arms[last.arm].name.clone();
                 let ctx = step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);

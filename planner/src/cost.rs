@@ -70,6 +70,13 @@ pub trait CostModel: Send + Sync {
     fn collapse_per_step(&self) -> f64 {
         0.0
     }
+    /// Share of the failures it guards against that perception check `check` catches: for a
+    /// per-action check (DetectPick, …) the failures its action's own force check missed, for
+    /// the structure check (AnomalyCheck) the unnoticed defects the structure holds. Default:
+    /// [`crate::assemble::CHECK_RECALL`].
+    fn check_recall(&self, _check: &str) -> f64 {
+        crate::assemble::CHECK_RECALL
+    }
 }
 
 /// Risk of a failure probability: −ln(1 − p).

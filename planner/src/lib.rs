@@ -130,17 +130,20 @@ fn makespan(p: &Plan) -> f64 {
     p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0)
 }
 
-/// Steps a structure check closes among `checks`.
-fn closed_steps(checks: &[assemble::CheckInfo]) -> std::collections::BTreeSet<u32> {
-    checks.iter().filter(|c| c.key.1 == assemble::STRUCTURE_KEY).map(|c| c.key.0).collect()
+/// Steps a structure check closes among `checks`, with that check's recall.
+fn closed_steps(checks: &[assemble::CheckInfo]) -> std::collections::BTreeMap<u32, f64> {
+    checks.iter().filter(|c| c.key.1 == assemble::STRUCTURE_KEY).map(|c| (c.key.0, c.recall)).collect()
 }
 
-/// What a check is worth: the unnoticed-failure probability it removes (×(1 − recall) for a
-/// per-action check in a step a structure check closes, as that one would find most of it)
-/// minus the aborts its false alarms add.
-fn check_value(c: &assemble::CheckInfo, closed: &std::collections::BTreeSet<u32>) -> f64 {
-    let overlap = c.key.1 != assemble::STRUCTURE_KEY && closed.contains(&c.key.0);
-    c.p_undetected * assemble::CHECK_RECALL * if overlap { 1.0 - assemble::CHECK_RECALL } else { 1.0 } - c.harm
+/// What a check is worth: the unnoticed-failure probability it removes (its recall × what it
+/// guards against; for a per-action check in a step a structure check closes, only the share
+/// that one would miss) minus the aborts its false alarms add.
+fn check_value(c: &assemble::CheckInfo, closed: &std::collections::BTreeMap<u32, f64>) -> f64 {
+    let missed = match closed.get(&c.key.0) {
+        Some(r) if c.key.1 != assemble::STRUCTURE_KEY => 1.0 - r,
+        _ => 1.0,
+    };
+    c.p_undetected * c.recall * missed - c.harm
 }
 
 /// What the checks a plan holds are worth together ([`check_value`] summed).

@@ -412,6 +412,44 @@ fn structure_checks_close_steps_whose_defects_would_go_unnoticed() {
     }
 }
 
+/// [`RiskyPicks`] in a cell whose perception checks catch only half of what they look for.
+struct BlurryChecks;
+
+impl planner::CostModel for BlurryChecks {
+    fn name(&self) -> String {
+        "blurry-checks/test".into()
+    }
+    fn duration_s(&self, ctx: &planner::SkillContext) -> f64 {
+        RiskyPicks.duration_s(ctx)
+    }
+    fn p_fail(&self, ctx: &planner::SkillContext) -> f64 {
+        RiskyPicks.p_fail(ctx)
+    }
+    fn check_recall(&self, _check: &str) -> f64 {
+        0.5
+    }
+}
+
+#[test]
+fn checks_that_miss_more_leave_more_for_the_structure_check() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let o = PlannerOptions { verify_threshold: Some(0.1), ..Default::default() };
+    let closes = |p: &schema::plan::Plan| {
+        p.steps.iter().map(|s| p.actions[*s.actions.last().unwrap()].skill == "AnomalyCheck").collect::<Vec<_>>()
+    };
+    // recall 0.9 (the default): a step leaves 0.3 × 0.1 + 0.01 = 0.04 unnoticed, and only the
+    // third step's carried 0.115 passes 0.1
+    let (sharp, _) = plan(&g, &cell, &d, &RiskyPicks, &o).unwrap();
+    assert_eq!(closes(&sharp), [false, false, true, false]);
+    // recall 0.5: a step leaves 0.3 × 0.5 + 0.01 = 0.16, and a structure check leaves half of
+    // what it looks for to the next one (0.08, then 1 − 0.92 × 0.84 = 0.227, …): every step closes
+    let (blurry, _) = plan(&g, &cell, &d, &BlurryChecks, &o).unwrap();
+    assert_eq!(closes(&blurry), [true, true, true, true]);
+    let picks = |p: &schema::plan::Plan| p.actions.iter().filter(|a| a.skill == "DetectPick").count();
+    assert_eq!((picks(&sharp), picks(&blurry)), (4, 4), "each pick keeps its own check");
+}
+
 /// [`RiskyPicks`] whose perception checks raise false alarms, in a cell that aborts a run after
 /// `attempts` noticed failures or alarms of one action.
 struct AlarmingChecks {
