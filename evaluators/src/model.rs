@@ -458,7 +458,7 @@ fn fit_recalls(
     let mut out = BTreeMap::new();
     out.insert(schema::plan::STRUCTURE_CHECK.to_string(), recall_mode(&[(vec![(0.0, 0.0)], structure)]));
     for check in planner::assemble::PER_ACTION_CHECKS {
-        let groups: Vec<(Vec<(f64, f64)>, (u64, u64))> = verified
+        let groups: Vec<RecallGroup> = verified
             .iter()
             .filter(|(key, _)| planner::assemble::check_for(key.split('/').next().unwrap_or(key)) == Some(check))
             .map(|(key, &counts)| {
@@ -477,9 +477,13 @@ fn fit_recalls(
     out
 }
 
+/// The checked failures of one skill: its own-detection grid of (d, log weight), and (n checked
+/// failures, k of them noticed).
+type RecallGroup = (Vec<(f64, f64)>, (u64, u64));
+
 /// The r on a grid of step 0.001 that maximises the recall prior times the likelihood of
-/// `groups`: (own-detection grid of (d, log weight), (n checked failures, k noticed)).
-fn recall_mode(groups: &[(Vec<(f64, f64)>, (u64, u64))]) -> f64 {
+/// `groups`.
+fn recall_mode(groups: &[RecallGroup]) -> f64 {
     let prior = planner::assemble::CHECK_RECALL;
     let (a, b) = (1.0 + RECALL_PRIOR_N * prior, 1.0 + RECALL_PRIOR_N * (1.0 - prior));
     let log_post = |r: f64| {

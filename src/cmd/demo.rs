@@ -291,6 +291,25 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     for t in &truth {
         println!("  {:<22} {:>9.4} [{:>7.4}, {:>7.4}] {:>9.4} {:>7}", t.0, t.1, t.2, t.3, t.4, t.5);
     }
+    println!("\nperception checks and defects: estimate (v{}) vs hidden world", ev.version);
+    let d = &world.detection;
+    let (n, k) = ev.structure_recall;
+    println!(
+        "  {:<22} {:>9.4} {:>9.4}   ({k} alarms in {n} checks over a defect)",
+        "AnomalyCheck recall",
+        ev.p_recall(schema::plan::STRUCTURE_CHECK),
+        d.structure_tpr
+    );
+    for check in planner::assemble::PER_ACTION_CHECKS {
+        println!("  {:<22} {:>9.4} {:>9.4}", format!("{check} recall"), ev.p_recall(check), d.perception_tpr);
+    }
+    let (n, k) = ev.collapse;
+    println!(
+        "  {:<22} {:>9.4} {:>9.4}   ({k} collapses in {n} step ends with an unnoticed defect)",
+        "collapse per step",
+        ev.p_collapse(),
+        world.failure.collapse_per_step_after_defect
+    );
     let regret = regret_by_round(&world, &data, &run_round, ev.thompson.kappa);
     println!("\ntransit algorithm choice: cumulative regret against the hidden world's best algorithm per context");
     for (round, (pulls, reg)) in &regret {
