@@ -350,19 +350,27 @@ fn simulate_then_replay_passes_and_a_modified_log_fails() {
 fn python_mcap_reader_validates_a_simulated_run() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
+    // planned with every perception check the hook knows, so the run logs the wrist classifiers'
+    // and the third-view camera's readings too
+    let plan = dir.path().join("plan.json");
+    let o = skillbase(&["plan", "--design", "hanger", "--verify-threshold", "0", "--out", plan.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = dir.path().join("runs");
     let o = skillbase(&[
         "simulate",
         "--design",
         "hanger",
+        "--plan",
+        plan.to_str().unwrap(),
         "--runs",
         "1",
         "--seed",
         "3",
         "--out",
-        dir.path().to_str().unwrap(),
+        out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    let run = std::fs::read_dir(dir.path()).unwrap().next().unwrap().unwrap().path();
+    let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/check_mcap.py");
     let o = Command::new(&python).arg(&script).arg(&run).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout).to_string();
@@ -371,6 +379,17 @@ fn python_mcap_reader_validates_a_simulated_run() {
     assert!(v["schemas"].as_array().unwrap().iter().any(|s| s == "foxglove.JointStates"));
     assert!(v["counts"]["/robot/left_arm/joint_states"].as_u64().unwrap() > 100);
     assert!(v["attachments"].as_array().unwrap().iter().any(|a| a == "world.json"));
+    let perception: u64 = v["counts"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(topic, _)| topic.ends_with("/perception"))
+        .map(|(_, n)| n.as_u64().unwrap())
+        .sum();
+    let plan: schema::plan::Plan = serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    let checks = plan.actions.iter().filter(|a| a.inserted).count() as u64;
+    assert!(plan.actions.iter().any(|a| a.skill == "AnomalyCheck"), "the plan has structure checks");
+    assert!(perception >= checks, "{perception} perception messages for {checks} checks");
 }
 
 #[test]

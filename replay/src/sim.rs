@@ -947,21 +947,19 @@ pub fn simulate_with<W: Write + Seek>(
                     messages += 1;
                 }
                 // a perception check's score: the third-view camera's structure comparison, or the
-                // wrist classifier on the previous attempt of this robot's lane (the verified one)
+                // wrist classifier's verdict on the attempt it verified. That verdict was "ok": a
+                // check that noticed a failure (or raised a false alarm) sent its action back for
+                // another attempt, and the check is logged once, after the attempt that went ahead
+                // (which may still have failed unnoticed: a miss)
                 let reading = if act.skill == STRUCTURE_CHECK {
                     Some(("third_view_camera", "structure_anomaly", a.alarm.is_some()))
                 } else if act.inserted {
-                    let verified_failed = attempts[..k]
-                        .iter()
-                        .rev()
-                        .find(|x| !plan.actions[x.action].inserted)
-                        .is_some_and(|x| x.outcome == Outcome::Failure);
                     let kind = match act.skill.as_str() {
                         "DetectPick" => "pick_classifier",
                         "DetectSupport" => "support_classifier",
                         _ => "place_classifier",
                     };
-                    Some(("wrist_camera", kind, verified_failed))
+                    Some(("wrist_camera", kind, false))
                 } else {
                     None
                 };

@@ -617,7 +617,7 @@ pub fn json_schema(kind: ChannelKind) -> Value {
             "properties": {
                 "timestamp": timestamp_schema(),
                 "sensor": {"type": "string"},
-                "kind": {"enum": ["tool_offset", "pick_classifier", "place_classifier", "support_classifier", "anomaly"]},
+                "kind": {"enum": ["tool_offset", "pick_classifier", "place_classifier", "support_classifier", "structure_anomaly"]},
                 "offset": {"oneOf": [vec3_schema(), {"type": "null"}]},
                 "score": {"type": ["number", "null"], "minimum": 0, "maximum": 1},
                 "label": opt("boolean"),
