@@ -59,14 +59,15 @@ pub fn check_for(skill: &str) -> Option<&'static str> {
 
 /// What a per-action `check` adds to the probability that the run aborts: an attempt ends in a
 /// retry when its failure is noticed (by the skill itself, `p_fail − p_undetected`, or by the
-/// check, with the cost model's [`CostModel::check_recall`]) or when the check raises a false alarm on a success, and
-/// the run aborts when all `cost.max_attempts()` attempts do: q_with^R − q_without^R. Zero when
-/// the cost model knows no attempt limit.
+/// check, at the cost model's [`CostModel::check_recall`]) or when the check raises a false
+/// alarm on a success, and the run aborts when all `cost.max_attempts()` attempts do:
+/// q_with^R − q_without^R. Zero when the cost model knows no attempt limit.
 pub fn abort_harm(cost: &dyn CostModel, check: &str, p_fail: f64, p_undetected: f64) -> f64 {
     let Some(r) = cost.max_attempts().filter(|r| *r > 0) else { return 0.0 };
     let p_fail = p_fail.clamp(0.0, 1.0);
     let noticed = (p_fail - p_undetected).max(0.0);
-    let with = (noticed + p_undetected * cost.check_recall(check) + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0);
+    let recall = cost.check_recall(check).clamp(0.0, 1.0);
+    let with = (noticed + p_undetected * recall + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0);
     let r = i32::try_from(r).unwrap_or(i32::MAX);
     (with.powi(r) - noticed.powi(r)).max(0.0)
 }
