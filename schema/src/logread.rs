@@ -229,6 +229,11 @@ pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: im
             }
         }
     }
+    if report.complete && (report.truncated || report.bytes < offset + mcap::MAGIC.len() as u64) {
+        // the footer was read but the closing magic after it is cut off
+        report.complete = false;
+        report.truncated = true;
+    }
     if report.complete {
         report.valid_until = report.bytes;
     } else if !report.truncated && report.problems.is_empty() {

@@ -79,6 +79,8 @@ fn truncation_at_many_offsets_recovers_exactly_the_completed_invocations() {
         let e = *end as usize;
         offsets.extend([e - 1, e, e + 1]);
     }
+    // and every byte of the footer and the closing magic
+    offsets.extend(bytes.len().saturating_sub(40)..bytes.len());
     offsets.retain(|o| *o <= bytes.len());
     offsets.sort();
     offsets.dedup();
