@@ -348,6 +348,15 @@ impl Evaluators {
         self.recall.get(check).copied().unwrap_or(planner::assemble::CHECK_RECALL)
     }
 
+    /// Failures that perception check `check` verified, and how many of them were noticed (summed
+    /// over the skills it verifies, [`Evaluators::verified_detection`]).
+    pub fn verified_failures(&self, check: &str) -> (u64, u64) {
+        self.verified_detection
+            .iter()
+            .filter(|(key, _)| verified_by(key, check))
+            .fold((0, 0), |(n, k), (_, v)| (n + v.0, k + v.1))
+    }
+
     /// Whether a transit in this context is predicted to be cluttered (most logged ones were).
     pub fn predicts_cluttered(&self, near: bool, layer: i64) -> bool {
         self.clutter.get(&clutter_key(near, layer)).is_some_and(|(n, c)| *c * 2 > *n)
@@ -460,7 +469,7 @@ fn fit_recalls(
     for check in planner::assemble::PER_ACTION_CHECKS {
         let groups: Vec<RecallGroup> = verified
             .iter()
-            .filter(|(key, _)| planner::assemble::check_for(key.split('/').next().unwrap_or(key)) == Some(check))
+            .filter(|(key, _)| verified_by(key, check))
             .map(|(key, &counts)| {
                 let (n, k) = detection.get(key).copied().unwrap_or((0, 0));
                 let d: Vec<(f64, f64)> = (0..200)
@@ -475,6 +484,12 @@ fn fit_recalls(
         out.insert(check.to_string(), recall_mode(&groups));
     }
     out
+}
+
+/// Whether perception check `check` verifies the skill of skill key `key` (`Transit/<policy>` or
+/// the skill).
+fn verified_by(key: &str, check: &str) -> bool {
+    planner::assemble::check_for(key.split('/').next().unwrap_or(key)) == Some(check)
 }
 
 /// The checked failures of one skill: its own-detection grid of (d, log weight), and (n checked

@@ -144,11 +144,7 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
     let recalls: Vec<String> = planner::assemble::PER_ACTION_CHECKS
         .iter()
         .map(|c| {
-            let (n, k) = candidate
-                .verified_detection
-                .iter()
-                .filter(|(key, _)| planner::assemble::check_for(key.split('/').next().unwrap_or(key)) == Some(*c))
-                .fold((0, 0), |(n, k), (_, v)| (n + v.0, k + v.1));
+            let (n, k) = candidate.verified_failures(c);
             format!("{c}={:.3}({k}/{n} checked failures noticed)", candidate.p_recall(c))
         })
         .collect();
