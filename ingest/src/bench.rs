@@ -39,6 +39,20 @@ pub fn raw_decode(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, Str
     Ok(p)
 }
 
+/// The hash pass alone: every file read and hashed with [`crate::sha256_hex`] (ingest's first
+/// pass over each file, to skip what the lake already holds).
+pub fn hash_pass(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, String> {
+    let mut p = Pass::default();
+    for f in files {
+        let buf = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
+        std::hint::black_box(crate::sha256_hex(&buf));
+        p.files += 1;
+        p.bytes += buf.len() as u64;
+        progress(p.bytes);
+    }
+    Ok(p)
+}
+
 /// [`raw_decode`] on `threads` threads (files dealt round-robin), for a like-for-like ceiling
 /// of a parallel ingest.
 pub fn raw_decode_parallel(files: &[PathBuf], threads: usize, progress: &(dyn Fn(u64) + Sync)) -> Result<Pass, String> {

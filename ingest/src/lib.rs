@@ -21,11 +21,11 @@ pub mod decode;
 pub mod lake;
 pub mod rows;
 
+use aws_lc_rs::digest::{self, SHA256};
 use deltalake::arrow::array::{AsArray, RecordBatch};
 use lake::{strings, Lake, LakeError};
 use rows::{Rows, Val};
 use schema::tables::{self, FILES};
-use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -201,7 +201,7 @@ fn lock(lake: &Lake) -> Result<LockGuard, IngestError> {
 /// sha256 (hex) and size of a file, streamed.
 pub fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
     let mut f = std::fs::File::open(path)?;
-    let mut h = Sha256::new();
+    let mut h = digest::Context::new(&SHA256);
     let mut buf = vec![0u8; 1 << 20];
     let mut n = 0u64;
     loop {
@@ -212,7 +212,14 @@ pub fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
         n += k as u64;
         h.update(&buf[..k]);
     }
-    Ok((hex::encode(h.finalize()), n))
+    Ok((hex::encode(h.finish()), n))
+}
+
+/// sha256 (hex) of bytes in memory. aws-lc's SHA-256 instead of the `sha2` crate: hashing every
+/// file is a full pass over its bytes, and on CPUs without SHA-NI aws-lc's assembly runs at ~1.7x
+/// the portable code's throughput (`skillbase bench ingest` reports the hash pass alone).
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    hex::encode(digest::digest(&SHA256, bytes))
 }
 
 /// Registered files: sha256 → status.
@@ -517,7 +524,7 @@ fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) ->
     let hash = || -> std::io::Result<(String, Option<Vec<u8>>)> {
         if size <= READ_WHOLE_MAX {
             let bytes = std::fs::read(path)?;
-            Ok((hex::encode(Sha256::digest(&bytes)), Some(bytes)))
+            Ok((sha256_hex(&bytes), Some(bytes)))
         } else {
             Ok((sha256_file(path)?.0, None))
         }
@@ -643,6 +650,21 @@ pub async fn row_counts(location: &str) -> Result<Vec<(&'static str, u64)>, Lake
 mod tests {
     use super::{lock, Lake};
     use std::time::{Duration, Instant};
+
+    /// The file hash is SHA-256 (the registry's key, which other tools recompute): the FIPS 180-2
+    /// test vector, and a file streamed in several reads hashes as its bytes in memory do.
+    #[test]
+    fn file_hashes_are_sha256_streamed_or_in_memory() {
+        assert_eq!(super::sha256_hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("big.bin");
+        let bytes: Vec<u8> = (0..3_500_000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 11) as u8).collect();
+        std::fs::write(&path, &bytes).unwrap();
+        let (sha, n) = super::sha256_file(&path).unwrap();
+        assert_eq!(n, bytes.len() as u64);
+        assert_eq!(sha, super::sha256_hex(&bytes));
+        assert_ne!(sha, super::sha256_hex(&bytes[1..]));
+    }
 
     /// A second taker waits for the holder whatever the lock file says: even when it names a
     /// process that is gone (what the old existence-based lock took over as stale), and it gets

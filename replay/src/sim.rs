@@ -1050,7 +1050,9 @@ pub fn simulate_with<W: Write + Seek>(
                                 .zip(goal.iter())
                                 .map(|(x, g)| if reach_goal || u < 0.9 { x + (g - x) * blend } else { *x })
                                 .collect();
-                            let qd: Vec<f64> = from.iter().zip(goal.iter()).map(|(x, g)| (g - x) * dblend).collect();
+                            // a joint at rest reports +0.0, not the -0.0 of a negative distance times 0
+                            let qd: Vec<f64> =
+                                from.iter().zip(goal.iter()).map(|(x, g)| (g - x) * dblend + 0.0).collect();
                             let contact = in_att && is_contact(&act.skill) && (0.4..0.9).contains(&u);
                             (
                                 q,

@@ -237,6 +237,35 @@ fn invocation_events(bytes: Vec<u8>) -> Vec<(String, serde_json::Value)> {
     out
 }
 
+/// A joint at rest reports a velocity of +0.0: no negative zeros in the joint states (a negative
+/// distance to the goal times a zero blend rate used to log `-0.0`, which is not a measurement
+/// and sent most joint-state payloads down ingest's exact-negative-zero parser).
+#[test]
+fn joints_at_rest_report_a_positive_zero_velocity() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("hanger", &cell.library).unwrap();
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    let (bytes, _) = run_bytes(&g, &d, &p, 5, Mode::Tpg);
+    let (mut zero, mut moving, mut negative_zero) = (0usize, 0usize, 0usize);
+    schema::logread::read_log(Cursor::new(bytes), |item| {
+        let schema::logread::LogItem::Message { channel, data, .. } = item else { return };
+        if !channel.topic.ends_with("/joint_states") {
+            return;
+        }
+        let m: serde_json::Value = serde_json::from_slice(data).unwrap();
+        for j in m["joints"].as_array().unwrap() {
+            let v = j["velocity"].as_f64().unwrap();
+            match v {
+                v if v == 0.0 && v.is_sign_negative() => negative_zero += 1,
+                v if v == 0.0 => zero += 1,
+                _ => moving += 1,
+            }
+        }
+    });
+    assert!(zero > 1000 && moving > 1000, "rest {zero}, moving {moving}");
+    assert_eq!(negative_zero, 0, "joint velocities logged as -0.0");
+}
+
 #[test]
 fn a_failed_pick_moves_the_step_to_its_spare_brick() {
     let (g, cell) = bundled_graph();

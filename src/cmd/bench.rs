@@ -18,8 +18,9 @@ pub enum BenchCommand {
     Simulate(BenchSimArgs),
     /// Ingest throughput: generates a log set with the simulator (reused when present), then
     /// reports MB/s, messages/s and peak RSS of (a) raw decode (`mcap` MessageStream + serde_json,
-    /// the ceiling), (b) full `skillbase ingest` into a fresh lake, and (c) the Python baseline
-    /// `bench/ingest_baseline.py` (`mcap` reader + pyarrow Parquet) when its Python is available.
+    /// the ceiling; also the sha256 pass alone), (b) full `skillbase ingest` into a fresh lake, and
+    /// (c) the Python baseline `bench/ingest_baseline.py` (`mcap` reader + pyarrow Parquet) when
+    /// its Python is available.
     Ingest(BenchIngestArgs),
     /// Query speed: a lake of >= 1 M invocations and >= 50 M signal rows (simulated runs,
     /// replicated; reused when present), each `stats` analysis and a signal aggregation timed in
@@ -352,6 +353,11 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         ingest::bench::raw_decode_parallel(&files, threads, &|n| b.set_position(n)).map_err(|e| anyhow::anyhow!(e))?;
     let raw_par_s = t.elapsed().as_secs_f64();
     b.finish_and_clear();
+    let b = bar("sha256");
+    let t = Instant::now();
+    let hashed = ingest::bench::hash_pass(&files, &|n| b.set_position(n)).map_err(|e| anyhow::anyhow!(e))?;
+    let hash_s = t.elapsed().as_secs_f64();
+    b.finish_and_clear();
     // (b) full ingest into a fresh lake
     let lake = a.dir.join("lake");
     let _ = std::fs::remove_dir_all(&lake);
@@ -387,6 +393,7 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
     };
     row("(a) raw decode", raw_s, raw.bytes, raw.messages, rss(raw_rss));
     row(&format!("(a) raw decode, {threads} threads"), raw_par_s, raw_par.bytes, raw_par.messages, "-".into());
+    row("    sha256 of every file", hash_s, hashed.bytes, 0, "-".into());
     row(&format!("(b) skillbase ingest, {threads} thr"), ing_s, total, raw.messages, rss(ing_rss));
     println!("  {rows} rows into {} (--buffer-rows {})", lake.display(), a.buffer_rows);
     println!(
