@@ -255,10 +255,12 @@ fn joints_at_rest_report_a_positive_zero_velocity() {
         let m: serde_json::Value = serde_json::from_slice(data).unwrap();
         for j in m["joints"].as_array().unwrap() {
             let v = j["velocity"].as_f64().unwrap();
-            match v {
-                v if v == 0.0 && v.is_sign_negative() => negative_zero += 1,
-                v if v == 0.0 => zero += 1,
-                _ => moving += 1,
+            if v != 0.0 {
+                moving += 1;
+            } else if v.is_sign_negative() {
+                negative_zero += 1;
+            } else {
+                zero += 1;
             }
         }
     });
