@@ -436,3 +436,72 @@ fn an_abort_on_false_alarms_alone_shows_the_attempt_limit() {
     assert!(!bound.max_attempts_logged);
     assert!((2..=w.max_retries + 1).contains(&bound.max_attempts), "lower bound {}", bound.max_attempts);
 }
+
+#[test]
+fn a_steps_logged_prediction_matches_how_often_it_ends_unplaced() {
+    // the meta invocation's outcome is whether its step ended placed, so its logged prediction
+    // is the plan's p_unplaced (aborts plus defects no check finds), not the chance that some
+    // action fails once (most such failures are noticed and retried)
+    let mut w = world();
+    w.failure.pick.per_use = 0.01; // worn bricks: pick failures the force check misses
+    w.failure.place_down.base = 0.04;
+    w.detection.pick_force_check = 0.5;
+    let tmp = tempfile::tempdir().unwrap();
+    let files = simulate_in(tmp.path(), &["hanger"], 150, 21_000, &w, &Default::default());
+    let lake = tmp.path().join("lake").display().to_string();
+    let rt = rt();
+    rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let data = rt.block_on(evaluators::data::load(&lake, query::AsOf::Latest)).unwrap();
+    let (train, holdout) = data.split(0.2);
+    let e = Evaluators::fit(&train, &holdout, 0.5, "test");
+    let (graph, cell) = bundled_graph();
+    let d = bundled_design("hanger", &cell.library).unwrap();
+    let opts = planner::PlannerOptions {
+        verify_threshold: Some(0.002),
+        verify_budget: Some(0.15),
+        spares: true,
+        ..Default::default()
+    };
+    let plan = planner::plan(&graph, &cell, &d, &e, &opts).unwrap().0;
+    assert!(plan.actions.iter().any(|a| a.inserted), "the plan holds checks");
+    for s in &plan.steps {
+        let u = s.p_unplaced.expect("planned with p_unplaced");
+        assert!((0.0..1.0).contains(&u), "step {}: p_unplaced {u}", s.step_index);
+    }
+    let checked = tmp.path().join("checked");
+    std::fs::create_dir_all(&checked).unwrap();
+    let mut files = vec![];
+    for k in 0..300u32 {
+        let p = checked.join(format!("hanger-{k}.mcap"));
+        let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
+        let spec = RunSpec { seed: 22_000 + u64::from(k), run_index: k % 25, mode: Mode::Tpg };
+        replay::simulate(f, &graph, &d, &plan, &w, &spec).unwrap();
+        files.push(p);
+    }
+    let lake2 = tmp.path().join("lake2").display().to_string();
+    rt.block_on(ingest::ingest(&lake2, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let ctx = rt.block_on(query::open(&lake2, &Default::default())).unwrap();
+    let sql = "SELECT COUNT(*), SUM(predicted_p_fail), SUM(predicted_p_fail * (1 - predicted_p_fail)), \
+               SUM(CASE WHEN outcome = 'success' THEN 0 ELSE 1 END) FROM invocations WHERE kind = 'meta'";
+    let rows = ingest::lake::string_rows(&rt.block_on(query::run_sql(&ctx, sql, false)).unwrap());
+    let num = |i: usize| rows[0][i].as_deref().unwrap().parse::<f64>().unwrap();
+    let (n, expected, var, observed) = (num(0), num(1), num(2), num(3));
+    // the chance that some action fails once, summed over the same started steps
+    let p_fail: BTreeMap<u32, f64> = plan.steps.iter().map(|s| (s.step_index, s.p_fail)).collect();
+    let sql = "SELECT step_index, COUNT(*) FROM invocations WHERE kind = 'meta' GROUP BY step_index";
+    let started = ingest::lake::string_rows(&rt.block_on(query::run_sql(&ctx, sql, false)).unwrap());
+    let once: f64 = started
+        .iter()
+        .map(|r| {
+            p_fail[&r[0].as_deref().unwrap().parse::<u32>().unwrap()] * r[1].as_deref().unwrap().parse::<f64>().unwrap()
+        })
+        .sum();
+    let sd = var.sqrt();
+    eprintln!("{n} steps started: {observed} not placed, predicted {expected:.1} (sd {sd:.1}); some action failing once: {once:.1}");
+    assert!(observed >= 10.0, "too few unplaced steps to judge: {observed}");
+    assert!(
+        (observed - expected).abs() <= 3.0 * sd + 0.25 * expected,
+        "{observed} steps not placed, predicted {expected:.1} (sd {sd:.1})"
+    );
+    assert!(once > observed + 3.0 * sd, "the once-failing chance {once:.1} would also have fit {observed}");
+}

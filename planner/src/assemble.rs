@@ -72,6 +72,82 @@ pub fn abort_harm(cost: &dyn CostModel, check: &str, p_fail: f64, p_undetected: 
     (with.powi(r) - noticed.powi(r)).max(0.0)
 }
 
+/// What decides whether a step ends placed (its meta invocation's outcome), accumulated over
+/// its actions: the chance that no action uses up its attempts, and that none leaves a defect
+/// its own check misses.
+#[derive(Debug, Clone, Copy)]
+struct StepRisk {
+    /// Probability that no action of the step is sent back on every attempt.
+    no_abort: f64,
+    /// Probability that no action leaves a defect its per-action check (if any) misses.
+    no_defect: f64,
+    /// Recall of the structure check closing the step, if it has one.
+    structure_recall: Option<f64>,
+}
+
+impl Default for StepRisk {
+    fn default() -> Self {
+        StepRisk { no_abort: 1.0, no_defect: 1.0, structure_recall: None }
+    }
+}
+
+impl StepRisk {
+    /// Adds an action that fails with `p_fail`, unnoticed by its skill with `p_undetected`,
+    /// verified by the per-action check `checked_by`. An attempt is sent back with probability
+    /// q (a noticed failure, a failure the check catches, or its false alarm on a success); the
+    /// run aborts when all R attempts are (q^R), and the attempt that goes ahead is a defect
+    /// the check missed with probability `left` each time: `left` · (1 + q + … + q^(R−1)).
+    fn action(&mut self, cost: &dyn CostModel, p_fail: f64, p_undetected: f64, checked_by: Option<&str>) {
+        let p_fail = p_fail.clamp(0.0, 1.0);
+        let p_und = p_undetected.clamp(0.0, p_fail);
+        let noticed = p_fail - p_und;
+        let (q, left) = match checked_by {
+            Some(check) => {
+                let r = cost.check_recall(check).clamp(0.0, 1.0);
+                ((noticed + p_und * r + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0), p_und * (1.0 - r))
+            }
+            None => (noticed, p_und),
+        };
+        let (abort, goes_ahead) = match cost.max_attempts().filter(|r| *r > 0) {
+            Some(r) => {
+                let r = i32::try_from(r).unwrap_or(i32::MAX);
+                (q.powi(r), (0..r).map(|i| q.powi(i)).sum::<f64>())
+            }
+            None if q < 1.0 => (0.0, 1.0 / (1.0 - q)),
+            None => (0.0, 0.0),
+        };
+        self.no_abort *= 1.0 - abort;
+        self.no_defect *= 1.0 - (left * goes_ahead).min(1.0);
+    }
+}
+
+/// Each step's probability of not ending placed: it aborts, or its defect outlasts its own
+/// structure check and every later one (a later structure check that finds it has it re-seated,
+/// and the step then counts as placed, unless the structure collapses first, at `collapse` per
+/// step end while a defect stands).
+fn unplaced(risks: &[StepRisk], collapse: f64) -> Vec<f64> {
+    let c = collapse.clamp(0.0, 1.0);
+    (0..risks.len())
+        .map(|k| {
+            let own = &risks[k];
+            let defect = (1.0 - own.no_defect) * (1.0 - own.structure_recall.unwrap_or(0.0));
+            // found later: standing at the next structure check, and that check alarms
+            let (mut standing, mut found) = (1.0 - c, 0.0);
+            for later in &risks[k + 1..] {
+                if let Some(r) = later.structure_recall {
+                    found += standing * r;
+                    standing *= 1.0 - r;
+                }
+                standing *= 1.0 - c;
+                if standing < 1e-12 {
+                    break;
+                }
+            }
+            1.0 - own.no_abort * (1.0 - defect * (1.0 - found))
+        })
+        .collect()
+}
+
 /// The context of a check-related action of a step: (skill, robot, policy, goal) and whether it
 /// is near the structure.
 fn step_ctx<'a>(
@@ -158,6 +234,7 @@ pub fn assemble(
     // probability the structure holds a defect no check has found yet: a structure check finds
     // the defects of every step before it, so what earlier steps left unnoticed carries over
     let mut unchecked = 0.0;
+    let mut risks: Vec<StepRisk> = vec![];
     for (k, &choice) in result.choices.iter().enumerate() {
         let info = &p.steps[k];
         let g = &info.groundings[choice];
@@ -183,6 +260,7 @@ pub fn assemble(
         let mut dur = 0.0;
         // probability that the step leaves a defect no per-action check notices
         let mut residual = 0.0;
+        let mut risk = StepRisk::default();
         for a in &g.actions {
             let robot = p.arms[a.arm].name.clone();
             let id = actions.len();
@@ -208,10 +286,11 @@ pub fn assemble(
             ids.push(id);
             p_ok *= 1.0 - a.p_fail;
             dur += a.duration_s;
+            let actx = step_ctx(info, g, &brick, (&a.skill, &robot, &a.policy, &a.goal), a.near_structure);
+            let (pf_a, p_und) = (cost.p_fail(&actx), cost.p_undetected(&actx));
+            let mut checked_by = None;
             if let (Some(v), Some(check)) = (verify, check_for(&a.skill)) {
-                let actx = step_ctx(info, g, &brick, (&a.skill, &robot, &a.policy, &a.goal), a.near_structure);
-                let p_und = cost.p_undetected(&actx);
-                let harm = abort_harm(cost, check, cost.p_fail(&actx), p_und);
+                let harm = abort_harm(cost, check, pf_a, p_und);
                 let key = (info.index, a.index_in_meta);
                 let recall = cost.check_recall(check).clamp(0.0, 1.0);
                 // a check whose retries abort more runs than its catches save is left out
@@ -221,6 +300,7 @@ pub fn assemble(
                     && p.graph.skill(check).is_some();
                 residual += if checked { p_und * (1.0 - recall) } else { p_und };
                 if checked {
+                    checked_by = Some(check);
                     checks.push(CheckInfo { key, p_undetected: p_und, harm, recall });
                     let policy =
                         p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
@@ -252,6 +332,7 @@ pub fn assemble(
                     p_ok *= 1.0 - pf;
                 }
             }
+            risk.action(cost, pf_a, p_und, checked_by);
         }
         // the structure check: a third-view comparison after the step, run by its primary arm
         let key = (info.index, STRUCTURE_KEY);
@@ -262,6 +343,7 @@ pub fn assemble(
                 let recall = cost.check_recall(STRUCTURE_CHECK).clamp(0.0, 1.0);
                 checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0, recall });
                 unchecked *= 1.0 - recall;
+                risk.structure_recall = Some(recall);
                 let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
                 let robot = p.arms[last.arm].name.clone();
                 let ctx = step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);
@@ -308,8 +390,13 @@ pub fn assemble(
             actions: ids,
             expected_duration_s: dur,
             p_fail: 1.0 - p_ok,
+            p_unplaced: None,
             alternates: vec![],
         });
+        risks.push(risk);
+    }
+    for (k, p_unplaced) in unplaced(&risks, cost.collapse_per_step()).into_iter().enumerate() {
+        steps[k].p_unplaced = Some(p_unplaced);
     }
     notes.push(format!(
         "search: {} expansions, {} generated, {} duplicate states skipped{}",

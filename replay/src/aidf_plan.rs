@@ -152,6 +152,7 @@ pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Pla
                         actions: vec![],
                         expected_duration_s: 0.0,
                         p_fail: 0.0,
+                        p_unplaced: None,
                         alternates: vec![],
                     },
                     AssemblyStep {

@@ -818,7 +818,8 @@ pub fn simulate_with<W: Write + Seek>(
                         brick: Some(brick_of(s)),
                         policy: None,
                         params: Map::new(),
-                        predicted_p_fail: Some(s.p_fail),
+                        // the step's outcome is whether it ended placed
+                        predicted_p_fail: Some(s.p_unplaced.unwrap_or(s.p_fail)),
                         context: ctx,
                     },
                     vec![],

@@ -128,8 +128,14 @@ pub struct PlanStep {
     pub actions: Vec<usize>,
     /// Expected duration of the step's actions run one after another (s).
     pub expected_duration_s: f64,
-    /// Probability that some action of the step fails.
+    /// Probability that some action of the step fails (on its first attempt).
     pub p_fail: f64,
+    /// Probability that the step does not end placed: its run aborts in it (an action sent back
+    /// on every attempt), or it leaves a defect that neither its own checks nor a later structure
+    /// check find. What the step's meta invocation logs as its predicted p_fail, so it can be
+    /// compared with that invocation's outcome (absent in plans made before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p_unplaced: Option<f64>,
     /// Spare bricks the executor may pick instead when a pick of `brick` fails (the plan uses
     /// them nowhere else), least worn first.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]

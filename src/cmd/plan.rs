@@ -98,8 +98,8 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
         stats.search_ms
     );
     println!(
-        "{:>4}  {:<24} {:<22} {:<14} {:>8} {:>7}  support",
-        "step", "meta skill", "robot(s)", "brick", "time s", "p_fail"
+        "{:>4}  {:<24} {:<22} {:<14} {:>8} {:>7} {:>9}  support",
+        "step", "meta skill", "robot(s)", "brick", "time s", "p_fail", "unplaced"
     );
     for s in &plan.steps {
         let sup = match (s.support, s.support_chosen_by_planner) {
@@ -108,13 +108,14 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
             (None, _) => "-".into(),
         };
         println!(
-            "{:>4}  {:<24} {:<22} {:<14} {:>8.1} {:>7.3}  {sup}",
+            "{:>4}  {:<24} {:<22} {:<14} {:>8.1} {:>7.3} {:>9}  {sup}",
             s.step_index,
             s.meta_skill,
             s.robots.join("+"),
             s.brick,
             s.expected_duration_s,
-            s.p_fail
+            s.p_fail,
+            s.p_unplaced.map(|p| format!("{p:.4}")).unwrap_or_else(|| "-".into())
         );
     }
     let tpg = plan.tpg.as_ref().expect("planner builds the TPG");
