@@ -11,6 +11,7 @@
 //! table as of a Delta version of the `files` registry (the lake's commit point) or a timestamp.
 
 pub mod bench;
+pub mod display;
 pub mod udf;
 
 use deltalake::datafusion::arrow::array::RecordBatch;

@@ -320,10 +320,13 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     }
     println!("\ntop failure transitions (stats transitions):");
     let ctx = rt.block_on(query::open(&lake, &query::SessionOptions::default()))?;
-    let rows = query::string_rows(&rt.block_on(query::analysis(&ctx, "transitions"))?);
-    for r in rows.iter().take(5) {
-        let c = |i: usize| r.get(i).cloned().flatten().unwrap_or_default();
-        println!("  {}", (0..r.len().min(8)).map(c).collect::<Vec<_>>().join("  "));
+    let batches = rt.block_on(query::analysis(&ctx, "transitions"))?;
+    if let Some(first) = batches.first() {
+        let all = deltalake::arrow::compute::concat_batches(&first.schema(), &batches)?;
+        let top = all.slice(0, all.num_rows().min(5));
+        for line in query::display::table(&[top])?.lines() {
+            println!("  {line}");
+        }
     }
     let html = report_html(&designs, &stats, &truth, &regret);
     let report = a.out.join("report.html");

@@ -10,13 +10,13 @@ use std::process::ExitCode;
 /// Output formats.
 #[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
 pub enum Format {
-    /// An aligned text table.
+    /// An aligned text table (floats to 6 significant digits).
     Table,
     /// CSV with a header row.
     Csv,
     /// One JSON object per line.
     Json,
-    /// A Parquet file (needs --out).
+    /// A Parquet file (needs --out); csv, json and parquet keep every digit.
     Parquet,
 }
 
@@ -126,7 +126,7 @@ fn emit(batches: &[RecordBatch], format: Format, out: &Option<PathBuf>) -> anyho
     };
     match format {
         Format::Table => {
-            writeln!(sink, "{}", deltalake::arrow::util::pretty::pretty_format_batches(batches)?)?;
+            writeln!(sink, "{}", query::display::table(batches)?)?;
             let n: usize = batches.iter().map(|b| b.num_rows()).sum();
             writeln!(sink, "{n} row(s)")?;
         }
