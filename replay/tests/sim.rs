@@ -338,6 +338,73 @@ fn a_failed_pick_moves_the_step_to_its_spare_brick() {
     assert!(reallocated >= 3, "failed picks were reallocated: {reallocated}");
 }
 
+/// On the last attempt a perception check's alarm is looked at again before the run aborts: a
+/// run never aborts on a check's single word, a second look that finds the attempt ok lets the
+/// run go on, and on a success the second look agrees as often as the check raises false alarms.
+#[test]
+fn the_last_attempt_looks_again_before_a_check_aborts_the_run() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("hanger", &cell.library).unwrap();
+    // a check after every action that has one, and no retries: every attempt is the last
+    let opts = PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &opts).unwrap();
+    assert!(p.actions.iter().filter(|a| a.inserted && a.skill != "AnomalyCheck").count() >= 6);
+    let mut world = WorldConfig::default_world();
+    world.detection.perception_fpr = 0.3;
+    world.max_retries = 0;
+    world.signal_rate_hz = 5;
+    let (mut looks_on_success, mut agreed_on_success, mut cleared, mut aborted) = (0u32, 0u32, 0u32, 0u32);
+    for seed in 0..40 {
+        let mut buf = Cursor::new(Vec::new());
+        // sequential: the log's order is the order of execution (a TPG may end an earlier
+        // step's action after the attempt that aborted the run)
+        let spec = RunSpec { seed, run_index: 0, mode: Mode::Sequential };
+        let r = simulate(&mut buf, &g, &d, &p, &world, &spec).unwrap();
+        // in log order: a second look's line, then the end of the attempt it looked at
+        let mut pending: Option<bool> = None;
+        let mut last_word: Option<String> = None;
+        schema::logread::read_log(Cursor::new(buf.into_inner()), |item| {
+            let schema::logread::LogItem::Message { channel, data, .. } = item else { return };
+            let v: serde_json::Value = serde_json::from_slice(data).unwrap();
+            if channel.topic == "/log" {
+                let m = v["message"].as_str().unwrap_or("").to_string();
+                if m.contains("looked again") {
+                    pending = Some(m.contains("it agreed"));
+                    last_word = Some(m);
+                } else if m.contains("no attempts left") {
+                    last_word = Some(m);
+                }
+            } else if channel.topic.ends_with("invocation/end") && v["kind"] == "atomic" {
+                if let Some(agreed) = pending.take() {
+                    if v["outcome"] == "success" {
+                        looks_on_success += 1;
+                        agreed_on_success += agreed as u32;
+                    }
+                    cleared += (!agreed) as u32;
+                }
+            }
+        });
+        if r.reason == schema::log::reason::ABORTED_AFTER_RETRIES {
+            aborted += 1;
+            let w = last_word.unwrap_or_default();
+            assert!(
+                w.contains("it agreed") || w.contains("no attempts left"),
+                "seed {seed}: aborted without the second look agreeing: {w:?}"
+            );
+        }
+    }
+    notice(&format!(
+        "hanger, checks everywhere, 30% false alarms, no retries: {looks_on_success} second looks on successes, \
+         {agreed_on_success} agreed; {cleared} cleared; {aborted}/40 runs aborted"
+    ));
+    assert!(looks_on_success >= 40, "false alarms on the last attempt were looked at again: {looks_on_success}");
+    let n = f64::from(looks_on_success);
+    let rate = f64::from(agreed_on_success) / n;
+    let sd = (0.3f64 * 0.7 / n).sqrt();
+    assert!((rate - 0.3).abs() <= 3.0 * sd + 0.02, "a second look on a success agrees at the false-alarm rate: {rate}");
+    assert!(cleared >= 20, "second looks that found the attempt ok let the run go on: {cleared}");
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {
