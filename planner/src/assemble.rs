@@ -60,77 +60,16 @@ pub fn check_for(skill: &str) -> Option<&'static str> {
 /// What a per-action `check` adds to the probability that the run aborts: an attempt ends in a
 /// retry when its failure is noticed (by the skill itself, `p_fail − p_undetected`, or by the
 /// check, at the cost model's [`CostModel::check_recall`]) or when the check raises a false
-/// alarm on a success, and the run aborts when all `cost.max_attempts()` attempts do; on the last
-/// attempt the executor takes a [second look](Attempts) before it believes the check. Zero when
-/// the cost model knows no attempt limit.
+/// alarm on a success, and the run aborts when all `cost.max_attempts()` attempts do:
+/// q_with^R − q_without^R. Zero when the cost model knows no attempt limit.
 pub fn abort_harm(cost: &dyn CostModel, check: &str, p_fail: f64, p_undetected: f64) -> f64 {
     let Some(r) = cost.max_attempts().filter(|r| *r > 0) else { return 0.0 };
-    let with = Attempts::of(cost, p_fail, p_undetected, Some(check)).abort(r);
-    let without = Attempts::of(cost, p_fail, p_undetected, None).abort(r);
-    (with - without).max(0.0)
-}
-
-/// How one attempt of an action can end, as the executor handles it: sent back for another
-/// attempt (a failure its skill notices, one its check catches, or the check's false alarm on a
-/// success), or going ahead with a defect the check missed. The executor does not abort a run on
-/// a check's word alone: on the last attempt a check's alarm is looked at again (a second,
-/// independent look) and the run aborts only if that look agrees; a failure the second look
-/// misses goes ahead as a defect.
-#[derive(Debug, Clone, Copy)]
-pub struct Attempts {
-    /// Probability an attempt before the last is sent back.
-    pub sent_back: f64,
-    /// Probability such an attempt goes ahead with a defect.
-    pub left: f64,
-    /// Probability the last attempt is sent back (the run aborts).
-    pub last_sent_back: f64,
-    /// Probability the last attempt goes ahead with a defect.
-    pub last_left: f64,
-}
-
-impl Attempts {
-    /// The attempt odds of an action that fails with `p_fail`, unnoticed by its skill with
-    /// `p_undetected`, verified by the per-action check `checked_by` (its recall and false-alarm
-    /// rate from `cost`).
-    pub fn of(cost: &dyn CostModel, p_fail: f64, p_undetected: f64, checked_by: Option<&str>) -> Attempts {
-        let p_fail = p_fail.clamp(0.0, 1.0);
-        let p_und = p_undetected.clamp(0.0, p_fail);
-        let noticed = p_fail - p_und;
-        match checked_by {
-            Some(check) => {
-                let r = cost.check_recall(check).clamp(0.0, 1.0);
-                let fa = cost.false_alarm(check).clamp(0.0, 1.0);
-                Attempts {
-                    sent_back: (noticed + p_und * r + (1.0 - p_fail) * fa).min(1.0),
-                    left: p_und * (1.0 - r),
-                    last_sent_back: (noticed + p_und * r * r + (1.0 - p_fail) * fa * fa).min(1.0),
-                    last_left: p_und * (1.0 - r) * (1.0 + r),
-                }
-            }
-            None => Attempts { sent_back: noticed, left: p_und, last_sent_back: noticed, last_left: p_und },
-        }
-    }
-
-    /// Probability that all `attempts` attempts are sent back and the run aborts.
-    pub fn abort(&self, attempts: u32) -> f64 {
-        let r = i32::try_from(attempts.max(1)).unwrap_or(i32::MAX);
-        self.sent_back.powi(r - 1) * self.last_sent_back
-    }
-
-    /// Probability that the attempt that goes ahead (of at most `attempts`, or unlimited) leaves a
-    /// defect.
-    pub fn defect(&self, attempts: Option<u32>) -> f64 {
-        let q = self.sent_back;
-        match attempts.filter(|r| *r > 0) {
-            Some(r) => {
-                let r = i32::try_from(r).unwrap_or(i32::MAX);
-                self.left * (0..r - 1).map(|i| q.powi(i)).sum::<f64>() + q.powi(r - 1) * self.last_left
-            }
-            None if q < 1.0 => self.left / (1.0 - q),
-            None => 0.0,
-        }
-        .min(1.0)
-    }
+    let p_fail = p_fail.clamp(0.0, 1.0);
+    let noticed = (p_fail - p_undetected).max(0.0);
+    let recall = cost.check_recall(check).clamp(0.0, 1.0);
+    let with = (noticed + p_undetected * recall + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0);
+    let r = i32::try_from(r).unwrap_or(i32::MAX);
+    (with.powi(r) - noticed.powi(r)).max(0.0)
 }
 
 /// What decides whether a step ends placed (its meta invocation's outcome), accumulated over
@@ -154,13 +93,31 @@ impl Default for StepRisk {
 
 impl StepRisk {
     /// Adds an action that fails with `p_fail`, unnoticed by its skill with `p_undetected`,
-    /// verified by the per-action check `checked_by` ([`Attempts`]): the run aborts when all R
-    /// attempts are sent back, and the attempt that goes ahead may leave a defect.
+    /// verified by the per-action check `checked_by`. An attempt is sent back with probability
+    /// q (a noticed failure, a failure the check catches, or its false alarm on a success); the
+    /// run aborts when all R attempts are (q^R), and the attempt that goes ahead is a defect
+    /// the check missed with probability `left` each time: `left` · (1 + q + … + q^(R−1)).
     fn action(&mut self, cost: &dyn CostModel, p_fail: f64, p_undetected: f64, checked_by: Option<&str>) {
-        let odds = Attempts::of(cost, p_fail, p_undetected, checked_by);
-        let limit = cost.max_attempts().filter(|r| *r > 0);
-        self.no_abort *= 1.0 - limit.map(|r| odds.abort(r)).unwrap_or(0.0);
-        self.no_defect *= 1.0 - odds.defect(limit);
+        let p_fail = p_fail.clamp(0.0, 1.0);
+        let p_und = p_undetected.clamp(0.0, p_fail);
+        let noticed = p_fail - p_und;
+        let (q, left) = match checked_by {
+            Some(check) => {
+                let r = cost.check_recall(check).clamp(0.0, 1.0);
+                ((noticed + p_und * r + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0), p_und * (1.0 - r))
+            }
+            None => (noticed, p_und),
+        };
+        let (abort, goes_ahead) = match cost.max_attempts().filter(|r| *r > 0) {
+            Some(r) => {
+                let r = i32::try_from(r).unwrap_or(i32::MAX);
+                (q.powi(r), (0..r).map(|i| q.powi(i)).sum::<f64>())
+            }
+            None if q < 1.0 => (0.0, 1.0 / (1.0 - q)),
+            None => (0.0, 0.0),
+        };
+        self.no_abort *= 1.0 - abort;
+        self.no_defect *= 1.0 - (left * goes_ahead).min(1.0);
     }
 }
 

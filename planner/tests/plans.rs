@@ -486,40 +486,27 @@ fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
     };
     // every step is closed by a structure check (see above), so a Pick's check adds only what
     // that one misses: 0.3 × 0.9 × 0.1 = 0.027. Its cost: each retry of the Pick (its failure
-    // caught, 0.27, or a false alarm on a success) spends an attempt, and three abort the run,
-    // the last one only when a second look agrees (caught 0.3 × 0.9², false alarm 0.7 × fa²).
-    // Without false alarms that is 0.27² × 0.243 = 0.0177 < 0.027: the check stays
+    // caught, 0.27, or a false alarm on a success) spends an attempt, and three abort the run.
+    // Without false alarms that is 0.27³ = 0.0197 < 0.027: the check stays
     let p = run(0.0, Some(3));
     assert_eq!((count(&p, "DetectPick"), count(&p, "AnomalyCheck")), (4, 4));
-    // with 5% false alarms 0.305² × 0.2448 = 0.0228 < 0.027: it still stays
-    assert_eq!(count(&run(0.05, Some(3)), "DetectPick"), 4);
-    // with 10%, 0.34² × 0.25 = 0.0289 > 0.027: it goes, the structure check stays
-    let p = run(0.1, Some(3));
+    // with 5% false alarms (0.27 + 0.7 × 0.05)³ = 0.0284 > 0.027: it goes, the structure check stays
+    let p = run(0.05, Some(3));
     assert_eq!((count(&p, "DetectPick"), count(&p, "AnomalyCheck")), (0, 4));
     // a cell with more attempts, or none known, keeps it
-    assert_eq!(count(&run(0.1, Some(4)), "DetectPick"), 4);
-    assert_eq!(count(&run(0.1, None), "DetectPick"), 4);
-    // the harm itself: q_with^(R−1) × q_last − q_without^R
+    assert_eq!(count(&run(0.05, Some(4)), "DetectPick"), 4);
+    assert_eq!(count(&run(0.05, None), "DetectPick"), 4);
+    // the harm itself: q_with^R − q_without^R
     let h =
         planner::assemble::abort_harm(&AlarmingChecks { false_alarm: 0.05, attempts: Some(3) }, "DetectPick", 0.3, 0.3);
-    let expect = (0.27f64 + 0.7 * 0.05).powi(2) * (0.3 * 0.81 + 0.7 * 0.0025);
-    assert!((h - expect).abs() < 1e-12, "{h}");
+    assert!((h - (0.27f64 + 0.7 * 0.05).powi(3)).abs() < 1e-12, "{h}");
     let h = planner::assemble::abort_harm(
         &AlarmingChecks { false_alarm: 0.05, attempts: Some(3) },
         "DetectPick",
         0.1,
         0.03,
     );
-    let expect = (0.07f64 + 0.027 + 0.9 * 0.05).powi(2) * (0.07 + 0.03 * 0.81 + 0.9 * 0.0025) - 0.07f64.powi(3);
-    assert!((h - expect).abs() < 1e-12, "{h}");
-    // and a step's defect: what the check misses on each attempt that goes ahead, plus on the last
-    // attempt the caught failures the second look misses
-    let cost = AlarmingChecks { false_alarm: 0.05, attempts: Some(3) };
-    let odds = planner::assemble::Attempts::of(&cost, 0.1, 0.03, Some("DetectPick"));
-    let q = 0.07 + 0.027 + 0.9 * 0.05;
-    let expect = 0.03 * 0.1 * (1.0 + q) + q * q * (0.03 * 0.1 + 0.03 * 0.9 * 0.1);
-    assert!((odds.defect(Some(3)) - expect).abs() < 1e-12, "{}", odds.defect(Some(3)));
-    assert!((odds.abort(3) - (q * q * (0.07 + 0.03 * 0.81 + 0.9 * 0.0025))).abs() < 1e-12);
+    assert!((h - ((0.07f64 + 0.027 + 0.9 * 0.05).powi(3) - 0.07f64.powi(3))).abs() < 1e-12, "{h}");
 }
 
 fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {
@@ -597,8 +584,8 @@ fn a_budget_cut_leaves_no_room_a_skipped_check_fits_in() {
         p.actions.iter().filter(|a| a.inserted).map(|a| (a.step_index, a.skill.clone())).collect()
     };
     // every step is closed by a structure check, so the DetectPicks are skipped as redundant
-    // (at 10% false alarms they abort more runs than they save, see the test above)
-    let cost = AlarmingChecks { false_alarm: 0.1, attempts: Some(3) };
+    // (their false alarms abort about as many runs as they save, see the test above)
+    let cost = AlarmingChecks { false_alarm: 0.05, attempts: Some(3) };
     let (bare, _) = plan(&g, &cell, &d, &cost, &PlannerOptions::default()).unwrap();
     let capped = |budget: f64| {
         let o = PlannerOptions { verify_threshold: Some(0.005), verify_budget: Some(budget), ..Default::default() };

@@ -176,8 +176,6 @@ struct Attempt {
     goal_joints: Option<Vec<f64>>,
     /// This failed pick moved the step to this spare brick.
     reallocated_to: Option<String>,
-    /// The last attempt's check alarm was looked at again: the check and whether it agreed.
-    second_look: Option<(String, bool)>,
     // filled by the schedule pass
     start_s: f64,
 }
@@ -487,38 +485,21 @@ pub fn simulate_with<W: Write + Seek>(
                 let p = p.clamp(0.0, 0.95);
                 let failed = rng.random::<f64>() < p;
                 // who notices
-                let mut own_noticed = false;
-                let mut detected = if act.inserted {
+                let detected = if act.inserted {
                     None
                 } else if failed {
                     // the skill's own force check first; an inserted perception check comes on top
-                    own_noticed = match act.skill.as_str() {
+                    let own = match act.skill.as_str() {
                         "Transit" => true,
                         "Pick" => rng.random::<f64>() < d.pick_force_check,
                         "Handover" => rng.random::<f64>() < d.handover_force_check,
                         _ => false,
                     };
-                    Some(own_noticed || (check.is_some() && rng.random::<f64>() < d.perception_tpr))
+                    Some(own || (check.is_some() && rng.random::<f64>() < d.perception_tpr))
                 } else {
                     None
                 };
-                let mut false_alarm =
-                    !failed && check.is_some() && !act.inserted && rng.random::<f64>() < d.perception_fpr;
-                // the last attempt: the run does not abort on the check's word alone (the skill
-                // noticed nothing); the check looks again, and only if it agrees is the attempt
-                // sent back. A failure the second look misses goes ahead as a defect.
-                let mut second_look = None;
-                if let Some(c) = check.filter(|_| attempt >= world.max_retries && !own_noticed) {
-                    if false_alarm || detected == Some(true) {
-                        let agrees = rng.random::<f64>() < if failed { d.perception_tpr } else { d.perception_fpr };
-                        second_look = Some((c.skill.clone(), agrees));
-                        if !agrees {
-                            false_alarm = false;
-                            detected = detected.map(|_| false);
-                        }
-                        dur += if c.nominal_duration_s > 0.0 { c.nominal_duration_s } else { c.expected_duration_s };
-                    }
-                }
+                let false_alarm = !failed && check.is_some() && !act.inserted && rng.random::<f64>() < d.perception_fpr;
                 let mode = failed.then(|| {
                     let total: f64 = modes.iter().map(|m| m.1).sum();
                     let mut x = rng.random::<f64>() * total.max(1e-12);
@@ -596,7 +577,6 @@ pub fn simulate_with<W: Write + Seek>(
                     brick,
                     goal_joints: if act.skill == "Pick" { pick_joints.clone() } else { None },
                     reallocated_to: None,
-                    second_look,
                     start_s: 0.0,
                 });
                 if (failed && detected == Some(true)) || false_alarm {
@@ -1021,29 +1001,10 @@ pub fn simulate_with<W: Write + Seek>(
                     )?;
                     messages += 1;
                 }
-                if let Some((check, agrees)) = &a.second_look {
-                    let verdict = if *agrees {
-                        "it agreed: no attempts left, the run aborts"
-                    } else {
-                        "it found the attempt ok: going ahead"
-                    };
-                    rec.log(
-                        t,
-                        LogLevel::Warning,
-                        &act.robot,
-                        &format!(
-                            "{} flagged the last attempt of {} at step {}; looked again: {verdict}",
-                            check, act.skill, act.step_index
-                        ),
-                    )?;
-                    messages += 1;
-                }
                 rec.end_invocation(t, inv_id[&k], a.outcome, a.failure_mode.clone(), a.detected, a.post.clone())?;
                 messages += 1;
                 if a.outcome == Outcome::Failure {
-                    let last = a.attempt >= world.max_retries;
                     let how = match (a.detected, &a.reallocated_to) {
-                        (Some(true), _) if last => "detected; no attempts left, the run aborts".to_string(),
                         (Some(true), Some(spare)) => format!("detected, retrying with the spare brick {spare}"),
                         (Some(true), None) => "detected, retrying".to_string(),
                         (Some(false), _) => "not detected".to_string(),
