@@ -61,15 +61,27 @@ pub fn check_for(skill: &str) -> Option<&'static str> {
 /// retry when its failure is noticed (by the skill itself, `p_fail − p_undetected`, or by the
 /// check, at the cost model's [`CostModel::check_recall`]) or when the check raises a false
 /// alarm on a success, and the run aborts when all `cost.max_attempts()` attempts do:
-/// q_with^R − q_without^R. Zero when the cost model knows no attempt limit.
-pub fn abort_harm(cost: &dyn CostModel, check: &str, p_fail: f64, p_undetected: f64) -> f64 {
+/// q_with^R − q_without^R. When the check defers to the step's structure check on the last
+/// attempt (`closed`, [`schema::plan::defers_to_structure_check`]), only the skill's own notice
+/// aborts there, q_with^(R−1) · noticed, and the failures the check would have caught on the last
+/// attempt go ahead for the structure check, which misses a share 1 − its recall: those are
+/// charged too. Zero when the cost model knows no attempt limit.
+pub fn abort_harm(cost: &dyn CostModel, check: &str, p_fail: f64, p_undetected: f64, closed: bool) -> f64 {
     let Some(r) = cost.max_attempts().filter(|r| *r > 0) else { return 0.0 };
     let p_fail = p_fail.clamp(0.0, 1.0);
-    let noticed = (p_fail - p_undetected).max(0.0);
+    let p_und = p_undetected.clamp(0.0, p_fail);
+    let noticed = p_fail - p_und;
     let recall = cost.check_recall(check).clamp(0.0, 1.0);
-    let with = (noticed + p_undetected * recall + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0);
+    let with = (noticed + p_und * recall + (1.0 - p_fail) * cost.false_alarm(check)).min(1.0);
     let r = i32::try_from(r).unwrap_or(i32::MAX);
-    (with.powi(r) - noticed.powi(r)).max(0.0)
+    let without = noticed.powi(r);
+    if closed && schema::plan::defers_to_structure_check(check) {
+        let last = with.powi(r - 1);
+        let structure_miss = 1.0 - cost.check_recall(STRUCTURE_CHECK).clamp(0.0, 1.0);
+        (last * noticed - without).max(0.0) + last * p_und * recall * structure_miss
+    } else {
+        (with.powi(r) - without).max(0.0)
+    }
 }
 
 /// What decides whether a step ends placed (its meta invocation's outcome), accumulated over
@@ -93,11 +105,15 @@ impl Default for StepRisk {
 
 impl StepRisk {
     /// Adds an action that fails with `p_fail`, unnoticed by its skill with `p_undetected`,
-    /// verified by the per-action check `checked_by`. An attempt is sent back with probability
-    /// q (a noticed failure, a failure the check catches, or its false alarm on a success); the
-    /// run aborts when all R attempts are (q^R), and the attempt that goes ahead is a defect
-    /// the check missed with probability `left` each time: `left` · (1 + q + … + q^(R−1)).
-    fn action(&mut self, cost: &dyn CostModel, p_fail: f64, p_undetected: f64, checked_by: Option<&str>) {
+    /// verified by the per-action check `checked_by`, in a step a structure check closes or not
+    /// (`closed`). An attempt is sent back with probability q (a noticed failure, a failure the
+    /// check catches, or its false alarm on a success); the run aborts when all R attempts are
+    /// (q^R), and the attempt that goes ahead is a defect the check missed with probability
+    /// `left` each time: `left` · (1 + q + … + q^(R−1)). A check that defers to the closing
+    /// structure check on the last attempt sends it back only on the skill's own notice
+    /// (abort q^(R−1) · noticed) and lets every failure unnoticed by the skill go ahead there:
+    /// `left` · (1 + … + q^(R−2)) + q^(R−1) · p_undetected.
+    fn action(&mut self, cost: &dyn CostModel, p_fail: f64, p_undetected: f64, checked_by: Option<&str>, closed: bool) {
         let p_fail = p_fail.clamp(0.0, 1.0);
         let p_und = p_undetected.clamp(0.0, p_fail);
         let noticed = p_fail - p_und;
@@ -108,16 +124,22 @@ impl StepRisk {
             }
             None => (noticed, p_und),
         };
-        let (abort, goes_ahead) = match cost.max_attempts().filter(|r| *r > 0) {
+        let defers = closed && checked_by.is_some_and(schema::plan::defers_to_structure_check);
+        let (abort, defect) = match cost.max_attempts().filter(|r| *r > 0) {
             Some(r) => {
                 let r = i32::try_from(r).unwrap_or(i32::MAX);
-                (q.powi(r), (0..r).map(|i| q.powi(i)).sum::<f64>())
+                if defers {
+                    let last = q.powi(r - 1);
+                    (last * noticed, left * (0..r - 1).map(|i| q.powi(i)).sum::<f64>() + last * p_und)
+                } else {
+                    (q.powi(r), left * (0..r).map(|i| q.powi(i)).sum::<f64>())
+                }
             }
-            None if q < 1.0 => (0.0, 1.0 / (1.0 - q)),
+            None if q < 1.0 => (0.0, left / (1.0 - q)),
             None => (0.0, 0.0),
         };
         self.no_abort *= 1.0 - abort;
-        self.no_defect *= 1.0 - (left * goes_ahead).min(1.0);
+        self.no_defect *= 1.0 - defect.min(1.0);
     }
 }
 
@@ -255,91 +277,118 @@ pub fn assemble(
         }
         let meta = p.graph.meta_skill(&g.meta);
         let roles: Vec<String> = meta.map(|m| m.roles.clone()).unwrap_or_default();
-        let mut ids = vec![];
-        let mut p_ok = 1.0;
-        let mut dur = 0.0;
-        // probability that the step leaves a defect no per-action check notices
-        let mut residual = 0.0;
-        let mut risk = StepRisk::default();
-        for a in &g.actions {
-            let robot = p.arms[a.arm].name.clone();
-            let id = actions.len();
-            actions.push(PlanAction {
-                id,
-                step_index: info.index,
-                meta_skill: g.meta.clone(),
-                index_in_meta: a.index_in_meta,
-                skill: a.skill.clone(),
-                robot: robot.clone(),
-                role: roles.get(a.role).cloned().unwrap_or_default(),
-                policy: a.policy.clone(),
-                brick: a.handles_brick.then(|| brick.clone()),
-                goal: a.goal.clone(),
-                goal_joints: a.q.clone(),
-                goal_xyz: a.xyz,
-                expected_duration_s: a.duration_s,
-                p_fail: a.p_fail,
-                inserted: false,
-                nominal_duration_s: a.nominal_s,
-                near_structure: a.near_structure,
-            });
-            ids.push(id);
-            p_ok *= 1.0 - a.p_fail;
-            dur += a.duration_s;
-            let actx = step_ctx(info, g, &brick, (&a.skill, &robot, &a.policy, &a.goal), a.near_structure);
-            let (pf_a, p_und) = (cost.p_fail(&actx), cost.p_undetected(&actx));
-            let mut checked_by = None;
-            if let (Some(v), Some(check)) = (verify, check_for(&a.skill)) {
-                let harm = abort_harm(cost, check, pf_a, p_und);
-                let key = (info.index, a.index_in_meta);
-                let recall = cost.check_recall(check).clamp(0.0, 1.0);
-                // a check whose retries abort more runs than its catches save is left out
-                let checked = p_und > v.threshold
-                    && p_und * recall > harm
-                    && !v.skip.contains(&key)
-                    && p.graph.skill(check).is_some();
-                residual += if checked { p_und * (1.0 - recall) } else { p_und };
-                if checked {
-                    checked_by = Some(check);
-                    checks.push(CheckInfo { key, p_undetected: p_und, harm, recall });
-                    let policy =
-                        p.graph.skill(check).and_then(|s| s.default_policy()).map(|x| x.id.clone()).unwrap_or_default();
-                    let ctx = SkillContext { skill: check, policy: &policy, goal: "inspect", ..actx.clone() };
-                    let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
-                    let nominal = crate::cost::nominal_duration_s(&ctx);
-                    let id = actions.len();
-                    actions.push(PlanAction {
-                        id,
-                        step_index: info.index,
-                        meta_skill: g.meta.clone(),
-                        index_in_meta: a.index_in_meta,
-                        skill: check.to_string(),
-                        robot: robot.clone(),
-                        role: roles.get(a.role).cloned().unwrap_or_default(),
-                        policy,
-                        brick: Some(brick.clone()),
-                        goal: "inspect".into(),
-                        goal_joints: a.q.clone(),
-                        goal_xyz: a.xyz,
-                        expected_duration_s: d,
-                        p_fail: pf,
-                        inserted: true,
-                        nominal_duration_s: nominal,
-                        near_structure: a.near_structure,
-                    });
-                    ids.push(id);
-                    dur += d;
-                    p_ok *= 1.0 - pf;
-                }
-            }
-            risk.action(cost, pf_a, p_und, checked_by);
-        }
-        // the structure check: a third-view comparison after the step, run by its primary arm
+        // Whether a structure check closes the step decides what a deferring check's last-attempt
+        // alarm does (`schema::plan::defers_to_structure_check`), but the structure check is only
+        // inserted when what the per-action checks leave is risky enough: the step is laid out
+        // assuming it closes where the settings allow one, and again without when it then does not
+        // need one (and stays without, so plan and model agree).
         let key = (info.index, STRUCTURE_KEY);
         let primary = g.actions.iter().rev().find(|a| a.role == 0);
-        if let (Some(v), Some(last), Some(skill)) = (verify, primary, p.graph.skill(STRUCTURE_CHECK)) {
+        let structure = match (verify, primary, p.graph.skill(STRUCTURE_CHECK)) {
+            (Some(v), Some(last), Some(skill)) if !v.skip.contains(&key) => Some((last, skill)),
+            _ => None,
+        };
+        let (actions_before, checks_before) = (actions.len(), checks.len());
+        let mut closed = structure.is_some();
+        let (mut ids, mut p_ok, mut dur, mut residual, mut risk);
+        loop {
+            actions.truncate(actions_before);
+            checks.truncate(checks_before);
+            ids = vec![];
+            p_ok = 1.0;
+            dur = 0.0;
+            // probability that the step leaves a defect no per-action check notices
+            residual = 0.0;
+            risk = StepRisk::default();
+            for a in &g.actions {
+                let robot = p.arms[a.arm].name.clone();
+                let id = actions.len();
+                actions.push(PlanAction {
+                    id,
+                    step_index: info.index,
+                    meta_skill: g.meta.clone(),
+                    index_in_meta: a.index_in_meta,
+                    skill: a.skill.clone(),
+                    robot: robot.clone(),
+                    role: roles.get(a.role).cloned().unwrap_or_default(),
+                    policy: a.policy.clone(),
+                    brick: a.handles_brick.then(|| brick.clone()),
+                    goal: a.goal.clone(),
+                    goal_joints: a.q.clone(),
+                    goal_xyz: a.xyz,
+                    expected_duration_s: a.duration_s,
+                    p_fail: a.p_fail,
+                    inserted: false,
+                    nominal_duration_s: a.nominal_s,
+                    near_structure: a.near_structure,
+                });
+                ids.push(id);
+                p_ok *= 1.0 - a.p_fail;
+                dur += a.duration_s;
+                let actx = step_ctx(info, g, &brick, (&a.skill, &robot, &a.policy, &a.goal), a.near_structure);
+                let (pf_a, p_und) = (cost.p_fail(&actx), cost.p_undetected(&actx));
+                let mut checked_by = None;
+                if let (Some(v), Some(check)) = (verify, check_for(&a.skill)) {
+                    let harm = abort_harm(cost, check, pf_a, p_und, closed);
+                    let key = (info.index, a.index_in_meta);
+                    let recall = cost.check_recall(check).clamp(0.0, 1.0);
+                    // a check whose retries abort more runs than its catches save is left out
+                    let checked = p_und > v.threshold
+                        && p_und * recall > harm
+                        && !v.skip.contains(&key)
+                        && p.graph.skill(check).is_some();
+                    residual += if checked { p_und * (1.0 - recall) } else { p_und };
+                    if checked {
+                        checked_by = Some(check);
+                        checks.push(CheckInfo { key, p_undetected: p_und, harm, recall });
+                        let policy = p
+                            .graph
+                            .skill(check)
+                            .and_then(|s| s.default_policy())
+                            .map(|x| x.id.clone())
+                            .unwrap_or_default();
+                        let ctx = SkillContext { skill: check, policy: &policy, goal: "inspect", ..actx.clone() };
+                        let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
+                        let nominal = crate::cost::nominal_duration_s(&ctx);
+                        let id = actions.len();
+                        actions.push(PlanAction {
+                            id,
+                            step_index: info.index,
+                            meta_skill: g.meta.clone(),
+                            index_in_meta: a.index_in_meta,
+                            skill: check.to_string(),
+                            robot: robot.clone(),
+                            role: roles.get(a.role).cloned().unwrap_or_default(),
+                            policy,
+                            brick: Some(brick.clone()),
+                            goal: "inspect".into(),
+                            goal_joints: a.q.clone(),
+                            goal_xyz: a.xyz,
+                            expected_duration_s: d,
+                            p_fail: pf,
+                            inserted: true,
+                            nominal_duration_s: nominal,
+                            near_structure: a.near_structure,
+                        });
+                        ids.push(id);
+                        dur += d;
+                        p_ok *= 1.0 - pf;
+                    }
+                }
+                risk.action(cost, pf_a, p_und, checked_by, closed);
+            }
+            let needs_structure = verify.is_some_and(|v| 1.0 - (1.0 - unchecked) * (1.0 - residual) > v.threshold);
+            if closed && !needs_structure {
+                closed = false;
+                continue;
+            }
+            break;
+        }
+        // the structure check: a third-view comparison after the step, run by its primary arm
+        let structure_known = verify.is_some() && primary.is_some() && p.graph.skill(STRUCTURE_CHECK).is_some();
+        if structure_known {
             unchecked = 1.0 - (1.0 - unchecked) * (1.0 - residual);
-            if unchecked > v.threshold && !v.skip.contains(&key) {
+            if let Some((last, skill)) = structure.filter(|_| closed) {
                 let recall = cost.check_recall(STRUCTURE_CHECK).clamp(0.0, 1.0);
                 checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0, recall });
                 unchecked *= 1.0 - recall;

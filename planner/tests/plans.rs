@@ -497,16 +497,37 @@ fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
     assert_eq!(count(&run(0.05, Some(4)), "DetectPick"), 4);
     assert_eq!(count(&run(0.05, None), "DetectPick"), 4);
     // the harm itself: q_with^R − q_without^R
-    let h =
-        planner::assemble::abort_harm(&AlarmingChecks { false_alarm: 0.05, attempts: Some(3) }, "DetectPick", 0.3, 0.3);
+    let h = planner::assemble::abort_harm(
+        &AlarmingChecks { false_alarm: 0.05, attempts: Some(3) },
+        "DetectPick",
+        0.3,
+        0.3,
+        true,
+    );
     assert!((h - (0.27f64 + 0.7 * 0.05).powi(3)).abs() < 1e-12, "{h}");
     let h = planner::assemble::abort_harm(
         &AlarmingChecks { false_alarm: 0.05, attempts: Some(3) },
         "DetectPick",
         0.1,
         0.03,
+        false,
     );
     assert!((h - ((0.07f64 + 0.027 + 0.9 * 0.05).powi(3) - 0.07f64.powi(3))).abs() < 1e-12, "{h}");
+    // a DetectPlace in a step a structure check closes defers to it on the last attempt: only
+    // the skill's own notice (none, for a place) aborts there, and the failures it would have
+    // sent back there go ahead, charged at the structure check's miss rate: q² · 0.3 · 0.9 · 0.1
+    let cells = AlarmingChecks { false_alarm: 0.05, attempts: Some(3) };
+    let q = 0.27f64 + 0.7 * 0.05;
+    let h = planner::assemble::abort_harm(&cells, "DetectPlace", 0.3, 0.3, true);
+    assert!((h - q.powi(2) * 0.3 * 0.9 * 0.1).abs() < 1e-12, "{h}");
+    // a Place-Down with its own notice 0.1 of 0.3: q² · 0.1 − 0.1³ of aborts plus the deferred catches
+    let q = 0.1 + 0.2 * 0.9 + 0.7 * 0.05;
+    let h = planner::assemble::abort_harm(&cells, "DetectPlace", 0.3, 0.2, true);
+    assert!((h - (q * q * 0.1 - 0.001 + q * q * 0.2 * 0.9 * 0.1)).abs() < 1e-12, "{h}");
+    // in a step no structure check closes, its alarm aborts as any other: q³
+    let q = 0.27f64 + 0.7 * 0.05;
+    let h = planner::assemble::abort_harm(&cells, "DetectPlace", 0.3, 0.3, false);
+    assert!((h - q.powi(3)).abs() < 1e-12, "{h}");
 }
 
 fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {

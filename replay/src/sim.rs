@@ -176,6 +176,11 @@ struct Attempt {
     goal_joints: Option<Vec<f64>>,
     /// This failed pick moved the step to this spare brick.
     reallocated_to: Option<String>,
+    /// The check verifying this attempt raised an alarm on its last attempt and deferred to the
+    /// step's structure check: the attempt went ahead (`schema::plan::DEFERRING_CHECKS`).
+    deferred: Option<String>,
+    /// A per-action check whose alarm on the attempt it verified was deferred (its reading flags).
+    flagged: bool,
     // filled by the schedule pass
     start_s: f64,
 }
@@ -379,6 +384,8 @@ pub fn simulate_with<W: Write + Seek>(
             // a perception check right after this action verifies it
             let check =
                 step.actions.get(i + 1).map(|&n| &plan.actions[n]).filter(|n| n.inserted && n.skill != STRUCTURE_CHECK);
+            // a structure check closes the step after this action
+            let closed = step.actions[i + 1..].iter().any(|&n| plan.actions[n].skill == STRUCTURE_CHECK);
             let skill = graph.skill(&act.skill);
             let ri = robot_index(&act.robot).unwrap();
             let me = act.robot.clone();
@@ -485,21 +492,34 @@ pub fn simulate_with<W: Write + Seek>(
                 let p = p.clamp(0.0, 0.95);
                 let failed = rng.random::<f64>() < p;
                 // who notices
+                let mut own_noticed = false;
                 let detected = if act.inserted {
                     None
                 } else if failed {
                     // the skill's own force check first; an inserted perception check comes on top
-                    let own = match act.skill.as_str() {
+                    own_noticed = match act.skill.as_str() {
                         "Transit" => true,
                         "Pick" => rng.random::<f64>() < d.pick_force_check,
                         "Handover" => rng.random::<f64>() < d.handover_force_check,
                         _ => false,
                     };
-                    Some(own || (check.is_some() && rng.random::<f64>() < d.perception_tpr))
+                    Some(own_noticed || (check.is_some() && rng.random::<f64>() < d.perception_tpr))
                 } else {
                     None
                 };
                 let false_alarm = !failed && check.is_some() && !act.inserted && rng.random::<f64>() < d.perception_fpr;
+                // the last attempt: a deferring check's alarm (the skill noticed nothing) does not
+                // abort the run when a structure check closes the step; the attempt goes ahead, a
+                // failure as a defect for that check to find
+                let deferred = check
+                    .filter(|c| {
+                        attempt >= world.max_retries
+                            && !own_noticed
+                            && closed
+                            && schema::plan::defers_to_structure_check(&c.skill)
+                            && (false_alarm || detected == Some(true))
+                    })
+                    .map(|c| c.skill.clone());
                 let mode = failed.then(|| {
                     let total: f64 = modes.iter().map(|m| m.1).sum();
                     let mut x = rng.random::<f64>() * total.max(1e-12);
@@ -536,7 +556,7 @@ pub fn simulate_with<W: Write + Seek>(
                     advisor.observe_offset(&me, clock, m);
                     m
                 });
-                let undetected = failed && detected == Some(false);
+                let undetected = failed && (detected == Some(false) || deferred.is_some());
                 if !failed || undetected {
                     if let Some(s) = skill {
                         for c in &s.post {
@@ -577,9 +597,13 @@ pub fn simulate_with<W: Write + Seek>(
                     brick,
                     goal_joints: if act.skill == "Pick" { pick_joints.clone() } else { None },
                     reallocated_to: None,
+                    flagged: act.inserted
+                        && act.skill != STRUCTURE_CHECK
+                        && attempts.last().is_some_and(|p| p.deferred.is_some()),
+                    deferred: deferred.clone(),
                     start_s: 0.0,
                 });
-                if (failed && detected == Some(true)) || false_alarm {
+                if deferred.is_none() && ((failed && detected == Some(true)) || false_alarm) {
                     if attempt >= world.max_retries {
                         ended = Some(reason::ABORTED_AFTER_RETRIES.into());
                         break 'steps;
@@ -951,7 +975,8 @@ pub fn simulate_with<W: Write + Seek>(
                 // wrist classifier's verdict on the attempt it verified. That verdict was "ok": a
                 // check that noticed a failure (or raised a false alarm) sent its action back for
                 // another attempt, and the check is logged once, after the attempt that went ahead
-                // (which may still have failed unnoticed: a miss)
+                // (which may still have failed unnoticed: a miss), unless its alarm came on the
+                // last attempt and was deferred to the structure check (then it flags)
                 let reading = if act.skill == STRUCTURE_CHECK {
                     Some(("third_view_camera", "structure_anomaly", a.alarm.is_some()))
                 } else if act.inserted {
@@ -960,7 +985,7 @@ pub fn simulate_with<W: Write + Seek>(
                         "DetectSupport" => "support_classifier",
                         _ => "place_classifier",
                     };
-                    Some(("wrist_camera", kind, false))
+                    Some(("wrist_camera", kind, a.flagged))
                 } else {
                     None
                 };
@@ -1003,8 +1028,24 @@ pub fn simulate_with<W: Write + Seek>(
                 }
                 rec.end_invocation(t, inv_id[&k], a.outcome, a.failure_mode.clone(), a.detected, a.post.clone())?;
                 messages += 1;
+                if let Some(check) = &a.deferred {
+                    rec.log(
+                        t,
+                        LogLevel::Warning,
+                        &act.robot,
+                        &format!(
+                            "{check} flagged the last attempt of {} at step {}: no attempts left, going ahead; the \
+                             step's structure check decides",
+                            act.skill, act.step_index
+                        ),
+                    )?;
+                    messages += 1;
+                }
                 if a.outcome == Outcome::Failure {
                     let how = match (a.detected, &a.reallocated_to) {
+                        (Some(true), _) if a.deferred.is_some() => {
+                            "detected on the last attempt, going ahead".to_string()
+                        }
                         (Some(true), Some(spare)) => format!("detected, retrying with the spare brick {spare}"),
                         (Some(true), None) => "detected, retrying".to_string(),
                         (Some(false), _) => "not detected".to_string(),

@@ -338,6 +338,108 @@ fn a_failed_pick_moves_the_step_to_its_spare_brick() {
     assert!(reallocated >= 3, "failed picks were reallocated: {reallocated}");
 }
 
+/// On an action's last attempt a DetectPlace/DetectSupport alarm does not abort the run when a
+/// structure check closes the step: the attempt goes ahead (a failure as a defect), the check's
+/// reading flags it, and the structure check that follows finds and re-seats most of those
+/// defects. No run aborts on a place or support, whose own skill notices nothing.
+#[test]
+fn a_place_checks_last_attempt_alarm_defers_to_the_structure_check() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("hanger", &cell.library).unwrap();
+    // a check after every action that has one and a structure check after every step, and no
+    // retries: every attempt is the last
+    let opts = PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &opts).unwrap();
+    assert!(p.actions.iter().any(|a| a.skill == "DetectPlace"));
+    assert_eq!(p.actions.iter().filter(|a| a.skill == "AnomalyCheck").count(), p.steps.len());
+    let mut world = WorldConfig::default_world();
+    world.detection.perception_fpr = 0.3;
+    world.failure.place_down.base = 0.2;
+    world.max_retries = 0;
+    world.signal_rate_hz = 5;
+    let (mut place_successes, mut deferred_successes, mut deferred_failures, mut found) = (0u32, 0u32, 0u32, 0u32);
+    let (mut flagged_readings, mut aborted, runs) = (0u32, 0u32, 200);
+    for seed in 0..runs {
+        let mut buf = Cursor::new(Vec::new());
+        // sequential: the log's order is the order of execution
+        let spec = RunSpec { seed, run_index: 0, mode: Mode::Sequential };
+        let r = simulate(&mut buf, &g, &d, &p, &world, &spec).unwrap();
+        // in log order: the end of the attempt a check deferred and the deferral's line (same
+        // time), the check's reading, and the structure check's alarm (if it found the defect)
+        let mut last_end: Option<serde_json::Value> = None;
+        let mut awaiting_reading = false;
+        let mut defect_steps: Vec<u64> = vec![];
+        let mut last_action = String::new();
+        schema::logread::read_log(Cursor::new(buf.into_inner()), |item| {
+            let schema::logread::LogItem::Message { channel, data, .. } = item else { return };
+            let v: serde_json::Value = serde_json::from_slice(data).unwrap();
+            if channel.topic == "/log" {
+                let m = v["message"].as_str().unwrap_or("");
+                if m.contains("the step's structure check decides") {
+                    assert!(m.starts_with("DetectPlace") || m.starts_with("DetectSupport"), "{m}");
+                    let end = last_end.take().expect("the deferred attempt ended");
+                    let skill = end["skill"].as_str().unwrap();
+                    assert!(skill.starts_with("Place") || skill.starts_with("Support"), "a deferral on {skill}");
+                    assert!(m.contains(&format!("of {skill} at step {}", end["step_index"])), "{m} / {end}");
+                    awaiting_reading = true;
+                    if end["outcome"] == "success" {
+                        deferred_successes += 1;
+                    } else {
+                        assert_eq!(end["detected"], true, "the check did notice the failure it deferred");
+                        deferred_failures += 1;
+                        defect_steps.push(end["step_index"].as_u64().unwrap());
+                    }
+                } else if let Some(list) = m.split("re-seated the defective brick(s) of step(s) ").nth(1) {
+                    for s in list.split(", ") {
+                        let s: u64 = s.trim().parse().unwrap();
+                        found += defect_steps.contains(&s) as u32;
+                        defect_steps.retain(|x| *x != s);
+                    }
+                }
+            } else if channel.topic.ends_with("invocation/end") && v["kind"] == "atomic" {
+                let skill = v["skill"].as_str().unwrap_or("").to_string();
+                if (skill.starts_with("Place") || skill.starts_with("Support")) && v["outcome"] == "success" {
+                    place_successes += 1;
+                }
+                if !skill.starts_with("Detect") && skill != "AnomalyCheck" {
+                    last_action = skill;
+                }
+                last_end = Some(v);
+            } else if channel.topic.contains("perception")
+                && v["kind"].as_str().is_some_and(|k| k.ends_with("_classifier"))
+            {
+                if std::mem::take(&mut awaiting_reading) {
+                    assert_eq!(v["label"], false, "the deferring check's reading flags the attempt");
+                    flagged_readings += 1;
+                } else {
+                    assert_eq!(v["label"], true, "seed {seed}: a check without an alarm reads ok: {v}");
+                }
+            }
+        });
+        if r.reason == schema::log::reason::ABORTED_AFTER_RETRIES {
+            aborted += 1;
+            assert!(
+                !last_action.starts_with("Place") && !last_action.starts_with("Support"),
+                "seed {seed}: aborted on {last_action}, whose check defers"
+            );
+        }
+    }
+    notice(&format!(
+        "hanger, checks everywhere, 30% false alarms, no retries: {deferred_successes} of {place_successes} \
+         successful places/supports deferred; {deferred_failures} failures deferred, {found} found by the structure \
+         check; {aborted}/{runs} runs aborted"
+    ));
+    assert_eq!(flagged_readings, deferred_successes + deferred_failures);
+    assert!(place_successes >= 100, "{place_successes}");
+    let n = f64::from(place_successes);
+    let rate = f64::from(deferred_successes) / n;
+    let sd = (0.3f64 * 0.7 / n).sqrt();
+    assert!((rate - 0.3).abs() <= 3.0 * sd + 0.02, "false alarms deferred at the false-alarm rate: {rate}");
+    assert!(deferred_failures >= 20, "{deferred_failures}");
+    let share = f64::from(found) / f64::from(deferred_failures);
+    assert!(share >= 0.7, "the structure check finds the deferred defects at about its 0.9 recall: {share}");
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {

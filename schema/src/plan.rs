@@ -13,6 +13,18 @@ pub const PLAN_VERSION: u32 = 1;
 /// comparison of the structure with its model that finds defects the per-action checks missed.
 pub const STRUCTURE_CHECK: &str = "AnomalyCheck";
 
+/// Per-action perception checks that defer to the step's structure check on an action's last
+/// attempt: they verify an action that leaves a brick on the structure, so when their alarm
+/// comes with no attempts left (and the skill itself noticed nothing) the executor does not abort
+/// the run on the camera's word but goes ahead, and the [`STRUCTURE_CHECK`] closing the step
+/// decides (its alarm has the brick re-seated).
+pub const DEFERRING_CHECKS: [&str; 2] = ["DetectPlace", "DetectSupport"];
+
+/// Whether `check`'s last-attempt alarm defers to the step's structure check ([`DEFERRING_CHECKS`]).
+pub fn defers_to_structure_check(check: &str) -> bool {
+    DEFERRING_CHECKS.contains(&check)
+}
+
 /// Where a step's brick comes from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
