@@ -350,25 +350,20 @@ pub fn assemble(
                         let ctx = SkillContext { skill: check, policy: &policy, goal: "inspect", ..actx.clone() };
                         let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
                         let nominal = crate::cost::nominal_duration_s(&ctx);
+                        // the check runs where the action ended, by the same arm in the same role
+                        let checked_action = actions[id].clone();
                         let id = actions.len();
                         actions.push(PlanAction {
                             id,
-                            step_index: info.index,
-                            meta_skill: g.meta.clone(),
-                            index_in_meta: a.index_in_meta,
                             skill: check.to_string(),
-                            robot: robot.clone(),
-                            role: roles.get(a.role).cloned().unwrap_or_default(),
                             policy,
                             brick: Some(brick.clone()),
                             goal: "inspect".into(),
-                            goal_joints: a.q.clone(),
-                            goal_xyz: a.xyz,
                             expected_duration_s: d,
                             p_fail: pf,
                             inserted: true,
                             nominal_duration_s: nominal,
-                            near_structure: a.near_structure,
+                            ..checked_action
                         });
                         ids.push(id);
                         dur += d;
