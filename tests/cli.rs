@@ -58,6 +58,17 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     assert!(t.contains("round 0: retrain: promoted v1 to current"), "{t}");
     assert!(t.contains("evaluators/v1"), "the improved round plans with v1: {t}");
     assert!(t.contains("per-skill failure probability: estimate"), "{t}");
+    // the improved rounds pooled, with an interval that holds the pooled rate
+    let pooled = t.lines().find(|l| l.trim_start().starts_with("tower") && l.contains("(round after1)")).unwrap();
+    let nums: Vec<f64> = pooled
+        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .filter(|x| !x.is_empty() && *x != ".")
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    // [s, n, pct, lo, hi, 1 (of after1)]
+    assert_eq!(nums[1], 4.0, "{pooled}");
+    assert!((nums[2] - 100.0 * nums[0] / nums[1]).abs() < 0.06, "{pooled}");
+    assert!(nums[3] <= nums[2] && nums[2] <= nums[4], "{pooled}");
     assert!(t.contains("cumulative regret"), "{t}");
     let report = std::fs::read_to_string(dir.path().join("skillbase-demo/report.html")).unwrap();
     assert!(report.contains("<svg") && report.contains("Table I analog"), "{report}");

@@ -446,6 +446,29 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
             );
         }
     }
+    println!("\nsuccess after improvement, the improved rounds pooled (95% Wilson interval; a round of a few dozen runs is noisy):");
+    for line in pooled_after(designs, stats) {
+        println!("  {line}");
+    }
+}
+
+/// Per design, its improved rounds' runs pooled: "name: s/n = x% [lo%, hi%] (rounds after1–afterK)".
+fn pooled_after(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) -> Vec<String> {
+    designs
+        .iter()
+        .zip(stats)
+        .filter(|(_, rounds)| rounds.len() > 1)
+        .map(|(d, rounds)| {
+            let (s, n) = rounds[1..].iter().fold((0u32, 0u32), |(s, n), r| (s + r.successes, n + r.runs));
+            let pct = 100.0 * f64::from(s) / f64::from(n.max(1));
+            let interval = query::udf::wilson(f64::from(s), f64::from(n), 0.95)
+                .map(|(lo, hi)| format!(" [{:.1}%, {:.1}%]", 100.0 * lo, 100.0 * hi))
+                .unwrap_or_default();
+            let k = rounds.len() - 1;
+            let which = if k == 1 { "round after1".to_string() } else { format!("rounds after1–after{k}") };
+            format!("{:<10} {s}/{n} = {pct:.1}%{interval} ({which})", d.name)
+        })
+        .collect()
 }
 
 /// (skill key, estimate, lo, hi, truth, n) per skill key.
@@ -599,6 +622,7 @@ fn report_html(
             );
         }
     }
+    let pooled: String = pooled_after(designs, stats).iter().map(|l| format!("<li>{l}</li>")).collect();
     let reg: String = regret
         .iter()
         .map(|(r, (n, g))| format!("<li>round {r}: {n} transits, cumulative regret {g:.2}</li>"))
@@ -610,6 +634,7 @@ fn report_html(
          <h2>Success rate per round</h2>{svg1}\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
          <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th></tr>{rows}</table>\
+         <p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
          <h2>Transit algorithm regret</h2><ul>{reg}</ul></body></html>"
     )
 }
