@@ -84,6 +84,7 @@ pub fn plan(
         p.tpg = Some(tpg::build(&p, graph, &cell.library));
         (p, checks)
     };
+    let later = Later { steps: problem.steps.iter().map(|s| s.index).collect(), collapse: cost.collapse_per_step() };
     let mut verify = opts.verify_threshold.map(|threshold| assemble::Verify { threshold, ..Default::default() });
     let (mut plan, mut checks) = build(verify.as_ref());
     if let Some(v) = verify.as_mut() {
@@ -92,12 +93,12 @@ pub fn plan(
         // one can only add structure checks, so this ends)
         loop {
             let closed = closed_steps(&checks);
-            let harmful: Vec<(u32, usize)> =
-                checks.iter().filter(|c| check_value(c, &closed) <= 0.0).map(|c| c.key).collect();
-            if harmful.is_empty() {
+            let worse: Vec<(u32, usize)> =
+                checks.iter().filter(|c| harmful(c, &closed, &later)).map(|c| c.key).collect();
+            if worse.is_empty() {
                 break;
             }
-            v.skip.extend(harmful);
+            v.skip.extend(worse);
             (plan, checks) = build(Some(v));
         }
     }
@@ -107,11 +108,11 @@ pub fn plan(
         // structure check can appear while the plan is cut to the budget: repeat with the checks
         // the plan then holds until it fits (each pass removes checks, so this ends).
         while makespan(&plan) > limit && !checks.is_empty() {
-            checks = fit_budget(&build, v, &mut plan, checks, limit);
+            checks = fit_budget(&build, v, &mut plan, checks, limit, &later);
         }
         // a step whose structure check the budget took has lost what made its per-action
         // checks redundant: give skipped checks that are now worth something back if they fit
-        refill(&build, v, &mut plan, checks, limit);
+        refill(&build, v, &mut plan, checks, limit, &later);
     }
     Ok((
         plan,
@@ -135,25 +136,63 @@ fn closed_steps(checks: &[assemble::CheckInfo]) -> std::collections::BTreeMap<u3
     checks.iter().filter(|c| c.key.1 == assemble::STRUCTURE_KEY).map(|c| (c.key.0, c.recall)).collect()
 }
 
-/// What a check is worth: the unnoticed-failure probability it removes (its recall × what it
-/// guards against; for a per-action check in a step a structure check closes, only the share
-/// that one would miss) minus the aborts its false alarms add.
-fn check_value(c: &assemble::CheckInfo, closed: &std::collections::BTreeMap<u32, f64>) -> f64 {
+/// What comes after a step, for what a defect left standing there costs: the plan's steps in
+/// order and the cost model's collapse rate per step end.
+struct Later {
+    /// Step indices in execution order.
+    steps: Vec<u32>,
+    /// Probability per step end that a structure holding a defect collapses.
+    collapse: f64,
+}
+
+impl Later {
+    /// Probability that a defect still standing when step `k` ends loses the run: the structure
+    /// collapses before a later structure check (those in `closed`) finds it and has it
+    /// re-seated; the model of `assemble`'s step risk.
+    fn loss_after(&self, k: u32, closed: &std::collections::BTreeMap<u32, f64>) -> f64 {
+        let c = self.collapse.clamp(0.0, 1.0);
+        let (mut standing, mut found) = (1.0 - c, 0.0);
+        for s in self.steps.iter().skip_while(|s| **s != k).skip(1) {
+            if let Some(r) = closed.get(s) {
+                found += standing * r;
+                standing *= 1.0 - r;
+            }
+            standing *= 1.0 - c;
+        }
+        1.0 - found
+    }
+}
+
+/// What a check is worth: the runs it saves, the unnoticed-failure probability it removes (its
+/// recall × what it guards against; for a per-action check in a step a structure check closes,
+/// only the share that one would miss) × the chance that such a defect loses the run (no later
+/// structure check finds it before the structure collapses, [`Later::loss_after`]), minus the
+/// aborts its false alarms add.
+fn check_value(c: &assemble::CheckInfo, closed: &std::collections::BTreeMap<u32, f64>, later: &Later) -> f64 {
     let missed = match closed.get(&c.key.0) {
         Some(r) if c.key.1 != assemble::STRUCTURE_KEY => 1.0 - r,
         _ => 1.0,
     };
-    c.p_undetected * c.recall * missed - c.harm
+    c.p_undetected * c.recall * missed * later.loss_after(c.key.0, closed) - c.harm
+}
+
+/// A check that costs more runs than it saves: its false alarms' aborts outweigh what it finds. A
+/// check whose alarms abort nothing (a structure check) is never harmful, only not worth its
+/// time, which the budget decides: with later structure checks that find everything before the
+/// structure can fall, a check saves no run by its own value, yet dropping all such checks at
+/// once would leave none.
+fn harmful(c: &assemble::CheckInfo, closed: &std::collections::BTreeMap<u32, f64>, later: &Later) -> bool {
+    c.harm > 0.0 && check_value(c, closed, later) <= 0.0
 }
 
 /// What the checks a plan holds are worth together ([`check_value`] summed).
-fn total_value(checks: &[assemble::CheckInfo]) -> f64 {
+fn total_value(checks: &[assemble::CheckInfo], later: &Later) -> f64 {
     let closed = closed_steps(checks);
-    checks.iter().map(|c| check_value(c, &closed)).sum()
+    checks.iter().map(|c| check_value(c, &closed, later)).sum()
 }
 
 /// Puts skipped checks back while the plan fits `limit`, the one that adds the most value first,
-/// as long as each raises the plan's [`total_value`] and leaves no check in it worth nothing (a
+/// as long as each raises the plan's [`total_value`] and leaves no [`harmful`] check in it (a
 /// per-action check skipped because its step's structure check made it redundant is worth its
 /// full value again once the budget has taken that structure check).
 fn refill(
@@ -162,9 +201,10 @@ fn refill(
     plan: &mut Plan,
     mut checks: Vec<assemble::CheckInfo>,
     limit: f64,
+    later: &Later,
 ) {
     loop {
-        let now = total_value(&checks);
+        let now = total_value(&checks, later);
         let mut best: Option<(f64, (u32, usize), Built)> = None;
         for key in v.skip.clone() {
             v.skip.remove(&key);
@@ -173,8 +213,8 @@ fn refill(
             let closed = closed_steps(&held);
             let fits = makespan(&candidate) <= limit
                 && held.iter().any(|c| c.key == key)
-                && held.iter().all(|c| check_value(c, &closed) > 0.0);
-            let gain = total_value(&held) - now;
+                && !held.iter().any(|c| harmful(c, &closed, later));
+            let gain = total_value(&held, later) - now;
             if fits && gain > 1e-12 && best.as_ref().is_none_or(|b| gain > b.0) {
                 best = Some((gain, key, (candidate, held)));
             }
@@ -199,6 +239,7 @@ fn fit_budget(
     plan: &mut Plan,
     checks: Vec<assemble::CheckInfo>,
     limit: f64,
+    later: &Later,
 ) -> Vec<assemble::CheckInfo> {
     let full = makespan(plan);
     let mut held = checks.clone();
@@ -212,7 +253,7 @@ fn fit_budget(
         })
         .collect();
     let closed = closed_steps(&held);
-    let per_second = |(c, saving): &(assemble::CheckInfo, f64)| check_value(c, &closed) / saving.max(1e-9);
+    let per_second = |(c, saving): &(assemble::CheckInfo, f64)| check_value(c, &closed, later) / saving.max(1e-9);
     order.sort_by(|a, b| per_second(a).total_cmp(&per_second(b)).then(a.0.key.cmp(&b.0.key)));
     let order: Vec<assemble::CheckInfo> = order.into_iter().map(|(c, _)| c).collect();
     for c in &order {

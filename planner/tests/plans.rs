@@ -451,7 +451,9 @@ fn checks_that_miss_more_leave_more_for_the_structure_check() {
 }
 
 /// [`RiskyPicks`] whose perception checks raise false alarms, in a cell that aborts a run after
-/// `attempts` noticed failures or alarms of one action.
+/// `attempts` noticed failures or alarms of one action, and where a defect the step's checks
+/// leave brings the structure down at once (no later structure check gets to find it, so what a
+/// check saves is not discounted by later ones).
 struct AlarmingChecks {
     false_alarm: f64,
     attempts: Option<u32>,
@@ -472,6 +474,9 @@ impl planner::CostModel for AlarmingChecks {
     }
     fn max_attempts(&self) -> Option<u32> {
         self.attempts
+    }
+    fn collapse_per_step(&self) -> f64 {
+        1.0
     }
 }
 
@@ -528,6 +533,53 @@ fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
     let q = 0.27f64 + 0.7 * 0.05;
     let h = planner::assemble::abort_harm(&cells, "DetectPlace", 0.3, 0.3, false);
     assert!((h - q.powi(3)).abs() < 1e-12, "{h}");
+}
+
+/// [`AlarmingChecks`] in a cell where a defect stands a step end without collapsing 65% of the
+/// time, so a later structure check may still find it.
+struct LaterChecksFind(AlarmingChecks);
+
+impl planner::CostModel for LaterChecksFind {
+    fn name(&self) -> String {
+        "later-checks-find/test".into()
+    }
+    fn duration_s(&self, ctx: &planner::SkillContext) -> f64 {
+        self.0.duration_s(ctx)
+    }
+    fn p_fail(&self, ctx: &planner::SkillContext) -> f64 {
+        self.0.p_fail(ctx)
+    }
+    fn false_alarm(&self, check: &str) -> f64 {
+        self.0.false_alarm(check)
+    }
+    fn max_attempts(&self) -> Option<u32> {
+        self.0.max_attempts()
+    }
+    fn collapse_per_step(&self) -> f64 {
+        0.35
+    }
+}
+
+#[test]
+fn a_check_is_worth_only_the_defects_no_later_structure_check_would_find() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let o = PlannerOptions { verify_threshold: Some(0.02), ..Default::default() };
+    let picks = |p: &schema::plan::Plan| -> Vec<u32> {
+        p.actions.iter().filter(|a| a.skill == "DetectPick").map(|a| a.step_index).collect()
+    };
+    // a Pick's check in a closed step saves 0.3 × 0.9 × 0.1 = 0.027 of defects and costs
+    // 0.27³ = 0.0197 of aborts (no false alarms, three attempts). When such a defect collapses
+    // the structure at once every DetectPick pays
+    let (p, _) = plan(&g, &cell, &d, &AlarmingChecks { false_alarm: 0.0, attempts: Some(3) }, &o).unwrap();
+    assert_eq!(picks(&p), [1, 2, 3, 4]);
+    // when it stands a step end 65% of the time, the next structure check finds most of it:
+    // of a defect step 1 leaves, 1 − (0.65·0.9 + 0.65²·0.1·0.9 + 0.65³·0.01·0.9) = 0.37 is lost,
+    // 0.027 × 0.37 = 0.010 < 0.0197. Only the last step, with no later check, keeps its DetectPick
+    let cost = LaterChecksFind(AlarmingChecks { false_alarm: 0.0, attempts: Some(3) });
+    let (p, _) = plan(&g, &cell, &d, &cost, &o).unwrap();
+    assert_eq!(picks(&p), [4]);
+    assert_eq!(p.actions.iter().filter(|a| a.skill == "AnomalyCheck").count(), 4);
 }
 
 fn fixed_pillar(n: i64) -> Vec<schema::design::StorageBrick> {
