@@ -148,26 +148,34 @@ impl StepRisk {
 /// and the step then counts as placed, unless the structure collapses first, at `collapse` per
 /// step end while a defect stands).
 fn unplaced(risks: &[StepRisk], collapse: f64) -> Vec<f64> {
-    let c = collapse.clamp(0.0, 1.0);
     (0..risks.len())
         .map(|k| {
             let own = &risks[k];
             let defect = (1.0 - own.no_defect) * (1.0 - own.structure_recall.unwrap_or(0.0));
-            // found later: standing at the next structure check, and that check alarms
-            let (mut standing, mut found) = (1.0 - c, 0.0);
-            for later in &risks[k + 1..] {
-                if let Some(r) = later.structure_recall {
-                    found += standing * r;
-                    standing *= 1.0 - r;
-                }
-                standing *= 1.0 - c;
-                if standing < 1e-12 {
-                    break;
-                }
-            }
+            let found = found_later(collapse, risks[k + 1..].iter().map(|r| r.structure_recall));
             1.0 - own.no_abort * (1.0 - defect * (1.0 - found))
         })
         .collect()
+}
+
+/// Probability that a defect standing at a step's end is found by a later structure check before
+/// the structure collapses: it must survive that step end (`collapse`), then each later step's
+/// structure check (`later` in step order, its recall if the step has one) finds it with its
+/// recall, and each later step end it survives with 1 − `collapse`.
+pub(crate) fn found_later(collapse: f64, later: impl IntoIterator<Item = Option<f64>>) -> f64 {
+    let c = collapse.clamp(0.0, 1.0);
+    let (mut standing, mut found) = (1.0 - c, 0.0);
+    for recall in later {
+        if let Some(r) = recall {
+            found += standing * r;
+            standing *= 1.0 - r;
+        }
+        standing *= 1.0 - c;
+        if standing < 1e-12 {
+            break;
+        }
+    }
+    found
 }
 
 /// The context of a check-related action of a step: (skill, robot, policy, goal) and whether it

@@ -148,18 +148,10 @@ struct Later {
 impl Later {
     /// Probability that a defect still standing when step `k` ends loses the run: the structure
     /// collapses before a later structure check (those in `closed`) finds it and has it
-    /// re-seated; the model of `assemble`'s step risk.
+    /// re-seated ([`assemble::found_later`], the model of the steps' `p_unplaced`).
     fn loss_after(&self, k: u32, closed: &std::collections::BTreeMap<u32, f64>) -> f64 {
-        let c = self.collapse.clamp(0.0, 1.0);
-        let (mut standing, mut found) = (1.0 - c, 0.0);
-        for s in self.steps.iter().skip_while(|s| **s != k).skip(1) {
-            if let Some(r) = closed.get(s) {
-                found += standing * r;
-                standing *= 1.0 - r;
-            }
-            standing *= 1.0 - c;
-        }
-        1.0 - found
+        let later = self.steps.iter().skip_while(|s| **s != k).skip(1).map(|s| closed.get(s).copied());
+        1.0 - assemble::found_later(self.collapse, later)
     }
 }
 
