@@ -451,12 +451,13 @@ fn checks_that_miss_more_leave_more_for_the_structure_check() {
 }
 
 /// [`RiskyPicks`] whose perception checks raise false alarms, in a cell that aborts a run after
-/// `attempts` noticed failures or alarms of one action, and where a defect the step's checks
-/// leave brings the structure down at once (no later structure check gets to find it, so what a
-/// check saves is not discounted by later ones).
+/// `attempts` noticed failures or alarms of one action, and where a structure holding a defect
+/// the step's checks left collapses at each step end with probability `collapse` (1: at once, no
+/// later structure check gets to find it, so what a check saves is not discounted by later ones).
 struct AlarmingChecks {
     false_alarm: f64,
     attempts: Option<u32>,
+    collapse: f64,
 }
 
 impl planner::CostModel for AlarmingChecks {
@@ -476,7 +477,7 @@ impl planner::CostModel for AlarmingChecks {
         self.attempts
     }
     fn collapse_per_step(&self) -> f64 {
-        1.0
+        self.collapse
     }
 }
 
@@ -487,7 +488,7 @@ fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
     let count = |p: &schema::plan::Plan, skill: &str| p.actions.iter().filter(|a| a.skill == skill).count();
     let o = PlannerOptions { verify_threshold: Some(0.02), ..Default::default() };
     let run = |false_alarm: f64, attempts: Option<u32>| {
-        plan(&g, &cell, &d, &AlarmingChecks { false_alarm, attempts }, &o).unwrap().0
+        plan(&g, &cell, &d, &AlarmingChecks { false_alarm, attempts, collapse: 1.0 }, &o).unwrap().0
     };
     // every step is closed by a structure check (see above), so a Pick's check adds only what
     // that one misses: 0.3 × 0.9 × 0.1 = 0.027. Its cost: each retry of the Pick (its failure
@@ -503,7 +504,7 @@ fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
     assert_eq!(count(&run(0.05, None), "DetectPick"), 4);
     // the harm itself: q_with^R − q_without^R
     let h = planner::assemble::abort_harm(
-        &AlarmingChecks { false_alarm: 0.05, attempts: Some(3) },
+        &AlarmingChecks { false_alarm: 0.05, attempts: Some(3), collapse: 1.0 },
         "DetectPick",
         0.3,
         0.3,
@@ -511,7 +512,7 @@ fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
     );
     assert!((h - (0.27f64 + 0.7 * 0.05).powi(3)).abs() < 1e-12, "{h}");
     let h = planner::assemble::abort_harm(
-        &AlarmingChecks { false_alarm: 0.05, attempts: Some(3) },
+        &AlarmingChecks { false_alarm: 0.05, attempts: Some(3), collapse: 1.0 },
         "DetectPick",
         0.1,
         0.03,
@@ -521,7 +522,7 @@ fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
     // a DetectPlace in a step a structure check closes defers to it on the last attempt: only
     // the skill's own notice (none, for a place) aborts there, and the failures it would have
     // sent back there go ahead, charged at the structure check's miss rate: q² · 0.3 · 0.9 · 0.1
-    let cells = AlarmingChecks { false_alarm: 0.05, attempts: Some(3) };
+    let cells = AlarmingChecks { false_alarm: 0.05, attempts: Some(3), collapse: 1.0 };
     let q = 0.27f64 + 0.7 * 0.05;
     let h = planner::assemble::abort_harm(&cells, "DetectPlace", 0.3, 0.3, true);
     assert!((h - q.powi(2) * 0.3 * 0.9 * 0.1).abs() < 1e-12, "{h}");
@@ -535,31 +536,6 @@ fn checks_whose_false_alarms_abort_more_runs_than_they_save_are_left_out() {
     assert!((h - q.powi(3)).abs() < 1e-12, "{h}");
 }
 
-/// [`AlarmingChecks`] in a cell where a defect stands a step end without collapsing 65% of the
-/// time, so a later structure check may still find it.
-struct LaterChecksFind(AlarmingChecks);
-
-impl planner::CostModel for LaterChecksFind {
-    fn name(&self) -> String {
-        "later-checks-find/test".into()
-    }
-    fn duration_s(&self, ctx: &planner::SkillContext) -> f64 {
-        self.0.duration_s(ctx)
-    }
-    fn p_fail(&self, ctx: &planner::SkillContext) -> f64 {
-        self.0.p_fail(ctx)
-    }
-    fn false_alarm(&self, check: &str) -> f64 {
-        self.0.false_alarm(check)
-    }
-    fn max_attempts(&self) -> Option<u32> {
-        self.0.max_attempts()
-    }
-    fn collapse_per_step(&self) -> f64 {
-        0.35
-    }
-}
-
 #[test]
 fn a_check_is_worth_only_the_defects_no_later_structure_check_would_find() {
     let (g, cell) = bundled_graph();
@@ -571,12 +547,13 @@ fn a_check_is_worth_only_the_defects_no_later_structure_check_would_find() {
     // a Pick's check in a closed step saves 0.3 × 0.9 × 0.1 = 0.027 of defects and costs
     // 0.27³ = 0.0197 of aborts (no false alarms, three attempts). When such a defect collapses
     // the structure at once every DetectPick pays
-    let (p, _) = plan(&g, &cell, &d, &AlarmingChecks { false_alarm: 0.0, attempts: Some(3) }, &o).unwrap();
+    let (p, _) =
+        plan(&g, &cell, &d, &AlarmingChecks { false_alarm: 0.0, attempts: Some(3), collapse: 1.0 }, &o).unwrap();
     assert_eq!(picks(&p), [1, 2, 3, 4]);
     // when it stands a step end 65% of the time, the next structure check finds most of it:
     // of a defect step 1 leaves, 1 − (0.65·0.9 + 0.65²·0.1·0.9 + 0.65³·0.01·0.9) = 0.37 is lost,
     // 0.027 × 0.37 = 0.010 < 0.0197. Only the last step, with no later check, keeps its DetectPick
-    let cost = LaterChecksFind(AlarmingChecks { false_alarm: 0.0, attempts: Some(3) });
+    let cost = AlarmingChecks { false_alarm: 0.0, attempts: Some(3), collapse: 0.35 };
     let (p, _) = plan(&g, &cell, &d, &cost, &o).unwrap();
     assert_eq!(picks(&p), [4]);
     assert_eq!(p.actions.iter().filter(|a| a.skill == "AnomalyCheck").count(), 4);
@@ -658,7 +635,7 @@ fn a_budget_cut_leaves_no_room_a_skipped_check_fits_in() {
     };
     // every step is closed by a structure check, so the DetectPicks are skipped as redundant
     // (their false alarms abort about as many runs as they save, see the test above)
-    let cost = AlarmingChecks { false_alarm: 0.05, attempts: Some(3) };
+    let cost = AlarmingChecks { false_alarm: 0.05, attempts: Some(3), collapse: 1.0 };
     let (bare, _) = plan(&g, &cell, &d, &cost, &PlannerOptions::default()).unwrap();
     let capped = |budget: f64| {
         let o = PlannerOptions { verify_threshold: Some(0.005), verify_budget: Some(budget), ..Default::default() };
