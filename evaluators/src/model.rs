@@ -326,10 +326,24 @@ impl Evaluators {
         (d as f64 + 1.0) / (n as f64 + 2.0)
     }
 
-    /// Probability that perception check `check` flags a success as a failure (posterior mean,
-    /// prior mean 1 − the planner's assumed check recall).
+    /// Probability that perception check `check` flags a success as a failure: the posterior mean
+    /// of its own counts, shrunk toward [`Evaluators::p_false_alarm_pooled`] (empirical Bayes:
+    /// the per-action checks share one camera classifier, so a check the plans never inserted
+    /// starts from what the others showed instead of a fixed guess).
     pub fn p_false_alarm(&self, check: &str) -> f64 {
         let (n, k) = self.false_alarms.get(check).copied().unwrap_or((0, 0));
+        let prior = self.p_false_alarm_pooled();
+        (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
+    }
+
+    /// False-alarm rate of the per-action perception checks pooled (posterior mean of all their
+    /// counts, prior mean 1 − the planner's assumed check recall).
+    pub fn p_false_alarm_pooled(&self) -> f64 {
+        let (n, k) = self
+            .false_alarms
+            .iter()
+            .filter(|(c, _)| planner::assemble::PER_ACTION_CHECKS.contains(&c.as_str()))
+            .fold((0, 0), |(n, k), (_, v)| (n + v.0, k + v.1));
         let prior = 1.0 - planner::assemble::CHECK_RECALL;
         (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
     }
@@ -603,8 +617,9 @@ pub fn collapses(invs: &[Invocation], runs: &[RunRow]) -> (u64, u64) {
     (exposures, falls)
 }
 
-/// Pseudo-checks of the false-alarm prior, whose mean is the error rate the planner assumes for
-/// a check's recall (1 − `planner::assemble::CHECK_RECALL`).
+/// Pseudo-checks of each false-alarm prior: of the pooled rate, whose prior mean is the error
+/// rate the planner assumes for a check's recall (1 − `planner::assemble::CHECK_RECALL`), and of
+/// each check's rate, whose prior mean is the pooled rate.
 const FALSE_ALARM_PRIOR_N: f64 = 10.0;
 
 /// False alarms per perception check and the attempt limit, from the logged retries: the next

@@ -402,6 +402,13 @@ fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
     let none = Evaluators::fit(&Default::default(), &Default::default(), 0.5, "test");
     assert_eq!(planner::CostModel::max_attempts(&none), None);
     assert!((none.p_false_alarm("DetectPick") - (1.0 - planner::assemble::CHECK_RECALL)).abs() < 1e-12);
+    // a check no plan inserted starts from what the other perception checks showed, not the guess
+    let mut only_place = none.clone();
+    only_place.false_alarms.insert("DetectPlace".into(), e.false_alarms["DetectPlace"]);
+    let pooled = only_place.p_false_alarm_pooled();
+    assert!((pooled - only_place.p_false_alarm("DetectPlace")).abs() < 1e-3, "{pooled:.4}");
+    assert!((only_place.p_false_alarm("DetectPick") - pooled).abs() < 1e-12);
+    assert!((only_place.p_false_alarm("DetectPick") - w.detection.perception_fpr).abs() < 0.02);
 }
 
 #[test]
