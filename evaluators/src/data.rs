@@ -15,6 +15,10 @@ pub struct Invocation {
     pub design: String,
     /// Invocation id within the run.
     pub invocation_id: i64,
+    /// Start (ns since the epoch).
+    pub start_ns: i64,
+    /// End (ns since the epoch; the start when not logged).
+    pub end_ns: i64,
     /// 1-based step.
     pub step_index: i64,
     /// Atomic skill.
@@ -172,6 +176,8 @@ const INV_COLS: &[&str] = &[
     "run_start_ns",
     "design",
     "invocation_id",
+    "start_ns",
+    "end_ns",
     "step_index",
     "skill",
     "meta_skill",
@@ -215,6 +221,11 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             run_start_ns: r.i64("run_start_ns")?,
             design: r.s("design"),
             invocation_id: r.i64("invocation_id")?,
+            start_ns: r.i64("start_ns")?,
+            end_ns: match r.get("end_ns") {
+                Some(_) => r.i64("end_ns")?,
+                None => r.i64("start_ns")?,
+            },
             step_index: r.i64("step_index")?,
             skill: r.s("skill"),
             meta_skill: r.s("meta_skill"),

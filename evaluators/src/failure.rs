@@ -264,6 +264,8 @@ mod tests {
             run_start_ns: 0,
             design: "d".into(),
             invocation_id: 0,
+            start_ns: 0,
+            end_ns: 0,
             step_index: 1,
             skill: skill.into(),
             meta_skill: "PickAndPlace".into(),

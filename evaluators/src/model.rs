@@ -112,6 +112,14 @@ pub struct Evaluators {
     /// many of them raised the alarm ([`structure_recall`]).
     #[serde(default)]
     pub structure_recall: (u64, u64),
+    /// Structure checks run over an intact structure, and how many of them raised the alarm
+    /// ([`structure_alarms`]).
+    #[serde(default)]
+    pub structure_false_alarms: (u64, u64),
+    /// The cell's pause after a structure check's alarm (s; [`intervention_s`]), None before an
+    /// alarm was logged.
+    #[serde(default)]
+    pub intervention_s: Option<f64>,
     /// Per skill (and transit policy): failed invocations a perception check verified, and how
     /// many of those failures were noticed (by the skill's own force check or the perception
     /// check); with [`Evaluators::detection`] this gives the per-action checks' recall.
@@ -206,7 +214,8 @@ impl Evaluators {
         }
         let (false_alarms, max_attempts, max_attempts_logged) = retries(invs, &train.runs);
         let collapse = collapses(invs, &train.runs);
-        let structure_recall = structure_recall(invs);
+        let (structure_recall, structure_false_alarms) = structure_alarms(invs);
+        let intervention_s = intervention_s(invs);
         let recall = fit_recalls(structure_recall, &verified_detection, &detection);
         let mut e = Evaluators {
             format: FORMAT.into(),
@@ -236,6 +245,8 @@ impl Evaluators {
             collapse,
             recall,
             structure_recall,
+            structure_false_alarms,
+            intervention_s,
             verified_detection,
             metrics: Metrics {
                 static_model: score(&[], &[]),
@@ -344,6 +355,15 @@ impl Evaluators {
             .iter()
             .filter(|(c, _)| planner::assemble::PER_ACTION_CHECKS.contains(&c.as_str()))
             .fold((0, 0), |(n, k), (_, v)| (n + v.0, k + v.1));
+        let prior = 1.0 - planner::assemble::CHECK_RECALL;
+        (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
+    }
+
+    /// Probability that a structure check raises a false alarm on an intact structure (posterior
+    /// mean of [`Evaluators::structure_false_alarms`], the per-action checks' prior: 10 checks at
+    /// 1 − the assumed recall).
+    pub fn p_structure_false_alarm(&self) -> f64 {
+        let (n, k) = self.structure_false_alarms;
         let prior = 1.0 - planner::assemble::CHECK_RECALL;
         (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
     }
@@ -460,6 +480,14 @@ impl CostModel for Evaluators {
     fn check_recall(&self, check: &str) -> f64 {
         self.p_recall(check)
     }
+
+    fn intervention_s(&self) -> f64 {
+        self.intervention_s.unwrap_or(0.0)
+    }
+
+    fn structure_false_alarm(&self) -> f64 {
+        self.p_structure_false_alarm()
+    }
 }
 
 /// Pseudo-checks of the recall prior (mode [`planner::assemble::CHECK_RECALL`]): a few dozen
@@ -534,16 +562,23 @@ fn recall_mode(groups: &[RecallGroup]) -> f64 {
 }
 
 /// How often a structure check (AnomalyCheck) raises the alarm when the structure holds an
-/// unnoticed defect, from the logged runs: (checks run over a defect, alarms). Each run is
-/// walked in step order, the step's actions before its structure check; an unnoticed failure
-/// (failed, `detected` false) leaves a defect until an alarm (whose intervention repairs every
-/// defect it finds). A check with no logged verdict is left out.
+/// unnoticed defect, from the logged runs: (checks run over a defect, alarms)
+/// ([`structure_alarms`]).
 pub fn structure_recall(invs: &[Invocation]) -> (u64, u64) {
+    structure_alarms(invs).0
+}
+
+/// How often structure checks raise the alarm, from the logged runs: (checks run over an unnoticed
+/// defect, alarms) and (checks run over an intact structure, false alarms). Each run is walked in
+/// step order, the step's actions before its structure checks; an unnoticed failure (failed,
+/// `detected` false) leaves a defect until an alarm (whose intervention repairs every defect it
+/// finds). A check with no logged verdict is left out.
+pub fn structure_alarms(invs: &[Invocation]) -> ((u64, u64), (u64, u64)) {
     let mut by_run: BTreeMap<&str, BTreeMap<i64, Vec<&Invocation>>> = BTreeMap::new();
     for i in invs {
         by_run.entry(i.run_id.as_str()).or_default().entry(i.step_index).or_default().push(i);
     }
-    let (mut n, mut k) = (0u64, 0u64);
+    let (mut over_defect, mut intact) = ((0u64, 0u64), (0u64, 0u64));
     for steps in by_run.values() {
         let mut defect = false;
         for acts in steps.values() {
@@ -552,17 +587,38 @@ pub fn structure_recall(invs: &[Invocation]) -> (u64, u64) {
             defect |= rest.iter().any(|i| i.failed && i.detected == Some(false) && !i.inserted);
             for c in checks {
                 let Some(alarm) = c.alarm else { continue };
-                if defect {
-                    n += 1;
-                    k += alarm as u64;
-                }
+                let counts = if defect { &mut over_defect } else { &mut intact };
+                counts.0 += 1;
+                counts.1 += alarm as u64;
                 if alarm {
                     defect = false;
                 }
             }
         }
     }
-    (n, k)
+    (over_defect, intact)
+}
+
+/// How long the cell pauses after a structure check's alarm (the corrective intervention), from
+/// the logged runs: per alarm, the gap from the check's end to the next invocation of its run
+/// that starts after it (work already under way when the alarm came is not held back, the rest
+/// is); the median over alarms, in seconds. None before any alarm was logged.
+pub fn intervention_s(invs: &[Invocation]) -> Option<f64> {
+    let mut by_run: BTreeMap<&str, Vec<&Invocation>> = BTreeMap::new();
+    for i in invs {
+        by_run.entry(i.run_id.as_str()).or_default().push(i);
+    }
+    let mut gaps: Vec<f64> = vec![];
+    for list in by_run.values() {
+        for c in list.iter().filter(|i| i.skill == schema::plan::STRUCTURE_CHECK && i.alarm == Some(true)) {
+            let next = list.iter().filter(|i| i.start_ns >= c.end_ns && i.invocation_id != c.invocation_id);
+            if let Some(gap) = next.map(|i| i.start_ns - c.end_ns).min() {
+                gaps.push(gap as f64 / 1e9);
+            }
+        }
+    }
+    gaps.sort_by(f64::total_cmp);
+    (!gaps.is_empty()).then(|| gaps[gaps.len() / 2])
 }
 
 /// How often a structure holding an unnoticed defect collapses by the end of a step, from the

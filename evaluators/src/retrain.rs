@@ -155,6 +155,12 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
         schema::plan::STRUCTURE_CHECK,
         candidate.p_recall(schema::plan::STRUCTURE_CHECK)
     ));
+    let (n, k) = candidate.structure_false_alarms;
+    lines.push(format!(
+        "structure checks false_alarms={:.4}({k}/{n} checks over an intact structure) intervention_s={}",
+        candidate.p_structure_false_alarm(),
+        candidate.intervention_s.map(|s| format!("{s:.1}")).unwrap_or_else(|| "unknown(no alarm yet)".into())
+    ));
     let (decision, candidate) = submit(&reg, candidate, &holdout)?;
     lines.push(match &decision {
         Decision::Promoted { version, previous } => format!(

@@ -147,6 +147,8 @@ fn the_recall_of_perception_checks_is_recovered_from_checked_runs() {
     let mut w = world();
     w.detection.perception_tpr = 0.5;
     w.detection.structure_tpr = 0.6;
+    w.detection.structure_fpr = 0.1;
+    w.detection.repair_s = 12.0;
     w.detection.pick_force_check = 0.5;
     w.failure.pick.base = 0.05;
     w.failure.place_down.base = 0.06;
@@ -171,6 +173,16 @@ fn the_recall_of_perception_checks_is_recovered_from_checked_runs() {
     let (n, k) = e.structure_recall;
     assert!(n >= 40, "{k}/{n} structure checks over a defect");
     near("AnomalyCheck", w.detection.structure_tpr, n as f64);
+    // its false alarms over an intact structure, and the pause an alarm costs the cell
+    let (n, k) = e.structure_false_alarms;
+    let (p, truth) = (e.p_structure_false_alarm(), w.detection.structure_fpr);
+    let sd = (truth * (1.0 - truth) / n.max(1) as f64).sqrt();
+    eprintln!("AnomalyCheck: {k} false alarms in {n} checks over an intact structure, {p:.4}");
+    assert!(n >= 300 && (p - truth).abs() <= 3.0 * sd + 0.01, "{k}/{n}: {p:.4} vs {truth}");
+    let pause = e.intervention_s.expect("alarms were logged");
+    assert!((pause - w.detection.repair_s).abs() < 1.0, "intervention {pause:.2} s vs {} s", w.detection.repair_s);
+    assert_eq!(planner::CostModel::intervention_s(&e), pause);
+    assert_eq!(planner::CostModel::structure_false_alarm(&e), p);
     // places have no force check of their own: what is noticed is what DetectPlace found
     let (n, k) = e.verified_detection["Place-Down"];
     assert!(n >= 40, "{k}/{n} checked Place-Down failures");
@@ -184,6 +196,9 @@ fn the_recall_of_perception_checks_is_recovered_from_checked_runs() {
     for c in ["AnomalyCheck", "DetectPick", "DetectPlace"] {
         assert!((none.p_recall(c) - planner::assemble::CHECK_RECALL).abs() < 0.002, "{c}");
     }
+    // no alarm logged: no pause is known, so none is charged
+    assert_eq!(none.intervention_s, None);
+    assert_eq!(planner::CostModel::intervention_s(&none), 0.0);
 }
 
 #[test]

@@ -16,14 +16,29 @@ pub struct Verify {
     pub threshold: f64,
     /// Checked actions, as (step index, index in the meta skill), left without their check.
     pub skip: BTreeSet<(u32, usize)>,
+    /// Most structure checks (looks) after a step (0 counts as 1): a further look is inserted
+    /// while what the looks before it leave unnoticed is likelier than `threshold`.
+    pub looks: u32,
 }
 
 /// Share of failures a perception check is assumed to catch when the cost model knows no better
 /// ([`CostModel::check_recall`]'s default).
 pub const CHECK_RECALL: f64 = 0.9;
 
-/// `CheckInfo::key` index of a step's structure check (AnomalyCheck after its last action).
+/// `CheckInfo::key` index of a step's structure check (AnomalyCheck after its last action); its
+/// n-th further look has `STRUCTURE_KEY - n` ([`structure_look`]).
 pub const STRUCTURE_KEY: usize = usize::MAX;
+
+/// Most structure looks per step a plan can hold (keys below `STRUCTURE_KEY - MAX_LOOKS` are
+/// per-action checks).
+pub const MAX_LOOKS: u32 = 8;
+
+/// Which look of its step's structure check a `CheckInfo::key` index is (0: the first), or None
+/// for a per-action check.
+pub fn structure_look(index: usize) -> Option<u32> {
+    let n = STRUCTURE_KEY - index;
+    (n < MAX_LOOKS as usize).then_some(n as u32)
+}
 
 /// A perception check the plan holds: the action it verifies and what it protects against.
 #[derive(Debug, Clone, PartialEq)]
@@ -391,38 +406,54 @@ pub fn assemble(
         let structure_known = verify.is_some() && primary.is_some() && p.graph.skill(STRUCTURE_CHECK).is_some();
         if structure_known {
             unchecked = 1.0 - (1.0 - unchecked) * (1.0 - residual);
-            if let Some((last, skill)) = structure.filter(|_| closed) {
+            if let (Some((last, skill)), Some(v)) = (structure.filter(|_| closed), verify) {
+                // each look (another side view) finds a share `recall` of what the looks before it
+                // missed; a further look goes in while what they leave is still above the threshold
                 let recall = cost.check_recall(STRUCTURE_CHECK).clamp(0.0, 1.0);
-                checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0, recall });
-                unchecked *= 1.0 - recall;
-                risk.structure_recall = Some(recall);
-                let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
-                let robot = p.arms[last.arm].name.clone();
-                let ctx = step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);
-                let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
-                let id = actions.len();
-                actions.push(PlanAction {
-                    id,
-                    step_index: info.index,
-                    meta_skill: g.meta.clone(),
-                    index_in_meta: last.index_in_meta,
-                    skill: STRUCTURE_CHECK.to_string(),
-                    robot: robot.clone(),
-                    role: roles.first().cloned().unwrap_or_default(),
-                    policy: policy.clone(),
-                    brick: Some(brick.clone()),
-                    goal: "inspect".into(),
-                    goal_joints: last.q.clone(),
-                    goal_xyz: last.xyz,
-                    expected_duration_s: d,
-                    p_fail: pf,
-                    inserted: true,
-                    nominal_duration_s: crate::cost::nominal_duration_s(&ctx),
-                    near_structure: last.near_structure,
-                });
-                ids.push(id);
-                dur += d;
-                p_ok *= 1.0 - pf;
+                let mut missed = 1.0;
+                for look in 0..v.looks.clamp(1, MAX_LOOKS) {
+                    let key = (info.index, STRUCTURE_KEY - look as usize);
+                    if look > 0 && (v.skip.contains(&key) || unchecked <= v.threshold) {
+                        break;
+                    }
+                    checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0, recall });
+                    // a look's expected time includes the intervention its alarm costs: a false
+                    // alarm over an intact structure, or the repair of a defect it finds (so a
+                    // per-action check that catches a failure early also saves that pause)
+                    let fpr = cost.structure_false_alarm().clamp(0.0, 1.0);
+                    let pause = cost.intervention_s().max(0.0) * (fpr * (1.0 - unchecked) + recall * unchecked);
+                    unchecked *= 1.0 - recall;
+                    missed *= 1.0 - recall;
+                    let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
+                    let robot = p.arms[last.arm].name.clone();
+                    let ctx =
+                        step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);
+                    let (d, pf) = (cost.duration_s(&ctx) + pause, cost.p_fail(&ctx));
+                    let id = actions.len();
+                    actions.push(PlanAction {
+                        id,
+                        step_index: info.index,
+                        meta_skill: g.meta.clone(),
+                        index_in_meta: last.index_in_meta,
+                        skill: STRUCTURE_CHECK.to_string(),
+                        robot: robot.clone(),
+                        role: roles.first().cloned().unwrap_or_default(),
+                        policy: policy.clone(),
+                        brick: Some(brick.clone()),
+                        goal: "inspect".into(),
+                        goal_joints: last.q.clone(),
+                        goal_xyz: last.xyz,
+                        expected_duration_s: d,
+                        p_fail: pf,
+                        inserted: true,
+                        nominal_duration_s: crate::cost::nominal_duration_s(&ctx),
+                        near_structure: last.near_structure,
+                    });
+                    ids.push(id);
+                    dur += d;
+                    p_ok *= 1.0 - pf;
+                }
+                risk.structure_recall = Some(1.0 - missed);
             }
             // a defect still unnoticed at the step's end may bring the structure down before a
             // later check can find it: only what stands is left for that check to catch

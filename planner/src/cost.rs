@@ -77,6 +77,16 @@ pub trait CostModel: Send + Sync {
     fn check_recall(&self, _check: &str) -> f64 {
         crate::assemble::CHECK_RECALL
     }
+    /// How long the cell pauses after a structure check's alarm for the corrective intervention
+    /// (s). Default: 0 (unknown until an alarm is logged).
+    fn intervention_s(&self) -> f64 {
+        0.0
+    }
+    /// Probability that a structure check raises a false alarm over an intact structure.
+    /// Default: 0.
+    fn structure_false_alarm(&self) -> f64 {
+        0.0
+    }
 }
 
 /// Risk of a failure probability: −ln(1 − p).

@@ -46,6 +46,11 @@ pub struct PlannerOptions {
     /// Give each step a spare brick the executor picks when the planned one's pick fails
     /// (`PlanStep::alternates`).
     pub spares: bool,
+    /// Most structure checks (AnomalyCheck looks, each from another side view) after a step (0
+    /// counts as 1): a further look goes in while what the looks before it leave unnoticed is
+    /// above `verify_threshold`, and stays if it saves runs (a later structure check would not
+    /// find the defect before the structure collapses) and fits `verify_budget`.
+    pub structure_looks: u32,
 }
 
 /// What planning cost.
@@ -85,7 +90,11 @@ pub fn plan(
         (p, checks)
     };
     let later = Later { steps: problem.steps.iter().map(|s| s.index).collect(), collapse: cost.collapse_per_step() };
-    let mut verify = opts.verify_threshold.map(|threshold| assemble::Verify { threshold, ..Default::default() });
+    let mut verify = opts.verify_threshold.map(|threshold| assemble::Verify {
+        threshold,
+        looks: opts.structure_looks,
+        ..Default::default()
+    });
     let (mut plan, mut checks) = build(verify.as_ref());
     if let Some(v) = verify.as_mut() {
         // a per-action check in a step its structure check closes adds only what that one
@@ -131,9 +140,14 @@ fn makespan(p: &Plan) -> f64 {
     p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0)
 }
 
-/// Steps a structure check closes among `checks`, with that check's recall.
+/// Steps a structure check closes among `checks`, with the recall of all its looks together.
 fn closed_steps(checks: &[assemble::CheckInfo]) -> std::collections::BTreeMap<u32, f64> {
-    checks.iter().filter(|c| c.key.1 == assemble::STRUCTURE_KEY).map(|c| (c.key.0, c.recall)).collect()
+    let mut closed = std::collections::BTreeMap::new();
+    for c in checks.iter().filter(|c| assemble::structure_look(c.key.1).is_some()) {
+        let found: &mut f64 = closed.entry(c.key.0).or_default();
+        *found = 1.0 - (1.0 - *found) * (1.0 - c.recall);
+    }
+    closed
 }
 
 /// What comes after a step, for what a defect left standing there costs: the plan's steps in
@@ -162,19 +176,21 @@ impl Later {
 /// aborts its false alarms add.
 fn check_value(c: &assemble::CheckInfo, closed: &std::collections::BTreeMap<u32, f64>, later: &Later) -> f64 {
     let missed = match closed.get(&c.key.0) {
-        Some(r) if c.key.1 != assemble::STRUCTURE_KEY => 1.0 - r,
+        Some(r) if assemble::structure_look(c.key.1).is_none() => 1.0 - r,
         _ => 1.0,
     };
     c.p_undetected * c.recall * missed * later.loss_after(c.key.0, closed) - c.harm
 }
 
-/// A check that costs more runs than it saves: its false alarms' aborts outweigh what it finds. A
-/// check whose alarms abort nothing (a structure check) is never harmful, only not worth its
-/// time, which the budget decides: with later structure checks that find everything before the
-/// structure can fall, a check saves no run by its own value, yet dropping all such checks at
-/// once would leave none.
+/// A check that costs more runs than it saves: its false alarms' aborts outweigh what it finds,
+/// or, for a further look of a structure check, it saves none (later structure checks find the
+/// defect before the structure can fall). A step's first structure look, whose alarms abort
+/// nothing, is never harmful, only not worth its time, which the budget decides: with later
+/// structure checks that find everything before the structure can fall, a check saves no run by
+/// its own value, yet dropping all such checks at once would leave none.
 fn harmful(c: &assemble::CheckInfo, closed: &std::collections::BTreeMap<u32, f64>, later: &Later) -> bool {
-    c.harm > 0.0 && check_value(c, closed, later) <= 0.0
+    let further_look = assemble::structure_look(c.key.1).is_some_and(|n| n > 0);
+    (c.harm > 0.0 || further_look) && check_value(c, closed, later) <= 0.0
 }
 
 /// What the checks a plan holds are worth together ([`check_value`] summed).

@@ -88,14 +88,26 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
     }
     // each robot's nodes in order; a structure check is the third-view camera's: it starts once
     // every arm of its step has left the structure's region (its last node there in the step, or
-    // its last node of the step when it never entered), and the arm moves on meanwhile
+    // its last node of the step when it never entered), and the arm moves on meanwhile; a further
+    // look (another side view) waits for the look before it, whose alarm may have the structure
+    // repaired first
     let structure = |n: usize| acts[nodes[n].action].skill == STRUCTURE_CHECK;
     let mut last: std::collections::HashMap<&str, usize> = Default::default();
     let mut last_in_zone: std::collections::HashMap<&str, usize> = Default::default();
+    let mut last_look: Option<usize> = None;
     for n in &nodes {
         if structure(n.id) {
             let step = acts[n.action].step_index;
             let in_step = |m: usize| acts[nodes[m].action].step_index == step;
+            if let Some(prev) = last_look.filter(|&m| in_step(m)) {
+                edges.push(TpgEdge {
+                    from: prev,
+                    to: n.id,
+                    kind: TpgEdgeKind::IntraRobot,
+                    reason: format!("the structure check of step {step} looks again after its previous look"),
+                });
+            }
+            last_look = Some(n.id);
             for (&r, &prev) in &last {
                 if in_step(prev) {
                     let prev = last_in_zone.get(r).copied().filter(|&z| in_step(z)).unwrap_or(prev);

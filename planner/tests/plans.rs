@@ -667,3 +667,95 @@ fn a_budget_cut_leaves_no_room_a_skipped_check_fits_in() {
         inserted(&p)
     );
 }
+
+/// [`FragileRiskyPicks`] in a cell that pauses `pause` seconds after a structure check's alarm,
+/// with 2% false alarms.
+struct PausingLooks {
+    pause: f64,
+}
+
+impl planner::CostModel for PausingLooks {
+    fn name(&self) -> String {
+        "pausing-looks/test".into()
+    }
+    fn duration_s(&self, ctx: &planner::SkillContext) -> f64 {
+        RiskyPicks.duration_s(ctx)
+    }
+    fn p_fail(&self, ctx: &planner::SkillContext) -> f64 {
+        RiskyPicks.p_fail(ctx)
+    }
+    fn collapse_per_step(&self) -> f64 {
+        FragileRiskyPicks.collapse_per_step()
+    }
+    fn intervention_s(&self) -> f64 {
+        self.pause
+    }
+    fn structure_false_alarm(&self) -> f64 {
+        0.02
+    }
+}
+
+#[test]
+fn a_second_structure_look_goes_where_what_the_first_misses_would_lose_the_run() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let looks_of = |p: &schema::plan::Plan, s: &schema::plan::PlanStep| {
+        s.actions.iter().filter(|&&a| p.actions[a].skill == "AnomalyCheck").count()
+    };
+    let o = |looks: u32, budget: Option<f64>| PlannerOptions {
+        verify_threshold: Some(0.002),
+        verify_budget: budget,
+        structure_looks: looks,
+        ..Default::default()
+    };
+    // each step leaves 0.3 × 0.1 (its checked Pick) + 0.01 × 0.1 (its checked place) unnoticed,
+    // plus what stands from earlier steps: the first look leaves a tenth of that, above 0.002, so
+    // a second look goes in; the third would face a hundredth, below it
+    let (one, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(1, None)).unwrap();
+    let (three, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(3, None)).unwrap();
+    assert!(one.steps.iter().all(|s| looks_of(&one, s) == 1));
+    assert!(
+        three.steps.iter().all(|s| looks_of(&three, s) == 2),
+        "{:?}",
+        three.steps.iter().map(|s| looks_of(&three, s)).collect::<Vec<_>>()
+    );
+    for (a, b) in one.steps.iter().zip(&three.steps) {
+        // the looks close the step, one after the other
+        let tail: Vec<&str> =
+            b.actions[b.actions.len() - 2..].iter().map(|&x| three.actions[x].skill.as_str()).collect();
+        assert_eq!(tail, ["AnomalyCheck", "AnomalyCheck"], "step {}", b.step_index);
+        // and what the step leaves falls about tenfold (half of the defects fall at once)
+        let (pa, pb) = (a.p_unplaced.unwrap(), b.p_unplaced.unwrap());
+        assert!(pb < pa * 0.5, "step {}: {pb} vs {pa}", b.step_index);
+    }
+    // in the TPG the second look waits for the first (whose alarm may have the structure repaired)
+    let t = three.tpg.as_ref().unwrap();
+    for s in &three.steps {
+        let n = s.actions.len();
+        let node = |a: usize| t.nodes.iter().find(|x| x.action == a).unwrap();
+        let (first, second) = (node(s.actions[n - 2]), node(s.actions[n - 1]));
+        assert!(t.edges.iter().any(|e| e.from == first.id && e.to == second.id), "step {}", s.step_index);
+        assert!(t.start_s[second.id] >= t.start_s[first.id] + first.duration_s - 1e-9);
+    }
+    // with nothing collapsing, the later steps' looks find what a second look would, so it saves
+    // almost nothing (step 1's least, three later steps' looks being there to find its defect); a
+    // budget cuts it, and the per-action checks whose failures the looks find anyway, before any
+    // step's first look
+    let (bare, _) = plan(&g, &cell, &d, &RiskyPicks, &PlannerOptions::default()).unwrap();
+    let (single, _) = plan(&g, &cell, &d, &RiskyPicks, &o(1, None)).unwrap();
+    let ms = |p: &schema::plan::Plan| p.tpg.as_ref().unwrap().makespan_s;
+    let budget = ms(&single) / ms(&bare) - 1.0 + 1e-6;
+    let (capped, _) = plan(&g, &cell, &d, &RiskyPicks, &o(2, Some(budget))).unwrap();
+    assert!(ms(&capped) <= ms(&bare) * (1.0 + budget) + 1e-9);
+    let looks: Vec<usize> = capped.steps.iter().map(|s| looks_of(&capped, s)).collect();
+    assert!(looks.iter().all(|&n| n >= 1), "{looks:?}");
+    assert_eq!(looks[0], 1, "{looks:?}");
+    // a look's expected time includes the intervention its alarm costs the cell: 2% false alarms
+    // over an intact structure, 90% over the defect step 1 leaves (0.3 × 0.1 + 0.01 × 0.1)
+    let (paused, _) = plan(&g, &cell, &d, &PausingLooks { pause: 5.0 }, &o(1, None)).unwrap();
+    let look =
+        |p: &schema::plan::Plan| p.actions.iter().find(|a| a.skill == "AnomalyCheck").unwrap().expected_duration_s;
+    let u = 0.3 * 0.1 + 0.01 * 0.1;
+    let want = 5.0 * (0.02 * (1.0 - u) + 0.9 * u);
+    assert!((look(&paused) - look(&one) - want).abs() < 1e-3, "{} vs {} + {want}", look(&paused), look(&one));
+}

@@ -36,6 +36,11 @@ pub struct PlanArgs {
     /// without: no limit): the least valuable checks go first, those off the critical path stay.
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
+    /// Most structure checks (AnomalyCheck looks, each from another side view) after a step
+    /// (default with --evaluators: 2; without: 1): a further look goes in where what the looks
+    /// before it miss would lose the run and the budget allows.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub structure_looks: Option<u32>,
     /// Plan with fitted evaluators (a registry, which uses its current version, or a version directory):
     /// fitted durations and failure probabilities, brick wear, perception checks where risky.
     #[arg(long, value_name = "DIR")]
@@ -71,6 +76,11 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
         verify_threshold: a.verify_threshold.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_THRESHOLD)),
         verify_budget: a.verify_budget.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_BUDGET)),
         spares: ev.is_some(),
+        structure_looks: a.structure_looks.unwrap_or(if ev.is_some() {
+            super::retrain::DEFAULT_STRUCTURE_LOOKS
+        } else {
+            1
+        }),
     };
     let static_cost = StaticCostModel::default();
     let cost: &dyn planner::CostModel = match &ev {

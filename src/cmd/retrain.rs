@@ -160,16 +160,21 @@ pub const DEFAULT_VERIFY_THRESHOLD: f64 = 0.002;
 pub const DEFAULT_VERIFY_BUDGET: f64 = 0.15;
 /// Storage bricks tried per robot assignment when planning with evaluators (so wear can matter).
 pub const EVALUATOR_BRICKS_PER_ASSIGNMENT: usize = 3;
+/// Most structure-check looks per step when planning with evaluators: their fitted collapse rate
+/// says what a defect the first look missed costs, so a second side view can be worth its time.
+pub const DEFAULT_STRUCTURE_LOOKS: u32 = 2;
 
 /// Planner options for planning with (or without) evaluators: checks above
-/// [`DEFAULT_VERIFY_THRESHOLD`] within [`DEFAULT_VERIFY_BUDGET`] and several bricks per assignment
-/// with them, the defaults without.
+/// [`DEFAULT_VERIFY_THRESHOLD`] within [`DEFAULT_VERIFY_BUDGET`], up to
+/// [`DEFAULT_STRUCTURE_LOOKS`] structure looks per step and several bricks per assignment with
+/// them, the defaults without.
 pub fn planner_options(ev: Option<&Evaluators>) -> planner::PlannerOptions {
     let mut o = planner::PlannerOptions::default();
     if ev.is_some() {
         o.search.bricks_per_assignment = EVALUATOR_BRICKS_PER_ASSIGNMENT;
         o.verify_threshold = Some(DEFAULT_VERIFY_THRESHOLD);
         o.verify_budget = Some(DEFAULT_VERIFY_BUDGET);
+        o.structure_looks = DEFAULT_STRUCTURE_LOOKS;
         o.spares = true;
     }
     o
