@@ -371,7 +371,11 @@ pub fn assemble(
                             .map(|x| x.id.clone())
                             .unwrap_or_default();
                         let ctx = SkillContext { skill: check, policy: &policy, goal: "inspect", ..actx.clone() };
-                        let (d, pf) = (cost.duration_s(&ctx), cost.p_fail(&ctx));
+                        // what the check adds to a run where nothing fails: its own time and the
+                        // repeat of the action (and itself) its false alarm on a success costs
+                        let look = cost.duration_s(&ctx);
+                        let repeat = (1.0 - pf_a) * cost.false_alarm(check).clamp(0.0, 1.0) * (a.duration_s + look);
+                        let (d, pf) = (look + repeat, cost.p_fail(&ctx));
                         let nominal = crate::cost::nominal_duration_s(&ctx);
                         // the check runs where the action ended, by the same arm in the same role
                         let checked_action = actions[id].clone();
@@ -417,11 +421,11 @@ pub fn assemble(
                         break;
                     }
                     checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0, recall });
-                    // a look's expected time includes the intervention its alarm costs: a false
-                    // alarm over an intact structure, or the repair of a defect it finds (so a
-                    // per-action check that catches a failure early also saves that pause)
+                    // what a look adds to a run where nothing fails: its own time and the
+                    // intervention its false alarm over an intact structure costs (the repair of a
+                    // defect it finds is the failure's cost, as a noticed failure's retry is)
                     let fpr = cost.structure_false_alarm().clamp(0.0, 1.0);
-                    let pause = cost.intervention_s().max(0.0) * (fpr * (1.0 - unchecked) + recall * unchecked);
+                    let pause = cost.intervention_s().max(0.0) * fpr * (1.0 - unchecked);
                     unchecked *= 1.0 - recall;
                     missed *= 1.0 - recall;
                     let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();

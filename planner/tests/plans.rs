@@ -750,12 +750,12 @@ fn a_second_structure_look_goes_where_what_the_first_misses_would_lose_the_run()
     let looks: Vec<usize> = capped.steps.iter().map(|s| looks_of(&capped, s)).collect();
     assert!(looks.iter().all(|&n| n >= 1), "{looks:?}");
     assert_eq!(looks[0], 1, "{looks:?}");
-    // a look's expected time includes the intervention its alarm costs the cell: 2% false alarms
-    // over an intact structure, 90% over the defect step 1 leaves (0.3 × 0.1 + 0.01 × 0.1)
+    // a look's expected time includes the intervention its false alarm costs the cell: 2% over
+    // an intact structure, which step 1 leaves with 1 − (0.3 × 0.1 + 0.01 × 0.1)
     let (paused, _) = plan(&g, &cell, &d, &PausingLooks { pause: 5.0 }, &o(1, None)).unwrap();
     let look =
         |p: &schema::plan::Plan| p.actions.iter().find(|a| a.skill == "AnomalyCheck").unwrap().expected_duration_s;
     let u = 0.3 * 0.1 + 0.01 * 0.1;
-    let want = 5.0 * (0.02 * (1.0 - u) + 0.9 * u);
+    let want = 5.0 * 0.02 * (1.0 - u);
     assert!((look(&paused) - look(&one) - want).abs() < 1e-3, "{} vs {} + {want}", look(&paused), look(&one));
 }
