@@ -342,30 +342,25 @@ impl Evaluators {
     /// the per-action checks share one camera classifier, so a check the plans never inserted
     /// starts from what the others showed instead of a fixed guess).
     pub fn p_false_alarm(&self, check: &str) -> f64 {
-        let (n, k) = self.false_alarms.get(check).copied().unwrap_or((0, 0));
-        let prior = self.p_false_alarm_pooled();
-        (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
+        false_alarm_mean(self.false_alarms.get(check).copied().unwrap_or((0, 0)), self.p_false_alarm_pooled())
     }
 
     /// False-alarm rate of the per-action perception checks pooled (posterior mean of all their
     /// counts, prior mean 1 − the planner's assumed check recall).
     pub fn p_false_alarm_pooled(&self) -> f64 {
-        let (n, k) = self
+        let counts = self
             .false_alarms
             .iter()
             .filter(|(c, _)| planner::assemble::PER_ACTION_CHECKS.contains(&c.as_str()))
             .fold((0, 0), |(n, k), (_, v)| (n + v.0, k + v.1));
-        let prior = 1.0 - planner::assemble::CHECK_RECALL;
-        (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
+        false_alarm_mean(counts, 1.0 - planner::assemble::CHECK_RECALL)
     }
 
     /// Probability that a structure check raises a false alarm on an intact structure (posterior
     /// mean of [`Evaluators::structure_false_alarms`], the per-action checks' prior: 10 checks at
     /// 1 − the assumed recall).
     pub fn p_structure_false_alarm(&self) -> f64 {
-        let (n, k) = self.structure_false_alarms;
-        let prior = 1.0 - planner::assemble::CHECK_RECALL;
-        (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
+        false_alarm_mean(self.structure_false_alarms, 1.0 - planner::assemble::CHECK_RECALL)
     }
 
     /// Probability that a structure holding an unnoticed defect collapses by the end of a step
@@ -671,6 +666,12 @@ pub fn collapses(invs: &[Invocation], runs: &[RunRow]) -> (u64, u64) {
         }
     }
     (exposures, falls)
+}
+
+/// Posterior mean of a false-alarm rate from (checks, alarms) under a prior worth
+/// [`FALSE_ALARM_PRIOR_N`] checks at `prior`.
+fn false_alarm_mean((n, k): (u64, u64), prior: f64) -> f64 {
+    (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
 }
 
 /// Pseudo-checks of each false-alarm prior: of the pooled rate, whose prior mean is the error
