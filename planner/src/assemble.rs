@@ -414,6 +414,15 @@ pub fn assemble(
                 // each look (another side view) finds a share `recall` of what the looks before it
                 // missed; a further look goes in while what they leave is still above the threshold
                 let recall = cost.check_recall(STRUCTURE_CHECK).clamp(0.0, 1.0);
+                let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
+                let robot = p.arms[last.arm].name.clone();
+                let ctx = step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);
+                let (look_s, pf, nominal) =
+                    (cost.duration_s(&ctx), cost.p_fail(&ctx), crate::cost::nominal_duration_s(&ctx));
+                // what a look adds to a run where nothing fails: its own time and the intervention
+                // its false alarm over an intact structure costs (the repair of a defect it finds
+                // is the failure's cost, as a noticed failure's retry is)
+                let false_alarm_s = cost.intervention_s().max(0.0) * cost.structure_false_alarm().clamp(0.0, 1.0);
                 let mut missed = 1.0;
                 for look in 0..v.looks.clamp(1, MAX_LOOKS) {
                     let key = (info.index, STRUCTURE_KEY - look as usize);
@@ -421,18 +430,9 @@ pub fn assemble(
                         break;
                     }
                     checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0, recall });
-                    // what a look adds to a run where nothing fails: its own time and the
-                    // intervention its false alarm over an intact structure costs (the repair of a
-                    // defect it finds is the failure's cost, as a noticed failure's retry is)
-                    let fpr = cost.structure_false_alarm().clamp(0.0, 1.0);
-                    let pause = cost.intervention_s().max(0.0) * fpr * (1.0 - unchecked);
+                    let d = look_s + false_alarm_s * (1.0 - unchecked);
                     unchecked *= 1.0 - recall;
                     missed *= 1.0 - recall;
-                    let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
-                    let robot = p.arms[last.arm].name.clone();
-                    let ctx =
-                        step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);
-                    let (d, pf) = (cost.duration_s(&ctx) + pause, cost.p_fail(&ctx));
                     let id = actions.len();
                     actions.push(PlanAction {
                         id,
@@ -450,7 +450,7 @@ pub fn assemble(
                         expected_duration_s: d,
                         p_fail: pf,
                         inserted: true,
-                        nominal_duration_s: crate::cost::nominal_duration_s(&ctx),
+                        nominal_duration_s: nominal,
                         near_structure: last.near_structure,
                     });
                     ids.push(id);
