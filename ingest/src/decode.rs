@@ -5,7 +5,8 @@ use deltalake::arrow::array::{AsArray, Int64Array, RecordBatch};
 use deltalake::arrow::datatypes::Int64Type;
 use deltalake::arrow::error::ArrowError;
 use schema::log::{
-    self, ChannelKind, InvocationEnd, JointCommand, JointStates, Log, Perception, RunEvent, RunEventKind, Wrench,
+    self, ChannelKind, InvocationEnd, JointCommand, JointStates, JointStatesRef, Log, Perception, RunEvent,
+    RunEventKind, Wrench,
 };
 use schema::logread::{read_log_with, read_summary_declarations, LogItem};
 use schema::tables;
@@ -65,7 +66,7 @@ fn date_of(ns: u64) -> String {
 /// ~5% less CPU over the whole ingest. It rounds floats exactly, as serde_json's `float_roundtrip`
 /// does, except that sonic-number 0.1 reads `-0.0` as `0.0`: a payload holding a negative-zero
 /// literal goes through serde_json instead (tested below).
-pub fn parse_payload<T: serde::de::DeserializeOwned>(data: &[u8]) -> Result<T, String> {
+pub fn parse_payload<'a, T: serde::Deserialize<'a>>(data: &'a [u8]) -> Result<T, String> {
     if has_negative_zero(data) {
         serde_json::from_slice(data).map_err(|e| e.to_string())
     } else {
@@ -114,6 +115,8 @@ pub fn decode<R: Read + Seek>(
     // and each channel's robot
     let mut run_cache: Option<(Option<String>, String)> = None;
     let mut robot_of: std::collections::HashMap<u16, String> = Default::default();
+    // a joint-states row's position, velocity and effort lists, reused from message to message
+    let mut scratch: (Vec<f64>, Vec<f64>, Vec<f64>) = Default::default();
     let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| {
         match item {
             LogItem::Metadata { name, map } if name == log::RUN_METADATA => {
@@ -224,31 +227,49 @@ pub fn decode<R: Read + Seek>(
                             }
                         }
                         ChannelKind::JointStates => {
-                            if let Some(m) = parse!(JointStates) {
-                                let n = m.joints.len();
-                                let (mut p, mut v, mut e) =
-                                    (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
-                                let mut names = Vec::with_capacity(n);
-                                for j in m.joints {
-                                    p.push(j.position);
-                                    v.push(j.velocity);
-                                    e.push(j.effort);
-                                    names.push(j.name);
+                            // names borrowed from the payload (a tenth of ingest's CPU was
+                            // allocating a string per joint); a name with escapes cannot borrow
+                            // and goes through the owned type, whose error is the one reported
+                            let (p, v, e) = (&mut scratch.0, &mut scratch.1, &mut scratch.2);
+                            let owned_names: Vec<String>;
+                            let (mut names, mut invocation_id, mut ok) = (Vec::new(), None, true);
+                            match parse_payload::<JointStatesRef>(data) {
+                                Ok(m) => {
+                                    names.reserve(m.joints.len());
+                                    for j in &m.joints {
+                                        (p.push(j.position), v.push(j.velocity), e.push(j.effort));
+                                        names.push(j.name);
+                                    }
+                                    invocation_id = m.invocation_id;
                                 }
+                                Err(_) => match parse!(JointStates) {
+                                    Some(m) => {
+                                        for j in &m.joints {
+                                            (p.push(j.position), v.push(j.velocity), e.push(j.effort));
+                                        }
+                                        owned_names = m.joints.into_iter().map(|j| j.name).collect();
+                                        names.extend(owned_names.iter().map(String::as_str));
+                                        invocation_id = m.invocation_id;
+                                    }
+                                    None => ok = false,
+                                },
+                            }
+                            if ok {
                                 rows.get_mut("joint_states").unwrap().push(&[
                                     Val::Str(Some(rid)),
                                     Val::Str(Some(robot)),
-                                    Val::Int(m.invocation_id.map(|x| x as i64)),
+                                    Val::Int(invocation_id.map(|x| x as i64)),
                                     Val::Int(Some(ns)),
-                                    Val::Strs(names),
-                                    Val::F64s(&p),
-                                    Val::F64s(&v),
-                                    Val::F64s(&e),
+                                    Val::StrRefs(&names),
+                                    Val::F64s(p),
+                                    Val::F64s(v),
+                                    Val::F64s(e),
                                     Val::Str(Some(sha256)),
                                     Val::Str(Some(date)),
                                 ]);
                                 *counts.entry("joint_states").or_default() += 1;
                             }
+                            (p.clear(), v.clear(), e.clear());
                         }
                         ChannelKind::Wrench => {
                             if let Some(m) = parse!(Wrench) {
@@ -512,6 +533,55 @@ mod tests {
         assert!(e.contains("invalid type"), "{e}");
         assert!(parse_payload::<Wrench>(br#"{"timestamp":{"sec":1,"nsec":2},"frame_id":"f""#).is_err());
         assert!(parse_payload::<Wrench>(b"not json").is_err());
+    }
+
+    #[test]
+    fn joint_names_borrow_from_the_payload_and_escaped_ones_are_read_owned() {
+        use deltalake::arrow::array::{Array, AsArray};
+        let mut w = mcap::WriteOptions::new().create(std::io::Cursor::new(Vec::new())).unwrap();
+        let md = [("run_id".to_string(), "r1".to_string())].into_iter().collect();
+        w.write_metadata(&mcap::records::Metadata { name: schema::log::RUN_METADATA.into(), metadata: md }).unwrap();
+        let sid = w.add_schema("foxglove.JointStates", "jsonschema", b"{}").unwrap();
+        let cid = w.add_channel(sid, "/robot/left_arm/joint_states", "json", &Default::default()).unwrap();
+        let payloads: [&[u8]; 3] = [
+            br#"{"timestamp":{"sec":1,"nsec":0},"joints":[{"name":"j1","position":0.5,"velocity":-1.0,"effort":2.0}],"invocation_id":4}"#,
+            br#"{"timestamp":{"sec":1,"nsec":1},"joints":[{"name":"j\"1\u00e9","position":-0.0,"velocity":1.0,"effort":3.0},{"name":"j2","position":1.5,"velocity":0.0,"effort":0.0}]}"#,
+            br#"{"timestamp":{"sec":1,"nsec":2},"joints":[{"name":7,"position":0.5,"velocity":0.0,"effort":0.0}]}"#,
+        ];
+        for (i, p) in payloads.iter().enumerate() {
+            let header = mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: i as u32,
+                log_time: 1 + i as u64,
+                publish_time: 0,
+            };
+            w.write_to_known_channel(&header, p).unwrap();
+        }
+        w.finish().unwrap();
+        let bytes = w.into_inner().into_inner();
+        let mut d = super::decode(std::io::Cursor::new(bytes), "t.mcap", "sha", 1 << 20, &mut |_| {});
+        assert_eq!(d.malformed.len(), 1, "the payload with a numeric name: {:?}", d.malformed);
+        assert!(d.malformed[0].contains("invalid type"), "{:?}", d.malformed);
+        let b = d.rows.get_mut("joint_states").unwrap().finish().unwrap();
+        assert_eq!(b.num_rows(), 2);
+        let col = |n: &str| b.column(b.schema().index_of(n).unwrap()).clone();
+        let names = col("names");
+        let names = names.as_list::<i32>();
+        let row = |r: usize| -> Vec<String> {
+            let v = names.value(r);
+            let v = v.as_string::<i32>();
+            (0..v.len()).map(|i| v.value(i).to_string()).collect()
+        };
+        assert_eq!(row(0), ["j1"]);
+        assert_eq!(row(1), ["j\"1\u{e9}", "j2"]);
+        let pos = col("position");
+        let pos = pos.as_list::<i32>().value(1);
+        let pos = pos.as_primitive::<deltalake::arrow::datatypes::Float64Type>();
+        assert_eq!((pos.value(0).to_bits(), pos.value(1)), ((-0.0f64).to_bits(), 1.5));
+        let inv = col("invocation_id");
+        let inv = inv.as_primitive::<deltalake::arrow::datatypes::Int64Type>();
+        assert_eq!((inv.value(0), inv.is_null(1)), (4, true));
+        assert_eq!(d.counts.get("messages"), Some(&1), "the malformed payload is kept raw");
     }
 
     #[test]

@@ -28,6 +28,8 @@ pub enum Val<'a> {
     F64s(&'a [f64]),
     /// List of strings.
     Strs(Vec<String>),
+    /// List of borrowed strings.
+    StrRefs(&'a [&'a str]),
 }
 
 enum Col {
@@ -114,6 +116,12 @@ impl Rows {
                 }
                 (Col::StrList(b), Val::Strs(xs)) => {
                     for x in xs {
+                        b.values().append_value(x);
+                    }
+                    b.append(true);
+                }
+                (Col::StrList(b), Val::StrRefs(xs)) => {
+                    for x in *xs {
                         b.values().append_value(x);
                     }
                     b.append(true);

@@ -333,11 +333,11 @@ pub mod reason {
     pub const ABORTED_AFTER_RETRIES: &str = "aborted_after_retries";
 }
 
-/// One joint of Foxglove `JointStates`.
+/// One joint of Foxglove `JointStates`, its name held as `S` (see [`JointState`], [`JointStateRef`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct JointState {
+pub struct JointStateOf<S> {
     /// Joint name.
-    pub name: String,
+    pub name: S,
     /// Position (rad).
     pub position: f64,
     /// Velocity (rad/s).
@@ -346,17 +346,32 @@ pub struct JointState {
     pub effort: f64,
 }
 
-/// Payload of `/robot/{robot}/joint_states` (Foxglove `JointStates` plus skillbase join keys).
+/// One joint of Foxglove `JointStates`, owning its name.
+pub type JointState = JointStateOf<String>;
+
+/// One joint read in place: its name borrowed from the payload (a name with JSON escapes does
+/// not borrow and fails to parse this way; read it as [`JointState`] then).
+pub type JointStateRef<'a> = JointStateOf<&'a str>;
+
+/// Payload of `/robot/{robot}/joint_states` (Foxglove `JointStates` plus skillbase join keys),
+/// joint names held as `S`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct JointStates {
+pub struct JointStatesOf<S> {
     /// Sample time.
     pub timestamp: Timestamp,
     /// One entry per joint.
-    pub joints: Vec<JointState>,
+    pub joints: Vec<JointStateOf<S>>,
     /// Active invocation of this robot (join key; Foxglove ignores it).
     #[serde(default)]
     pub invocation_id: Option<u64>,
 }
+
+/// Payload of `/robot/{robot}/joint_states`, owning its joint names (what the recorder writes).
+pub type JointStates = JointStatesOf<String>;
+
+/// Payload of `/robot/{robot}/joint_states` read in place, without allocating a string per joint
+/// (ingest's hot path; the same JSON as [`JointStates`]).
+pub type JointStatesRef<'a> = JointStatesOf<&'a str>;
 
 /// A 3-vector.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
