@@ -227,9 +227,10 @@ pub fn decode<R: Read + Seek>(
                             }
                         }
                         ChannelKind::JointStates => {
-                            // names borrowed from the payload (a tenth of ingest's CPU was
-                            // allocating a string per joint); a name with escapes cannot borrow
-                            // and goes through the owned type, whose error is the one reported
+                            // names borrowed from the payload instead of a string allocated per
+                            // joint (~3% less ingest CPU on the bench logs); a name with escapes
+                            // cannot borrow and goes through the owned type, whose error is the
+                            // one reported
                             let (p, v, e) = (&mut scratch.0, &mut scratch.1, &mut scratch.2);
                             let owned_names: Vec<String>;
                             let (mut names, mut invocation_id, mut ok) = (Vec::new(), None, true);
@@ -237,7 +238,9 @@ pub fn decode<R: Read + Seek>(
                                 Ok(m) => {
                                     names.reserve(m.joints.len());
                                     for j in &m.joints {
-                                        (p.push(j.position), v.push(j.velocity), e.push(j.effort));
+                                        p.push(j.position);
+                                        v.push(j.velocity);
+                                        e.push(j.effort);
                                         names.push(j.name);
                                     }
                                     invocation_id = m.invocation_id;
@@ -245,7 +248,9 @@ pub fn decode<R: Read + Seek>(
                                 Err(_) => match parse!(JointStates) {
                                     Some(m) => {
                                         for j in &m.joints {
-                                            (p.push(j.position), v.push(j.velocity), e.push(j.effort));
+                                            p.push(j.position);
+                                            v.push(j.velocity);
+                                            e.push(j.effort);
                                         }
                                         owned_names = m.joints.into_iter().map(|j| j.name).collect();
                                         names.extend(owned_names.iter().map(String::as_str));
@@ -269,7 +274,9 @@ pub fn decode<R: Read + Seek>(
                                 ]);
                                 *counts.entry("joint_states").or_default() += 1;
                             }
-                            (p.clear(), v.clear(), e.clear());
+                            p.clear();
+                            v.clear();
+                            e.clear();
                         }
                         ChannelKind::Wrench => {
                             if let Some(m) = parse!(Wrench) {
