@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 
 /// Bounds of the shrinkage strength κ.
 const KAPPA_MIN: f64 = 2.0;
-const KAPPA_MAX: f64 = 5_000.0;
+const KAPPA_MAX: f64 = 200.0;
 /// Strength of the skill level's pull toward the pooled rate of all skills.
 const KAPPA_ROOT: f64 = 2.0;
 /// Least prior failure pseudo-count of a skill-level *interval* (Jeffreys' 0.5). Two
@@ -33,13 +33,17 @@ fn root_interval(n: &Node) -> (f64, f64) {
     Node { alpha: n.failures as f64 + prior_alpha, ..n.clone() }.interval(0.95)
 }
 
-/// The height band of a layer: `1-2`, `3-4`, `5-8`, `9+`.
+/// The height band of a layer: `1-2`, `3-4`, `5-8`, `9-12`, `13-16`, `17+` (tall designs such as
+/// faucet and fish_high place every brick above layer 8, where a press deflects the stack more
+/// the higher it is, so one `9+` band hid the layers their failures come from).
 pub fn height_band(layer: i64) -> &'static str {
     match layer {
         i64::MIN..=2 => "1-2",
         3..=4 => "3-4",
         5..=8 => "5-8",
-        _ => "9+",
+        9..=12 => "9-12",
+        13..=16 => "13-16",
+        _ => "17+",
     }
 }
 
@@ -314,6 +318,34 @@ mod tests {
         let e = m.estimate(&FailureContext::of(&other, "Place-Down"));
         assert_eq!(e.level, 0);
         assert!(e.lo < e.p && e.p < e.hi);
+    }
+
+    #[test]
+    fn a_rich_context_keeps_its_own_rate_when_the_pooled_moments_see_no_spread() {
+        // 400 supported places at 4% and 400 unsupported at 6% at layer 14, and twenty thin
+        // contexts (other arms, 10 places each, half with one failure) whose binomial noise
+        // hides the real spread from the method of moments (τ² ≤ 0)
+        let mut v = vec![];
+        for (supported, failures) in [(true, 16), (false, 24)] {
+            for k in 0..400 {
+                v.push(Invocation { supported, ..inv("Place-Down", "left_arm", 14, k < failures) });
+            }
+        }
+        for a in 0..20 {
+            for k in 0..10 {
+                v.push(inv("Place-Down", &format!("arm{a}"), 1, a < 10 && k == 0));
+            }
+        }
+        let m = FailureModel::fit(&v);
+        assert_eq!(m.kappa["Place-Down"], KAPPA_MAX, "the moments see no spread beyond noise");
+        let p = |i: usize| m.estimate(&FailureContext::of(&v[i], "Place-Down")).p;
+        let (sup, unsup) = (p(0), p(400));
+        // a cap of thousands of pseudo-observations pooled them (0.049 vs 0.051)
+        assert!(unsup - sup > 0.01, "supported {sup:.4} vs unsupported {unsup:.4}");
+        assert!(sup > 0.04 && unsup < 0.06, "still shrunk toward each other: {sup:.4}, {unsup:.4}");
+        // and the bands above layer 8 are told apart
+        assert_ne!(height_band(10), height_band(14));
+        assert_ne!(height_band(14), height_band(18));
     }
 
     #[test]
