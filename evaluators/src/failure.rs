@@ -13,8 +13,11 @@ use serde::{Deserialize, Serialize};
 use statrs::distribution::{Beta, ContinuousCDF};
 use std::collections::BTreeMap;
 
-/// Bounds of the shrinkage strength κ.
+/// Least shrinkage strength κ.
 const KAPPA_MIN: f64 = 2.0;
+/// Most shrinkage strength κ, what a skill gets when its contexts show no spread beyond binomial
+/// noise: a context with 200 invocations weighs its own rate half (at 5000 a demo lake's
+/// Place-Down contexts, supported or not, at any layer, were all predicted one rate).
 const KAPPA_MAX: f64 = 200.0;
 /// Strength of the skill level's pull toward the pooled rate of all skills.
 const KAPPA_ROOT: f64 = 2.0;
