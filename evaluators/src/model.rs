@@ -15,6 +15,17 @@ use std::collections::BTreeMap;
 /// `format` tag of an artifact.
 pub const FORMAT: &str = "skillbase.evaluators";
 
+/// Version of the context keys the models are keyed by (height bands, [`height_band`]): 1 had one
+/// `9+` band, 2 splits it into `9-12`, `13-16` and `17+`. An artifact of another version still
+/// loads, but its keys miss this build's lookups, which fall back to coarser levels; `retrain`
+/// refits it even when the lake has not changed.
+pub const CONTEXT_KEYS: u32 = 2;
+
+/// The context-key version of artifacts written before it was recorded.
+fn context_keys_v1() -> u32 {
+    1
+}
+
 /// Which failure model serves p_fail.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -69,6 +80,9 @@ pub struct Evaluators {
     pub version: u32,
     /// skillbase version that fitted it.
     pub code_version: String,
+    /// Version of the context keys it was fitted with ([`CONTEXT_KEYS`] when this build fitted it).
+    #[serde(default = "context_keys_v1")]
+    pub context_keys: u32,
     /// Data it saw.
     pub watermark: Watermark,
     /// Failure model.
@@ -221,6 +235,7 @@ impl Evaluators {
             format: FORMAT.into(),
             version: 0,
             code_version: code_version.into(),
+            context_keys: CONTEXT_KEYS,
             watermark: Watermark {
                 lake_version: train.lake_version,
                 fingerprint: train.fingerprint.clone(),

@@ -3,7 +3,7 @@
 //! serving one on the same held-out runs.
 
 use crate::data::{self, TrainingData};
-use crate::model::Evaluators;
+use crate::model::{Evaluators, CONTEXT_KEYS};
 use crate::registry::{Registry, RegistryError};
 use serde_json::json;
 use std::path::Path;
@@ -105,8 +105,18 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
     if let Some(&latest) = reg.versions()?.last() {
         let prev = reg.load(latest)?;
         if prev.watermark.fingerprint == data.fingerprint && !opts.force {
-            lines.push(format!("nothing new since v{latest} (same {} source files): no new version", data.runs.len()));
-            return Ok(RetrainReport { decision: Decision::NothingNew { latest }, candidate: None, lines });
+            if prev.context_keys == CONTEXT_KEYS {
+                lines.push(format!(
+                    "nothing new since v{latest} (same {} source files): no new version",
+                    data.runs.len()
+                ));
+                return Ok(RetrainReport { decision: Decision::NothingNew { latest }, candidate: None, lines });
+            }
+            lines.push(format!(
+                "refitting: v{latest} is keyed by context keys v{} and this build by v{CONTEXT_KEYS} (same {} source files)",
+                prev.context_keys,
+                data.runs.len()
+            ));
         }
     }
     let (train, holdout) = data.split(opts.holdout);

@@ -243,6 +243,30 @@ fn retrain_is_idempotent_and_a_worse_model_is_not_promoted() {
     assert!(err.to_string().contains("lock"), "{err}");
 }
 
+#[test]
+fn a_registry_of_older_context_keys_is_refitted_without_new_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let reg_dir = tmp.path().join("registry");
+    let rt = rt();
+    let opts = RetrainOptions::default();
+    let first = rt.block_on(retrain(lake(), &reg_dir, &opts)).unwrap();
+    assert_eq!(first.decision, Decision::Promoted { version: 1, previous: None });
+    // v1 as an earlier build wrote it: no `context_keys` field (its bands had one `9+`)
+    let path = reg_dir.join("v1/model.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(v["context_keys"], serde_json::json!(evaluators::model::CONTEXT_KEYS));
+    v.as_object_mut().unwrap().remove("context_keys");
+    std::fs::write(&path, serde_json::to_vec(&v).unwrap()).unwrap();
+    assert_eq!(evaluators::registry::load(&path).unwrap().context_keys, 1);
+    // the lake has not changed, yet the stale keys are refitted
+    let refit = rt.block_on(retrain(lake(), &reg_dir, &opts)).unwrap();
+    assert!(refit.lines.iter().any(|l| l.contains("context keys v1")), "{:?}", refit.lines);
+    assert!(matches!(refit.decision, Decision::Promoted { version: 2, .. }), "{:?}", refit.decision);
+    // and then nothing is new
+    let again = rt.block_on(retrain(lake(), &reg_dir, &opts)).unwrap();
+    assert_eq!(again.decision, Decision::NothingNew { latest: 2 });
+}
+
 fn pull(w: &WorldConfig, arm: &str, cluttered: bool, rng: &mut ChaCha8Rng) -> (bool, f64) {
     let mc = w.motion(arm, cluttered);
     let s2 = (1.0 + mc.cv * mc.cv).ln();

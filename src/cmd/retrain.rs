@@ -108,9 +108,21 @@ pub fn print_summary(c: &Evaluators) {
     }
 }
 
-/// Loads an evaluator artifact (a registry version directory, `current`, or a model.json).
+/// Loads an evaluator artifact (a registry version directory, `current`, or a model.json); warns
+/// when it was fitted with other context keys than this build looks up.
 pub fn load_evaluators(path: &Path) -> anyhow::Result<Evaluators> {
-    evaluators::registry::load(path).map_err(|e| anyhow::anyhow!("{e}"))
+    let e = evaluators::registry::load(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if e.context_keys != evaluators::model::CONTEXT_KEYS {
+        eprintln!(
+            "warning: {} (v{}) was fitted with context keys v{}, this build uses v{}: contexts it has no key \
+             for fall back to coarser estimates; run `skillbase retrain` to refit it",
+            path.display(),
+            e.version,
+            e.context_keys,
+            evaluators::model::CONTEXT_KEYS
+        );
+    }
+    Ok(e)
 }
 
 /// The executor's advisor backed by the evaluators' bandit and corrector.
