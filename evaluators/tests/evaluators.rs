@@ -201,14 +201,20 @@ fn the_recall_of_perception_checks_is_recovered_from_checked_runs() {
     assert_eq!(planner::CostModel::intervention_s(&none), 0.0);
 }
 
-#[test]
-fn retrain_is_idempotent_and_a_worse_model_is_not_promoted() {
+/// A fresh registry (in a temporary directory) whose first retrain from the shared lake promoted v1.
+fn first_retrain(rt: &tokio::runtime::Runtime) -> (tempfile::TempDir, PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
     let reg_dir = tmp.path().join("registry");
+    let first = rt.block_on(retrain(lake(), &reg_dir, &RetrainOptions::default())).unwrap();
+    assert_eq!(first.decision, Decision::Promoted { version: 1, previous: None });
+    (tmp, reg_dir)
+}
+
+#[test]
+fn retrain_is_idempotent_and_a_worse_model_is_not_promoted() {
     let rt = rt();
     let opts = RetrainOptions::default();
-    let first = rt.block_on(retrain(lake(), &reg_dir, &opts)).unwrap();
-    assert_eq!(first.decision, Decision::Promoted { version: 1, previous: None });
+    let (_tmp, reg_dir) = first_retrain(&rt);
     let reg = Registry::open(&reg_dir).unwrap();
     assert_eq!(reg.current_version(), Some(1));
     assert!(reg_dir.join("v1/model.json").exists() && reg_dir.join("v1/metrics.json").exists());
@@ -245,12 +251,9 @@ fn retrain_is_idempotent_and_a_worse_model_is_not_promoted() {
 
 #[test]
 fn a_registry_of_older_context_keys_is_refitted_without_new_data() {
-    let tmp = tempfile::tempdir().unwrap();
-    let reg_dir = tmp.path().join("registry");
     let rt = rt();
     let opts = RetrainOptions::default();
-    let first = rt.block_on(retrain(lake(), &reg_dir, &opts)).unwrap();
-    assert_eq!(first.decision, Decision::Promoted { version: 1, previous: None });
+    let (_tmp, reg_dir) = first_retrain(&rt);
     // v1 as an earlier build wrote it: no `context_keys` field (its bands had one `9+`)
     let path = reg_dir.join("v1/model.json");
     let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
