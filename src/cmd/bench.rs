@@ -111,7 +111,8 @@ pub struct BenchIngestArgs {
     /// Python with `mcap` and `pyarrow` for the baseline (skipped if it lacks them).
     #[arg(long, env = "SKILLBASE_PYTHON", default_value = "python3")]
     pub python: String,
-    /// Run the Python baseline on only the first N files (it is slow; MB/s are compared).
+    /// Run the Python baseline on only N files, spread evenly over the log set so they hold its
+    /// mix of designs (it is slow; MB/s are compared).
     #[arg(long)]
     pub python_files: Option<usize>,
     /// `ingest --buffer-rows` for (b): rows buffered before a write (less: lower peak RSS, more
@@ -408,11 +409,11 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         println!("(c) Python baseline skipped: {} lacks mcap/pyarrow (pip install mcap pyarrow; --python)", a.python);
         return Ok(ExitCode::SUCCESS);
     }
-    let subset = &files[..a.python_files.unwrap_or(files.len()).min(files.len())];
+    let subset = spread(&files, a.python_files.unwrap_or(files.len()));
     let out = a.dir.join("python");
     let _ = std::fs::remove_dir_all(&out);
     eprintln!("running the Python baseline on {} file(s)…", subset.len());
-    let o = std::process::Command::new(&a.python).arg(&script).arg(&out).args(subset).output()?;
+    let o = std::process::Command::new(&a.python).arg(&script).arg(&out).args(&subset).output()?;
     if !o.status.success() {
         anyhow::bail!("{}: {}", script.display(), String::from_utf8_lossy(&o.stderr));
     }
@@ -423,11 +424,33 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         v["messages"].as_u64().unwrap_or(0),
     );
     row(&format!("(c) Python baseline ({} files)", subset.len()), py_s, py_b, py_m, "-".into());
+    // (b) again on exactly the baseline's files: MB/s differ by design and run length, so the
+    // ratio that counts compares the same bytes
+    let sub_lake = a.dir.join("lake-python-files");
+    let _ = std::fs::remove_dir_all(&sub_lake);
+    let t = Instant::now();
+    let sub = rt.block_on(ingest::ingest(&sub_lake.display().to_string(), &subset, &opts, &|_| {}))?;
+    let sub_s = t.elapsed().as_secs_f64();
+    if let Some(r) = sub.iter().find(|r| !matches!(r.status, ingest::FileStatus::Ingested)) {
+        anyhow::bail!("a generated file did not ingest cleanly: {:?}", r.status);
+    }
+    row(&format!("(b) skillbase, same {} files", subset.len()), sub_s, py_b, py_m, "-".into());
     println!(
-        "skillbase ingest / Python baseline throughput: {:.1}x (target >= 10x)",
+        "skillbase ingest / Python baseline throughput: {:.1}x on the same files (target >= 10x); whole log set vs them: {:.1}x",
+        py_s / sub_s,
         (mb(total) / ing_s) / (mb(py_b) / py_s)
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `n` of `files` (all when `n` is not less), evenly spaced: the generated logs cycle through the
+/// designs but list sorted by name (design by design), so a prefix would hold one design only.
+fn spread(files: &[PathBuf], n: usize) -> Vec<PathBuf> {
+    let len = files.len();
+    if n >= len {
+        return files.to_vec();
+    }
+    (0..n).map(|i| files[i * len / n].clone()).collect()
 }
 
 /// Builds (or finds) the bench query lake: 12 simulated runs of the bundled designs, ingested,
