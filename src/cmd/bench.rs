@@ -426,15 +426,22 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
     row(&format!("(c) Python baseline ({} files)", subset.len()), py_s, py_b, py_m, "-".into());
     // (b) again on exactly the baseline's files: MB/s differ by design and run length, so the
     // ratio that counts compares the same bytes
+    // (a few seconds against the baseline's minute: the median of 3 fresh lakes, so one busy
+    // moment of a shared machine does not decide it)
     let sub_lake = a.dir.join("lake-python-files");
-    let _ = std::fs::remove_dir_all(&sub_lake);
-    let t = Instant::now();
-    let sub = rt.block_on(ingest::ingest(&sub_lake.display().to_string(), &subset, &opts, &|_| {}))?;
-    let sub_s = t.elapsed().as_secs_f64();
-    if let Some(r) = sub.iter().find(|r| !matches!(r.status, ingest::FileStatus::Ingested)) {
-        anyhow::bail!("a generated file did not ingest cleanly: {:?}", r.status);
+    let mut times = vec![];
+    for _ in 0..3 {
+        let _ = std::fs::remove_dir_all(&sub_lake);
+        let t = Instant::now();
+        let sub = rt.block_on(ingest::ingest(&sub_lake.display().to_string(), &subset, &opts, &|_| {}))?;
+        times.push(t.elapsed().as_secs_f64());
+        if let Some(r) = sub.iter().find(|r| !matches!(r.status, ingest::FileStatus::Ingested)) {
+            anyhow::bail!("a generated file did not ingest cleanly: {:?}", r.status);
+        }
     }
-    row(&format!("(b) skillbase, same {} files", subset.len()), sub_s, py_b, py_m, "-".into());
+    times.sort_by(f64::total_cmp);
+    let sub_s = times[1];
+    row(&format!("(b) same {} files, median of 3", subset.len()), sub_s, py_b, py_m, "-".into());
     println!(
         "skillbase ingest / Python baseline throughput: {:.1}x on the same files (target >= 10x); whole log set vs them: {:.1}x",
         py_s / sub_s,
