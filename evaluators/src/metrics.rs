@@ -37,3 +37,41 @@ pub fn score(p: &[f64], y: &[bool]) -> Scores {
     let ece = bins.iter().filter(|b| b.2 > 0).map(|b| (b.0 - b.1).abs()).sum::<f64>() / n as f64;
     Scores { n: n as u64, log_loss: ll / n as f64, brier: br / n as f64, ece }
 }
+
+/// One skill key's held-out calibration: how often it failed against what each model predicted
+/// on average. Pooled scores hide a sparse key predicted far off (a handful of handovers among
+/// thousands of picks and checks); this shows it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkillCalibration {
+    /// Skill key (`Transit/<policy>` for transits).
+    pub skill: String,
+    /// Held-out invocations.
+    pub n: u64,
+    /// Of them failed.
+    pub failures: u64,
+    /// Mean p_fail of the Beta-Binomial (+ wear).
+    pub beta_binomial: f64,
+    /// Mean p_fail of the logistic classifier (None when it could not be fitted).
+    pub logistic: Option<f64>,
+}
+
+/// Per skill key (sorted), the failures of `y` against the mean of `p_bb` and of `p_logistic`.
+pub fn per_skill(keys: &[String], y: &[bool], p_bb: &[f64], p_logistic: Option<&[f64]>) -> Vec<SkillCalibration> {
+    let mut by: std::collections::BTreeMap<&str, (u64, u64, f64, f64)> = Default::default();
+    for (k, key) in keys.iter().enumerate() {
+        let e = by.entry(key).or_default();
+        e.0 += 1;
+        e.1 += y[k] as u64;
+        e.2 += p_bb[k];
+        e.3 += p_logistic.map_or(0.0, |p| p[k]);
+    }
+    by.into_iter()
+        .map(|(skill, (n, failures, bb, lg))| SkillCalibration {
+            skill: skill.to_string(),
+            n,
+            failures,
+            beta_binomial: bb / n as f64,
+            logistic: p_logistic.map(|_| lg / n as f64),
+        })
+        .collect()
+}

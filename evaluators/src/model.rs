@@ -6,7 +6,7 @@ use crate::data::{Invocation, RunRow, TrainingData};
 use crate::durations::DurationModel;
 use crate::failure::{height_band, skill_key, FailureContext, FailureModel};
 use crate::kalman::CorrectorModel;
-use crate::metrics::{score, Scores};
+use crate::metrics::{per_skill, score, Scores, SkillCalibration};
 use crate::wear::WearModel;
 use planner::{CostModel, SkillContext, StaticCostModel};
 use serde::{Deserialize, Serialize};
@@ -69,6 +69,10 @@ pub struct Metrics {
     pub corrector_rmse_mm: f64,
     /// The same without correction (mm).
     pub uncorrected_rmse_mm: f64,
+    /// Per skill key, held-out failures against each model's mean prediction (empty in artifacts
+    /// fitted before it was recorded).
+    #[serde(default)]
+    pub per_skill: Vec<SkillCalibration>,
 }
 
 /// Every fitted evaluator.
@@ -270,6 +274,7 @@ impl Evaluators {
                 logged_predictions: score(&[], &[]),
                 corrector_rmse_mm: 0.0,
                 uncorrected_rmse_mm: 0.0,
+                per_skill: vec![],
             },
         };
         let y: Vec<bool> = holdout.invocations.iter().map(|i| i.failed).collect();
@@ -281,10 +286,11 @@ impl Evaluators {
             holdout.invocations.iter().filter_map(|i| i.predicted_p_fail.map(|p| (p, i.failed))).unzip();
         e.metrics.logged_predictions = score(&pl, &yl);
         e.metrics.beta_binomial = score(&p_bb, &y);
-        e.metrics.logistic = e.classifier.as_ref().map(|_| {
-            let p: Vec<f64> = holdout.invocations.iter().map(|i| e.p_logistic(&Query::of(i))).collect();
-            score(&p, &y)
-        });
+        let p_log: Option<Vec<f64>> =
+            e.classifier.as_ref().map(|_| holdout.invocations.iter().map(|i| e.p_logistic(&Query::of(i))).collect());
+        e.metrics.logistic = p_log.as_ref().map(|p| score(p, &y));
+        let keys: Vec<String> = holdout.invocations.iter().map(|i| skill_key(&i.skill, &i.policy)).collect();
+        e.metrics.per_skill = per_skill(&keys, &y, &p_bb, p_log.as_deref());
         let (rf, r0) = e.corrector.rmse(&holdout.offsets);
         e.metrics.corrector_rmse_mm = rf;
         e.metrics.uncorrected_rmse_mm = r0;

@@ -241,6 +241,21 @@ fn retrain_is_idempotent_and_a_worse_model_is_not_promoted() {
     assert_eq!(reg.current_version(), Some(1));
     // the same model again is "not worse": promoted
     let same = Evaluators::fit(&train, &holdout, 0.5, "test");
+    // the held-out calibration per skill key covers every held-out invocation once
+    let per = &same.metrics.per_skill;
+    assert_eq!(per.iter().map(|k| k.n).sum::<u64>(), holdout.invocations.len() as u64);
+    assert_eq!(
+        per.iter().map(|k| k.failures).sum::<u64>(),
+        holdout.invocations.iter().filter(|i| i.failed).count() as u64
+    );
+    assert!(per.iter().any(|k| k.skill == "Pick" && k.failures > 0), "{per:?}");
+    for k in per {
+        assert!(k.beta_binomial > 0.0 && k.beta_binomial < 1.0, "{k:?}");
+        assert_eq!(k.logistic.is_some(), same.classifier.is_some(), "{k:?}");
+    }
+    let metrics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(reg_dir.join("v1/metrics.json")).unwrap()).unwrap();
+    assert!(metrics["holdout"]["per_skill"].as_array().is_some_and(|a| !a.is_empty()), "{metrics}");
     let (d, _) = submit(&reg, same, &holdout).unwrap();
     assert_eq!(d, Decision::Promoted { version: 3, previous: Some(1) });
     // a second retrain while one holds the lock is refused
