@@ -424,10 +424,9 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         v["messages"].as_u64().unwrap_or(0),
     );
     row(&format!("(c) Python baseline ({} files)", subset.len()), py_s, py_b, py_m, "-".into());
-    // (b) again on exactly the baseline's files: MB/s differ by design and run length, so the
-    // ratio that counts compares the same bytes
-    // (a few seconds against the baseline's minute: the median of 3 fresh lakes, so one busy
-    // moment of a shared machine does not decide it)
+    // (b) again on exactly the baseline's files, as MB/s differ by design and run length; it takes
+    // seconds against the baseline's minute, so the median of 3 fresh lakes counts, not one busy
+    // moment of a shared machine
     let sub_lake = a.dir.join("lake-python-files");
     let mut times = vec![];
     for _ in 0..3 {
