@@ -55,6 +55,13 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     for row in ["tower      before", "tower      after1", "hanger     before", "hanger     after1"] {
         assert!(t.contains(row), "missing Table I row {row:?}: {t}");
     }
+    // beside each round's measured success, its plan's own prediction (every step placed)
+    assert!(t.lines().any(|l| l.starts_with("design") && l.contains("success  planned")), "{t}");
+    for row in t.lines().filter(|l| l.starts_with("tower ") && l.contains("evaluators/")) {
+        let cells: Vec<&str> = row.split_whitespace().collect();
+        let planned: f64 = cells[4].trim_end_matches('%').parse().unwrap_or_else(|_| panic!("planned in {row:?}"));
+        assert!((0.0..=100.0).contains(&planned), "{row}");
+    }
     assert!(t.contains("round 0: retrain: promoted v1 to current"), "{t}");
     assert!(t.contains("evaluators/v1"), "the improved round plans with v1: {t}");
     assert!(t.contains("per-skill failure probability: estimate"), "{t}");

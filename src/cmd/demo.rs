@@ -71,6 +71,8 @@ pub struct DemoArgs {
 struct RoundStats {
     runs: u32,
     successes: u32,
+    /// The plan's own success prediction ([`planned_success`]).
+    planned: Option<f64>,
     survival: f64,
     makespan_tpg: f64,
     makespan_seq: f64,
@@ -213,7 +215,13 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 &dir,
                 &bar,
             )?;
-            let mut s = RoundStats { checks, check_overhead, evaluator: plan.cost_model.clone(), ..Default::default() };
+            let mut s = RoundStats {
+                checks,
+                check_overhead,
+                planned: planned_success(&plan.steps),
+                evaluator: plan.cost_model.clone(),
+                ..Default::default()
+            };
             for (r, seq_makespan, path) in &results {
                 s.runs += 1;
                 s.successes += (r.outcome == schema::log::Outcome::Success) as u32;
@@ -339,6 +347,17 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The success probability a plan predicts for its runs: every step ends placed, Π (1 −
+/// `p_unplaced`) over its steps (None when a step lacks the prediction).
+fn planned_success(steps: &[schema::plan::PlanStep]) -> Option<f64> {
+    steps.iter().map(|s| s.p_unplaced.map(|p| 1.0 - p.clamp(0.0, 1.0))).product()
+}
+
+/// The planned success of a round as a table cell ("–" without one).
+fn planned_cell(s: &RoundStats) -> String {
+    s.planned.map(|p| format!("{:.0}%", 100.0 * p)).unwrap_or_else(|| "–".into())
+}
+
 /// A simulated run: its result, the sequential makespan of the same run, its log file.
 type SimulatedRun = (RunResult, f64, PathBuf);
 
@@ -411,11 +430,12 @@ fn simulate_round(
 fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
     println!("\nTable I analog (simulated dual-arm cell; before = static cost model, after = fitted evaluators)");
     println!(
-        "{:<10} {:<7} {:>5} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>8} {:>11} {:>9}  cost model",
+        "{:<10} {:<7} {:>5} {:>8} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>8} {:>11} {:>9}  cost model",
         "design",
         "round",
         "runs",
         "success",
+        "planned",
         "survival",
         "seq s",
         "TPG s",
@@ -428,11 +448,12 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
     for (d, rounds) in designs.iter().zip(stats) {
         for (r, s) in rounds.iter().enumerate() {
             println!(
-                "{:<10} {:<7} {:>5} {:>7.0}% {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>8} {:>6} / {:<4} {:>9}  {}",
+                "{:<10} {:<7} {:>5} {:>7.0}% {:>8} {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>8} {:>6} / {:<4} {:>9}  {}",
                 d.name,
                 if r == 0 { "before".to_string() } else { format!("after{r}") },
                 s.runs,
                 100.0 * f64::from(s.successes) / f64::from(s.runs.max(1)),
+                planned_cell(s),
                 s.survival,
                 s.makespan_seq,
                 s.makespan_tpg,
@@ -603,11 +624,12 @@ fn report_html(
     for (d, s) in designs.iter().zip(stats) {
         for (r, st) in s.iter().enumerate() {
             rows += &format!(
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{}</td><td>{} / {}</td><td>{} / {} / {}</td></tr>",
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{}</td><td>{} / {}</td><td>{} / {} / {}</td></tr>",
                 d.name,
                 if r == 0 { "before".into() } else { format!("after {r}") },
                 st.runs,
                 100.0 * f64::from(st.successes) / f64::from(st.runs.max(1)),
+                planned_cell(st),
                 st.survival,
                 st.makespan_seq,
                 st.makespan_tpg,
@@ -633,7 +655,7 @@ fn report_html(
          <h1>skillbase closed-loop demo</h1>\
          <h2>Success rate per round</h2>{svg1}\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
-         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th></tr>{rows}</table>\
+         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>planned</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th></tr>{rows}</table>\
          <p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
          <h2>Transit algorithm regret</h2><ul>{reg}</ul></body></html>"
     )
