@@ -473,7 +473,6 @@ impl<'a> Problem<'a> {
                     let Some((qa, qp)) = &pick_q[picker][b.id] else { continue };
                     any_brick = true;
                     let g = draft(
-                        &design.name,
                         graph,
                         meta,
                         cost,
@@ -530,7 +529,6 @@ fn to_m(t: &schema::lego::Transform) -> Matrix4<f64> {
 /// Drafts the actions of one grounding by walking the meta skill's steps.
 #[allow(clippy::too_many_arguments)]
 fn draft(
-    design: &str,
     graph: &SkillGraph,
     meta: &MetaSkill,
     cost: &dyn CostModel,
@@ -624,7 +622,6 @@ fn draft(
         let zone_goal = |g: &str| g.starts_with("place") || g.starts_with("support");
         let near = zone_goal(&goal) || actions.last().is_some_and(|p: &ActionDraft| zone_goal(&p.goal));
         let ctx = SkillContext {
-            design,
             skill: &st.skill,
             meta_skill: &meta.name,
             robot: &arms[arm].name,
