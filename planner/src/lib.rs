@@ -26,6 +26,7 @@ use schema::cell::Cell;
 use schema::design::Design;
 use schema::graph::SkillGraph;
 use schema::plan::Plan;
+use std::collections::BTreeSet;
 
 /// Planner settings.
 #[derive(Debug, Clone, Default)]
@@ -112,6 +113,23 @@ pub fn plan(
         }
     }
     let limit = opts.verify_budget.map(|budget| makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9);
+    // every check the budget may choose from: those a plan without skips holds, those that are
+    // left out as harmful only while a structure check closes their step, and every look
+    let candidates: BTreeSet<(u32, usize)> = match (&verify, limit) {
+        (Some(v), Some(_)) => {
+            let mut all = assemble::Verify { skip: BTreeSet::new(), ..v.clone() };
+            let mut keys: BTreeSet<(u32, usize)> = build(Some(&all)).1.iter().map(|c| c.key).collect();
+            all.skip = problem.steps.iter().map(|s| (s.index, assemble::STRUCTURE_KEY)).collect();
+            keys.extend(build(Some(&all)).1.iter().map(|c| c.key));
+            for s in &problem.steps {
+                keys.extend(
+                    (0..v.looks.clamp(1, assemble::MAX_LOOKS)).map(|n| (s.index, assemble::STRUCTURE_KEY - n as usize)),
+                );
+            }
+            keys
+        }
+        _ => BTreeSet::new(),
+    };
     if let (Some(v), Some(limit)) = (verify.as_mut(), limit) {
         // Dropping a step's per-action checks raises what its structure check is worth, so a
         // structure check can appear while the plan is cut to the budget: repeat with the checks
@@ -122,6 +140,21 @@ pub fn plan(
         // a step whose structure check the budget took has lost what made its per-action
         // checks redundant: give skipped checks that are now worth something back if they fit
         refill(&build, v, &mut plan, checks, limit, &later);
+        // the cut is greedy, and a check's value depends on the others (a structure check makes
+        // its step's per-action checks redundant and finds earlier steps' defects): search its
+        // neighbourhood, and that of the plan without checks, for the selection the cost model
+        // expects to succeed most often, and keep the better of the two
+        let mut builds = 0;
+        improve(&build, v, &mut plan, &candidates, limit, &mut builds);
+        let mut w = assemble::Verify { skip: v.skip.union(&candidates).copied().collect(), ..v.clone() };
+        let mut from_none = build(Some(&w)).0;
+        improve(&build, &mut w, &mut from_none, &candidates, limit, &mut builds);
+        let key = |p: &Plan| (p.planned_success().unwrap_or(0.0), -makespan(p));
+        if key(&from_none).0 > key(&plan).0 + 1e-9
+            || (key(&from_none).0 > key(&plan).0 - 1e-12 && key(&from_none).1 > key(&plan).1 + 1e-6)
+        {
+            plan = from_none;
+        }
     }
     Ok((
         plan,
@@ -231,6 +264,83 @@ fn refill(
         v.skip.remove(&key);
         *plan = candidate;
         checks = held;
+    }
+}
+
+/// Most plans [`improve`] builds (it stops at a local optimum long before on the bundled and
+/// AIDF designs; this bounds its time on a design with hundreds of candidate checks).
+const MAX_IMPROVE_BUILDS: usize = 3000;
+
+/// Local search over the check selection under the makespan `limit`: from `plan` (built with
+/// `v`), repeatedly take the best move among `candidates` (check keys) that raises the plan's
+/// [`Plan::planned_success`] (Π (1 − p_unplaced), the cost model's probability that every step
+/// ends placed: it counts what each check catches, the aborts its false alarms add and the
+/// collapses before a later structure check finds a defect) and still fits: adding or dropping
+/// one check, or, where no such move is left, swapping a held check for one that improves the
+/// plan but does not fit on its own. Ends at a selection no such move improves.
+fn improve(
+    build: &dyn Fn(Option<&assemble::Verify>) -> Built,
+    v: &mut assemble::Verify,
+    plan: &mut Plan,
+    candidates: &BTreeSet<(u32, usize)>,
+    limit: f64,
+    builds: &mut usize,
+) {
+    let score = |p: &Plan| p.planned_success().unwrap_or(0.0);
+    // one key per check: a candidate the plan does not hold is skipped, so that adding a step's
+    // first look does not bring back further looks or per-action checks nobody chose
+    let pin = |v: &mut assemble::Verify, held: &[assemble::CheckInfo]| {
+        v.skip.extend(candidates.iter().filter(|k| !held.iter().any(|c| c.key == **k)));
+    };
+    let (_, held) = build(Some(v));
+    pin(v, &held);
+    loop {
+        let (now, now_ms) = (score(plan), makespan(plan));
+        let mut best: Option<(f64, f64, assemble::Verify, Built)> = None;
+        // keeps `w`'s plan if it fits and beats the plan now and the best move so far
+        let keep = |w: assemble::Verify, built: Built, best: &mut Option<(f64, f64, assemble::Verify, Built)>| {
+            let (s, ms) = (score(&built.0), makespan(&built.0));
+            let better = s > now + 1e-9 || (s > now - 1e-12 && ms < now_ms - 1e-6);
+            if ms <= limit && better && best.as_ref().is_none_or(|b| s > b.0 + 1e-12 || (s > b.0 - 1e-12 && ms < b.1)) {
+                *best = Some((s, ms, w, built));
+            }
+            s > now + 1e-9 && ms > limit
+        };
+        let mut too_long = vec![];
+        for &k in candidates {
+            if *builds >= MAX_IMPROVE_BUILDS {
+                return;
+            }
+            let mut w = v.clone();
+            if !w.skip.remove(&k) {
+                w.skip.insert(k);
+            }
+            let built = build(Some(&w));
+            *builds += 1;
+            if keep(w, built, &mut best) {
+                too_long.push(k);
+            }
+        }
+        if best.is_none() {
+            let held: Vec<(u32, usize)> = candidates.iter().filter(|k| !v.skip.contains(k)).copied().collect();
+            for &a in &too_long {
+                for &d in &held {
+                    if *builds >= MAX_IMPROVE_BUILDS {
+                        return;
+                    }
+                    let mut w = v.clone();
+                    w.skip.remove(&a);
+                    w.skip.insert(d);
+                    let built = build(Some(&w));
+                    *builds += 1;
+                    keep(w, built, &mut best);
+                }
+            }
+        }
+        let Some((_, _, mut w, (candidate, held))) = best else { return };
+        pin(&mut w, &held);
+        *v = w;
+        *plan = candidate;
     }
 }
 

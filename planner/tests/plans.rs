@@ -759,3 +759,134 @@ fn a_second_structure_look_goes_where_what_the_first_misses_would_lose_the_run()
     let want = 5.0 * 0.02 * (1.0 - u);
     assert!((look(&paused) - look(&one) - want).abs() < 1e-3, "{} vs {} + {want}", look(&paused), look(&one));
 }
+
+/// A cell like the simulated one a few dozen runs into a round: worn bricks make picks risky,
+/// though their force check notices most failures; places fail unnoticed; checks raise false
+/// alarms, a structure check's alarm pauses the cell, and a defect may bring the structure down
+/// by a step's end.
+struct WornCell;
+
+impl planner::CostModel for WornCell {
+    fn name(&self) -> String {
+        "worn-cell/test".into()
+    }
+    fn duration_s(&self, ctx: &planner::SkillContext) -> f64 {
+        StaticCostModel::default().duration_s(ctx)
+    }
+    fn p_fail(&self, ctx: &planner::SkillContext) -> f64 {
+        match ctx.skill {
+            "Pick" => 0.1,
+            "Place-Down" => 0.045,
+            "Transit" => 0.02,
+            _ => 0.001,
+        }
+    }
+    fn p_undetected(&self, ctx: &planner::SkillContext) -> f64 {
+        match ctx.skill {
+            "Pick" => 0.03,
+            "Transit" => 0.0,
+            _ => self.p_fail(ctx),
+        }
+    }
+    fn false_alarm(&self, _check: &str) -> f64 {
+        0.05
+    }
+    fn max_attempts(&self) -> Option<u32> {
+        Some(3)
+    }
+    fn collapse_per_step(&self) -> f64 {
+        0.35
+    }
+    fn intervention_s(&self) -> f64 {
+        30.0
+    }
+    fn structure_false_alarm(&self) -> f64 {
+        0.02
+    }
+}
+
+#[test]
+fn a_budget_keeps_the_checks_that_make_the_plan_likeliest_to_succeed() {
+    use planner::assemble::{self, Verify, STRUCTURE_KEY};
+    use schema::plan::STRUCTURE_CHECK;
+    use std::collections::BTreeSet;
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let ms = |p: &Plan| p.tpg.as_ref().unwrap().makespan_s;
+    let o = |looks: u32, budget: f64| PlannerOptions {
+        verify_threshold: Some(0.002),
+        verify_budget: Some(budget),
+        structure_looks: looks,
+        ..Default::default()
+    };
+    let (bare, _) = plan(&g, &cell, &d, &WornCell, &PlannerOptions::default()).unwrap();
+    // the same selection problem built by hand: any set of checks, with its plan's TPG
+    let problem = planner::problem::Problem::new(&g, &cell, &d, &WornCell).unwrap();
+    let result = planner::search::search(&problem, &Default::default()).unwrap();
+    let build = |skip: BTreeSet<(u32, usize)>, looks: u32| {
+        let v = Verify { threshold: 0.002, skip, looks };
+        let (mut p, _) = assemble::assemble(&problem, &result, &WornCell, 10.0, Some(&v), false);
+        p.tpg = Some(planner::tpg::build(&p, &g, &cell.library));
+        p
+    };
+    // a plan's checks as keys: a per-action check carries its action's index in the meta skill,
+    // a step's n-th structure look is STRUCTURE_KEY − n
+    let held = |p: &Plan| -> BTreeSet<(u32, usize)> {
+        let mut keys = BTreeSet::new();
+        for s in &p.steps {
+            let mut look = 0;
+            for a in s.actions.iter().map(|&a| &p.actions[a]).filter(|a| a.inserted) {
+                if a.skill == STRUCTURE_CHECK {
+                    keys.insert((s.step_index, STRUCTURE_KEY - look));
+                    look += 1;
+                } else {
+                    keys.insert((s.step_index, a.index_in_meta));
+                }
+            }
+        }
+        keys
+    };
+    let mut success = vec![];
+    for looks in [1, 2] {
+        // every check a plan could hold: each step's looks and the per-action checks of a plan
+        // without structure checks (where they are worth most)
+        let open: BTreeSet<_> = bare.steps.iter().map(|s| (s.step_index, STRUCTURE_KEY)).collect();
+        let mut every = held(&build(open, looks));
+        for s in &bare.steps {
+            every.extend((0..looks as usize).map(|n| (s.step_index, STRUCTURE_KEY - n)));
+        }
+        let mut row = vec![];
+        for budget in [0.05, 0.1, 0.15, 0.2] {
+            let (capped, _) = plan(&g, &cell, &d, &WornCell, &o(looks, budget)).unwrap();
+            let limit = ms(&bare) * (1.0 + budget) + 1e-9;
+            assert!(ms(&capped) <= limit, "looks {looks}, budget {budget}: {} vs {}", ms(&capped), ms(&bare));
+            let now = capped.planned_success().unwrap();
+            // rebuilt with all other checks left out, it is the same plan
+            let mine = held(&capped);
+            let skip: BTreeSet<_> = every.difference(&mine).copied().collect();
+            let again = build(skip.clone(), looks);
+            assert_eq!(held(&again), mine, "looks {looks}, budget {budget}");
+            assert!((again.planned_success().unwrap() - now).abs() < 1e-12);
+            // no single check added or dropped that still fits makes it likelier to succeed
+            for k in &every {
+                let mut s = skip.clone();
+                if !s.remove(k) {
+                    s.insert(*k);
+                }
+                let p = build(s, looks);
+                assert!(
+                    ms(&p) > limit || p.planned_success().unwrap() <= now + 1e-9,
+                    "looks {looks}, budget {budget}: toggling {k:?} gives {} over {now}",
+                    p.planned_success().unwrap()
+                );
+            }
+            row.push(now);
+        }
+        assert!(row.windows(2).all(|w| w[1] >= w[0] - 1e-9), "looks {looks}: more budget, no less success {row:?}");
+        success.push(row);
+    }
+    // allowing a second look is one choice more, not a worse plan
+    for (b, (one, two)) in [0.05, 0.1, 0.15, 0.2].iter().zip(success[0].iter().zip(&success[1])) {
+        assert!(two >= &(one - 1e-9), "budget {b}: {two} with two looks vs {one} with one");
+    }
+}

@@ -262,4 +262,10 @@ impl Plan {
     pub fn sequential_s(&self) -> f64 {
         self.actions.iter().map(|a| a.expected_duration_s).sum()
     }
+
+    /// The plan's own success prediction: the product of its steps' 1 − `p_unplaced` (None when
+    /// a step lacks the prediction).
+    pub fn planned_success(&self) -> Option<f64> {
+        self.steps.iter().map(|s| s.p_unplaced.map(|p| 1.0 - p.clamp(0.0, 1.0))).product()
+    }
 }

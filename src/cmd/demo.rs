@@ -71,7 +71,7 @@ pub struct DemoArgs {
 struct RoundStats {
     runs: u32,
     successes: u32,
-    /// The plan's own success prediction ([`planned_success`]).
+    /// The plan's own success prediction ([`schema::plan::Plan::planned_success`]).
     planned: Option<f64>,
     survival: f64,
     makespan_tpg: f64,
@@ -218,7 +218,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             let mut s = RoundStats {
                 checks,
                 check_overhead,
-                planned: planned_success(&plan.steps),
+                planned: plan.planned_success(),
                 evaluator: plan.cost_model.clone(),
                 ..Default::default()
             };
@@ -345,12 +345,6 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         registry.display()
     );
     Ok(ExitCode::SUCCESS)
-}
-
-/// The success probability a plan predicts for its runs: every step ends placed, Π (1 −
-/// `p_unplaced`) over its steps (None when a step lacks the prediction).
-fn planned_success(steps: &[schema::plan::PlanStep]) -> Option<f64> {
-    steps.iter().map(|s| s.p_unplaced.map(|p| 1.0 - p.clamp(0.0, 1.0))).product()
 }
 
 /// The planned success of a round as a table cell ("–" without one).
