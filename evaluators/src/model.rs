@@ -15,11 +15,12 @@ use std::collections::BTreeMap;
 /// `format` tag of an artifact.
 pub const FORMAT: &str = "skillbase.evaluators";
 
-/// Version of the context keys the models are keyed by (height bands, [`height_band`]): 1 had one
-/// `9+` band, 2 splits it into `9-12`, `13-16` and `17+`. An artifact of another version still
+/// Version of the context keys the models are keyed by (height bands, [`height_band`]; brick
+/// instances, [`WearModel::key`]): 1 had one `9+` band, 2 splits it into `9-12`, `13-16` and
+/// `17+`, 3 keys brick wear by design and brick instead of the brick's name alone. An artifact of another version still
 /// loads, but its keys miss this build's lookups, which fall back to coarser levels; `retrain`
 /// refits it even when the lake has not changed.
-pub const CONTEXT_KEYS: u32 = 2;
+pub const CONTEXT_KEYS: u32 = 3;
 
 /// The context-key version of artifacts written before it was recorded.
 fn context_keys_v1() -> u32 {
@@ -154,6 +155,8 @@ pub struct Evaluators {
 /// A failure prediction request.
 #[derive(Debug, Clone)]
 pub struct Query<'a> {
+    /// Design (brick instances are named per design).
+    pub design: &'a str,
     /// Atomic skill.
     pub skill: &'a str,
     /// Policy (algorithm).
@@ -180,6 +183,7 @@ impl<'a> Query<'a> {
     /// The request of a logged invocation.
     pub fn of(i: &'a Invocation) -> Query<'a> {
         Query {
+            design: &i.design,
             skill: &i.skill,
             policy: &i.policy,
             robot: &i.robot,
@@ -315,8 +319,8 @@ impl Evaluators {
         });
         let mut p = est.p;
         if q.skill == "Pick" && !q.inserted {
-            let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.brick));
-            p += self.wear.pick_p_at(q.brick, uses) - self.wear.mean_pick_p();
+            let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.design, q.brick));
+            p += self.wear.pick_p_at(q.design, q.brick, uses) - self.wear.mean_pick_p();
         }
         p.clamp(1e-4, 0.95)
     }
@@ -325,7 +329,7 @@ impl Evaluators {
     pub fn p_logistic(&self, q: &Query) -> f64 {
         let Some(c) = &self.classifier else { return self.p_beta_binomial(q) };
         let key = skill_key(q.skill, q.policy);
-        let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.brick));
+        let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.design, q.brick));
         c.p_fail(&Features {
             skill: &key,
             robot: q.robot,
@@ -420,6 +424,7 @@ impl Evaluators {
 
     fn query<'a>(&self, ctx: &'a SkillContext, policy: &'a str) -> Query<'a> {
         Query {
+            design: ctx.design,
             skill: ctx.skill,
             policy,
             robot: ctx.robot,
@@ -437,6 +442,7 @@ impl Evaluators {
 /// The static model's view of a logged invocation.
 fn static_ctx(i: &Invocation) -> SkillContext<'_> {
     SkillContext {
+        design: &i.design,
         skill: &i.skill,
         meta_skill: &i.meta_skill,
         robot: &i.robot,

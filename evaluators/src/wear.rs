@@ -1,6 +1,8 @@
 //! Brick wear: pick failures as a linear trend in the brick's use count (the type level, shared by
 //! every instance), plus each instance's residual shrunk toward zero by its number of picks (so a
 //! brick that fails more than its use count explains is marked worn, and a brick seen twice is not).
+//! A brick instance is named within its design's environment (two designs' `b3_1` are two bricks
+//! with their own use counts), so instances are keyed by design and name ([`WearModel::key`]).
 
 use crate::data::Invocation;
 use serde::{Deserialize, Serialize};
@@ -31,7 +33,7 @@ pub struct WearModel {
     pub per_use: f64,
     /// Mean use count over the logged picks.
     pub mean_uses: f64,
-    /// Instances by name.
+    /// Instances by [`WearModel::key`] (`design/brick`).
     pub bricks: BTreeMap<String, BrickWear>,
 }
 
@@ -52,7 +54,7 @@ impl WearModel {
         let mut bricks: BTreeMap<String, (u64, u64, i64, f64)> = BTreeMap::new();
         for i in &picks {
             let Some(b) = &i.brick else { continue };
-            let e = bricks.entry(b.clone()).or_insert((0, 0, 0, 0.0));
+            let e = bricks.entry(WearModel::key(&i.design, b)).or_insert((0, 0, 0, 0.0));
             e.0 += 1;
             e.1 += i.failed as u64;
             e.2 = e.2.max(i.brick_uses);
@@ -67,24 +69,36 @@ impl WearModel {
         WearModel { base, per_use, mean_uses: mx, bricks }
     }
 
-    /// Pick failure probability of `brick` at its next use (the trend at its use count after the
-    /// last logged one, plus its shrunk residual); the trend at the mean use count if unknown.
-    pub fn pick_p(&self, brick: Option<&str>) -> f64 {
-        match brick.and_then(|b| self.bricks.get(station_base(b))) {
+    /// The key of brick instance `brick` of `design` (a station's bricks, `station#serial`, share
+    /// the station's entry).
+    pub fn key(design: &str, brick: &str) -> String {
+        format!("{design}/{}", station_base(brick))
+    }
+
+    fn get(&self, design: &str, brick: Option<&str>) -> Option<&BrickWear> {
+        brick.and_then(|b| self.bricks.get(&WearModel::key(design, b)))
+    }
+
+    /// Pick failure probability of `brick` of `design` at its next use (the trend at its use count
+    /// after the last logged one, plus its shrunk residual); the trend at the mean use count if
+    /// unknown.
+    pub fn pick_p(&self, design: &str, brick: Option<&str>) -> f64 {
+        match self.get(design, brick) {
             Some(w) => (self.base + self.per_use * (w.last_uses + 1) as f64 + w.residual).clamp(0.0, 0.95),
             None => (self.base + self.per_use * self.mean_uses).clamp(0.0, 0.95),
         }
     }
 
-    /// Pick failure probability of `brick` at `uses` previous uses (trend plus its residual).
-    pub fn pick_p_at(&self, brick: Option<&str>, uses: f64) -> f64 {
-        let resid = brick.and_then(|b| self.bricks.get(station_base(b))).map(|w| w.residual).unwrap_or(0.0);
+    /// Pick failure probability of `brick` of `design` at `uses` previous uses (trend plus its
+    /// residual).
+    pub fn pick_p_at(&self, design: &str, brick: Option<&str>, uses: f64) -> f64 {
+        let resid = self.get(design, brick).map(|w| w.residual).unwrap_or(0.0);
         (self.base + self.per_use * uses + resid).clamp(0.0, 0.95)
     }
 
-    /// The use count the next pick of `brick` will have (the mean if unknown).
-    pub fn next_uses(&self, brick: Option<&str>) -> f64 {
-        brick.and_then(|b| self.bricks.get(station_base(b))).map(|w| (w.last_uses + 1) as f64).unwrap_or(self.mean_uses)
+    /// The use count the next pick of `brick` of `design` will have (the mean if unknown).
+    pub fn next_uses(&self, design: &str, brick: Option<&str>) -> f64 {
+        self.get(design, brick).map(|w| (w.last_uses + 1) as f64).unwrap_or(self.mean_uses)
     }
 
     /// The pick failure probability at the mean logged use count (what the hierarchy averages over).
@@ -92,10 +106,11 @@ impl WearModel {
         (self.base + self.per_use * self.mean_uses).clamp(0.0, 0.95)
     }
 
-    /// Bricks ranked by predicted pick failure, most worn first: (brick, p, picks, failures).
+    /// Bricks ranked by predicted pick failure, most worn first: (`design/brick`, p, picks,
+    /// failures).
     pub fn ranking(&self) -> Vec<(String, f64, u64, u64)> {
-        let mut v: Vec<_> =
-            self.bricks.iter().map(|(b, w)| (b.clone(), self.pick_p(Some(b)), w.picks, w.failures)).collect();
+        let p = |w: &BrickWear| (self.base + self.per_use * (w.last_uses + 1) as f64 + w.residual).clamp(0.0, 0.95);
+        let mut v: Vec<_> = self.bricks.iter().map(|(b, w)| (b.clone(), p(w), w.picks, w.failures)).collect();
         v.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         v
     }
@@ -104,4 +119,39 @@ impl WearModel {
 /// Station bricks are named `station#serial`; a station's bricks share its wear entry.
 fn station_base(b: &str) -> &str {
     b.split('#').next().unwrap_or(b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pick(design: &str, brick: &str, uses: i64, failed: bool) -> Invocation {
+        Invocation {
+            design: design.into(),
+            skill: "Pick".into(),
+            brick: Some(brick.into()),
+            brick_uses: uses,
+            failed,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn two_designs_bricks_of_one_name_are_two_bricks() {
+        // faucet's b3_1 is far into its life, fish's b3_1 nearly new; fish's b3_1 also fails
+        let mut invs: Vec<Invocation> = (0..40).map(|k| pick("faucet", "b3_1", 60 + k, k % 10 == 0)).collect();
+        invs.extend((0..40).map(|k| pick("fish", "b3_1", 2 + k / 4, k % 3 == 0)));
+        invs.extend((0..40).map(|k| pick("fish", "b2_1", 2 + k / 4, false)));
+        let w = WearModel::fit(&invs);
+        assert_eq!(w.next_uses("faucet", Some("b3_1")), 100.0);
+        assert_eq!(w.next_uses("fish", Some("b3_1")), 12.0);
+        assert_eq!(w.next_uses("tower", Some("b3_1")), w.mean_uses, "an unseen design's brick is not fish's");
+        assert_eq!(w.bricks[&WearModel::key("fish", "b3_1")].failures, 14);
+        assert_eq!(w.bricks[&WearModel::key("faucet", "b3_1")].failures, 4);
+        assert!(
+            w.pick_p_at("fish", Some("b3_1"), 12.0) > w.pick_p_at("fish", Some("b2_1"), 12.0) + 0.1,
+            "fish's b3_1 fails more than its use count explains"
+        );
+        assert_eq!(WearModel::key("fish", "station_2x4#3"), WearModel::key("fish", "station_2x4#7"));
+    }
 }

@@ -115,7 +115,7 @@ fn per_skill_estimates_are_within_0_03_of_the_hidden_truth_after_200_runs() {
         assert!((p - t).abs() <= 0.03, "{k}: estimate {p:.4} vs truth {t:.4}");
     }
     // and the contexts that matter most: worn bricks and risky transits come out riskier
-    let pick = |uses: f64| e.wear.pick_p_at(None, uses);
+    let pick = |uses: f64| e.wear.pick_p_at("", None, uses);
     assert!(pick(20.0) > pick(0.0) + 0.04, "wear trend: {:?} per use", e.wear.per_use);
     assert!((e.wear.per_use - w.failure.pick.per_use).abs() < 0.003, "per-use slope {}", e.wear.per_use);
 }
@@ -398,12 +398,11 @@ fn the_planner_moves_off_a_worn_brick_when_an_alternative_exists() {
     let p_before =
         first.actions.iter().find(|a| a.skill == "Pick" && a.brick.as_deref() == Some(&worn)).unwrap().p_fail;
     // the lake says this brick fails far more than its use count explains
-    let w = e.wear.bricks.entry(worn.clone()).or_insert(evaluators::wear::BrickWear {
-        picks: 0,
-        failures: 0,
-        last_uses: 0,
-        residual: 0.0,
-    });
+    let w = e
+        .wear
+        .bricks
+        .entry(evaluators::wear::WearModel::key(&d.name, &worn))
+        .or_insert(evaluators::wear::BrickWear { picks: 0, failures: 0, last_uses: 0, residual: 0.0 });
     w.residual = 0.3;
     let second = planner::plan(&graph, &cell, &d, &e, &opts).unwrap().0;
     assert_ne!(second.steps[0].brick, worn, "the planner keeps the worn brick {worn}");

@@ -196,6 +196,7 @@ pub(crate) fn found_later(collapse: f64, later: impl IntoIterator<Item = Option<
 /// The context of a check-related action of a step: (skill, robot, policy, goal) and whether it
 /// is near the structure.
 fn step_ctx<'a>(
+    design: &'a str,
     info: &crate::problem::StepInfo,
     g: &'a crate::problem::Grounding,
     brick: &'a str,
@@ -203,6 +204,7 @@ fn step_ctx<'a>(
     near_structure: bool,
 ) -> SkillContext<'a> {
     SkillContext {
+        design,
         skill,
         meta_skill: &g.meta,
         robot,
@@ -348,7 +350,8 @@ pub fn assemble(
                 ids.push(id);
                 p_ok *= 1.0 - a.p_fail;
                 dur += a.duration_s;
-                let actx = step_ctx(info, g, &brick, (&a.skill, &robot, &a.policy, &a.goal), a.near_structure);
+                let actx =
+                    step_ctx(&p.design.name, info, g, &brick, (&a.skill, &robot, &a.policy, &a.goal), a.near_structure);
                 let (pf_a, p_und) = (cost.p_fail(&actx), cost.p_undetected(&actx));
                 let mut checked_by = None;
                 if let (Some(v), Some(check)) = (verify, check_for(&a.skill)) {
@@ -416,7 +419,14 @@ pub fn assemble(
                 let recall = cost.check_recall(STRUCTURE_CHECK).clamp(0.0, 1.0);
                 let policy = skill.default_policy().map(|x| x.id.clone()).unwrap_or_default();
                 let robot = p.arms[last.arm].name.clone();
-                let ctx = step_ctx(info, g, &brick, (STRUCTURE_CHECK, &robot, &policy, "inspect"), last.near_structure);
+                let ctx = step_ctx(
+                    &p.design.name,
+                    info,
+                    g,
+                    &brick,
+                    (STRUCTURE_CHECK, &robot, &policy, "inspect"),
+                    last.near_structure,
+                );
                 let (look_s, pf, nominal) =
                     (cost.duration_s(&ctx), cost.p_fail(&ctx), crate::cost::nominal_duration_s(&ctx));
                 // what a look adds to a run where nothing fails: its own time and the intervention

@@ -7,6 +7,8 @@
 /// Everything known about a grounded atomic skill when it is costed.
 #[derive(Debug, Clone)]
 pub struct SkillContext<'a> {
+    /// Design being built (brick instances are named per design, so wear is per design and name).
+    pub design: &'a str,
     /// Atomic skill name (`Transit`, `Pick`, …).
     pub skill: &'a str,
     /// Enclosing meta skill.

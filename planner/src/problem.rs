@@ -473,6 +473,7 @@ impl<'a> Problem<'a> {
                     let Some((qa, qp)) = &pick_q[picker][b.id] else { continue };
                     any_brick = true;
                     let g = draft(
+                        &design.name,
                         graph,
                         meta,
                         cost,
@@ -529,6 +530,7 @@ fn to_m(t: &schema::lego::Transform) -> Matrix4<f64> {
 /// Drafts the actions of one grounding by walking the meta skill's steps.
 #[allow(clippy::too_many_arguments)]
 fn draft(
+    design: &str,
     graph: &SkillGraph,
     meta: &MetaSkill,
     cost: &dyn CostModel,
@@ -622,6 +624,7 @@ fn draft(
         let zone_goal = |g: &str| g.starts_with("place") || g.starts_with("support");
         let near = zone_goal(&goal) || actions.last().is_some_and(|p: &ActionDraft| zone_goal(&p.goal));
         let ctx = SkillContext {
+            design,
             skill: &st.skill,
             meta_skill: &meta.name,
             robot: &arms[arm].name,
