@@ -79,14 +79,10 @@ impl WearModel {
         brick.and_then(|b| self.bricks.get(&WearModel::key(design, b)))
     }
 
-    /// Pick failure probability of `brick` of `design` at its next use (the trend at its use count
-    /// after the last logged one, plus its shrunk residual); the trend at the mean use count if
-    /// unknown.
+    /// Pick failure probability of `brick` of `design` at its next use (the trend at
+    /// [`WearModel::next_uses`], plus its shrunk residual if it was ever picked).
     pub fn pick_p(&self, design: &str, brick: Option<&str>) -> f64 {
-        match self.get(design, brick) {
-            Some(w) => (self.base + self.per_use * (w.last_uses + 1) as f64 + w.residual).clamp(0.0, 0.95),
-            None => (self.base + self.per_use * self.mean_uses).clamp(0.0, 0.95),
-        }
+        self.pick_p_at(design, brick, self.next_uses(design, brick))
     }
 
     /// Pick failure probability of `brick` of `design` at `uses` previous uses (trend plus its
@@ -96,9 +92,24 @@ impl WearModel {
         (self.base + self.per_use * uses + resid).clamp(0.0, 0.95)
     }
 
-    /// The use count the next pick of `brick` of `design` will have (the mean if unknown).
+    /// The use count the next pick of `brick` of `design` will have: one more than its last
+    /// logged one; for a brick never picked, what the design's picked bricks will have on average
+    /// (it has been in the same storage as long; over every design's bricks when the design has
+    /// none, the mean logged use count when nothing was picked). Seen and unseen bricks are so
+    /// compared at the same point in time: an unseen brick at the mean count of past picks would
+    /// look fresher than every brick in use and draw the planner to it.
     pub fn next_uses(&self, design: &str, brick: Option<&str>) -> f64 {
-        self.get(design, brick).map(|w| (w.last_uses + 1) as f64).unwrap_or(self.mean_uses)
+        if let Some(w) = self.get(design, brick) {
+            return (w.last_uses + 1) as f64;
+        }
+        let prefix = WearModel::key(design, "");
+        let mean_next = |it: &mut dyn Iterator<Item = &BrickWear>| {
+            let (n, sum) = it.fold((0u64, 0.0), |(n, s), w| (n + 1, s + (w.last_uses + 1) as f64));
+            (n > 0).then(|| sum / n as f64)
+        };
+        mean_next(&mut self.bricks.range(prefix.clone()..).take_while(|(k, _)| k.starts_with(&prefix)).map(|x| x.1))
+            .or_else(|| mean_next(&mut self.bricks.values()))
+            .unwrap_or(self.mean_uses)
     }
 
     /// The pick failure probability at the mean logged use count (what the hierarchy averages over).
@@ -145,7 +156,11 @@ mod tests {
         let w = WearModel::fit(&invs);
         assert_eq!(w.next_uses("faucet", Some("b3_1")), 100.0);
         assert_eq!(w.next_uses("fish", Some("b3_1")), 12.0);
-        assert_eq!(w.next_uses("tower", Some("b3_1")), w.mean_uses, "an unseen design's brick is not fish's");
+        // a brick never picked is as far into its life as the design's picked bricks on average;
+        // in a design without any, as all picked bricks
+        assert_eq!(w.next_uses("fish", Some("b2_9")), 12.0);
+        assert_eq!(w.next_uses("tower", Some("b3_1")), (100.0 + 12.0 + 12.0) / 3.0, "not fish's b3_1");
+        assert_eq!(w.pick_p("fish", Some("b2_9")), w.pick_p_at("fish", None, 12.0));
         assert_eq!(w.bricks[&WearModel::key("fish", "b3_1")].failures, 14);
         assert_eq!(w.bricks[&WearModel::key("faucet", "b3_1")].failures, 4);
         assert!(
