@@ -42,7 +42,9 @@ pub struct PlannerOptions {
     /// aborts its false alarms add, over the makespan the check adds alone), keeping those whose
     /// removal would not shorten the makespan (off the critical path), until the plan fits;
     /// then skipped checks that became worth something (a per-action check in a step that lost
-    /// its structure check) go back in while the plan still fits (None: no limit).
+    /// its structure check) go back in while the plan still fits; a local search from there and
+    /// from no checks then adds, drops or swaps single checks while that raises the plan's
+    /// predicted success and it still fits (None: no limit).
     pub verify_budget: Option<f64>,
     /// Give each step a spare brick the executor picks when the planned one's pick fails
     /// (`PlanStep::alternates`).

@@ -33,7 +33,7 @@ pub struct PlanArgs {
     #[arg(long, value_name = "P")]
     pub verify_threshold: Option<f64>,
     /// Most makespan the inserted checks may add, as a fraction (default with --evaluators: 0.15;
-    /// without: no limit): the least valuable checks go first, those off the critical path stay.
+    /// without: no limit): the checks that fit and make the plan likeliest to succeed stay.
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
     /// Most structure checks (AnomalyCheck looks, each from another side view) after a step
