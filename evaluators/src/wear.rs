@@ -88,8 +88,12 @@ impl WearModel {
     /// Pick failure probability of `brick` of `design` at `uses` previous uses (trend plus its
     /// residual).
     pub fn pick_p_at(&self, design: &str, brick: Option<&str>, uses: f64) -> f64 {
-        let resid = self.get(design, brick).map(|w| w.residual).unwrap_or(0.0);
-        (self.base + self.per_use * uses + resid).clamp(0.0, 0.95)
+        self.trend(uses, self.get(design, brick).map(|w| w.residual).unwrap_or(0.0))
+    }
+
+    /// The trend at `uses` previous uses plus `residual`, as a probability.
+    fn trend(&self, uses: f64, residual: f64) -> f64 {
+        (self.base + self.per_use * uses + residual).clamp(0.0, 0.95)
     }
 
     /// The use count the next pick of `brick` of `design` will have: one more than its last
@@ -114,14 +118,17 @@ impl WearModel {
 
     /// The pick failure probability at the mean logged use count (what the hierarchy averages over).
     pub fn mean_pick_p(&self) -> f64 {
-        (self.base + self.per_use * self.mean_uses).clamp(0.0, 0.95)
+        self.trend(self.mean_uses, 0.0)
     }
 
     /// Bricks ranked by predicted pick failure, most worn first: (`design/brick`, p, picks,
     /// failures).
     pub fn ranking(&self) -> Vec<(String, f64, u64, u64)> {
-        let p = |w: &BrickWear| (self.base + self.per_use * (w.last_uses + 1) as f64 + w.residual).clamp(0.0, 0.95);
-        let mut v: Vec<_> = self.bricks.iter().map(|(b, w)| (b.clone(), p(w), w.picks, w.failures)).collect();
+        let mut v: Vec<_> = self
+            .bricks
+            .iter()
+            .map(|(b, w)| (b.clone(), self.trend((w.last_uses + 1) as f64, w.residual), w.picks, w.failures))
+            .collect();
         v.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         v
     }

@@ -151,10 +151,7 @@ pub fn plan(
         let mut w = assemble::Verify { skip: v.skip.union(&candidates).copied().collect(), ..v.clone() };
         let mut from_none = build(Some(&w)).0;
         improve(&build, &mut w, &mut from_none, &candidates, limit, &mut builds);
-        let key = |p: &Plan| (p.planned_success().unwrap_or(0.0), -makespan(p));
-        if key(&from_none).0 > key(&plan).0 + 1e-9
-            || (key(&from_none).0 > key(&plan).0 - 1e-12 && key(&from_none).1 > key(&plan).1 + 1e-6)
-        {
+        if beats(&from_none, &plan) {
             plan = from_none;
         }
     }
@@ -269,6 +266,13 @@ fn refill(
     }
 }
 
+/// Whether plan `a` is better than `b`: likelier to succeed ([`Plan::planned_success`]), or as
+/// likely and shorter.
+fn beats(a: &Plan, b: &Plan) -> bool {
+    let (sa, sb) = (a.planned_success().unwrap_or(0.0), b.planned_success().unwrap_or(0.0));
+    sa > sb + 1e-9 || (sa > sb - 1e-12 && makespan(a) < makespan(b) - 1e-6)
+}
+
 /// Most plans [`improve`] builds (it stops at a local optimum long before on the bundled and
 /// AIDF designs; this bounds its time on a design with hundreds of candidate checks).
 const MAX_IMPROVE_BUILDS: usize = 3000;
@@ -288,7 +292,6 @@ fn improve(
     limit: f64,
     builds: &mut usize,
 ) {
-    let score = |p: &Plan| p.planned_success().unwrap_or(0.0);
     // one key per check: a candidate the plan does not hold is skipped, so that adding a step's
     // first look does not bring back further looks or per-action checks nobody chose
     let pin = |v: &mut assemble::Verify, held: &[assemble::CheckInfo]| {
@@ -297,16 +300,17 @@ fn improve(
     let (_, held) = build(Some(v));
     pin(v, &held);
     loop {
-        let (now, now_ms) = (score(plan), makespan(plan));
-        let mut best: Option<(f64, f64, assemble::Verify, Built)> = None;
-        // keeps `w`'s plan if it fits and beats the plan now and the best move so far
-        let keep = |w: assemble::Verify, built: Built, best: &mut Option<(f64, f64, assemble::Verify, Built)>| {
-            let (s, ms) = (score(&built.0), makespan(&built.0));
-            let better = s > now + 1e-9 || (s > now - 1e-12 && ms < now_ms - 1e-6);
-            if ms <= limit && better && best.as_ref().is_none_or(|b| s > b.0 + 1e-12 || (s > b.0 - 1e-12 && ms < b.1)) {
-                *best = Some((s, ms, w, built));
+        let now = &*plan;
+        let mut best: Option<(assemble::Verify, Built)> = None;
+        // keeps `w`'s plan if it fits and beats the plan now and the best move so far; true when
+        // it would raise success but does not fit
+        let keep = |w: assemble::Verify, built: Built, best: &mut Option<(assemble::Verify, Built)>| {
+            let fits = makespan(&built.0) <= limit;
+            let raises = built.0.planned_success().unwrap_or(0.0) > now.planned_success().unwrap_or(0.0) + 1e-9;
+            if fits && beats(&built.0, now) && best.as_ref().is_none_or(|b| beats(&built.0, &b.1 .0)) {
+                *best = Some((w, built));
             }
-            s > now + 1e-9 && ms > limit
+            raises && !fits
         };
         let mut too_long = vec![];
         for &k in candidates {
@@ -339,7 +343,7 @@ fn improve(
                 }
             }
         }
-        let Some((_, _, mut w, (candidate, held))) = best else { return };
+        let Some((mut w, (candidate, held))) = best else { return };
         pin(&mut w, &held);
         *v = w;
         *plan = candidate;
