@@ -55,6 +55,13 @@ pub struct Classifier {
     pub intercept: f64,
     /// Platt scaling: p = σ(a · logit + b).
     pub platt: [f64; 2],
+    /// Per skill key (one-hot order), the [min, max] of layer and of brick uses it was fitted on:
+    /// a prediction clamps its layer and uses into them, so the linear terms are not extrapolated
+    /// (a baseline round that rarely got past layer 6 otherwise predicted places at layer 15
+    /// failing three to ten times as often as they did). Empty in registries written before it:
+    /// no clamping.
+    #[serde(default)]
+    pub ranges: Vec<[[f64; 2]; 2]>,
 }
 
 fn sigmoid(x: f64) -> f64 {
@@ -70,11 +77,16 @@ impl Classifier {
         out.iter_mut().for_each(|v| *v = 0.0);
         if let Some(s) = self.skills.iter().position(|k| k == f.skill) {
             let o = s * 5;
+            let (mut layer, mut uses) = (f.layer as f64, f.brick_uses);
+            if let Some([l, u]) = self.ranges.get(s) {
+                layer = layer.clamp(l[0], l[1]);
+                uses = uses.clamp(u[0], u[1]);
+            }
             out[o] = 1.0;
-            out[o + 1] = f.layer as f64 / 10.0;
+            out[o + 1] = layer / 10.0;
             out[o + 2] = f.supported as u8 as f64;
             out[o + 3] = f.near_structure as u8 as f64;
-            out[o + 4] = f.brick_uses / 10.0;
+            out[o + 4] = uses / 10.0;
         }
         if let Some(r) = self.robots.iter().position(|k| k == f.robot) {
             out[self.skills.len() * 5 + r] = 1.0;
@@ -110,8 +122,16 @@ impl Classifier {
         let cut: std::collections::HashSet<&str> =
             runs[(runs.len() * 4 / 5).max(1).min(runs.len())..].iter().copied().collect();
         let width = Classifier::width(skills.len(), robots.len());
-        let mut c = Classifier { skills, robots, weights: vec![0.0; width], intercept: 0.0, platt: [1.0, 0.0] };
         let keys: Vec<String> = invs.iter().map(|i| skill_key(&i.skill, &i.policy)).collect();
+        let mut ranges = vec![[[f64::INFINITY, f64::NEG_INFINITY]; 2]; skills.len()];
+        for (i, k) in invs.iter().zip(&keys) {
+            if let Ok(s) = skills.binary_search(k) {
+                for (r, v) in ranges[s].iter_mut().zip([i.layer as f64, i.brick_uses as f64]) {
+                    *r = [r[0].min(v), r[1].max(v)];
+                }
+            }
+        }
+        let mut c = Classifier { skills, robots, weights: vec![0.0; width], intercept: 0.0, platt: [1.0, 0.0], ranges };
         let (fit_rows, cal_rows): (Vec<usize>, Vec<usize>) =
             (0..invs.len()).partition(|&k| !cut.contains(invs[k].run_id.as_str()));
         let matrix = |rows: &[usize]| {
@@ -145,5 +165,42 @@ impl Classifier {
         c.weights = w.to_vec();
         c.intercept = b;
         Some(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::failure::tests::inv;
+
+    #[test]
+    fn a_layer_beyond_the_training_range_is_predicted_at_its_edge() {
+        // places at layers 1..=5 whose failure rate rises with the layer, over ten runs
+        let mut invs = vec![];
+        for run in 0..10 {
+            for layer in 1..=5i64 {
+                for k in 0..20 {
+                    let failed = (k + run) % 20 < layer as usize;
+                    invs.push(Invocation { run_id: format!("r{run}"), ..inv("Place-Down", "left_arm", layer, failed) });
+                }
+            }
+        }
+        let c = Classifier::fit(&invs).expect("both labels present");
+        let p_of = |c: &Classifier, layer| {
+            c.p_fail(&Features {
+                skill: "Place-Down",
+                robot: "left_arm",
+                layer,
+                supported: false,
+                near_structure: false,
+                brick_uses: 0.0,
+            })
+        };
+        let p = |layer| p_of(&c, layer);
+        let unclamped = Classifier { ranges: vec![], ..c.clone() };
+        assert!(p_of(&unclamped, 15) > 2.0 * p(15), "without the ranges layer 15 is extrapolated");
+        assert!(p(5) > 1.5 * p(1), "the trend in layer is learned: {} vs {}", p(5), p(1));
+        assert!((p(15) - p(5)).abs() < 1e-12, "layer 15 is not extrapolated: {} vs {}", p(15), p(5));
+        assert!((p(0) - p(1)).abs() < 1e-12, "nor layer 0: {} vs {}", p(0), p(1));
     }
 }

@@ -262,10 +262,11 @@ fn eb_kappa(cells: &BTreeMap<String, (u64, u64)>) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn inv(skill: &str, robot: &str, layer: i64, failed: bool) -> Invocation {
+    /// A logged atomic invocation of `skill` by `robot` at `layer`.
+    pub(crate) fn inv(skill: &str, robot: &str, layer: i64, failed: bool) -> Invocation {
         Invocation {
             run_id: "r".into(),
             run_start_ns: 0,
