@@ -18,15 +18,24 @@ fn simulate(dir: &Path, n: u32) -> Vec<(PathBuf, String, Outcome, u32)> {
 
 /// Simulated hanger runs in a given world.
 fn simulate_in(dir: &Path, n: u32, world: &replay::WorldConfig) -> Vec<(PathBuf, String, Outcome, u32)> {
-    let l =
-        schema::load::load(&schema::load::InputSpec { design: Some("hanger".into()), ..Default::default() }).unwrap();
+    simulate_design(dir, "hanger", n, world)
+}
+
+/// Simulated runs of a bundled design in a given world (files `{design}-NN.mcap`).
+fn simulate_design(
+    dir: &Path,
+    design: &str,
+    n: u32,
+    world: &replay::WorldConfig,
+) -> Vec<(PathBuf, String, Outcome, u32)> {
+    let l = schema::load::load(&schema::load::InputSpec { design: Some(design.into()), ..Default::default() }).unwrap();
     let d = l.design.unwrap();
     let (plan, _) =
         planner::plan(&l.graph, &l.cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
             .unwrap();
     (0..n)
         .map(|k| {
-            let path = dir.join(format!("run-{k:02}.mcap"));
+            let path = dir.join(format!("{design}-{k:02}.mcap"));
             let w = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
             let spec = replay::RunSpec { seed: 500 + u64::from(k), run_index: k, mode: replay::Mode::Tpg };
             let r = replay::simulate(w, &l.graph, &d, &plan, world, &spec).unwrap();
@@ -154,6 +163,37 @@ fn analyses_match_counts_computed_from_the_recorded_runs() {
     let none = open(&lake, &SessionOptions { design: Some("tower".into()), ..Default::default() });
     assert_eq!(rows(&none, "SELECT COUNT(*) FROM transitions")[0][0].as_deref(), Some("0"));
     assert_eq!(rows(&none, "SELECT COUNT(*) FROM joint_states")[0][0].as_deref(), Some("0"));
+}
+
+#[test]
+fn stats_bricks_keeps_two_designs_bricks_of_one_name_apart() {
+    // hanger and overhang both have storage bricks named b12_1..b12_4: different bricks
+    let dir = tempfile::tempdir().unwrap();
+    let world = replay::WorldConfig::default_world();
+    let mut files = vec![];
+    let mut want: BTreeMap<(String, String), (u64, u64)> = BTreeMap::new();
+    for design in ["hanger", "overhang"] {
+        for (f, ..) in simulate_design(dir.path(), design, 4, &world) {
+            for e in ends(&f) {
+                if let (InvocationKind::Atomic, Some(b)) = (&e.info.kind, &e.info.brick) {
+                    let w = want.entry((design.to_string(), b.clone())).or_default();
+                    w.0 += 1;
+                    w.1 += u64::from(e.outcome != Outcome::Success);
+                }
+            }
+            files.push(f);
+        }
+    }
+    let lake = dir.path().join("lake").display().to_string();
+    rt().block_on(ingest::ingest(&lake, &files, &Default::default(), &|_| {})).unwrap();
+    let ctx = open(&lake, &SessionOptions::default());
+    let got: BTreeMap<(String, String), (u64, u64)> = rows(&ctx, query::ANALYSES[2].1)
+        .into_iter()
+        .map(|r| ((r[0].clone().unwrap(), r[1].clone().unwrap()), (num(&r, 3) as u64, num(&r, 4) as u64)))
+        .collect();
+    assert_eq!(got, want);
+    let shared = |d: &str| want.keys().filter(|k| k.0 == d && k.1.starts_with("b12_")).count();
+    assert!(shared("hanger") > 0 && shared("overhang") > 0, "both designs handled b12 bricks: {want:?}");
 }
 
 #[test]
