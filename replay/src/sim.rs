@@ -287,8 +287,16 @@ fn world_state(
     let mut rng = ChaCha8Rng::seed_from_u64(world.world_seed);
     let mut names: Vec<&str> = design.env.bricks.iter().map(|b| b.name.as_str()).collect();
     names.sort();
-    let wear =
-        names.iter().map(|n| (n.to_string(), rng.random_range(0..=world.wear.max_initial_uses) + run_index)).collect();
+    let replaced = world.wear.replaced.get(&design.name);
+    let wear = names
+        .iter()
+        .map(|n| {
+            // drawn for every brick, replaced or not, so a replacement leaves the others' wear alone
+            let drawn = rng.random_range(0..=world.wear.max_initial_uses);
+            let fresh = replaced.is_some_and(|r| r.contains(*n));
+            (n.to_string(), if fresh { 0 } else { drawn } + run_index)
+        })
+        .collect();
     // the arms' calibration belongs to the cell, not to what it builds: its own stream, so every
     // design run at the same run index meets the same offsets
     let mut rng = ChaCha8Rng::seed_from_u64(mix(world.world_seed ^ 0xca1b_0ff5));

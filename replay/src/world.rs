@@ -3,6 +3,7 @@
 //! Documented in `docs/world-config.md`; the bundled default is `replay/data/world.json`.
 
 use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
 
 /// `format` tag of a world file.
 pub const WORLD_FORMAT: &str = "skillbase.world";
@@ -125,6 +126,11 @@ pub struct CalibrationModel {
 pub struct WearModel {
     /// Each storage brick starts with a use count drawn uniformly from 0..=this (world seed).
     pub max_initial_uses: u32,
+    /// Storage bricks replaced by new ones, by design name: they start at 0 previous uses (plus
+    /// the run index, like every brick) instead of the drawn count. What `skillbase demo` does
+    /// when the evaluators flag a brick as worn out; empty in a world file unless set.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub replaced: BTreeMap<String, BTreeSet<String>>,
 }
 
 /// One motion planner's behaviour in one context.

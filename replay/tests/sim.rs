@@ -338,6 +338,44 @@ fn a_failed_pick_moves_the_step_to_its_spare_brick() {
     assert!(reallocated >= 3, "failed picks were reallocated: {reallocated}");
 }
 
+/// A brick the world lists as replaced starts at 0 previous uses (plus the run index); every other
+/// brick keeps the use count it had, and a replaced brick of another design changes nothing here.
+#[test]
+fn a_replaced_brick_starts_fresh_and_leaves_the_others_wear_alone() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    let first_uses = |world: &WorldConfig| {
+        let mut buf = Cursor::new(Vec::new());
+        simulate(&mut buf, &g, &d, &p, world, &RunSpec { seed: 3, run_index: 5, mode: Mode::Sequential }).unwrap();
+        let mut uses = std::collections::BTreeMap::new();
+        for (kind, e) in invocation_events(buf.into_inner()) {
+            if kind == "start" && e["skill"] == "Pick" {
+                let b = e["brick"].as_str().unwrap().to_string();
+                uses.entry(b).or_insert(e["context"]["brick_uses"].as_u64().unwrap());
+            }
+        }
+        uses
+    };
+    let mut world = WorldConfig::default_world();
+    world.wear.max_initial_uses = 40;
+    world.signal_rate_hz = 10;
+    let before = first_uses(&world);
+    let (worn, worn_uses) = before.iter().max_by_key(|x| x.1).map(|(b, u)| (b.clone(), *u)).unwrap();
+    assert!(worn_uses > 5, "the most worn picked brick has initial uses beyond the run index: {before:?}");
+    world.wear.replaced.entry("hanger".into()).or_default().insert(worn.clone());
+    assert_eq!(first_uses(&world), before, "another design's replacement changes nothing");
+    world.wear.replaced.entry(d.name.clone()).or_default().insert(worn.clone());
+    let after = first_uses(&world);
+    for (b, u) in &before {
+        let want = if *b == worn { 5 } else { *u };
+        assert_eq!(after.get(b), Some(&want), "{b}: {before:?} -> {after:?}");
+    }
+    // the world file round-trips the replacement (the log attaches the world: replay reproduces it)
+    let back: WorldConfig = serde_json::from_str(&serde_json::to_string(&world).unwrap()).unwrap();
+    assert_eq!(back, world);
+}
+
 /// On an action's last attempt a DetectPlace/DetectSupport alarm does not abort the run when a
 /// structure check closes the step: the attempt goes ahead (a failure as a defect), the check's
 /// reading flags it, and the structure check that follows finds and re-seats most of those
