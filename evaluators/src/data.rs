@@ -45,6 +45,8 @@ pub struct Invocation {
     pub supported: bool,
     /// Previous uses of the brick instance.
     pub brick_uses: i64,
+    /// Times the brick was replaced by a new one (context `brick_serial`; 0: the original).
+    pub brick_serial: u32,
     /// Retry number.
     pub attempt: i64,
     /// Transit near the structure at layer ≥ 3 (executor context).
@@ -239,6 +241,7 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             layer: r.i64("layer")?,
             supported: r.bool("supported"),
             brick_uses: r.i64("brick_uses")?,
+            brick_serial: ctx_json.get("brick_serial").and_then(Value::as_u64).unwrap_or(0) as u32,
             attempt: r.i64("attempt")?,
             cluttered: r.bool("cluttered"),
             near_structure: cb("near_structure"),

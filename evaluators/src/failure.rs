@@ -287,6 +287,7 @@ pub(crate) mod tests {
             layer,
             supported: false,
             brick_uses: 0,
+            brick_serial: 0,
             attempt: 0,
             cluttered: false,
             near_structure: false,

@@ -18,8 +18,12 @@ pub struct BrickWear {
     pub picks: u64,
     /// Failed picks.
     pub failures: u64,
-    /// Highest use count logged.
+    /// Highest use count logged (-1 for a new brick not yet picked).
     pub last_uses: i64,
+    /// Times the brick was replaced by a new one: picks, failures, uses and residual are the
+    /// current brick's alone (the logged `brick_serial`, or [`WearModel::replaced`]).
+    #[serde(default)]
+    pub serial: u32,
     /// Shrunk residual failure rate beyond the trend.
     pub residual: f64,
 }
@@ -51,19 +55,27 @@ impl WearModel {
         let sxy: f64 = picks.iter().map(|i| (i.brick_uses as f64 - mx) * (i.failed as u8 as f64 - my)).sum();
         let per_use = if sxx > 0.0 { (sxy / sxx).max(0.0) } else { 0.0 };
         let base = (my - per_use * mx).max(0.0);
-        let mut bricks: BTreeMap<String, (u64, u64, i64, f64)> = BTreeMap::new();
+        // per brick instance, its current brick's (highest serial) picks: serial, picks, failures,
+        // highest uses, residual sum (the trend above is fitted on every pick, old bricks' too)
+        let mut bricks: BTreeMap<String, (u32, u64, u64, i64, f64)> = BTreeMap::new();
         for i in &picks {
             let Some(b) = &i.brick else { continue };
-            let e = bricks.entry(WearModel::key(&i.design, b)).or_insert((0, 0, 0, 0.0));
-            e.0 += 1;
-            e.1 += i.failed as u64;
-            e.2 = e.2.max(i.brick_uses);
-            e.3 += i.failed as u8 as f64 - (base + per_use * i.brick_uses as f64);
+            let e = bricks.entry(WearModel::key(&i.design, b)).or_insert((i.brick_serial, 0, 0, 0, 0.0));
+            if i.brick_serial > e.0 {
+                *e = (i.brick_serial, 0, 0, 0, 0.0);
+            } else if i.brick_serial < e.0 {
+                continue;
+            }
+            e.1 += 1;
+            e.2 += i.failed as u64;
+            e.3 = e.3.max(i.brick_uses);
+            e.4 += i.failed as u8 as f64 - (base + per_use * i.brick_uses as f64);
         }
         let bricks = bricks
             .into_iter()
-            .map(|(b, (picks, failures, last_uses, resid))| {
-                (b, BrickWear { picks, failures, last_uses, residual: resid / (picks as f64 + KAPPA_WEAR) })
+            .map(|(b, (serial, picks, failures, last_uses, resid))| {
+                let residual = resid / (picks as f64 + KAPPA_WEAR);
+                (b, BrickWear { picks, failures, last_uses, serial, residual })
             })
             .collect();
         WearModel { base, per_use, mean_uses: mx, bricks }
@@ -108,7 +120,8 @@ impl WearModel {
         }
         let prefix = WearModel::key(design, "");
         let mean_next = |it: &mut dyn Iterator<Item = &BrickWear>| {
-            let (n, sum) = it.fold((0u64, 0.0), |(n, s), w| (n + 1, s + (w.last_uses + 1) as f64));
+            let (n, sum) =
+                it.filter(|w| w.picks > 0).fold((0u64, 0.0), |(n, s), w| (n + 1, s + (w.last_uses + 1) as f64));
             (n > 0).then(|| sum / n as f64)
         };
         mean_next(&mut self.bricks.range(prefix.clone()..).take_while(|(k, _)| k.starts_with(&prefix)).map(|x| x.1))
@@ -131,6 +144,33 @@ impl WearModel {
             .collect();
         v.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         v
+    }
+
+    /// The bricks of `design` worn out: logged picks, and a predicted next pick failure above
+    /// `above`; (brick, p), most worn first. What to replace with new bricks.
+    pub fn worn(&self, design: &str, above: f64) -> Vec<(String, f64)> {
+        let prefix = WearModel::key(design, "");
+        self.ranking()
+            .into_iter()
+            .filter(|(k, p, picks, _)| *picks > 0 && *p > above && k.starts_with(&prefix))
+            .map(|(k, p, ..)| (k[prefix.len()..].to_string(), p))
+            .collect()
+    }
+
+    /// Records that `brick` of `design` is its `serial`-th replacement (a new brick): unless the
+    /// fit already saw that brick's picks, its next pick is predicted at 0 previous uses with no
+    /// residual, until a refit sees the new brick's own picks (logged with `brick_serial`).
+    pub fn replaced(&mut self, design: &str, brick: &str, serial: u32) {
+        let e = self.bricks.entry(WearModel::key(design, brick)).or_insert(BrickWear {
+            picks: 0,
+            failures: 0,
+            last_uses: -1,
+            serial,
+            residual: 0.0,
+        });
+        if e.serial < serial {
+            *e = BrickWear { picks: 0, failures: 0, last_uses: -1, serial, residual: 0.0 };
+        }
     }
 }
 
@@ -175,5 +215,38 @@ mod tests {
             "fish's b3_1 fails more than its use count explains"
         );
         assert_eq!(WearModel::key("fish", "station_2x4#3"), WearModel::key("fish", "station_2x4#7"));
+    }
+
+    #[test]
+    fn a_replaced_brick_is_predicted_as_the_new_brick_and_worn_bricks_are_listed() {
+        // fish's b5_1 wore out (uses 40..60, often failing) and was replaced: the new brick's
+        // picks log serial 1 and count from 0 again; b5_2 stays worn; faucet's b5_1 is another brick
+        let serial = |s: u32, i: Invocation| Invocation { brick_serial: s, ..i };
+        let mut invs: Vec<Invocation> = (0..20).map(|k| pick("fish", "b5_1", 40 + k, k % 2 == 0)).collect();
+        invs.extend((0..5).map(|k| serial(1, pick("fish", "b5_1", k, false))));
+        invs.extend((0..40).map(|k| pick("fish", "b5_2", 30 + k, k % 3 == 0)));
+        invs.extend((0..40).map(|k| pick("fish", "b2_1", k / 4, false)));
+        invs.extend((0..40).map(|k| pick("faucet", "b5_1", 50 + k, k % 2 == 0)));
+        let mut w = WearModel::fit(&invs);
+        let new = &w.bricks[&WearModel::key("fish", "b5_1")];
+        assert_eq!((new.serial, new.picks, new.failures), (1, 5, 0), "the new brick's picks alone");
+        assert_eq!(w.next_uses("fish", Some("b5_1")), 5.0, "the new brick's count");
+        assert_eq!(w.next_uses("fish", Some("b5_2")), 70.0);
+        let worn = w.worn("fish", 0.3);
+        assert_eq!(worn.iter().map(|x| x.0.as_str()).collect::<Vec<_>>(), ["b5_2"], "{worn:?} of {:?}", w.ranking());
+        assert!(worn[0].1 > 0.3);
+        assert_eq!(w.worn("faucet", 0.3).len(), 1);
+        assert!(w.worn("fish", 0.95).is_empty());
+        // replacing b5_2 makes its next pick a new brick's; a serial the fit saw changes nothing
+        let before = w.pick_p("fish", Some("b5_2"));
+        w.replaced("fish", "b5_2", 1);
+        assert_eq!(w.next_uses("fish", Some("b5_2")), 0.0);
+        assert_eq!(w.pick_p("fish", Some("b5_2")), w.pick_p_at("fish", None, 0.0));
+        assert!(w.pick_p("fish", Some("b5_2")) < before - 0.2);
+        assert!(w.worn("fish", 0.3).is_empty());
+        w.replaced("fish", "b5_1", 1);
+        assert_eq!(w.next_uses("fish", Some("b5_1")), 5.0);
+        // a brick never picked is still at the picked bricks' mean, not at the new brick's 0
+        assert_eq!(w.next_uses("fish", Some("b9_1")), (5.0 + 10.0) / 2.0);
     }
 }

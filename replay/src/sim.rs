@@ -287,13 +287,12 @@ fn world_state(
     let mut rng = ChaCha8Rng::seed_from_u64(world.world_seed);
     let mut names: Vec<&str> = design.env.bricks.iter().map(|b| b.name.as_str()).collect();
     names.sort();
-    let replaced = world.wear.replaced.get(&design.name);
     let wear = names
         .iter()
         .map(|n| {
             // drawn for every brick, replaced or not, so a replacement leaves the others' wear alone
             let drawn = rng.random_range(0..=world.wear.max_initial_uses);
-            let fresh = replaced.is_some_and(|r| r.contains(*n));
+            let fresh = brick_serial(world, design, n) > 0;
             (n.to_string(), if fresh { 0 } else { drawn } + run_index)
         })
         .collect();
@@ -313,6 +312,11 @@ fn world_state(
         }
     }
     (wear, offsets)
+}
+
+/// How many times storage brick `brick` of `design` was replaced by a new one (`wear.replaced`).
+fn brick_serial(world: &WorldConfig, design: &Design, brick: &str) -> u32 {
+    world.wear.replaced.get(&design.name).and_then(|r| r.get(brick)).copied().unwrap_or(0)
 }
 
 fn is_contact(skill: &str) -> bool {
@@ -901,6 +905,11 @@ pub fn simulate_with<W: Write + Seek>(
                 ctx.insert("layer".into(), json!(plan.steps[si].target.z));
                 ctx.insert("supported".into(), json!(plan.steps[si].support.is_some()));
                 ctx.insert("brick_uses".into(), json!(a.brick_uses));
+                if let Some(serial) = a.brick.as_deref().map(|b| brick_serial(world, design, b)).filter(|s| *s > 0) {
+                    // a new brick in place of a worn one (the cell's inventory knows; logged so the
+                    // evaluators keep the new brick's wear apart from the old one's)
+                    ctx.insert("brick_serial".into(), json!(serial));
+                }
                 ctx.insert("cluttered".into(), json!(a.cluttered));
                 ctx.insert("attempt".into(), json!(a.attempt));
                 ctx.insert("goal".into(), json!(act.goal));

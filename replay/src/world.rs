@@ -3,7 +3,7 @@
 //! Documented in `docs/world-config.md`; the bundled default is `replay/data/world.json`.
 
 use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 
 /// `format` tag of a world file.
 pub const WORLD_FORMAT: &str = "skillbase.world";
@@ -126,11 +126,13 @@ pub struct CalibrationModel {
 pub struct WearModel {
     /// Each storage brick starts with a use count drawn uniformly from 0..=this (world seed).
     pub max_initial_uses: u32,
-    /// Storage bricks replaced by new ones, by design name: they start at 0 previous uses (plus
-    /// the run index, like every brick) instead of the drawn count. What `skillbase demo` does
-    /// when the evaluators flag a brick as worn out; empty in a world file unless set.
+    /// Storage bricks replaced by new ones: design name → brick → times replaced. A replaced brick
+    /// starts at 0 previous uses (plus the run index, like every brick) instead of its drawn count,
+    /// and its invocations log `brick_serial` (the times replaced), so the evaluators tell the new
+    /// brick from the old. What `skillbase demo` does when the evaluators flag a brick as worn out;
+    /// empty in a world file unless set.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub replaced: BTreeMap<String, BTreeSet<String>>,
+    pub replaced: BTreeMap<String, BTreeMap<String, u32>>,
 }
 
 /// One motion planner's behaviour in one context.

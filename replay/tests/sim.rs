@@ -345,14 +345,15 @@ fn a_replaced_brick_starts_fresh_and_leaves_the_others_wear_alone() {
     let (g, cell) = bundled_graph();
     let d = bundled_design("tower", &cell.library).unwrap();
     let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
-    let first_uses = |world: &WorldConfig| {
+    let first_uses = |world: &WorldConfig| -> std::collections::BTreeMap<String, (u64, u64)> {
         let mut buf = Cursor::new(Vec::new());
         simulate(&mut buf, &g, &d, &p, world, &RunSpec { seed: 3, run_index: 5, mode: Mode::Sequential }).unwrap();
         let mut uses = std::collections::BTreeMap::new();
         for (kind, e) in invocation_events(buf.into_inner()) {
             if kind == "start" && e["skill"] == "Pick" {
                 let b = e["brick"].as_str().unwrap().to_string();
-                uses.entry(b).or_insert(e["context"]["brick_uses"].as_u64().unwrap());
+                let serial = e["context"]["brick_serial"].as_u64().unwrap_or(0);
+                uses.entry(b).or_insert((e["context"]["brick_uses"].as_u64().unwrap(), serial));
             }
         }
         uses
@@ -361,14 +362,15 @@ fn a_replaced_brick_starts_fresh_and_leaves_the_others_wear_alone() {
     world.wear.max_initial_uses = 40;
     world.signal_rate_hz = 10;
     let before = first_uses(&world);
-    let (worn, worn_uses) = before.iter().max_by_key(|x| x.1).map(|(b, u)| (b.clone(), *u)).unwrap();
+    let (worn, (worn_uses, _)) = before.iter().max_by_key(|x| x.1).map(|(b, u)| (b.clone(), *u)).unwrap();
     assert!(worn_uses > 5, "the most worn picked brick has initial uses beyond the run index: {before:?}");
-    world.wear.replaced.entry("hanger".into()).or_default().insert(worn.clone());
+    assert!(before.values().all(|u| u.1 == 0), "no serial logged for an original brick");
+    world.wear.replaced.entry("hanger".into()).or_default().insert(worn.clone(), 1);
     assert_eq!(first_uses(&world), before, "another design's replacement changes nothing");
-    world.wear.replaced.entry(d.name.clone()).or_default().insert(worn.clone());
+    world.wear.replaced.entry(d.name.clone()).or_default().insert(worn.clone(), 2);
     let after = first_uses(&world);
     for (b, u) in &before {
-        let want = if *b == worn { 5 } else { *u };
+        let want = if *b == worn { (5, 2) } else { *u };
         assert_eq!(after.get(b), Some(&want), "{b}: {before:?} -> {after:?}");
     }
     // the world file round-trips the replacement (the log attaches the world: replay reproduces it)

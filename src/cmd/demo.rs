@@ -6,8 +6,9 @@
 //! regret against the hidden world, and writes an HTML report with plots.
 //!
 //! Every round runs the same run indices (same brick wear, same calibration drift) with fresh
-//! seeds, so before and after face the same cell; each round's runs start after the previous
-//! round's, so the held-out runs of a retrain are the newest round's.
+//! seeds, so before and after face the same cell, but for the bricks replaced after a retrain
+//! flagged them worn out (`--replace-above`; `--no-replace` keeps every brick); each round's runs
+//! start after the previous round's, so the held-out runs of a retrain are the newest round's.
 
 use super::retrain::{planner_options, SimAdvisor};
 use clap::Args;
@@ -64,6 +65,14 @@ pub struct DemoArgs {
     /// Parallel simulation workers (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// After each retrain, replace the bricks whose predicted next pick fails likelier than this
+    /// with new ones (the cell's operator following the evaluators' maintenance list; the world's
+    /// `wear.replaced`, printed per round and counted in the table's `new` column).
+    #[arg(long, value_name = "P", default_value_t = 0.25)]
+    pub replace_above: f64,
+    /// Replace no bricks (the cell keeps the bricks it started with).
+    #[arg(long)]
+    pub no_replace: bool,
 }
 
 /// One design's results in one round.
@@ -84,6 +93,8 @@ struct RoundStats {
     /// Failed runs by why they ended: (aborted after retries, collapsed, completed with defects).
     lost: (u32, u32, u32),
     evaluator: String,
+    /// Bricks replaced by new ones before this round.
+    replaced: usize,
 }
 
 struct DesignCtx {
@@ -172,6 +183,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let mut stats: Vec<Vec<RoundStats>> = vec![vec![]; designs.len()];
     let mut run_round: HashMap<String, u32> = HashMap::new();
     let mut ev: Option<Evaluators> = None;
+    // design → brick → times replaced, and how many were replaced before the next round
+    let mut replaced: BTreeMap<String, BTreeMap<String, u32>> = BTreeMap::new();
+    let mut new_bricks: HashMap<String, usize> = HashMap::new();
     for round in 0..=rounds {
         let dir = a.out.join("runs").join(format!("round{round}"));
         std::fs::create_dir_all(&dir)?;
@@ -201,6 +215,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             };
             // each round happens after the previous one (run k starts k hours after the round's epoch)
             let mut round_world = world.clone();
+            round_world.wear.replaced = replaced.clone();
             round_world.epoch_ns += u64::from(round) * u64::from(runs + 1) * 3_600_000_000_000;
             let results = simulate_round(
                 &a,
@@ -220,6 +235,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 check_overhead,
                 planned: plan.planned_success(),
                 evaluator: plan.cost_model.clone(),
+                replaced: new_bricks.remove(&d.design.name).unwrap_or(0),
                 ..Default::default()
             };
             for (r, seq_makespan, path) in &results {
@@ -260,7 +276,35 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 println!("  round {round}: retrain: {l}");
             }
         });
-        ev = Some(super::retrain::load_evaluators(&registry.join("current"))?);
+        let mut e = super::retrain::load_evaluators(&registry.join("current"))?;
+        if round < rounds && !a.no_replace {
+            for d in &designs {
+                let worn = e.wear.worn(&d.design.name, a.replace_above);
+                if worn.is_empty() {
+                    continue;
+                }
+                let list: Vec<String> = worn.iter().map(|(b, p)| format!("{b} ({p:.2})")).collect();
+                bar.suspend(|| {
+                    println!(
+                        "  round {round}: replace worn bricks (predicted pick failure > {}): {}: {}",
+                        a.replace_above,
+                        d.design.name,
+                        list.join(", ")
+                    )
+                });
+                new_bricks.insert(d.design.name.clone(), worn.len());
+                for (b, _) in worn {
+                    *replaced.entry(d.design.name.clone()).or_default().entry(b).or_default() += 1;
+                }
+            }
+        }
+        // what the registry has not seen yet: bricks replaced since their last logged picks
+        for (design, bricks) in &replaced {
+            for (b, serial) in bricks {
+                e.wear.replaced(design, b, *serial);
+            }
+        }
+        ev = Some(e);
     }
     bar.finish_and_clear();
 
@@ -424,7 +468,7 @@ fn simulate_round(
 fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
     println!("\nTable I analog (simulated dual-arm cell; before = static cost model, after = fitted evaluators)");
     println!(
-        "{:<10} {:<7} {:>5} {:>8} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>8} {:>11} {:>9}  cost model",
+        "{:<10} {:<7} {:>5} {:>8} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>8} {:>11} {:>9} {:>4}  cost model",
         "design",
         "round",
         "runs",
@@ -437,12 +481,13 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
         "overhead",
         "repairs",
         "misaligned",
-        "lost a/c/d"
+        "lost a/c/d",
+        "new"
     );
     for (d, rounds) in designs.iter().zip(stats) {
         for (r, s) in rounds.iter().enumerate() {
             println!(
-                "{:<10} {:<7} {:>5} {:>7.0}% {:>8} {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>8} {:>6} / {:<4} {:>9}  {}",
+                "{:<10} {:<7} {:>5} {:>7.0}% {:>8} {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>8} {:>6} / {:<4} {:>9} {:>4}  {}",
                 d.name,
                 if r == 0 { "before".to_string() } else { format!("after{r}") },
                 s.runs,
@@ -457,6 +502,7 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
                 s.misaligned,
                 s.places,
                 format!("{}/{}/{}", s.lost.0, s.lost.1, s.lost.2),
+                s.replaced,
                 s.evaluator
             );
         }
@@ -618,7 +664,7 @@ fn report_html(
     for (d, s) in designs.iter().zip(stats) {
         for (r, st) in s.iter().enumerate() {
             rows += &format!(
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{}</td><td>{} / {}</td><td>{} / {} / {}</td></tr>",
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{}</td><td>{} / {}</td><td>{} / {} / {}</td><td>{}</td></tr>",
                 d.name,
                 if r == 0 { "before".into() } else { format!("after {r}") },
                 st.runs,
@@ -634,7 +680,8 @@ fn report_html(
                 st.places,
                 st.lost.0,
                 st.lost.1,
-                st.lost.2
+                st.lost.2,
+                st.replaced
             );
         }
     }
@@ -649,7 +696,7 @@ fn report_html(
          <h1>skillbase closed-loop demo</h1>\
          <h2>Success rate per round</h2>{svg1}\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
-         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>planned</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th></tr>{rows}</table>\
+         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>planned</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th><th>new bricks</th></tr>{rows}</table>\
          <p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
          <h2>Transit algorithm regret</h2><ul>{reg}</ul></body></html>"
     )
