@@ -402,7 +402,7 @@ fn the_planner_moves_off_a_worn_brick_when_an_alternative_exists() {
         .wear
         .bricks
         .entry(evaluators::wear::WearModel::key(&d.name, &worn))
-        .or_insert(evaluators::wear::BrickWear { picks: 0, failures: 0, last_uses: 0, residual: 0.0 });
+        .or_insert(evaluators::wear::BrickWear { picks: 0, failures: 0, last_uses: 0, serial: 0, residual: 0.0 });
     w.residual = 0.3;
     let second = planner::plan(&graph, &cell, &d, &e, &opts).unwrap().0;
     assert_ne!(second.steps[0].brick, worn, "the planner keeps the worn brick {worn}");
