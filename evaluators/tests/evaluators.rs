@@ -568,3 +568,50 @@ fn a_steps_logged_prediction_matches_how_often_it_ends_unplaced() {
     );
     assert!(once > observed + 3.0 * sd, "the once-failing chance {once:.1} would also have fit {observed}");
 }
+
+/// Replacing worn bricks: the wear model lists the worn ones from the lake; once the world has
+/// replaced them, the new bricks' logged `brick_serial` keeps their picks apart from the old
+/// bricks', so the refit predicts them as new and no longer lists them.
+#[test]
+fn replaced_worn_bricks_are_refitted_as_new_bricks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut w = world();
+    w.wear.max_initial_uses = 40;
+    w.failure.pick.per_use = 0.01;
+    let rt = rt();
+    let lake = tmp.path().join("lake").display().to_string();
+    let fit = |files: &[PathBuf]| {
+        rt.block_on(ingest::ingest(&lake, files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+        let data = rt.block_on(evaluators::data::load(&lake, query::AsOf::Latest)).unwrap();
+        (evaluators::wear::WearModel::fit(&data.invocations), data)
+    };
+    let old = tmp.path().join("old");
+    std::fs::create_dir_all(&old).unwrap();
+    let (before, _) = fit(&simulate_in(&old, &["hanger"], 12, 100, &w, &Default::default()));
+    let worn = before.worn("hanger", 0.2);
+    assert!(!worn.is_empty(), "bricks at up to 40 + 12 uses are worn: {:?}", before.ranking());
+    for (b, _) in &worn {
+        w.wear.replaced.entry("hanger".into()).or_default().insert(b.clone(), 1);
+    }
+    let new = tmp.path().join("new");
+    std::fs::create_dir_all(&new).unwrap();
+    let (after, data) = fit(&simulate_in(&new, &["hanger"], 12, 200, &w, &Default::default()));
+    for (b, p_old) in &worn {
+        let e = &after.bricks[&evaluators::wear::WearModel::key("hanger", b)];
+        let new_picks: Vec<&evaluators::data::Invocation> = data
+            .invocations
+            .iter()
+            .filter(|i| {
+                i.skill == "Pick" && !i.inserted && i.brick.as_deref() == Some(b.as_str()) && i.brick_serial == 1
+            })
+            .collect();
+        assert!(!new_picks.is_empty(), "the new {b} was picked");
+        assert_eq!((e.serial, e.picks), (1, new_picks.len() as u64), "{b}: the new brick's picks alone");
+        assert_eq!(e.last_uses, new_picks.iter().map(|i| i.brick_uses).max().unwrap(), "{b}");
+        assert!(e.last_uses < 12 + 4, "{b}: a new brick's count: {}", e.last_uses);
+        let p_new = after.pick_p("hanger", Some(b));
+        assert!(p_new < p_old - 0.05, "{b}: predicted {p_new:.3}, was {p_old:.3}");
+    }
+    let still: Vec<String> = after.worn("hanger", 0.2).into_iter().map(|x| x.0).collect();
+    assert!(worn.iter().all(|(b, _)| !still.contains(b)), "replaced bricks listed worn again: {still:?}");
+}
