@@ -161,15 +161,9 @@ impl WearModel {
     /// fit already saw that brick's picks, its next pick is predicted at 0 previous uses with no
     /// residual, until a refit sees the new brick's own picks (logged with `brick_serial`).
     pub fn replaced(&mut self, design: &str, brick: &str, serial: u32) {
-        let e = self.bricks.entry(WearModel::key(design, brick)).or_insert(BrickWear {
-            picks: 0,
-            failures: 0,
-            last_uses: -1,
-            serial,
-            residual: 0.0,
-        });
-        if e.serial < serial {
-            *e = BrickWear { picks: 0, failures: 0, last_uses: -1, serial, residual: 0.0 };
+        let key = WearModel::key(design, brick);
+        if self.bricks.get(&key).is_none_or(|w| w.serial < serial) {
+            self.bricks.insert(key, BrickWear { picks: 0, failures: 0, last_uses: -1, serial, residual: 0.0 });
         }
     }
 }
