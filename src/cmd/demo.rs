@@ -183,8 +183,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let mut stats: Vec<Vec<RoundStats>> = vec![vec![]; designs.len()];
     let mut run_round: HashMap<String, u32> = HashMap::new();
     let mut ev: Option<Evaluators> = None;
-    // design → brick → times replaced, and how many were replaced before the next round
-    let mut replaced: BTreeMap<String, BTreeMap<String, u32>> = BTreeMap::new();
+    // design → brick → times replaced (from the world file's own `wear.replaced` on), and how
+    // many were replaced before the next round
+    let mut replaced: BTreeMap<String, BTreeMap<String, u32>> = world.wear.replaced.clone();
     let mut new_bricks: HashMap<String, usize> = HashMap::new();
     for round in 0..=rounds {
         let dir = a.out.join("runs").join(format!("round{round}"));
