@@ -110,6 +110,30 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
         "sim-ev",
     ]);
     assert!(o.status.success(), "{}", text(&o));
+    // the operator's maintenance list: every picked brick is past 0, most worn first; a replaced
+    // brick is recorded with its next serial and is new (off the list) for the serving evaluators
+    let worn = |design: &str| {
+        let o =
+            run(&["maintain", "worn", "--evaluators", "skillbase-demo/registry", "--above", "0", "--design", design]);
+        let t = text(&o);
+        assert!(o.status.success(), "{t}");
+        assert!(t.contains("use limit:"), "{t}");
+        t.lines()
+            .filter(|l| l.starts_with(design))
+            .map(|l| l.split_whitespace().nth(1).unwrap().to_string())
+            .collect::<Vec<_>>()
+    };
+    let listed = worn("tower");
+    assert!(listed.len() >= 2, "{listed:?}");
+    let o = run(&["maintain", "replace", "--registry", "skillbase-demo/registry", "--design", "tower", &listed[0]]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains(&format!("tower/{}: replaced by a new brick, serial 1", listed[0])), "{t}");
+    assert_eq!(worn("tower"), listed[1..], "the new brick is off the list, the others stay");
+    let o = run(&["maintain", "replace", "--registry", "skillbase-demo/registry", "--design", "tower", &listed[0]]);
+    assert!(text(&o).contains("serial 2"), "{}", text(&o));
+    let o = run(&["maintain", "worn", "--evaluators", "skillbase-demo/registry", "--above", "1.5"]);
+    assert!(!o.status.success() && text(&o).contains("--above 1.5"), "{}", text(&o));
     // nothing new since the demo's last retrain: no new version, exit 0
     let versions = || std::fs::read_dir(dir.path().join("skillbase-demo/registry")).unwrap().count();
     let before = versions();

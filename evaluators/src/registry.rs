@@ -1,7 +1,11 @@
 //! The evaluator registry: `DIR/vN/` (model.json, metrics.json), `DIR/current` → the serving
-//! version (a symlink swapped atomically), `DIR/.lock` held by a retrain.
+//! version (a symlink swapped atomically), `DIR/.lock` held by a retrain, and
+//! `DIR/maintenance.json`: the bricks replaced by new ones since (design → brick → serial), which
+//! [`load`] applies to the serving model's wear until a retrain has seen the new bricks' picks.
 
 use crate::model::{Evaluators, FORMAT};
+use crate::wear::WearModel;
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
@@ -84,9 +88,50 @@ impl Registry {
         target.to_str()?.trim_start_matches('v').parse().ok()
     }
 
-    /// Loads version `n`.
+    /// Loads version `n` as fitted (without the recorded replacements).
     pub fn load(&self, n: u32) -> Result<Evaluators, RegistryError> {
-        load(&self.dir(n))
+        load_artifact(&self.dir(n))
+    }
+
+    /// The brick replacements recorded in `maintenance.json` (empty when there is none).
+    pub fn replacements(&self) -> Result<Replacements, RegistryError> {
+        let p = self.root.join(MAINTENANCE);
+        match std::fs::read_to_string(&p) {
+            Ok(text) => serde_json::from_str(&text)
+                .map_err(|e| RegistryError::Artifact { path: p.display().to_string(), message: e.to_string() }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Replacements::new()),
+            Err(e) => Err(io(&p)(e)),
+        }
+    }
+
+    /// Records that each `(design, brick, serial)` was replaced by a new brick, under the lock
+    /// (`maintenance.json` is rewritten atomically). Without a serial, the brick's next one: one
+    /// more than the highest recorded or fitted by the serving version. Returns the serials. The
+    /// cell must log that serial as `brick_serial` with the new brick's invocations.
+    pub fn record_replacements(&self, bricks: &[(String, String, Option<u32>)]) -> Result<Vec<u32>, RegistryError> {
+        let _lock = self.lock()?;
+        let mut rec = self.replacements()?;
+        let serving = match self.current_version() {
+            Some(v) => Some(self.load(v)?),
+            None => None,
+        };
+        let mut out = vec![];
+        for (design, brick, serial) in bricks {
+            let known = rec.get(design).and_then(|b| b.get(brick)).copied().unwrap_or(0).max(
+                serving
+                    .as_ref()
+                    .and_then(|e| e.wear.bricks.get(&WearModel::key(design, brick)))
+                    .map_or(0, |w| w.serial),
+            );
+            let serial = serial.unwrap_or(known + 1);
+            rec.entry(design.clone()).or_default().insert(brick.clone(), serial.max(known));
+            out.push(serial);
+        }
+        let p = self.root.join(MAINTENANCE);
+        let tmp = self.root.join(format!(".{MAINTENANCE}.tmp"));
+        std::fs::write(&tmp, serde_json::to_vec_pretty(&rec).expect("json")).map_err(io(&tmp))?;
+        std::fs::rename(&tmp, &p).map_err(io(&p))?;
+        Ok(out)
     }
 
     /// Stores `e` as the next version (written to a temporary directory, then renamed), with
@@ -126,9 +171,36 @@ impl Registry {
     }
 }
 
-/// Loads an artifact from a version directory (or `current`), a registry root (its `current`) or
-/// a model.json file.
+/// Brick replacements: design → brick → serial (times replaced).
+pub type Replacements = BTreeMap<String, BTreeMap<String, u32>>;
+
+/// The registry's maintenance log, beside the versions.
+pub const MAINTENANCE: &str = "maintenance.json";
+
+/// Loads an artifact for serving from a version directory (or `current`), a registry root (its
+/// `current`) or a model.json file, with the registry's recorded brick replacements applied to
+/// its wear model ([`WearModel::replaced`]: a replaced brick is a new one until a fit saw it).
 pub fn load(path: &Path) -> Result<Evaluators, RegistryError> {
+    let mut e = load_artifact(path)?;
+    let root = if path.join(MAINTENANCE).exists() || path.join("current").is_dir() {
+        Some(path.to_path_buf())
+    } else if path.is_dir() {
+        path.parent().map(Path::to_path_buf)
+    } else {
+        path.parent().and_then(Path::parent).map(Path::to_path_buf)
+    };
+    if let Some(root) = root.filter(|r| r.join(MAINTENANCE).exists()) {
+        for (design, bricks) in (Registry { root }).replacements()? {
+            for (brick, serial) in bricks {
+                e.wear.replaced(&design, &brick, serial);
+            }
+        }
+    }
+    Ok(e)
+}
+
+/// Loads an artifact as fitted (see [`load`]).
+fn load_artifact(path: &Path) -> Result<Evaluators, RegistryError> {
     let file = if path.is_dir() {
         let own = path.join("model.json");
         let current = path.join("current").join("model.json");

@@ -11,6 +11,9 @@ use std::collections::BTreeMap;
 /// Shrinkage of an instance's residual: picks worth of prior at residual 0.
 const KAPPA_WEAR: f64 = 20.0;
 
+/// The largest maintenance limit [`WearModel::use_limit`] reports (beyond it, wear is no concern).
+const MAX_LIMIT: u32 = 10_000;
+
 /// One brick instance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BrickWear {
@@ -157,6 +160,18 @@ impl WearModel {
             .collect()
     }
 
+    /// The maintenance limit for `above`: the fewest previous uses at which a new brick's pick
+    /// (the trend, no residual) fails likelier than `above`, so a brick swapped once it has that
+    /// many uses never does. None when wear does not raise the trend past `above` within
+    /// `MAX_LIMIT` uses, or when even an unused brick is past it (a new brick would not help).
+    pub fn use_limit(&self, above: f64) -> Option<u32> {
+        if self.per_use <= 0.0 || self.base >= above {
+            return None;
+        }
+        let uses = ((above - self.base) / self.per_use).floor() + 1.0;
+        (uses <= f64::from(MAX_LIMIT)).then_some(uses as u32)
+    }
+
     /// Records that `brick` of `design` is its `serial`-th replacement (a new brick): unless the
     /// fit already saw that brick's picks, its next pick is predicted at 0 previous uses with no
     /// residual, until a refit sees the new brick's own picks (logged with `brick_serial`).
@@ -242,5 +257,18 @@ mod tests {
         assert_eq!(w.next_uses("fish", Some("b5_1")), 5.0);
         // a brick never picked is still at the picked bricks' mean, not at the new brick's 0
         assert_eq!(w.next_uses("fish", Some("b9_1")), (5.0 + 10.0) / 2.0);
+    }
+
+    #[test]
+    fn the_use_limit_is_the_first_count_whose_pick_fails_likelier_than_the_threshold() {
+        let w = |base: f64, per_use: f64| WearModel { base, per_use, mean_uses: 0.0, bricks: BTreeMap::new() };
+        let m = w(0.01, 0.008);
+        let limit = m.use_limit(0.15).expect("wear crosses 0.15");
+        assert_eq!(limit, 18, "0.01 + 0.008 * 17.5 = 0.15");
+        assert!(m.pick_p_at("d", None, f64::from(limit)) > 0.15);
+        assert!(m.pick_p_at("d", None, f64::from(limit - 1)) <= 0.15);
+        assert_eq!(w(0.01, 0.0).use_limit(0.15), None, "no wear: no limit");
+        assert_eq!(w(0.2, 0.01).use_limit(0.15), None, "a new brick is already past it");
+        assert_eq!(w(0.01, 1e-7).use_limit(0.15), None, "beyond MAX_LIMIT");
     }
 }

@@ -615,3 +615,38 @@ fn replaced_worn_bricks_are_refitted_as_new_bricks() {
     let still: Vec<String> = after.worn("hanger", 0.2).into_iter().map(|x| x.0).collect();
     assert!(worn.iter().all(|(b, _)| !still.contains(b)), "replaced bricks listed worn again: {still:?}");
 }
+
+#[test]
+fn recorded_replacements_make_the_serving_model_see_new_bricks_until_a_fit_does() {
+    let rt = rt();
+    let (_tmp, reg_dir) = first_retrain(&rt);
+    let reg = evaluators::registry::Registry::open(&reg_dir).unwrap();
+    let fitted = reg.load(1).unwrap();
+    let (key, p_old, ..) = fitted.wear.ranking().into_iter().find(|r| r.2 > 0).expect("a picked brick");
+    let (design, brick) = key.split_once('/').unwrap();
+    assert!(reg.replacements().unwrap().is_empty());
+    let serials = reg
+        .record_replacements(&[(design.into(), brick.into(), None), ("tower".into(), "b_never".into(), Some(4))])
+        .unwrap();
+    assert_eq!(serials, [1, 4], "the next serial after the fitted 0; an explicit one as given");
+    // every way of naming the serving model applies the record; the version as fitted does not
+    let v1 = reg_dir.join("v1");
+    for path in [reg_dir.clone(), reg_dir.join("current"), v1.clone(), v1.join("model.json")] {
+        let e = evaluators::registry::load(&path).unwrap();
+        let w = &e.wear.bricks[&key];
+        assert_eq!((w.serial, w.picks), (1, 0), "{}", path.display());
+        assert_eq!(e.wear.pick_p(design, Some(brick)), e.wear.pick_p_at(design, None, 0.0));
+        assert!(e.wear.pick_p(design, Some(brick)) < p_old, "{}", path.display());
+    }
+    assert_eq!(reg.load(1).unwrap(), fitted);
+    // a second replacement counts on; a lower explicit serial does not lower the record
+    assert_eq!(reg.record_replacements(&[(design.into(), brick.into(), None)]).unwrap(), [2]);
+    reg.record_replacements(&[(design.into(), brick.into(), Some(1))]).unwrap();
+    assert_eq!(reg.replacements().unwrap()[design][brick], 2);
+    // while a retrain holds the lock a record is refused (try again), and nothing is lost
+    let lock = reg.lock().unwrap();
+    let err = reg.record_replacements(&[(design.into(), brick.into(), None)]).unwrap_err();
+    assert!(matches!(err, evaluators::registry::RegistryError::Locked(_)), "{err}");
+    drop(lock);
+    assert_eq!(reg.replacements().unwrap()[design][brick], 2);
+}

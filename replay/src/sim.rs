@@ -276,26 +276,55 @@ fn normal(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
     Normal::new(0.0, sigma).map(|d| d.sample(rng)).unwrap_or(0.0)
 }
 
-/// Persistent state of the world at the start of run `run_index`: initial brick wear and
-/// per-robot calibration offsets (mm), from the world seed.
+/// A storage brick's state at the start of a run: previous uses and times replaced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BrickState {
+    /// Previous uses (the run's picks add to it).
+    pub uses: u32,
+    /// Times the brick was replaced by a new one (`brick_serial`): `wear.replaced`, plus the swaps
+    /// of the maintenance rule `wear.replace_after_uses` up to this run.
+    pub serial: u32,
+}
+
+/// The storage bricks of `design` at the start of run `run_index`, by name (from the world seed;
+/// what the cell's inventory knows).
+pub fn brick_states(world: &WorldConfig, design: &Design, run_index: u32) -> BTreeMap<String, BrickState> {
+    let mut rng = ChaCha8Rng::seed_from_u64(world.world_seed);
+    let mut names: Vec<&str> = design.env.bricks.iter().map(|b| b.name.as_str()).collect();
+    names.sort();
+    names
+        .iter()
+        .map(|n| {
+            // drawn for every brick, replaced or not, so a replacement leaves the others' wear alone
+            let drawn = rng.random_range(0..=world.wear.max_initial_uses);
+            let serial = world.wear.replaced.get(&design.name).and_then(|r| r.get(*n)).copied().unwrap_or(0);
+            let first = if serial > 0 { 0 } else { drawn };
+            (n.to_string(), maintained(first, run_index, serial, world.wear.replace_after_uses))
+        })
+        .collect()
+}
+
+/// A brick with `first` uses at run 0 and `serial`, at run `k` under the maintenance rule `limit`:
+/// swapped before the first run it would start with `limit` uses, then every `limit` runs.
+fn maintained(first: u32, k: u32, serial: u32, limit: Option<u32>) -> BrickState {
+    match limit.filter(|l| *l > 0) {
+        Some(l) if first + k >= l => {
+            let age = k - l.saturating_sub(first);
+            BrickState { uses: age % l, serial: serial + 1 + age / l }
+        }
+        _ => BrickState { uses: first + k, serial },
+    }
+}
+
+/// Persistent state of the world at the start of run `run_index`: the storage bricks (uses,
+/// serial) and per-robot calibration offsets (mm), from the world seed.
 fn world_state(
     world: &WorldConfig,
     design: &Design,
     robots: &[String],
     run_index: u32,
-) -> (HashMap<String, u32>, Vec<[f64; 2]>) {
-    let mut rng = ChaCha8Rng::seed_from_u64(world.world_seed);
-    let mut names: Vec<&str> = design.env.bricks.iter().map(|b| b.name.as_str()).collect();
-    names.sort();
-    let wear = names
-        .iter()
-        .map(|n| {
-            // drawn for every brick, replaced or not, so a replacement leaves the others' wear alone
-            let drawn = rng.random_range(0..=world.wear.max_initial_uses);
-            let fresh = brick_serial(world, design, n) > 0;
-            (n.to_string(), if fresh { 0 } else { drawn } + run_index)
-        })
-        .collect();
+) -> (BTreeMap<String, BrickState>, Vec<[f64; 2]>) {
+    let wear = brick_states(world, design, run_index);
     // the arms' calibration belongs to the cell, not to what it builds: its own stream, so every
     // design run at the same run index meets the same offsets
     let mut rng = ChaCha8Rng::seed_from_u64(mix(world.world_seed ^ 0xca1b_0ff5));
@@ -312,11 +341,6 @@ fn world_state(
         }
     }
     (wear, offsets)
-}
-
-/// How many times storage brick `brick` of `design` was replaced by a new one (`wear.replaced`).
-fn brick_serial(world: &WorldConfig, design: &Design, brick: &str) -> u32 {
-    world.wear.replaced.get(&design.name).and_then(|r| r.get(brick)).copied().unwrap_or(0)
 }
 
 fn is_contact(skill: &str) -> bool {
@@ -427,7 +451,7 @@ pub fn simulate_with<W: Write + Seek>(
                 let pre = skill.map(|s| check_all(&s.pre, &bind, &state)).unwrap_or_default();
                 let uses = brick
                     .as_ref()
-                    .map(|b| wear.get(b).copied().unwrap_or(0) + uses_this_run.get(b).copied().unwrap_or(0))
+                    .map(|b| wear.get(b).map(|w| w.uses).unwrap_or(0) + uses_this_run.get(b).copied().unwrap_or(0))
                     .unwrap_or(0);
                 let off = offsets[ri];
                 let places = act.skill.starts_with("Place");
@@ -905,7 +929,8 @@ pub fn simulate_with<W: Write + Seek>(
                 ctx.insert("layer".into(), json!(plan.steps[si].target.z));
                 ctx.insert("supported".into(), json!(plan.steps[si].support.is_some()));
                 ctx.insert("brick_uses".into(), json!(a.brick_uses));
-                if let Some(serial) = a.brick.as_deref().map(|b| brick_serial(world, design, b)).filter(|s| *s > 0) {
+                if let Some(serial) = a.brick.as_deref().and_then(|b| wear.get(b)).map(|w| w.serial).filter(|s| *s > 0)
+                {
                     // a new brick in place of a worn one (the cell's inventory knows; logged so the
                     // evaluators keep the new brick's wear apart from the old one's)
                     ctx.insert("brick_serial".into(), json!(serial));

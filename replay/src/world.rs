@@ -133,6 +133,12 @@ pub struct WearModel {
     /// empty in a world file unless set.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub replaced: BTreeMap<String, BTreeMap<String, u32>>,
+    /// The cell's maintenance rule, if it has one: before a run, every storage brick with this
+    /// many previous uses is swapped for a new one (its `brick_serial` goes up by one), so no brick
+    /// is picked with more. A rule the operator follows, not hidden truth: `skillbase demo` sets it
+    /// from the fitted wear trend (`--replace-above`). None: bricks are never swapped mid-round.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replace_after_uses: Option<u32>,
 }
 
 /// One motion planner's behaviour in one context.

@@ -378,6 +378,59 @@ fn a_replaced_brick_starts_fresh_and_leaves_the_others_wear_alone() {
     assert_eq!(back, world);
 }
 
+/// The maintenance rule `wear.replace_after_uses`: no brick is picked with that many previous uses;
+/// a brick that reached it is new (serial up by one, uses counted from its swap), every other
+/// brick keeps its count, and `brick_states` reports what the log shows.
+#[test]
+fn the_maintenance_rule_swaps_every_brick_that_reached_its_use_limit() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    let k = 15;
+    let first_uses = |world: &WorldConfig| -> std::collections::BTreeMap<String, (u32, u32)> {
+        let mut buf = Cursor::new(Vec::new());
+        simulate(&mut buf, &g, &d, &p, world, &RunSpec { seed: 3, run_index: k, mode: Mode::Sequential }).unwrap();
+        let mut uses = std::collections::BTreeMap::new();
+        for (kind, e) in invocation_events(buf.into_inner()) {
+            if kind == "start" && e["skill"] == "Pick" {
+                let b = e["brick"].as_str().unwrap().to_string();
+                let serial = e["context"]["brick_serial"].as_u64().unwrap_or(0) as u32;
+                uses.entry(b).or_insert((e["context"]["brick_uses"].as_u64().unwrap() as u32, serial));
+            }
+        }
+        uses
+    };
+    let mut world = WorldConfig::default_world();
+    world.wear.max_initial_uses = 40;
+    world.signal_rate_hz = 10;
+    let before = first_uses(&world);
+    world.wear.replace_after_uses = Some(10);
+    let after = first_uses(&world);
+    let states = replay::sim::brick_states(&world, &d, k);
+    let mut swapped = 0;
+    for (b, &(u, serial)) in &before {
+        assert_eq!(serial, 0);
+        let want = if u < 10 {
+            (u, 0)
+        } else {
+            // swapped before run 15 - (10 - first) when it started at `first` uses, then every 10
+            let age = k - 10u32.saturating_sub(u - k);
+            (age % 10, 1 + age / 10)
+        };
+        swapped += (want.1 > 0) as u32;
+        assert_eq!(after.get(b), Some(&want), "{b}: {u} uses without the rule");
+        assert_eq!((states[b].uses, states[b].serial), want, "{b}: brick_states agrees with the log");
+    }
+    assert!(swapped >= 3, "some bricks were past the limit: {before:?}");
+    assert!(after.values().all(|u| u.0 < 10), "no brick picked at the limit: {after:?}");
+    // a brick replaced between rounds starts at 0 and meets the limit at run 10
+    let b = before.keys().next().unwrap().clone();
+    world.wear.replaced.entry(d.name.clone()).or_default().insert(b.clone(), 2);
+    assert_eq!(first_uses(&world)[&b], (5, 3));
+    let back: WorldConfig = serde_json::from_str(&serde_json::to_string(&world).unwrap()).unwrap();
+    assert_eq!(back, world);
+}
+
 /// On an action's last attempt a DetectPlace/DetectSupport alarm does not abort the run when a
 /// structure check closes the step: the attempt goes ahead (a failure as a defect), the check's
 /// reading flags it, and the structure check that follows finds and re-seats most of those

@@ -66,8 +66,10 @@ pub struct DemoArgs {
     #[arg(long)]
     pub jobs: Option<usize>,
     /// After each retrain, replace the bricks whose predicted next pick fails likelier than this
-    /// with new ones (the cell's operator following the evaluators' maintenance list; the world's
-    /// `wear.replaced`, printed per round and counted in the table's `new` column).
+    /// with new ones, and during the next round swap every brick once the fitted wear trend says
+    /// its next pick would (the cell's operator following the evaluators' maintenance list and
+    /// use limit: the world's `wear.replaced` and `wear.replace_after_uses`, printed per round and
+    /// counted in the table's `new` column).
     #[arg(long, value_name = "P", default_value_t = 0.25)]
     pub replace_above: f64,
     /// Replace no bricks (the cell keeps the bricks it started with).
@@ -93,7 +95,7 @@ struct RoundStats {
     /// Failed runs by why they ended: (aborted after retries, collapsed, completed with defects).
     lost: (u32, u32, u32),
     evaluator: String,
-    /// Bricks replaced by new ones before this round.
+    /// Bricks replaced by new ones before this round or during it (the maintenance rule).
     replaced: usize,
 }
 
@@ -217,6 +219,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             // each round happens after the previous one (run k starts k hours after the round's epoch)
             let mut round_world = world.clone();
             round_world.wear.replaced = replaced.clone();
+            if let (Some(e), false) = (&ev, a.no_replace) {
+                // the maintenance rule from the fitted trend: no brick picked past --replace-above
+                round_world.wear.replace_after_uses = e.wear.use_limit(a.replace_above);
+            }
             round_world.epoch_ns += u64::from(round) * u64::from(runs + 1) * 3_600_000_000_000;
             let results = simulate_round(
                 &a,
@@ -231,12 +237,25 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 &dir,
                 &bar,
             )?;
+            // the bricks the maintenance rule swapped during the round: the next round starts
+            // with the new ones (their serials carried into `wear.replaced`)
+            let mut swapped = 0;
+            if round_world.wear.replace_after_uses.is_some() {
+                let start = replay::sim::brick_states(&round_world, &d.design, 0);
+                for (b, last) in replay::sim::brick_states(&round_world, &d.design, runs - 1) {
+                    let first = start.get(&b).map(|x| x.serial).unwrap_or(0);
+                    if last.serial > first {
+                        swapped += (last.serial - first) as usize;
+                        replaced.entry(d.design.name.clone()).or_default().insert(b, last.serial);
+                    }
+                }
+            }
             let mut s = RoundStats {
                 checks,
                 check_overhead,
                 planned: plan.planned_success(),
                 evaluator: plan.cost_model.clone(),
-                replaced: new_bricks.remove(&d.design.name).unwrap_or(0),
+                replaced: new_bricks.remove(&d.design.name).unwrap_or(0) + swapped,
                 ..Default::default()
             };
             for (r, seq_makespan, path) in &results {
@@ -299,11 +318,25 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        // what the registry has not seen yet: bricks replaced since their last logged picks
-        for (design, bricks) in &replaced {
-            for (b, serial) in bricks {
-                e.wear.replaced(design, b, *serial);
-            }
+        if round < rounds && !a.no_replace {
+            let rule = match e.wear.use_limit(a.replace_above) {
+                Some(l) => format!(
+                    "swap each brick at {l} uses (a new brick's pick fails likelier than {} from there)",
+                    a.replace_above
+                ),
+                None => format!("no use limit (the wear trend stays under {} for a new brick)", a.replace_above),
+            };
+            bar.suspend(|| println!("  round {round}: maintenance rule for round {}: {rule}", round + 1));
+        }
+        // the operator records the replacements in the registry (`skillbase maintain replace`),
+        // whose serving evaluators then treat the new bricks as new until a retrain sees them
+        let items: Vec<_> = replaced
+            .iter()
+            .flat_map(|(d, bricks)| bricks.iter().map(|(b, s)| (d.clone(), b.clone(), Some(*s))))
+            .collect();
+        if !items.is_empty() {
+            evaluators::registry::Registry::open(&registry)?.record_replacements(&items)?;
+            e = super::retrain::load_evaluators(&registry.join("current"))?;
         }
         ev = Some(e);
     }

@@ -9,6 +9,7 @@ pub mod graph;
 pub mod ingest;
 pub mod input;
 pub mod inspect;
+pub mod maintain;
 pub mod plan;
 pub mod replay;
 pub mod retrain;
@@ -60,6 +61,9 @@ pub enum Command {
     /// Benchmarks (planning time, …); build with --release.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Brick maintenance from the fitted wear model: worn-out bricks, the use limit, replacements.
+    #[command(subcommand)]
+    Maintain(maintain::MaintainCommand),
     /// The closed improvement loop: baseline runs → ingest → retrain → improved runs …, with Table I and an HTML report.
     Demo(demo::DemoArgs),
 }
@@ -81,5 +85,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Lake(c) => ingest::run_lake(c),
         Command::Retrain(a) => retrain::run(a),
         Command::Export(c) => export::run(c),
+        Command::Maintain(c) => maintain::run(c),
     }
 }
