@@ -2,6 +2,7 @@
 //! (verb, meta skill, robots, brick, and the `brick_label` / `target` / `goal` context the
 //! executor logs), e.g. `pick 2x4 brick b2_3 with left_arm and place it at (24, 25, layer 8)`.
 
+use schema::log::context as key;
 use serde_json::Value;
 
 /// What an instruction is generated from (one candidate episode).
@@ -33,12 +34,12 @@ fn brick_phrase(brick: Option<&str>, label: Option<&str>) -> String {
 }
 
 fn at_phrase(ctx: &Value) -> String {
-    match ctx.get("target").and_then(|t| t.as_array()) {
+    match ctx.get(key::TARGET).and_then(|t| t.as_array()) {
         Some(t) if t.len() == 3 => {
             let n = |i: usize| t[i].as_i64().map(|v| v.to_string()).unwrap_or_else(|| t[i].to_string());
             format!(" at ({}, {}, layer {})", n(0), n(1), n(2))
         }
-        _ => match ctx.get("layer").and_then(|l| l.as_i64()) {
+        _ => match ctx.get(key::LAYER).and_then(|l| l.as_i64()) {
             Some(l) => format!(" on layer {l}"),
             None => String::new(),
         },
@@ -48,7 +49,7 @@ fn at_phrase(ctx: &Value) -> String {
 /// The instruction for one episode.
 pub fn instruction(s: &Semantics) -> String {
     let ctx: Value = serde_json::from_str(s.context).unwrap_or(Value::Null);
-    let label = ctx.get("brick_label").and_then(|v| v.as_str());
+    let label = ctx.get(key::BRICK_LABEL).and_then(|v| v.as_str());
     let brick = brick_phrase(s.brick, label);
     let at = at_phrase(&ctx);
     let r0 = s.robots.first().copied().unwrap_or("the robot");
@@ -73,7 +74,7 @@ pub fn instruction(s: &Semantics) -> String {
         "support" => format!("support the structure below{at} with {r0}"),
         "hand_over" => format!("hand {brick} over with {r0}"),
         "move" => {
-            let goal = ctx.get("goal").and_then(|g| g.as_str()).unwrap_or("the next pose").replace('_', " ");
+            let goal = ctx.get(key::GOAL).and_then(|g| g.as_str()).unwrap_or("the next pose").replace('_', " ");
             format!("move {r0} to {goal}")
         }
         "inspect" => match s.skill {

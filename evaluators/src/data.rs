@@ -1,6 +1,7 @@
 //! The training data, read from the lake through `query`'s training queries only.
 
 use query::{string_rows, training, AsOf, SessionOptions};
+use schema::log::context as key;
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
@@ -204,8 +205,8 @@ const RUN_COLS: &[&str] = &["run_id", "start_ns", "design", "outcome", "survival
 
 fn residual(ctx: &Value) -> Option<f64> {
     let v = |k: &str, i: usize| ctx.get(k).and_then(|a| a.get(i)).and_then(Value::as_f64);
-    let (x, y) = (v("calibration_offset_mm", 0)?, v("calibration_offset_mm", 1)?);
-    let (cx, cy) = (v("correction_mm", 0).unwrap_or(0.0), v("correction_mm", 1).unwrap_or(0.0));
+    let (x, y) = (v(key::CALIBRATION_OFFSET_MM, 0)?, v(key::CALIBRATION_OFFSET_MM, 1)?);
+    let (cx, cy) = (v(key::CORRECTION_MM, 0).unwrap_or(0.0), v(key::CORRECTION_MM, 1).unwrap_or(0.0));
     Some(((x - cx).powi(2) + (y - cy).powi(2)).sqrt())
 }
 
@@ -241,14 +242,14 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             layer: r.i64("layer")?,
             supported: r.bool("supported"),
             brick_uses: r.i64("brick_uses")?,
-            brick_serial: ctx_json.get("brick_serial").and_then(Value::as_u64).unwrap_or(0) as u32,
+            brick_serial: ctx_json.get(key::BRICK_SERIAL).and_then(Value::as_u64).unwrap_or(0) as u32,
             attempt: r.i64("attempt")?,
             cluttered: r.bool("cluttered"),
-            near_structure: cb("near_structure"),
-            brick_type: ctx_json.get("brick_type").and_then(Value::as_u64).unwrap_or(0) as u32,
-            nominal_duration_s: ctx_json.get("nominal_duration_s").and_then(Value::as_f64).unwrap_or(0.0),
-            inserted: cb("inserted"),
-            verified: cb("verified"),
+            near_structure: cb(key::NEAR_STRUCTURE),
+            brick_type: ctx_json.get(key::BRICK_TYPE).and_then(Value::as_u64).unwrap_or(0) as u32,
+            nominal_duration_s: ctx_json.get(key::NOMINAL_DURATION_S).and_then(Value::as_f64).unwrap_or(0.0),
+            inserted: cb(key::INSERTED),
+            verified: cb(key::VERIFIED),
             detected: r.get("detected").map(|d| d == "true"),
             alarm: r.get("alarm").map(|d| d == "true"),
             sim_residual_offset_mm: residual(&ctx_json),

@@ -4,6 +4,7 @@ use crate::rows::{Rows, Val};
 use deltalake::arrow::array::{AsArray, Int64Array, RecordBatch};
 use deltalake::arrow::datatypes::Int64Type;
 use deltalake::arrow::error::ArrowError;
+use schema::log::context as key;
 use schema::log::{
     self, ChannelKind, InvocationEnd, JointCommand, JointStates, JointStatesRef, Log, Perception, RunEvent,
     RunEventKind, Wrench,
@@ -184,11 +185,11 @@ pub fn decode<R: Read + Seek>(
                                     Val::Str(ev.failure_mode.as_deref()),
                                     Val::Bool(ev.detected),
                                     Val::F64(i.predicted_p_fail),
-                                    Val::Int(ctx("layer").and_then(|v| v.as_i64())),
-                                    Val::Bool(ctx("supported").and_then(|v| v.as_bool())),
-                                    Val::Int(ctx("brick_uses").and_then(|v| v.as_i64())),
-                                    Val::Int(ctx("attempt").and_then(|v| v.as_i64())),
-                                    Val::Bool(ctx("cluttered").and_then(|v| v.as_bool())),
+                                    Val::Int(ctx(key::LAYER).and_then(|v| v.as_i64())),
+                                    Val::Bool(ctx(key::SUPPORTED).and_then(|v| v.as_bool())),
+                                    Val::Int(ctx(key::BRICK_USES).and_then(|v| v.as_i64())),
+                                    Val::Int(ctx(key::ATTEMPT).and_then(|v| v.as_i64())),
+                                    Val::Bool(ctx(key::CLUTTERED).and_then(|v| v.as_bool())),
                                     Val::String(Some(serde_json::Value::Object(i.context.clone()).to_string())),
                                     Val::Str(Some(sha256)),
                                     Val::Str(Some(date)),

@@ -16,6 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, LogNormal, Normal};
 use schema::design::Design;
 use schema::graph::SkillGraph;
+use schema::log::context as key;
 use schema::log::{
     self, reason, ConditionResult, InvocationInfo, InvocationKind, JointCommand, JointState, JointStates, LogLevel,
     Outcome, Perception, Timestamp, Vector3, Wrench,
@@ -857,11 +858,11 @@ pub fn simulate_with<W: Write + Seek>(
             Ev::MetaStart(si) => {
                 let s = &plan.steps[si];
                 let mut ctx = Map::new();
-                ctx.insert("layer".into(), json!(s.target.z));
-                ctx.insert("supported".into(), json!(s.support.is_some()));
-                ctx.insert("brick_type".into(), json!(s.brick_type));
-                ctx.insert("brick_label".into(), json!(s.brick_label));
-                ctx.insert("target".into(), json!([s.target.x, s.target.y, s.target.z]));
+                ctx.insert(key::LAYER.into(), json!(s.target.z));
+                ctx.insert(key::SUPPORTED.into(), json!(s.support.is_some()));
+                ctx.insert(key::BRICK_TYPE.into(), json!(s.brick_type));
+                ctx.insert(key::BRICK_LABEL.into(), json!(s.brick_label));
+                ctx.insert(key::TARGET.into(), json!([s.target.x, s.target.y, s.target.z]));
                 let id = rec.begin_invocation(
                     t,
                     InvocationInfo {
@@ -926,31 +927,31 @@ pub fn simulate_with<W: Write + Seek>(
                 let act = &plan.actions[a.action];
                 let si = step_of[&act.step_index];
                 let mut ctx = Map::new();
-                ctx.insert("layer".into(), json!(plan.steps[si].target.z));
-                ctx.insert("supported".into(), json!(plan.steps[si].support.is_some()));
-                ctx.insert("brick_uses".into(), json!(a.brick_uses));
+                ctx.insert(key::LAYER.into(), json!(plan.steps[si].target.z));
+                ctx.insert(key::SUPPORTED.into(), json!(plan.steps[si].support.is_some()));
+                ctx.insert(key::BRICK_USES.into(), json!(a.brick_uses));
                 if let Some(serial) = a.brick.as_deref().and_then(|b| wear.get(b)).map(|w| w.serial).filter(|s| *s > 0)
                 {
                     // a new brick in place of a worn one (the cell's inventory knows; logged so the
                     // evaluators keep the new brick's wear apart from the old one's)
-                    ctx.insert("brick_serial".into(), json!(serial));
+                    ctx.insert(key::BRICK_SERIAL.into(), json!(serial));
                 }
-                ctx.insert("cluttered".into(), json!(a.cluttered));
-                ctx.insert("attempt".into(), json!(a.attempt));
-                ctx.insert("goal".into(), json!(act.goal));
-                ctx.insert("near_structure".into(), json!(act.near_structure));
-                ctx.insert("brick_type".into(), json!(plan.steps[si].brick_type));
-                ctx.insert("brick_label".into(), json!(plan.steps[si].brick_label));
+                ctx.insert(key::CLUTTERED.into(), json!(a.cluttered));
+                ctx.insert(key::ATTEMPT.into(), json!(a.attempt));
+                ctx.insert(key::GOAL.into(), json!(act.goal));
+                ctx.insert(key::NEAR_STRUCTURE.into(), json!(act.near_structure));
+                ctx.insert(key::BRICK_TYPE.into(), json!(plan.steps[si].brick_type));
+                ctx.insert(key::BRICK_LABEL.into(), json!(plan.steps[si].brick_label));
                 ctx.insert(
-                    "target".into(),
+                    key::TARGET.into(),
                     json!([plan.steps[si].target.x, plan.steps[si].target.y, plan.steps[si].target.z]),
                 );
-                ctx.insert("nominal_duration_s".into(), json!(act.nominal_duration_s));
-                ctx.insert("inserted".into(), json!(act.inserted));
-                ctx.insert("verified".into(), json!(a.verified));
+                ctx.insert(key::NOMINAL_DURATION_S.into(), json!(act.nominal_duration_s));
+                ctx.insert(key::INSERTED.into(), json!(act.inserted));
+                ctx.insert(key::VERIFIED.into(), json!(a.verified));
                 // simulator ground truth (a real cell does not know it; the evaluators never read it)
-                ctx.insert("calibration_offset_mm".into(), json!(a.offset_mm));
-                ctx.insert("correction_mm".into(), json!(a.correction_mm));
+                ctx.insert(key::CALIBRATION_OFFSET_MM.into(), json!(a.offset_mm));
+                ctx.insert(key::CORRECTION_MM.into(), json!(a.correction_mm));
                 let params = graph
                     .skill(&act.skill)
                     .and_then(|s| s.policies.iter().find(|p| p.id == a.policy).or(s.policies.first()))

@@ -119,8 +119,8 @@ pub fn write_example<W: Write + Seek>(
         let role_robot = |role: usize| -> usize { (role + (step.index as usize)) % robots.len().max(1) };
         let brick = format!("b{}_{}", step.brick_type, step.brick_seq.unwrap_or(step.index));
         let mut ctx = Map::new();
-        ctx.insert("layer".into(), json!(step.z));
-        ctx.insert("supported".into(), json!(step.support.is_some()));
+        ctx.insert(crate::log::context::LAYER.into(), json!(step.z));
+        ctx.insert(crate::log::context::SUPPORTED.into(), json!(step.support.is_some()));
         let meta_robots: Vec<String> = (0..meta.roles.len()).map(|r| robots[role_robot(r)].clone()).collect();
         let meta_id = rec.begin_invocation(
             t,

@@ -321,6 +321,43 @@ pub struct RunEvent {
     pub reason: Option<String>,
 }
 
+/// The keys of an invocation's `context` object (`docs/log-format.md`), written by the cell and
+/// read by ingest, the evaluators and the dataset export.
+pub mod context {
+    /// Target layer of the step (integer).
+    pub const LAYER: &str = "layer";
+    /// The step is supported (boolean).
+    pub const SUPPORTED: &str = "supported";
+    /// Previous uses of the brick handled (integer).
+    pub const BRICK_USES: &str = "brick_uses";
+    /// Times the brick handled was replaced by a new one (integer; only when above 0).
+    pub const BRICK_SERIAL: &str = "brick_serial";
+    /// A transit near the structure (boolean).
+    pub const CLUTTERED: &str = "cluttered";
+    /// The action works near the structure (boolean).
+    pub const NEAR_STRUCTURE: &str = "near_structure";
+    /// Brick type of the step (integer).
+    pub const BRICK_TYPE: &str = "brick_type";
+    /// Brick label of the step, such as `2x4` (string).
+    pub const BRICK_LABEL: &str = "brick_label";
+    /// The step's target `[x, y, layer]` (integer array).
+    pub const TARGET: &str = "target";
+    /// Retry number, 0 for the first attempt (integer).
+    pub const ATTEMPT: &str = "attempt";
+    /// The action's goal pose name (string).
+    pub const GOAL: &str = "goal";
+    /// The plan's expected duration of the action (s).
+    pub const NOMINAL_DURATION_S: &str = "nominal_duration_s";
+    /// The action is an inserted perception check (boolean).
+    pub const INSERTED: &str = "inserted";
+    /// A perception check follows the action (boolean).
+    pub const VERIFIED: &str = "verified";
+    /// Simulated runs: the arm's true calibration offset `[x, y]` (mm).
+    pub const CALIBRATION_OFFSET_MM: &str = "calibration_offset_mm";
+    /// Simulated runs: the correction `[x, y]` applied (mm).
+    pub const CORRECTION_MM: &str = "correction_mm";
+}
+
 /// The `reason`s the simulated cell ends a run with.
 pub mod reason {
     /// Every step placed, no defect left.
