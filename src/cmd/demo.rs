@@ -70,7 +70,7 @@ pub struct DemoArgs {
     /// its next pick would (the cell's operator following the evaluators' maintenance list and
     /// use limit: the world's `wear.replaced` and `wear.replace_after_uses`, printed per round and
     /// counted in the table's `new` column).
-    #[arg(long, value_name = "P", default_value_t = 0.25)]
+    #[arg(long, value_name = "P", default_value_t = 0.15)]
     pub replace_above: f64,
     /// Replace no bricks (the cell keeps the bricks it started with).
     #[arg(long)]

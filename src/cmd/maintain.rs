@@ -24,7 +24,7 @@ pub struct WornArgs {
     #[arg(long, default_value = "skillbase-registry")]
     pub evaluators: PathBuf,
     /// Pick failure probability a brick's next pick may have before it is worn out.
-    #[arg(long, value_name = "P", default_value_t = 0.25)]
+    #[arg(long, value_name = "P", default_value_t = 0.15)]
     pub above: f64,
     /// Only this design's bricks.
     #[arg(long)]
