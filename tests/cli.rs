@@ -151,6 +151,50 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     assert!(o.status.success(), "{}", text(&o));
 }
 
+/// In a cell of worn storage the demo's improved round follows the maintenance rule it prints:
+/// no brick starts a pick at the fitted use limit, and the swapped bricks log `brick_serial`.
+#[test]
+fn demo_swaps_bricks_at_the_fitted_use_limit_in_a_worn_cell() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut world = replay::WorldConfig::default_world();
+    world.wear.max_initial_uses = 30;
+    world.failure.pick.per_use = 0.008;
+    std::fs::write(dir.path().join("worn.json"), serde_json::to_string_pretty(&world).unwrap()).unwrap();
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_skillbase")).args(args).current_dir(dir.path()).output().unwrap()
+    };
+    let args =
+        ["demo", "--quick", "--runs", "6", "--designs", "tower", "--world", "worn.json", "--replace-above", "0.1"];
+    let o = run(&args);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    let rule = t.lines().find(|l| l.contains("maintenance rule for round 1")).unwrap_or_else(|| panic!("{t}"));
+    let limit: i64 = rule
+        .split("swap each brick at ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("a use limit in {rule:?}"));
+    assert!((2..=30).contains(&limit), "{rule}");
+    let after = t.lines().find(|l| l.starts_with("tower ") && l.contains("after1")).unwrap();
+    let new: u32 = after.split_whitespace().rev().nth(1).unwrap().parse().unwrap();
+    assert!(new > 0, "bricks replaced for round 1: {after}");
+    let sql = |q: &str| {
+        let o = run(&["sql", q, "--lake", "skillbase-demo/lake", "--format", "csv"]);
+        let t = text(&o);
+        assert!(o.status.success(), "{t}");
+        t.lines().nth(1).unwrap().trim().parse::<i64>().unwrap_or_else(|_| panic!("{q}: {t}"))
+    };
+    let improved = "FROM invocations i JOIN runs r ON i.run_id = r.run_id WHERE r.evaluator_version = 'evaluators/v1' \
+                    AND i.skill = 'Pick' AND i.attempt = 0";
+    let most = sql(&format!("SELECT max(i.brick_uses) {improved}"));
+    assert!(most < limit, "a first pick at {most} uses, the limit is {limit}");
+    assert!(sql(&format!("SELECT count(*) {improved} AND i.context LIKE '%brick_serial%'")) > 0);
+    let before = "FROM invocations i JOIN runs r ON i.run_id = r.run_id WHERE r.evaluator_version IS NULL \
+                  AND i.skill = 'Pick' AND i.attempt = 0";
+    assert!(sql(&format!("SELECT max(i.brick_uses) {before}")) >= limit, "the baseline round picked worn bricks");
+}
+
 #[test]
 fn validate_bundled_graph_and_designs() {
     let o = skillbase(&["graph", "validate"]);
