@@ -1,7 +1,5 @@
 //! Learned success classifier: `linfa` logistic regression on invocation features, Platt-calibrated
-//! on the most recent part of its training runs, with a per-skill-key offset shrunk toward the
-//! shared calibration (a shift in one skill, such as picks of bricks that wore on, does not move
-//! the others).
+//! on the most recent part of its training runs.
 //!
 //! Features (all known when planning): one-hot skill key and robot, and per skill key its
 //! interaction with layer / 10, support, near-structure and brick uses / 10.
@@ -55,13 +53,8 @@ pub struct Classifier {
     pub weights: Vec<f64>,
     /// Intercept.
     pub intercept: f64,
-    /// Platt scaling: p = σ(a · logit + b + offset of the skill key).
+    /// Platt scaling: p = σ(a · logit + b).
     pub platt: [f64; 2],
-    /// Per skill key (one-hot order), its Platt offset: fitted on the calibration runs with a
-    /// Gaussian prior (`PLATT_SKILL_ALPHA`) that shrinks a skill with few calibration samples
-    /// toward the shared (a, b). Empty in registries written before it: no offsets.
-    #[serde(default)]
-    pub platt_skill: Vec<f64>,
     /// Per skill key (one-hot order), the [min, max] of layer and of brick uses it was fitted on:
     /// a prediction clamps its layer and uses into them, so the linear terms are not extrapolated
     /// (a baseline round that rarely got past layer 6 otherwise predicted places at layer 15
@@ -70,12 +63,6 @@ pub struct Classifier {
     #[serde(default)]
     pub ranges: Vec<[[f64; 2]; 2]>,
 }
-
-/// L2 weight of the per-skill Platt offsets (a N(0, 1) prior in logit units).
-const PLATT_SKILL_ALPHA: f64 = 1.0;
-
-/// Scale of the logit column in the Platt fit, so the prior on the offsets leaves its slope alone.
-const PLATT_Z_SCALE: f64 = 100.0;
 
 fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
@@ -114,9 +101,7 @@ impl Classifier {
 
     /// Calibrated failure probability.
     pub fn p_fail(&self, f: &Features) -> f64 {
-        let offset =
-            self.skills.iter().position(|k| k == f.skill).and_then(|s| self.platt_skill.get(s)).copied().unwrap_or(0.0);
-        sigmoid(self.platt[0] * self.logit(f) + self.platt[1] + offset)
+        sigmoid(self.platt[0] * self.logit(f) + self.platt[1])
     }
 
     /// Fits on `invs` (in run order): the first 80% of runs train the regression, the last 20%
@@ -146,15 +131,7 @@ impl Classifier {
                 }
             }
         }
-        let mut c = Classifier {
-            skills,
-            robots,
-            weights: vec![0.0; width],
-            intercept: 0.0,
-            platt: [1.0, 0.0],
-            platt_skill: vec![],
-            ranges,
-        };
+        let mut c = Classifier { skills, robots, weights: vec![0.0; width], intercept: 0.0, platt: [1.0, 0.0], ranges };
         let (fit_rows, cal_rows): (Vec<usize>, Vec<usize>) =
             (0..invs.len()).partition(|&k| !cut.contains(invs[k].run_id.as_str()));
         let matrix = |rows: &[usize]| {
@@ -179,22 +156,10 @@ impl Classifier {
         let w: Array1<f64> = m.params() * sign;
         let b = m.intercept() * sign;
         if both(&yc) {
-            // columns: the logit (scaled, so the prior barely touches its slope), then the one-hot
-            // skill key, whose coefficients are the offsets (the intercept, unpenalized, is shared)
-            let n_skills = c.skills.len();
-            let z = xc.dot(&w) + b;
-            let mut zc = Array2::<f64>::zeros((cal_rows.len(), 1 + n_skills));
-            for (r, &k) in cal_rows.iter().enumerate() {
-                zc[[r, 0]] = z[r] * PLATT_Z_SCALE;
-                if let Ok(s) = c.skills.binary_search(&keys[k]) {
-                    zc[[r, 1 + s]] = 1.0;
-                }
-            }
-            let fit = LogisticRegression::default().alpha(PLATT_SKILL_ALPHA).max_iterations(400);
-            if let Ok(p) = fit.fit(&Dataset::new(zc, yc)) {
+            let z = (xc.dot(&w) + b).insert_axis(ndarray::Axis(1));
+            if let Ok(p) = LogisticRegression::default().alpha(1e-6).max_iterations(200).fit(&Dataset::new(z, yc)) {
                 let s = if p.labels().pos.class { 1.0 } else { -1.0 };
-                c.platt = [p.params()[0] * s * PLATT_Z_SCALE, p.intercept() * s];
-                c.platt_skill = p.params().iter().skip(1).map(|v| v * s).collect();
+                c.platt = [p.params()[0] * s, p.intercept() * s];
             }
         }
         c.weights = w.to_vec();
@@ -237,40 +202,5 @@ mod tests {
         assert!(p(5) > 1.5 * p(1), "the trend in layer is learned: {} vs {}", p(5), p(1));
         assert!((p(15) - p(5)).abs() < 1e-12, "layer 15 is not extrapolated: {} vs {}", p(15), p(5));
         assert!((p(0) - p(1)).abs() < 1e-12, "nor layer 0: {} vs {}", p(0), p(1));
-    }
-
-    #[test]
-    fn a_shift_in_one_skill_on_the_calibration_runs_moves_that_skill_alone() {
-        // picks fail 5% over the first 16 runs and 30% over the last 4 (the bricks wore on, beyond
-        // what the features say); places fail 5% throughout
-        let mut invs = vec![];
-        for run in 0..20usize {
-            for k in 0..100usize {
-                let pick_failed = if run < 16 { (k + run) % 20 == 0 } else { (k + run) % 10 < 3 };
-                let place_failed = (k + 3 * run) % 20 == 0;
-                for (skill, failed) in [("Pick", pick_failed), ("Place-Down", place_failed)] {
-                    invs.push(Invocation { run_id: format!("r{run:02}"), ..inv(skill, "left_arm", 1, failed) });
-                }
-            }
-        }
-        let c = Classifier::fit(&invs).expect("both labels present");
-        let p = |c: &Classifier, skill| {
-            c.p_fail(&Features {
-                skill,
-                robot: "left_arm",
-                layer: 1,
-                supported: false,
-                near_structure: false,
-                brick_uses: 0.0,
-            })
-        };
-        assert!(p(&c, "Pick") > 0.2, "picks follow the calibration runs: {}", p(&c, "Pick"));
-        assert!((p(&c, "Place-Down") - 0.05).abs() < 0.02, "places stay at 5%: {}", p(&c, "Place-Down"));
-        let shared = Classifier { platt_skill: vec![], ..c.clone() };
-        assert!(
-            p(&shared, "Place-Down") > 0.08,
-            "the shared scaling alone moves places too: {}",
-            p(&shared, "Place-Down")
-        );
     }
 }
