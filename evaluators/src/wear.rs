@@ -42,11 +42,6 @@ pub struct WearModel {
     pub mean_uses: f64,
     /// Instances by [`WearModel::key`] (`design/brick`).
     pub bricks: BTreeMap<String, BrickWear>,
-    /// Use counts the cell's inventory reports for the coming runs, by [`WearModel::key`]: what
-    /// [`WearModel::next_uses`] returns instead of extrapolating from the logs. Set when planning
-    /// ([`WearModel::set_uses`]), never stored.
-    #[serde(skip)]
-    pub inventory: BTreeMap<String, f64>,
 }
 
 impl WearModel {
@@ -55,13 +50,7 @@ impl WearModel {
         let picks: Vec<&Invocation> = invs.iter().filter(|i| i.skill == "Pick" && !i.inserted).collect();
         let n = picks.len() as f64;
         if picks.is_empty() {
-            return WearModel {
-                base: 0.02,
-                per_use: 0.0,
-                mean_uses: 0.0,
-                bricks: BTreeMap::new(),
-                inventory: BTreeMap::new(),
-            };
+            return WearModel { base: 0.02, per_use: 0.0, mean_uses: 0.0, bricks: BTreeMap::new() };
         }
         let mx = picks.iter().map(|i| i.brick_uses as f64).sum::<f64>() / n;
         let my = picks.iter().map(|i| i.failed as u8 as f64).sum::<f64>() / n;
@@ -92,7 +81,7 @@ impl WearModel {
                 (b, BrickWear { picks, failures, last_uses, serial, residual })
             })
             .collect();
-        WearModel { base, per_use, mean_uses: mx, bricks, inventory: BTreeMap::new() }
+        WearModel { base, per_use, mean_uses: mx, bricks }
     }
 
     /// The key of brick instance `brick` of `design` (a station's bricks, `station#serial`, share
@@ -122,17 +111,13 @@ impl WearModel {
         (self.base + self.per_use * uses + residual).clamp(0.0, 0.95)
     }
 
-    /// The use count the next pick of `brick` of `design` will have: the inventory's when it
-    /// reports one ([`WearModel::set_uses`]); otherwise one more than its last
+    /// The use count the next pick of `brick` of `design` will have: one more than its last
     /// logged one; for a brick never picked, what the design's picked bricks will have on average
     /// (it has been in the same storage as long; over every design's bricks when the design has
     /// none, the mean logged use count when nothing was picked). Seen and unseen bricks are so
     /// compared at the same point in time: an unseen brick at the mean count of past picks would
     /// look fresher than every brick in use and draw the planner to it.
     pub fn next_uses(&self, design: &str, brick: Option<&str>) -> f64 {
-        if let Some(u) = brick.and_then(|b| self.inventory.get(&WearModel::key(design, b))) {
-            return *u;
-        }
         if let Some(w) = self.get(design, brick) {
             return (w.last_uses + 1) as f64;
         }
@@ -173,12 +158,6 @@ impl WearModel {
             .filter(|(k, p, picks, _)| *picks > 0 && *p > above && k.starts_with(&prefix))
             .map(|(k, p, ..)| (k[prefix.len()..].to_string(), p))
             .collect()
-    }
-
-    /// Sets the use count the cell's inventory reports for `brick` of `design` over the coming
-    /// runs (see [`WearModel::inventory`]).
-    pub fn set_uses(&mut self, design: &str, brick: &str, uses: f64) {
-        self.inventory.insert(WearModel::key(design, brick), uses);
     }
 
     /// The maintenance limit for `above`: the fewest previous uses at which a new brick's pick
@@ -278,22 +257,11 @@ mod tests {
         assert_eq!(w.next_uses("fish", Some("b5_1")), 5.0);
         // a brick never picked is still at the picked bricks' mean, not at the new brick's 0
         assert_eq!(w.next_uses("fish", Some("b9_1")), (5.0 + 10.0) / 2.0);
-        // the inventory's count wins over the logs' for the bricks it reports, and only for them
-        w.set_uses("fish", "b2_1", 3.5);
-        assert_eq!(w.next_uses("fish", Some("b2_1")), 3.5);
-        assert_eq!(w.pick_p("fish", Some("b2_1")), w.pick_p_at("fish", Some("b2_1"), 3.5));
-        assert_eq!(w.next_uses("faucet", Some("b5_1")), 90.0, "from its logs: 50 + 39, plus one");
     }
 
     #[test]
     fn the_use_limit_is_the_first_count_whose_pick_fails_likelier_than_the_threshold() {
-        let w = |base: f64, per_use: f64| WearModel {
-            base,
-            per_use,
-            mean_uses: 0.0,
-            bricks: BTreeMap::new(),
-            inventory: BTreeMap::new(),
-        };
+        let w = |base: f64, per_use: f64| WearModel { base, per_use, mean_uses: 0.0, bricks: BTreeMap::new() };
         let m = w(0.01, 0.008);
         let limit = m.use_limit(0.15).expect("wear crosses 0.15");
         assert_eq!(limit, 18, "0.01 + 0.008 * 17.5 = 0.15");

@@ -193,29 +193,6 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         let dir = a.out.join("runs").join(format!("round{round}"));
         std::fs::create_dir_all(&dir)?;
         let mut files = vec![];
-        // each round happens after the previous one (run k starts k hours after the round's epoch)
-        let mut round_world = world.clone();
-        round_world.wear.replaced = replaced.clone();
-        if let (Some(e), false) = (&ev, a.no_replace) {
-            // the maintenance rule from the fitted trend: no brick picked past --replace-above
-            round_world.wear.replace_after_uses = e.wear.use_limit(a.replace_above);
-        }
-        round_world.epoch_ns += u64::from(round) * u64::from(runs + 1) * 3_600_000_000_000;
-        if let Some(e) = ev.as_mut() {
-            // the cell's inventory: each brick's use count over the round's runs, on average (the
-            // round replays run indices 0.., so the logs' last counts would overstate its wear)
-            for d in &designs {
-                let mut sum: BTreeMap<String, f64> = BTreeMap::new();
-                for k in 0..runs {
-                    for (b, st) in replay::sim::brick_states(&round_world, &d.design, k) {
-                        *sum.entry(b).or_default() += f64::from(st.uses);
-                    }
-                }
-                for (b, total) in sum {
-                    e.wear.set_uses(&d.design.name, &b, total / f64::from(runs));
-                }
-            }
-        }
         for (di, d) in designs.iter().enumerate() {
             bar.set_message(format!("round {round}: {}", d.name));
             let static_cost = planner::StaticCostModel::default();
@@ -239,6 +216,14 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             } else {
                 0.0
             };
+            // each round happens after the previous one (run k starts k hours after the round's epoch)
+            let mut round_world = world.clone();
+            round_world.wear.replaced = replaced.clone();
+            if let (Some(e), false) = (&ev, a.no_replace) {
+                // the maintenance rule from the fitted trend: no brick picked past --replace-above
+                round_world.wear.replace_after_uses = e.wear.use_limit(a.replace_above);
+            }
+            round_world.epoch_ns += u64::from(round) * u64::from(runs + 1) * 3_600_000_000_000;
             let results = simulate_round(
                 &a,
                 &d.loaded,
