@@ -225,6 +225,19 @@ fn structure_checks_find_missed_defects_and_the_repairs_save_runs() {
     assert!(check_s.iter().filter(|s| **s < 5.0).count() > check_s.len() / 2, "most checks find nothing");
 }
 
+/// Each brick's first logged Pick in a run: (brick_uses, brick_serial, 0 when absent).
+fn first_picks(bytes: Vec<u8>) -> std::collections::BTreeMap<String, (u32, u32)> {
+    let mut uses = std::collections::BTreeMap::new();
+    for (kind, e) in invocation_events(bytes) {
+        if kind == "start" && e["skill"] == "Pick" {
+            let b = e["brick"].as_str().unwrap().to_string();
+            let serial = e["context"]["brick_serial"].as_u64().unwrap_or(0) as u32;
+            uses.entry(b).or_insert((e["context"]["brick_uses"].as_u64().unwrap() as u32, serial));
+        }
+    }
+    uses
+}
+
 /// Every invocation start and end payload of a run, in log order: (topic suffix, payload).
 fn invocation_events(bytes: Vec<u8>) -> Vec<(String, serde_json::Value)> {
     let mut out = vec![];
@@ -345,18 +358,10 @@ fn a_replaced_brick_starts_fresh_and_leaves_the_others_wear_alone() {
     let (g, cell) = bundled_graph();
     let d = bundled_design("tower", &cell.library).unwrap();
     let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
-    let first_uses = |world: &WorldConfig| -> std::collections::BTreeMap<String, (u64, u64)> {
+    let first_uses = |world: &WorldConfig| {
         let mut buf = Cursor::new(Vec::new());
         simulate(&mut buf, &g, &d, &p, world, &RunSpec { seed: 3, run_index: 5, mode: Mode::Sequential }).unwrap();
-        let mut uses = std::collections::BTreeMap::new();
-        for (kind, e) in invocation_events(buf.into_inner()) {
-            if kind == "start" && e["skill"] == "Pick" {
-                let b = e["brick"].as_str().unwrap().to_string();
-                let serial = e["context"]["brick_serial"].as_u64().unwrap_or(0);
-                uses.entry(b).or_insert((e["context"]["brick_uses"].as_u64().unwrap(), serial));
-            }
-        }
-        uses
+        first_picks(buf.into_inner())
     };
     let mut world = WorldConfig::default_world();
     world.wear.max_initial_uses = 40;
@@ -387,18 +392,10 @@ fn the_maintenance_rule_swaps_every_brick_that_reached_its_use_limit() {
     let d = bundled_design("tower", &cell.library).unwrap();
     let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
     let k = 15;
-    let first_uses = |world: &WorldConfig| -> std::collections::BTreeMap<String, (u32, u32)> {
+    let first_uses = |world: &WorldConfig| {
         let mut buf = Cursor::new(Vec::new());
         simulate(&mut buf, &g, &d, &p, world, &RunSpec { seed: 3, run_index: k, mode: Mode::Sequential }).unwrap();
-        let mut uses = std::collections::BTreeMap::new();
-        for (kind, e) in invocation_events(buf.into_inner()) {
-            if kind == "start" && e["skill"] == "Pick" {
-                let b = e["brick"].as_str().unwrap().to_string();
-                let serial = e["context"]["brick_serial"].as_u64().unwrap_or(0) as u32;
-                uses.entry(b).or_insert((e["context"]["brick_uses"].as_u64().unwrap() as u32, serial));
-            }
-        }
-        uses
+        first_picks(buf.into_inner())
     };
     let mut world = WorldConfig::default_world();
     world.wear.max_initial_uses = 40;
