@@ -622,26 +622,38 @@ pub fn structure_alarms(invs: &[Invocation]) -> ((u64, u64), (u64, u64)) {
 }
 
 /// How long the cell pauses after a structure check's alarm (the corrective intervention), from
-/// the logged runs: per alarm, the gap from the check's end to the next invocation of its run
-/// that starts after it (work already under way when the alarm came is not held back, the rest
-/// is); the median over alarms, in seconds. None before any alarm was logged.
+/// the logged runs: per alarm, the first stretch after the check's end in which no invocation of
+/// its run is running (work already under way when the alarm came goes on, its retries too, and
+/// the pause starts once it is done; the rest waits); the median over alarms, in seconds. The gap
+/// to the next invocation that starts after the check would be the retry of an action that failed
+/// while the check ran, not the pause. None before any alarm was logged.
 pub fn intervention_s(invs: &[Invocation]) -> Option<f64> {
     let mut by_run: BTreeMap<&str, Vec<&Invocation>> = BTreeMap::new();
     for i in invs {
         by_run.entry(i.run_id.as_str()).or_default().push(i);
     }
     let mut gaps: Vec<f64> = vec![];
-    for list in by_run.values() {
+    for list in by_run.values_mut() {
+        list.sort_by_key(|i| (i.start_ns, i.end_ns));
         for c in list.iter().filter(|i| i.skill == schema::plan::STRUCTURE_CHECK && i.alarm == Some(true)) {
-            let next = list.iter().filter(|i| i.start_ns >= c.end_ns && i.invocation_id != c.invocation_id);
-            if let Some(gap) = next.map(|i| i.start_ns - c.end_ns).min() {
-                gaps.push(gap as f64 / 1e9);
+            // walk the run's busy time from the check's end: the first idle stretch is the pause
+            let mut busy_until = c.end_ns;
+            let later = list.iter().filter(|i| i.end_ns > c.end_ns && i.invocation_id != c.invocation_id);
+            for i in later {
+                if i.start_ns > busy_until + IDLE_NS {
+                    gaps.push((i.start_ns - busy_until) as f64 / 1e9);
+                    break;
+                }
+                busy_until = busy_until.max(i.end_ns);
             }
         }
     }
     gaps.sort_by(f64::total_cmp);
     (!gaps.is_empty()).then(|| gaps[gaps.len() / 2])
 }
+
+/// Idle time between invocations below this is scheduling, not a pause (ns).
+const IDLE_NS: i64 = 1_000_000;
 
 /// How often a structure holding an unnoticed defect collapses by the end of a step, from the
 /// logged runs: (exposures, collapses). Each run is walked in step order; once an unnoticed
@@ -743,4 +755,68 @@ fn retries(invs: &[Invocation], runs: &[RunRow]) -> (BTreeMap<String, (u64, u64)
         max_attempts = max_attempts.max(u32::try_from(highest + 1).unwrap_or(0));
     }
     (false_alarms, max_attempts, logged)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An atomic invocation of run `run` from `s` to `e` seconds.
+    fn inv(run: &str, id: i64, skill: &str, robot: &str, s: f64, e: f64) -> Invocation {
+        Invocation {
+            run_id: run.into(),
+            invocation_id: id,
+            skill: skill.into(),
+            robot: robot.into(),
+            start_ns: (s * 1e9) as i64,
+            end_ns: (e * 1e9) as i64,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn the_intervention_pause_starts_once_the_work_under_way_and_its_retries_are_done() {
+        // run a: the left arm's check alarms at 20.3 while the right arm's transit runs; that
+        // transit fails at 20.9, its retry (under way work) ends at 22.0, then the cell waits 30 s
+        let mut alarm = inv("a", 28, schema::plan::STRUCTURE_CHECK, "left_arm", 19.3, 20.3);
+        alarm.alarm = Some(true);
+        let mut failed = inv("a", 26, "Transit", "right_arm", 18.7, 20.9);
+        failed.failed = true;
+        let mut invs = vec![
+            inv("a", 25, "Place-Down", "left_arm", 15.7, 19.0),
+            failed,
+            alarm,
+            inv("a", 29, "Transit", "right_arm", 20.9, 22.0),
+            inv("a", 30, "Place-Down", "right_arm", 52.0, 55.1),
+            inv("a", 31, "Transit", "left_arm", 52.0, 52.5),
+        ];
+        // run b: nothing under way, the next invocation waits the whole pause
+        let mut alarm = inv("b", 5, schema::plan::STRUCTURE_CHECK, "left_arm", 9.0, 10.0);
+        alarm.alarm = Some(true);
+        invs.extend([
+            inv("b", 4, "Place-Down", "left_arm", 6.0, 9.0),
+            alarm,
+            inv("b", 6, "Transit", "left_arm", 40.2, 41.0),
+        ]);
+        // run c: an alarm on the run's last check has nothing after it to measure
+        let mut alarm = inv("c", 9, schema::plan::STRUCTURE_CHECK, "right_arm", 30.0, 31.0);
+        alarm.alarm = Some(true);
+        invs.push(alarm);
+        // the gap to the next start after the check would have been 0.6 s in run a
+        let pauses: Vec<f64> = ["a", "b"]
+            .iter()
+            .map(|r| {
+                let one: Vec<Invocation> = invs.iter().filter(|i| i.run_id == *r).cloned().collect();
+                intervention_s(&one).expect("an alarm with work after it")
+            })
+            .collect();
+        assert!((pauses[0] - 30.0).abs() < 1e-6, "run a: {}", pauses[0]);
+        assert!((pauses[1] - 30.2).abs() < 1e-6, "run b: {}", pauses[1]);
+        let c: Vec<Invocation> = invs.iter().filter(|i| i.run_id == "c").cloned().collect();
+        assert_eq!(intervention_s(&c), None);
+        // the median over the three alarms' two measured pauses
+        assert!((intervention_s(&invs).unwrap() - 30.2).abs() < 1e-6);
+        // a check without an alarm pauses nothing
+        assert_eq!(intervention_s(&invs.iter().filter(|i| i.alarm.is_none()).cloned().collect::<Vec<_>>()), None);
+    }
 }
