@@ -62,6 +62,19 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
         let planned: f64 = cells[4].trim_end_matches('%').parse().unwrap_or_else(|_| panic!("planned in {row:?}"));
         assert!((0.0..=100.0).contains(&planned), "{row}");
     }
+    // v1 saw no alarm: the looks it plans are starred (their false alarms planned as free) and
+    // what those alarms cost is measured below the table
+    let starred: Vec<&str> = t
+        .lines()
+        .filter(|l| l.contains("evaluators/v1"))
+        .filter(|l| l.split_whitespace().nth(9).is_some_and(|c| c.ends_with("%*")))
+        .collect();
+    assert!(!starred.is_empty(), "an after1 plan with looks, planned without a known pause: {t}");
+    for row in starred {
+        let name = row.split_whitespace().next().unwrap();
+        let measured = format!("  {name} after1: ");
+        assert!(t.lines().any(|l| l.starts_with(&measured) && l.contains("s per run")), "{measured:?} in {t}");
+    }
     assert!(t.contains("round 0: retrain: promoted v1 to current"), "{t}");
     assert!(t.contains("evaluators/v1"), "the improved round plans with v1: {t}");
     assert!(t.contains("per-skill failure probability: estimate"), "{t}");

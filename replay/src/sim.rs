@@ -136,6 +136,9 @@ pub struct RunResult {
     pub failures: u32,
     /// AnomalyCheck alarms that found a defect, which the intervention repaired.
     pub repairs: u32,
+    /// AnomalyCheck alarms over an intact structure: each paused the run for the intervention all
+    /// the same (`detection.repair_s`) and repaired nothing.
+    pub false_alarms: u32,
     /// Messages written.
     pub messages: u64,
 }
@@ -405,7 +408,7 @@ pub fn simulate_with<W: Write + Seek>(
     let mut uses_this_run: HashMap<String, u32> = HashMap::new();
     // steps holding an undetected defect, and how many AnomalyCheck alarms repaired one
     let mut defect_steps: BTreeSet<u32> = BTreeSet::new();
-    let mut repairs = 0u32;
+    let (mut repairs, mut false_alarms) = (0u32, 0u32);
     // spare bricks already reallocated this run (steps share the pool; each brick serves once)
     let mut spent: HashSet<String> = HashSet::new();
     'steps: for step in &plan.steps {
@@ -494,8 +497,9 @@ pub fn simulate_with<W: Write + Seek>(
                 };
                 // a structure check finds the defects the structure holds (or raises a false
                 // alarm); either way execution pauses for the intervention
+                let intact = state.defects == 0;
                 let alarm = (act.skill == STRUCTURE_CHECK).then(|| {
-                    if state.defects > 0 {
+                    if !intact {
                         (rng.random::<f64>() < d.structure_tpr).then(|| std::mem::take(&mut defect_steps))
                     } else {
                         (rng.random::<f64>() < d.structure_fpr).then(BTreeSet::new)
@@ -504,6 +508,7 @@ pub fn simulate_with<W: Write + Seek>(
                 let alarm: Option<Vec<u32>> = alarm.flatten().map(|steps| steps.into_iter().collect());
                 if let Some(fixed) = &alarm {
                     dur += d.repair_s;
+                    false_alarms += intact as u32;
                     if !fixed.is_empty() {
                         repairs += 1;
                         state.defects = 0;
@@ -1212,6 +1217,7 @@ pub fn simulate_with<W: Write + Seek>(
         attempts: attempts.len() as u32,
         failures,
         repairs,
+        false_alarms,
         messages,
     })
 }

@@ -541,3 +541,45 @@ fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+#[test]
+fn an_alarm_over_an_intact_structure_is_a_false_alarm_that_pauses_and_repairs_nothing() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let opts = PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &opts).unwrap();
+    let looks = p.actions.iter().filter(|a| a.skill == "AnomalyCheck").count() as u32;
+    assert!(looks > 0, "threshold 0: the plan holds structure checks");
+    // a cell in which nothing fails and the per-action checks never alarm
+    let mut world = WorldConfig::default_world();
+    world.failure.pick = replay::world::PickModel { base: 0.0, per_use: 0.0 };
+    world.failure.place_down =
+        replay::world::PlaceDownModel { base: 0.0, per_mm_offset: 0.0, ..world.failure.place_down };
+    world.failure.place_up = replay::world::PlaceUpModel { base: 0.0, per_mm_offset: 0.0 };
+    world.failure.support.base = 0.0;
+    world.failure.handover.base = 0.0;
+    for a in [&mut world.transit.rrt_connect, &mut world.transit.bit_star] {
+        a.free.p_fail = 0.0;
+        a.cluttered.p_fail = 0.0;
+    }
+    world.detection.perception_fpr = 0.0;
+    world.signal_rate_hz = 10;
+    let run = |fpr: f64| {
+        let mut w = world.clone();
+        w.detection.structure_fpr = fpr;
+        let spec = RunSpec { seed: 3, run_index: 0, mode: Mode::Tpg };
+        simulate(&mut Cursor::new(Vec::new()), &g, &d, &p, &w, &spec).unwrap()
+    };
+    let (quiet, alarmed) = (run(0.0), run(1.0));
+    assert_eq!((quiet.failures, quiet.repairs, quiet.false_alarms), (0, 0, 0));
+    assert_eq!(quiet.outcome, schema::log::Outcome::Success);
+    assert_eq!((alarmed.repairs, alarmed.false_alarms), (0, looks), "every look alarmed over an intact structure");
+    assert_eq!(alarmed.outcome, schema::log::Outcome::Success, "a false alarm loses nothing but time");
+    let paused = alarmed.makespan_s - quiet.makespan_s;
+    // the cell halts for each pause (work under way may finish during it)
+    let full = f64::from(looks) * world.detection.repair_s;
+    assert!(
+        paused > 0.8 * full && paused < full + 1.0,
+        "each false alarm paused the cell for the intervention: {paused} s for {looks} looks"
+    );
+}

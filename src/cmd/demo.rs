@@ -89,7 +89,16 @@ struct RoundStats {
     makespan_seq: f64,
     checks: usize,
     check_overhead: f64,
+    /// TPG makespan of the round's plan without its checks (s; 0 when it has none).
+    bare_makespan: f64,
+    /// The plan's structure checks were planned before any alarm was logged: the evaluators knew
+    /// no intervention pause, so they counted the looks' false alarms as free.
+    pause_unknown: bool,
     repairs: u32,
+    /// Structure-check alarms over an intact structure (each a pause that repaired nothing).
+    false_alarms: u32,
+    /// The world's intervention pause per alarm (s).
+    pause_s: f64,
     places: u64,
     misaligned: u64,
     /// Failed runs by why they ended: (aborted after retries, collapsed, completed with defects).
@@ -207,15 +216,17 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             let (plan, _) = planner::plan(&d.loaded.graph, &d.loaded.cell, &d.design, cost, &opts)
                 .map_err(|e| anyhow::anyhow!("planning {}: {e}", d.name))?;
             let checks = plan.actions.iter().filter(|x| x.inserted).count();
-            let check_overhead = if checks > 0 {
+            let (check_overhead, bare_makespan) = if checks > 0 {
                 let mut o = opts.clone();
                 o.verify_threshold = None;
                 let (bare, _) = planner::plan(&d.loaded.graph, &d.loaded.cell, &d.design, cost, &o)?;
                 let m = |p: &schema::plan::Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
-                m(&plan) / m(&bare).max(1e-9) - 1.0
+                (m(&plan) / m(&bare).max(1e-9) - 1.0, m(&bare))
             } else {
-                0.0
+                (0.0, 0.0)
             };
+            let looks = plan.actions.iter().any(|x| x.inserted && x.skill == schema::plan::STRUCTURE_CHECK);
+            let pause_unknown = looks && ev.as_ref().is_some_and(|e| e.intervention_s.is_none());
             // each round happens after the previous one (run k starts k hours after the round's epoch)
             let mut round_world = world.clone();
             round_world.wear.replaced = replaced.clone();
@@ -253,6 +264,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             let mut s = RoundStats {
                 checks,
                 check_overhead,
+                bare_makespan,
+                pause_unknown,
+                pause_s: round_world.detection.repair_s,
                 planned: plan.planned_success(),
                 evaluator: plan.cost_model.clone(),
                 replaced: new_bricks.remove(&d.design.name).unwrap_or(0) + swapped,
@@ -265,6 +279,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 s.makespan_tpg += r.makespan_s;
                 s.makespan_seq += seq_makespan;
                 s.repairs += r.repairs;
+                s.false_alarms += r.false_alarms;
                 use schema::log::reason;
                 match r.reason.as_str() {
                     reason::ABORTED_AFTER_RETRIES => s.lost.0 += 1,
@@ -426,6 +441,34 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// The planned success of a round as a table cell ("–" without one).
+/// The planned check overhead, starred when the plan's looks were planned without a known
+/// intervention pause ([`unpriced_pauses`]).
+fn overhead_cell(s: &RoundStats) -> String {
+    format!("{:.1}%{}", 100.0 * s.check_overhead, if s.pause_unknown { "*" } else { "" })
+}
+
+/// Per round whose looks were planned without a known intervention pause: what their false
+/// alarms cost, measured ("tower after1: 2 false alarms in 24 runs paused the cell 2.5 s per run,
+/// +13.2% of the plan without checks on top of the planned 11.3%").
+fn unpriced_pauses(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) -> Vec<String> {
+    let mut out = vec![];
+    for (d, rounds) in designs.iter().zip(stats) {
+        for (r, s) in rounds.iter().enumerate().filter(|(_, s)| s.pause_unknown) {
+            let per_run = f64::from(s.false_alarms) * s.pause_s / f64::from(s.runs.max(1));
+            out.push(format!(
+                "{} after{r}: {} false alarm(s) in {} runs paused the cell {per_run:.1} s per run, +{:.1}% of the plan \
+                 without checks on top of the planned {:.1}%",
+                d.name,
+                s.false_alarms,
+                s.runs,
+                100.0 * per_run / s.bare_makespan.max(1e-9),
+                100.0 * s.check_overhead
+            ));
+        }
+    }
+    out
+}
+
 fn planned_cell(s: &RoundStats) -> String {
     s.planned.map(|p| format!("{:.0}%", 100.0 * p)).unwrap_or_else(|| "–".into())
 }
@@ -502,7 +545,7 @@ fn simulate_round(
 fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
     println!("\nTable I analog (simulated dual-arm cell; before = static cost model, after = fitted evaluators)");
     println!(
-        "{:<10} {:<7} {:>5} {:>8} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>8} {:>11} {:>9} {:>4}  cost model",
+        "{:<10} {:<7} {:>5} {:>8} {:>8} {:>9} {:>10} {:>10} {:>7} {:>9} {:>10} {:>11} {:>9} {:>4}  cost model",
         "design",
         "round",
         "runs",
@@ -513,7 +556,7 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
         "TPG s",
         "checks",
         "overhead",
-        "repairs",
+        "alarms r/f",
         "misaligned",
         "lost a/c/d",
         "new"
@@ -521,7 +564,7 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
     for (d, rounds) in designs.iter().zip(stats) {
         for (r, s) in rounds.iter().enumerate() {
             println!(
-                "{:<10} {:<7} {:>5} {:>7.0}% {:>8} {:>9.1} {:>10.1} {:>10.1} {:>7} {:>8.1}% {:>8} {:>6} / {:<4} {:>9} {:>4}  {}",
+                "{:<10} {:<7} {:>5} {:>7.0}% {:>8} {:>9.1} {:>10.1} {:>10.1} {:>7} {:>9} {:>10} {:>6} / {:<4} {:>9} {:>4}  {}",
                 d.name,
                 if r == 0 { "before".to_string() } else { format!("after{r}") },
                 s.runs,
@@ -531,14 +574,24 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
                 s.makespan_seq,
                 s.makespan_tpg,
                 s.checks,
-                100.0 * s.check_overhead,
-                s.repairs,
+                overhead_cell(s),
+                format!("{}/{}", s.repairs, s.false_alarms),
                 s.misaligned,
                 s.places,
                 format!("{}/{}/{}", s.lost.0, s.lost.1, s.lost.2),
                 s.replaced,
                 s.evaluator
             );
+        }
+    }
+    let unknown = unpriced_pauses(designs, stats);
+    if !unknown.is_empty() {
+        println!(
+            "* planned before any alarm was logged: the evaluators knew no intervention pause, so the plan \
+             counted its looks' false alarms (alarms r/f: repairs / false alarms) as free; measured:"
+        );
+        for line in unknown {
+            println!("  {line}");
         }
     }
     println!("\nsuccess after improvement, the improved rounds pooled (95% Wilson interval; a round of a few dozen runs is noisy):");
@@ -698,7 +751,7 @@ fn report_html(
     for (d, s) in designs.iter().zip(stats) {
         for (r, st) in s.iter().enumerate() {
             rows += &format!(
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{:.1}%</td><td>{}</td><td>{} / {}</td><td>{} / {} / {}</td><td>{}</td></tr>",
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0}%</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{} / {}</td><td>{} / {}</td><td>{} / {} / {}</td><td>{}</td></tr>",
                 d.name,
                 if r == 0 { "before".into() } else { format!("after {r}") },
                 st.runs,
@@ -708,8 +761,9 @@ fn report_html(
                 st.makespan_seq,
                 st.makespan_tpg,
                 st.checks,
-                100.0 * st.check_overhead,
+                overhead_cell(st),
                 st.repairs,
+                st.false_alarms,
                 st.misaligned,
                 st.places,
                 st.lost.0,
@@ -720,6 +774,14 @@ fn report_html(
         }
     }
     let pooled: String = pooled_after(designs, stats).iter().map(|l| format!("<li>{l}</li>")).collect();
+    let unpriced: String = match unpriced_pauses(designs, stats) {
+        u if u.is_empty() => String::new(),
+        u => format!(
+            "<p>* Planned before any alarm was logged: the evaluators knew no intervention pause, so the plan counted \
+             its looks' false alarms as free. Measured:</p><ul>{}</ul>",
+            u.iter().map(|l| format!("<li>{l}</li>")).collect::<String>()
+        ),
+    };
     let reg: String = regret
         .iter()
         .map(|(r, (n, g))| format!("<li>round {r}: {n} transits, cumulative regret {g:.2}</li>"))
@@ -730,8 +792,8 @@ fn report_html(
          <h1>skillbase closed-loop demo</h1>\
          <h2>Success rate per round</h2>{svg1}\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
-         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>planned</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>repairs</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th><th>new bricks</th></tr>{rows}</table>\
-         <p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
+         <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>planned</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>alarms: repairs / false</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th><th>new bricks</th></tr>{rows}</table>\
+         {unpriced}<p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
          <h2>Transit algorithm regret</h2><ul>{reg}</ul></body></html>"
     )
 }
