@@ -371,21 +371,27 @@ impl Evaluators {
     }
 
     /// False-alarm rate of the per-action perception checks pooled (posterior mean of all their
-    /// counts, prior mean 1 − the planner's assumed check recall).
+    /// counts, prior mean [`planner::assemble::CHECK_FALSE_ALARM`]).
     pub fn p_false_alarm_pooled(&self) -> f64 {
         let counts = self
             .false_alarms
             .iter()
             .filter(|(c, _)| planner::assemble::PER_ACTION_CHECKS.contains(&c.as_str()))
             .fold((0, 0), |(n, k), (_, v)| (n + v.0, k + v.1));
-        false_alarm_mean(counts, 1.0 - planner::assemble::CHECK_RECALL)
+        false_alarm_mean(counts, planner::assemble::CHECK_FALSE_ALARM)
     }
 
     /// Probability that a structure check raises a false alarm on an intact structure (posterior
     /// mean of [`Evaluators::structure_false_alarms`], the per-action checks' prior: 10 checks at
-    /// 1 − the assumed recall).
+    /// [`planner::assemble::CHECK_FALSE_ALARM`]).
     pub fn p_structure_false_alarm(&self) -> f64 {
-        false_alarm_mean(self.structure_false_alarms, 1.0 - planner::assemble::CHECK_RECALL)
+        false_alarm_mean(self.structure_false_alarms, planner::assemble::CHECK_FALSE_ALARM)
+    }
+
+    /// The intervention pause an alarm costs (s): the fitted [`Evaluators::intervention_s`], or
+    /// before any alarm was logged [`planner::assemble::ASSUMED_INTERVENTION_S`].
+    pub fn pause_s(&self) -> f64 {
+        self.intervention_s.unwrap_or(planner::assemble::ASSUMED_INTERVENTION_S)
     }
 
     /// Probability that a structure holding an unnoticed defect collapses by the end of a step
@@ -504,7 +510,7 @@ impl CostModel for Evaluators {
     }
 
     fn intervention_s(&self) -> f64 {
-        self.intervention_s.unwrap_or(0.0)
+        self.pause_s()
     }
 
     fn structure_false_alarm(&self) -> f64 {
@@ -713,9 +719,9 @@ fn false_alarm_mean((n, k): (u64, u64), prior: f64) -> f64 {
     (k as f64 + FALSE_ALARM_PRIOR_N * prior) / (n as f64 + FALSE_ALARM_PRIOR_N)
 }
 
-/// Pseudo-checks of each false-alarm prior: of the pooled rate, whose prior mean is the error
-/// rate the planner assumes for a check's recall (1 − `planner::assemble::CHECK_RECALL`), and of
-/// each check's rate, whose prior mean is the pooled rate.
+/// Pseudo-checks of each false-alarm prior: of the pooled rate and of the structure check's,
+/// whose prior mean is `planner::assemble::CHECK_FALSE_ALARM`, and of each per-action check's
+/// rate, whose prior mean is the pooled rate.
 const FALSE_ALARM_PRIOR_N: f64 = 10.0;
 
 /// False alarms per perception check and the attempt limit, from the logged retries: the next

@@ -169,7 +169,10 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
     lines.push(format!(
         "structure checks false_alarms={:.4}({k}/{n} checks over an intact structure) intervention_s={}",
         candidate.p_structure_false_alarm(),
-        candidate.intervention_s.map(|s| format!("{s:.1}")).unwrap_or_else(|| "unknown(no alarm yet)".into())
+        candidate
+            .intervention_s
+            .map(|s| format!("{s:.1}"))
+            .unwrap_or_else(|| format!("{:.1}(assumed: no alarm yet)", planner::assemble::ASSUMED_INTERVENTION_S))
     ));
     let (decision, candidate) = submit(&reg, candidate, &holdout)?;
     lines.push(match &decision {

@@ -196,9 +196,9 @@ fn the_recall_of_perception_checks_is_recovered_from_checked_runs() {
     for c in ["AnomalyCheck", "DetectPick", "DetectPlace"] {
         assert!((none.p_recall(c) - planner::assemble::CHECK_RECALL).abs() < 0.002, "{c}");
     }
-    // no alarm logged: no pause is known, so none is charged
+    // no alarm logged: no pause is fitted, and the assumed one is charged (false alarms not free)
     assert_eq!(none.intervention_s, None);
-    assert_eq!(planner::CostModel::intervention_s(&none), 0.0);
+    assert_eq!(planner::CostModel::intervention_s(&none), planner::assemble::ASSUMED_INTERVENTION_S);
 }
 
 /// A fresh registry (in a temporary directory) whose first retrain from the shared lake promoted v1.
@@ -442,6 +442,8 @@ fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
     // false alarms, and the noticed failures that were not retried show the attempt limit
     let mut w = world();
     w.failure.pick.per_use = 0.02; // worn bricks: noticed pick failures often use up every attempt
+                                   // a camera far from the prior's 5%, so that what the fit recovers is the logs' rate
+    w.detection.perception_fpr = 0.12;
     let data = checked_hanger_data(&w, 150, 9000, 25);
     let (train, holdout) = data.split(0.0);
     let e = Evaluators::fit(&train, &holdout, 0.5, "test");
@@ -454,15 +456,17 @@ fn false_alarms_and_the_attempt_limit_are_recovered_from_logged_retries() {
         assert!(n >= 400, "{check}: {n} verified successes");
         assert!((p - w.detection.perception_fpr).abs() < 0.02, "{check}: {p:.4} vs {}", w.detection.perception_fpr);
     }
-    // an empty lake knows no limit (so no check is charged with aborts) and assumes 1 − recall
+    // an empty lake knows no limit (so no check is charged with aborts) and assumes the prior's
+    // false-alarm rate
     let none = Evaluators::fit(&Default::default(), &Default::default(), 0.5, "test");
     assert_eq!(planner::CostModel::max_attempts(&none), None);
-    assert!((none.p_false_alarm("DetectPick") - (1.0 - planner::assemble::CHECK_RECALL)).abs() < 1e-12);
+    assert!((none.p_false_alarm("DetectPick") - planner::assemble::CHECK_FALSE_ALARM).abs() < 1e-12);
+    assert!((none.p_structure_false_alarm() - planner::assemble::CHECK_FALSE_ALARM).abs() < 1e-12);
     // a check no plan inserted starts from what the other perception checks showed, not the guess
     let mut only_place = none.clone();
     only_place.false_alarms.insert("DetectPlace".into(), e.false_alarms["DetectPlace"]);
     let pooled = only_place.p_false_alarm_pooled();
-    assert!((pooled - only_place.p_false_alarm("DetectPlace")).abs() < 1e-3, "{pooled:.4}");
+    assert!((pooled - only_place.p_false_alarm("DetectPlace")).abs() < 3e-3, "{pooled:.4}");
     assert!((only_place.p_false_alarm("DetectPick") - pooled).abs() < 1e-12);
     assert!((only_place.p_false_alarm("DetectPick") - w.detection.perception_fpr).abs() < 0.02);
 }

@@ -25,6 +25,17 @@ pub struct Verify {
 /// ([`CostModel::check_recall`]'s default).
 pub const CHECK_RECALL: f64 = 0.9;
 
+/// Share of successes a perception check is assumed to flag as failures before its own alarms
+/// were logged (the fitted false-alarm rates' prior mean: a deployed classifier's threshold is set
+/// for few false alarms, since each costs a retry or an intervention).
+pub const CHECK_FALSE_ALARM: f64 = 0.05;
+
+/// How long an alarm is assumed to pause the cell for the corrective intervention before any
+/// was logged (s): a person walks over and re-seats a brick. Without it the first plans with
+/// evaluators would count their looks' false alarms as free and overrun the checks' makespan
+/// budget.
+pub const ASSUMED_INTERVENTION_S: f64 = 30.0;
+
 /// `CheckInfo::key` index of a step's structure check (AnomalyCheck after its last action); its
 /// n-th further look has `STRUCTURE_KEY - n` ([`structure_look`]).
 pub const STRUCTURE_KEY: usize = usize::MAX;

@@ -91,9 +91,9 @@ struct RoundStats {
     check_overhead: f64,
     /// TPG makespan of the round's plan without its checks (s; 0 when it has none).
     bare_makespan: f64,
-    /// The plan's structure checks were planned before any alarm was logged: the evaluators knew
-    /// no intervention pause, so they counted the looks' false alarms as free.
-    pause_unknown: bool,
+    /// The plan's structure checks were planned before any alarm was logged: their false alarms
+    /// were priced at the assumed intervention pause and the prior's false-alarm rate.
+    pause_assumed: bool,
     repairs: u32,
     /// Structure-check alarms over an intact structure (each a pause that repaired nothing).
     false_alarms: u32,
@@ -226,7 +226,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 (0.0, 0.0)
             };
             let looks = plan.actions.iter().any(|x| x.inserted && x.skill == schema::plan::STRUCTURE_CHECK);
-            let pause_unknown = looks && ev.as_ref().is_some_and(|e| e.intervention_s.is_none());
+            let pause_assumed = looks && ev.as_ref().is_some_and(|e| e.intervention_s.is_none());
             // each round happens after the previous one (run k starts k hours after the round's epoch)
             let mut round_world = world.clone();
             round_world.wear.replaced = replaced.clone();
@@ -265,7 +265,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 checks,
                 check_overhead,
                 bare_makespan,
-                pause_unknown,
+                pause_assumed,
                 pause_s: round_world.detection.repair_s,
                 planned: plan.planned_success(),
                 evaluator: plan.cost_model.clone(),
@@ -441,23 +441,34 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// The planned success of a round as a table cell ("–" without one).
-/// The planned check overhead, starred when the plan's looks were planned without a known
-/// intervention pause ([`unpriced_pauses`]).
+/// The planned check overhead, starred when the plan's looks were planned before any alarm was
+/// logged ([`assumed_pauses`]).
 fn overhead_cell(s: &RoundStats) -> String {
-    format!("{:.1}%{}", 100.0 * s.check_overhead, if s.pause_unknown { "*" } else { "" })
+    format!("{:.1}%{}", 100.0 * s.check_overhead, if s.pause_assumed { "*" } else { "" })
 }
 
-/// Per round whose looks were planned without a known intervention pause: what their false
-/// alarms cost, measured ("tower after1: 2 false alarms in 24 runs paused the cell 2.5 s per run,
-/// +13.2% of the plan without checks on top of the planned 11.3%").
-fn unpriced_pauses(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) -> Vec<String> {
+/// What a starred overhead means.
+fn assumed_note() -> String {
+    format!(
+        "planned before any alarm was logged: the looks' false alarms are priced at the assumed intervention \
+         pause ({:.0} s) and false-alarm rate ({:.0}%), included in the planned overhead (alarms r/f: repairs / \
+         false alarms)",
+        planner::assemble::ASSUMED_INTERVENTION_S,
+        100.0 * planner::assemble::CHECK_FALSE_ALARM
+    )
+}
+
+/// Per round whose looks were planned before any alarm was logged: what their false alarms cost,
+/// measured ("tower after1: 2 false alarm(s) in 24 runs paused the cell 2.5 s per run, 13.2% of
+/// the plan without checks").
+fn assumed_pauses(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) -> Vec<String> {
     let mut out = vec![];
     for (d, rounds) in designs.iter().zip(stats) {
-        for (r, s) in rounds.iter().enumerate().filter(|(_, s)| s.pause_unknown) {
+        for (r, s) in rounds.iter().enumerate().filter(|(_, s)| s.pause_assumed) {
             let per_run = f64::from(s.false_alarms) * s.pause_s / f64::from(s.runs.max(1));
             out.push(format!(
-                "{} after{r}: {} false alarm(s) in {} runs paused the cell {per_run:.1} s per run, +{:.1}% of the plan \
-                 without checks on top of the planned {:.1}%",
+                "{} after{r}: {} false alarm(s) in {} runs paused the cell {per_run:.1} s per run, {:.1}% of the plan \
+                 without checks (planned overhead {:.1}%)",
                 d.name,
                 s.false_alarms,
                 s.runs,
@@ -584,13 +595,10 @@ fn print_table(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) {
             );
         }
     }
-    let unknown = unpriced_pauses(designs, stats);
-    if !unknown.is_empty() {
-        println!(
-            "* planned before any alarm was logged: the evaluators knew no intervention pause, so the plan \
-             counted its looks' false alarms (alarms r/f: repairs / false alarms) as free; measured:"
-        );
-        for line in unknown {
+    let assumed = assumed_pauses(designs, stats);
+    if !assumed.is_empty() {
+        println!("* {}; measured:", assumed_note());
+        for line in assumed {
             println!("  {line}");
         }
     }
@@ -774,11 +782,11 @@ fn report_html(
         }
     }
     let pooled: String = pooled_after(designs, stats).iter().map(|l| format!("<li>{l}</li>")).collect();
-    let unpriced: String = match unpriced_pauses(designs, stats) {
+    let assumed: String = match assumed_pauses(designs, stats) {
         u if u.is_empty() => String::new(),
         u => format!(
-            "<p>* Planned before any alarm was logged: the evaluators knew no intervention pause, so the plan counted \
-             its looks' false alarms as free. Measured:</p><ul>{}</ul>",
+            "<p>* {}. Measured:</p><ul>{}</ul>",
+            assumed_note(),
             u.iter().map(|l| format!("<li>{l}</li>")).collect::<String>()
         ),
     };
@@ -793,7 +801,7 @@ fn report_html(
          <h2>Success rate per round</h2>{svg1}\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
          <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>planned</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>alarms: repairs / false</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th><th>new bricks</th></tr>{rows}</table>\
-         {unpriced}<p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
+         {assumed}<p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
          <h2>Transit algorithm regret</h2><ul>{reg}</ul></body></html>"
     )
 }
