@@ -357,6 +357,7 @@ pub fn assemble(
                     inserted: false,
                     nominal_duration_s: a.nominal_s,
                     near_structure: a.near_structure,
+                    expected_pause_s: 0.0,
                 });
                 ids.push(id);
                 p_ok *= 1.0 - a.p_fail;
@@ -442,7 +443,9 @@ pub fn assemble(
                     (cost.duration_s(&ctx), cost.p_fail(&ctx), crate::cost::nominal_duration_s(&ctx));
                 // what a look adds to a run where nothing fails: its own time and the intervention
                 // its false alarm over an intact structure costs (the repair of a defect it finds
-                // is the failure's cost, as a noticed failure's retry is)
+                // is the failure's cost, as a noticed failure's retry is); the whole cell waits
+                // out that pause, so it is the action's `expected_pause_s`, which the TPG adds to
+                // the makespan in full, not part of a duration other arms' work could overlap
                 let false_alarm_s = cost.intervention_s().max(0.0) * cost.structure_false_alarm().clamp(0.0, 1.0);
                 let mut missed = 1.0;
                 for look in 0..v.looks.clamp(1, MAX_LOOKS) {
@@ -451,7 +454,7 @@ pub fn assemble(
                         break;
                     }
                     checks.push(CheckInfo { key, p_undetected: unchecked, harm: 0.0, recall });
-                    let d = look_s + false_alarm_s * (1.0 - unchecked);
+                    let pause = false_alarm_s * (1.0 - unchecked);
                     unchecked *= 1.0 - recall;
                     missed *= 1.0 - recall;
                     let id = actions.len();
@@ -468,14 +471,15 @@ pub fn assemble(
                         goal: "inspect".into(),
                         goal_joints: last.q.clone(),
                         goal_xyz: last.xyz,
-                        expected_duration_s: d,
+                        expected_duration_s: look_s,
                         p_fail: pf,
                         inserted: true,
                         nominal_duration_s: nominal,
                         near_structure: last.near_structure,
+                        expected_pause_s: pause,
                     });
                     ids.push(id);
-                    dur += d;
+                    dur += look_s + pause;
                     p_ok *= 1.0 - pf;
                 }
                 risk.structure_recall = Some(1.0 - missed);

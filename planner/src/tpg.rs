@@ -185,7 +185,9 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
     edges.sort_by_key(|e| (e.to, e.from));
     edges.dedup_by(|a, b| a.from == b.from && a.to == b.to);
     let (start_s, makespan_s) = schedule(&nodes, &edges);
-    Tpg { nodes, edges, start_s, makespan_s, sequential_s: plan.sequential_s() }
+    // the cell halts for an intervention: an expected pause adds in full, wherever it falls
+    let paused: f64 = plan.actions.iter().map(|a| a.expected_pause_s).sum();
+    Tpg { nodes, edges, start_s, makespan_s: makespan_s + paused, sequential_s: plan.sequential_s() }
 }
 
 /// Earliest start times by longest path (edges always point forward in node order) and makespan.

@@ -750,14 +750,20 @@ fn a_second_structure_look_goes_where_what_the_first_misses_would_lose_the_run()
     let looks: Vec<usize> = capped.steps.iter().map(|s| looks_of(&capped, s)).collect();
     assert!(looks.iter().all(|&n| n >= 1), "{looks:?}");
     assert_eq!(looks[0], 1, "{looks:?}");
-    // a look's expected time includes the intervention its false alarm costs the cell: 2% over
-    // an intact structure, which step 1 leaves with 1 − (0.3 × 0.1 + 0.01 × 0.1)
+    // a look expects the intervention its false alarm costs the cell: 2% over an intact
+    // structure, which step 1 leaves with 1 − (0.3 × 0.1 + 0.01 × 0.1); the whole cell waits
+    // it out, so it is a pause beside the look's own time, and the makespan carries it in full
     let (paused, _) = plan(&g, &cell, &d, &PausingLooks { pause: 5.0 }, &o(1, None)).unwrap();
-    let look =
-        |p: &schema::plan::Plan| p.actions.iter().find(|a| a.skill == "AnomalyCheck").unwrap().expected_duration_s;
+    let first = |p: &schema::plan::Plan| p.actions.iter().find(|a| a.skill == "AnomalyCheck").unwrap().clone();
     let u = 0.3 * 0.1 + 0.01 * 0.1;
     let want = 5.0 * 0.02 * (1.0 - u);
-    assert!((look(&paused) - look(&one) - want).abs() < 1e-3, "{} vs {} + {want}", look(&paused), look(&one));
+    let (calm, _) = plan(&g, &cell, &d, &PausingLooks { pause: 0.0 }, &o(1, None)).unwrap();
+    let (look, quiet) = (first(&paused), first(&calm));
+    assert!((look.expected_pause_s - want).abs() < 1e-3, "{} vs {want}", look.expected_pause_s);
+    assert_eq!((quiet.expected_pause_s, look.expected_duration_s), (0.0, quiet.expected_duration_s));
+    let pauses: f64 = paused.actions.iter().map(|a| a.expected_pause_s).sum();
+    assert!(pauses > want * paused.steps.len() as f64 * 0.9, "every step's look: {pauses}");
+    assert!((ms(&paused) - ms(&calm) - pauses).abs() < 1e-6, "{} vs {} + {pauses}", ms(&paused), ms(&calm));
 }
 
 /// A cell like the simulated one a few dozen runs into a round: worn bricks make picks risky,

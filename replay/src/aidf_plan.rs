@@ -221,6 +221,7 @@ pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Pla
             inserted: false,
             nominal_duration_s: duration,
             near_structure: false,
+            expected_pause_s: 0.0,
         });
     }
     let mut task_steps = vec![];

@@ -110,6 +110,12 @@ pub struct PlanAction {
     /// place or support pose).
     #[serde(default)]
     pub near_structure: bool,
+    /// Expected time (s) the whole cell stands still for the intervention this action's false
+    /// alarm calls (a structure check: its false-alarm rate × the pause × P(the structure is
+    /// intact); 0 for others). Not part of `expected_duration_s`: the TPG adds it to the makespan
+    /// in full, since no arm moves during the pause.
+    #[serde(default)]
+    pub expected_pause_s: f64,
 }
 
 /// One grounded assembly step.
@@ -222,9 +228,10 @@ pub struct Tpg {
     pub edges: Vec<TpgEdge>,
     /// Earliest start time of each node (s), from the longest path.
     pub start_s: Vec<f64>,
-    /// Makespan of asynchronous execution (s).
+    /// Makespan of asynchronous execution (s): the schedule's, plus the actions' expected pauses
+    /// (`PlanAction::expected_pause_s`, during which the whole cell waits).
     pub makespan_s: f64,
-    /// Makespan of sequential execution (s): the sum of all durations.
+    /// Makespan of sequential execution (s): the sum of all durations and expected pauses.
     pub sequential_s: f64,
 }
 
@@ -260,7 +267,7 @@ pub struct Plan {
 impl Plan {
     /// Sum of all action durations (sequential execution).
     pub fn sequential_s(&self) -> f64 {
-        self.actions.iter().map(|a| a.expected_duration_s).sum()
+        self.actions.iter().map(|a| a.expected_duration_s + a.expected_pause_s).sum()
     }
 
     /// The plan's own success prediction: the product of its steps' 1 − `p_unplaced` (None when
