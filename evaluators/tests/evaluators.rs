@@ -352,18 +352,9 @@ fn the_corrector_cuts_misalignment_failures() {
     let e = Evaluators::fit(&train, &holdout, 0.5, "test");
     assert!(e.metrics.corrector_rmse_mm < e.metrics.uncorrected_rmse_mm, "{:?}", e.metrics);
     // a world in which only misalignment fails, strongly
-    let mut w = world();
-    w.failure.pick = replay::world::PickModel { base: 0.0, per_use: 0.0 };
-    w.failure.place_down.base = 0.0;
-    w.failure.place_down.per_layer_unsupported = 0.0;
+    let mut w = world().without_failures();
     w.failure.place_down.per_mm_offset = 0.1;
-    w.failure.place_up = replay::world::PlaceUpModel { base: 0.0, per_mm_offset: 0.1 };
-    w.failure.support.base = 0.0;
-    w.failure.handover.base = 0.0;
-    for a in [&mut w.transit.rrt_connect, &mut w.transit.bit_star] {
-        a.free.p_fail = 0.0;
-        a.cluttered.p_fail = 0.0;
-    }
+    w.failure.place_up.per_mm_offset = 0.1;
     let (graph, cell) = bundled_graph();
     let d = bundled_design("tower", &cell.library).unwrap();
     let (plan, _) =

@@ -225,6 +225,23 @@ impl WorldConfig {
         WorldConfig::parse("world.json (bundled)", DEFAULT_WORLD).expect("bundled world parses")
     }
 
+    /// This world with every skill's failure rate at 0 (detection, calibration, wear counts and
+    /// timing unchanged): a cell where nothing fails unless a caller turns one source back on.
+    pub fn without_failures(&self) -> WorldConfig {
+        let mut w = self.clone();
+        let f = &mut w.failure;
+        f.pick = PickModel { base: 0.0, per_use: 0.0 };
+        f.place_down = PlaceDownModel { base: 0.0, per_mm_offset: 0.0, per_layer_unsupported: 0.0, ..f.place_down };
+        f.place_up = PlaceUpModel { base: 0.0, per_mm_offset: 0.0 };
+        f.support.base = 0.0;
+        f.handover.base = 0.0;
+        for a in [&mut w.transit.rrt_connect, &mut w.transit.bit_star] {
+            a.free.p_fail = 0.0;
+            a.cluttered.p_fail = 0.0;
+        }
+        w
+    }
+
     /// Reads the world file at `path`, or the bundled default when `None`.
     pub fn load(path: Option<&std::path::Path>) -> Result<WorldConfig, String> {
         match path {

@@ -551,17 +551,7 @@ fn an_alarm_over_an_intact_structure_is_a_false_alarm_that_pauses_and_repairs_no
     let looks = p.actions.iter().filter(|a| a.skill == "AnomalyCheck").count() as u32;
     assert!(looks > 0, "threshold 0: the plan holds structure checks");
     // a cell in which nothing fails and the per-action checks never alarm
-    let mut world = WorldConfig::default_world();
-    world.failure.pick = replay::world::PickModel { base: 0.0, per_use: 0.0 };
-    world.failure.place_down =
-        replay::world::PlaceDownModel { base: 0.0, per_mm_offset: 0.0, ..world.failure.place_down };
-    world.failure.place_up = replay::world::PlaceUpModel { base: 0.0, per_mm_offset: 0.0 };
-    world.failure.support.base = 0.0;
-    world.failure.handover.base = 0.0;
-    for a in [&mut world.transit.rrt_connect, &mut world.transit.bit_star] {
-        a.free.p_fail = 0.0;
-        a.cluttered.p_fail = 0.0;
-    }
+    let mut world = WorldConfig::default_world().without_failures();
     world.detection.perception_fpr = 0.0;
     world.signal_rate_hz = 10;
     let run = |fpr: f64| {
