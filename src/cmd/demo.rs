@@ -440,7 +440,6 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The planned success of a round as a table cell ("–" without one).
 /// The planned check overhead, starred when the plan's looks were planned before any alarm was
 /// logged ([`assumed_pauses`]).
 fn overhead_cell(s: &RoundStats) -> String {
@@ -480,6 +479,7 @@ fn assumed_pauses(designs: &[DesignCtx], stats: &[Vec<RoundStats>]) -> Vec<Strin
     out
 }
 
+/// The planned success of a round as a table cell ("–" without one).
 fn planned_cell(s: &RoundStats) -> String {
     s.planned.map(|p| format!("{:.0}%", 100.0 * p)).unwrap_or_else(|| "–".into())
 }
