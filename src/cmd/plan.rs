@@ -2,7 +2,7 @@
 
 use super::input::DesignInput;
 use clap::Args;
-use planner::{plan, PlannerOptions, SearchOptions, StaticCostModel};
+use planner::{plan, PlannerOptions, SearchOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -67,26 +67,23 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
             weight: a.weight,
             max_expansions: a.max_expansions,
             bricks_per_assignment: a.bricks_per_assignment.unwrap_or(if ev.is_some() {
-                super::retrain::EVALUATOR_BRICKS_PER_ASSIGNMENT
+                campaign::planning::EVALUATOR_BRICKS_PER_ASSIGNMENT
             } else {
                 1
             }),
             ..Default::default()
         },
-        verify_threshold: a.verify_threshold.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_THRESHOLD)),
-        verify_budget: a.verify_budget.or(ev.as_ref().map(|_| super::retrain::DEFAULT_VERIFY_BUDGET)),
+        verify_threshold: a.verify_threshold.or(ev.as_ref().map(|_| campaign::planning::DEFAULT_VERIFY_THRESHOLD)),
+        verify_budget: a.verify_budget.or(ev.as_ref().map(|_| campaign::planning::DEFAULT_VERIFY_BUDGET)),
         spares: ev.is_some(),
         structure_looks: a.structure_looks.unwrap_or(if ev.is_some() {
-            super::retrain::DEFAULT_STRUCTURE_LOOKS
+            campaign::planning::DEFAULT_STRUCTURE_LOOKS
         } else {
             1
         }),
     };
-    let static_cost = StaticCostModel::default();
-    let cost: &dyn planner::CostModel = match &ev {
-        Some(e) => e,
-        None => &static_cost,
-    };
+    let costs = campaign::planning::Costs::new(ev.as_ref());
+    let cost = costs.model();
     let t0 = std::time::Instant::now();
     let (plan, stats) = match plan(&loaded.graph, &loaded.cell, design, cost, &opts) {
         Ok(r) => r,

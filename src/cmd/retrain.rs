@@ -1,8 +1,7 @@
 //! `skillbase retrain`: fit every evaluator from the lake into the next registry version, promote
-//! it if it is not worse on held-out runs. Also the evaluator wiring the other commands share.
+//! it if it is not worse on held-out runs. Also loading evaluators for the other commands.
 
 use clap::Args;
-use evaluators::advice::{Advice, BanditKind};
 use evaluators::model::Evaluators;
 use evaluators::retrain::{Decision, RetrainError, RetrainOptions};
 use std::path::{Path, PathBuf};
@@ -123,71 +122,4 @@ pub fn load_evaluators(path: &Path) -> anyhow::Result<Evaluators> {
         );
     }
     Ok(e)
-}
-
-/// The executor's advisor backed by the evaluators' bandit and corrector.
-pub struct SimAdvisor(pub Advice);
-
-impl SimAdvisor {
-    /// Advice for one run of seed `seed`.
-    pub fn new(e: &Evaluators, bandit: BanditKind, corrector: bool, seed: u64) -> SimAdvisor {
-        SimAdvisor(Advice::new(e, bandit, corrector, seed))
-    }
-}
-
-fn bandit_ctx(q: &replay::TransitQuery) -> evaluators::bandit::BanditContext {
-    evaluators::bandit::BanditContext { cluttered: q.cluttered, near_structure: q.near_structure, layer: q.layer }
-}
-
-impl replay::Advisor for SimAdvisor {
-    fn transit_policy(&mut self, q: &replay::TransitQuery) -> Option<String> {
-        self.0.transit(&bandit_ctx(q), q.options)
-    }
-    fn correction_mm(&mut self, robot: &str, t_s: f64) -> [f64; 2] {
-        self.0.correction(robot, t_s)
-    }
-    fn observe_offset(&mut self, robot: &str, t_s: f64, measured_mm: [f64; 2]) {
-        self.0.observe_offset(robot, t_s, measured_mm)
-    }
-    fn observe_transit(&mut self, q: &replay::TransitQuery, policy: &str, success: bool, ratio: f64) {
-        self.0.observe_transit(&evaluators::bandit::Pull { arm: policy, ctx: bandit_ctx(q), success, ratio })
-    }
-    fn name(&self) -> String {
-        self.0.name()
-    }
-}
-
-/// Parses `--bandit`.
-pub fn bandit_kind(s: &str) -> BanditKind {
-    match s {
-        "linucb" => BanditKind::LinUcb,
-        "off" => BanditKind::Off,
-        _ => BanditKind::Thompson,
-    }
-}
-
-/// Default perception-check threshold (on the probability of an unnoticed failure) when planning with evaluators.
-pub const DEFAULT_VERIFY_THRESHOLD: f64 = 0.002;
-/// Default cap on the makespan the checks add when planning with evaluators (fraction).
-pub const DEFAULT_VERIFY_BUDGET: f64 = 0.15;
-/// Storage bricks tried per robot assignment when planning with evaluators (so wear can matter).
-pub const EVALUATOR_BRICKS_PER_ASSIGNMENT: usize = 3;
-/// Most structure-check looks per step when planning with evaluators: their fitted collapse rate
-/// says what a defect the first look missed costs, so a second side view can be worth its time.
-pub const DEFAULT_STRUCTURE_LOOKS: u32 = 2;
-
-/// Planner options for planning with (or without) evaluators: checks above
-/// [`DEFAULT_VERIFY_THRESHOLD`] within [`DEFAULT_VERIFY_BUDGET`], up to
-/// [`DEFAULT_STRUCTURE_LOOKS`] structure looks per step and several bricks per assignment with
-/// them, the defaults without.
-pub fn planner_options(ev: Option<&Evaluators>) -> planner::PlannerOptions {
-    let mut o = planner::PlannerOptions::default();
-    if ev.is_some() {
-        o.search.bricks_per_assignment = EVALUATOR_BRICKS_PER_ASSIGNMENT;
-        o.verify_threshold = Some(DEFAULT_VERIFY_THRESHOLD);
-        o.verify_budget = Some(DEFAULT_VERIFY_BUDGET);
-        o.structure_looks = DEFAULT_STRUCTURE_LOOKS;
-        o.spares = true;
-    }
-    o
 }

@@ -1,17 +1,15 @@
 //! `skillbase simulate`: execute a plan on the simulated cell, many runs in parallel.
 
 use super::input::DesignInput;
+use campaign::advisor::Advising;
+use campaign::pool::{run_indexed, RunJob};
 use clap::Args;
+use evaluators::advice::BanditKind;
 use indicatif::{ProgressBar, ProgressStyle};
-use planner::{plan, StaticCostModel};
-use replay::{simulate, simulate_with, Mode, RunResult, RunSpec, WorldConfig};
+use planner::plan;
+use replay::{Mode, RunSpec, WorldConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
-
-/// A run's index and what came of it (result and file, or the error).
-type RunOutcome = (u32, Result<(RunResult, PathBuf), String>);
 
 /// Arguments of `simulate`.
 #[derive(Debug, Args)]
@@ -29,8 +27,8 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Executor: seq (one robot at a time) or tpg (both arms, TPG order).
-    #[arg(long, default_value = "tpg", value_parser = ["seq", "tpg"])]
-    pub mode: String,
+    #[arg(long, default_value = "tpg", value_parser = super::word::<Mode>())]
+    pub mode: Mode,
     /// World configuration (docs/world-config.md); default: the bundled world.
     #[arg(long, value_name = "FILE")]
     pub world: Option<PathBuf>,
@@ -45,8 +43,8 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "DIR")]
     pub evaluators: Option<PathBuf>,
     /// Transit algorithm choice with --evaluators: thompson, linucb, or off (the plan's).
-    #[arg(long, default_value = "thompson", value_parser = ["thompson", "linucb", "off"])]
-    pub bandit: String,
+    #[arg(long, default_value = "thompson", value_parser = super::word::<BanditKind>())]
+    pub bandit: BanditKind,
     /// With --evaluators: do not apply the calibration corrector.
     #[arg(long)]
     pub no_corrector: bool,
@@ -56,9 +54,9 @@ pub struct SimulateArgs {
 pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
     let loaded = a.input.load()?;
     let design = super::input::required_design(&loaded)?;
-    let world = WorldConfig::load(a.world.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
+    let world = WorldConfig::load(a.world.as_deref())?;
     let ev = a.evaluators.as_deref().map(super::retrain::load_evaluators).transpose()?;
-    let bandit = super::retrain::bandit_kind(&a.bandit);
+    let bandit = a.bandit;
     let plan = match &a.plan {
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
@@ -70,12 +68,14 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
             plan
         }
         None => {
-            let static_cost = StaticCostModel::default();
-            let cost: &dyn planner::CostModel = match &ev {
-                Some(e) => e,
-                None => &static_cost,
-            };
-            match plan(&loaded.graph, &loaded.cell, design, cost, &super::retrain::planner_options(ev.as_ref())) {
+            let costs = campaign::planning::Costs::new(ev.as_ref());
+            match plan(
+                &loaded.graph,
+                &loaded.cell,
+                design,
+                costs.model(),
+                &campaign::planning::planner_options(ev.as_ref()),
+            ) {
                 Ok((p, _)) => p,
                 Err(e) => {
                     eprintln!("{e}");
@@ -84,60 +84,37 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
             }
         }
     };
-    let mode = Mode::parse(&a.mode).expect("clap checked the value");
+    let mode = a.mode;
     std::fs::create_dir_all(&a.out).map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
     let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let bar = ProgressBar::new(u64::from(a.runs));
     bar.set_style(
-        ProgressStyle::with_template("{spinner} simulating [{bar:30}] {pos}/{len} runs {elapsed_precise} eta {eta}")
-            .unwrap()
+        ProgressStyle::with_template("{spinner} simulating [{bar:30}] {pos}/{len} runs {elapsed_precise} eta {eta}")?
             .progress_chars("=> "),
     );
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<RunOutcome>> = Mutex::new(vec![]);
-    std::thread::scope(|s| {
-        for _ in 0..jobs.min(a.runs.max(1) as usize) {
-            s.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::SeqCst) as u32;
-                if k >= a.runs {
-                    break;
-                }
-                let seed = a.seed.wrapping_add(u64::from(k));
-                let name = format!("{}-{}-s{seed}-r{k}.mcap", design.name, mode.as_str());
-                let path = a.out.join(&name);
-                let partial = a.out.join(format!("{name}.partial"));
-                let r = std::fs::File::create(&partial)
-                    .map_err(|e| format!("{}: {e}", partial.display()))
-                    .and_then(|f| {
-                        let spec = RunSpec { seed, run_index: k, mode };
-                        let w = std::io::BufWriter::new(f);
-                        match &ev {
-                            Some(e) => {
-                                let mut adv = super::retrain::SimAdvisor::new(e, bandit, !a.no_corrector, seed);
-                                simulate_with(w, &loaded.graph, design, &plan, &world, &spec, &mut adv)
-                            }
-                            None => simulate(w, &loaded.graph, design, &plan, &world, &spec),
-                        }
-                        .map_err(|e| e.to_string())
-                    })
-                    .and_then(|r| {
-                        std::fs::rename(&partial, &path)
-                            .map(|_| (r, path.clone()))
-                            .map_err(|e| format!("{}: {e}", path.display()))
-                    });
-                results.lock().unwrap().push((k, r));
-                bar.inc(1);
-            });
-        }
+    let job = RunJob {
+        graph: &loaded.graph,
+        design,
+        plan: &plan,
+        world: &world,
+        advising: match &ev {
+            Some(ev) => Advising::Evaluators { ev, bandit, corrector: !a.no_corrector },
+            None => Advising::None,
+        },
+    };
+    let results = run_indexed(a.runs, jobs, |k| {
+        let seed = a.seed.wrapping_add(u64::from(k));
+        let path = a.out.join(format!("{}-{}-s{seed}-r{k}.mcap", design.name, mode.as_str()));
+        let r = job.to_file(&RunSpec { seed, run_index: k, mode }, &path);
+        bar.inc(1);
+        r
     });
     bar.finish_and_clear();
-    let mut results = results.into_inner().unwrap();
-    results.sort_by_key(|r| r.0);
     let mut ok = vec![];
     let mut failed = 0;
-    for (k, r) in &results {
+    for (k, r) in results.iter().enumerate() {
         match r {
-            Ok((res, _)) => ok.push(res.clone()),
+            Ok(res) => ok.push(res.clone()),
             Err(e) => {
                 failed += 1;
                 eprintln!("error: run {k}: {e}");
