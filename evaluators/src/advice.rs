@@ -9,15 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// Which bandit picks transit algorithms.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BanditKind {
-    /// Thompson sampling.
-    Thompson,
-    /// LinUCB.
-    LinUcb,
-    /// None: the plan's algorithm.
-    Off,
-}
+pub use schema::vocab::Bandit as BanditKind;
 
 /// The advice state of one run.
 #[derive(Debug, Clone)]

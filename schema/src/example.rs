@@ -10,6 +10,7 @@ use crate::log::{
     Perception, Timestamp, Vector3, Wrench,
 };
 use crate::recorder::{Recorder, RecorderError, RecorderOptions, RunAttachments, RunEnd, RunInfo};
+use crate::vocab::{failure, skill};
 use serde_json::{json, Map};
 use std::io::{Seek, Write};
 
@@ -183,7 +184,7 @@ pub fn write_example<W: Write + Seek>(
             )?;
             stats.messages += 1;
             // a smooth joint-space move for transits, a short contact phase otherwise
-            let contact = !skill.name.starts_with("Transit");
+            let contact = !skill.name.starts_with(skill::TRANSIT);
             let samples = if contact { opts.rate_hz / 2 } else { opts.rate_hz } as usize;
             let goal: Vec<f64> = q[ri].iter().map(|v| v + rng.noise(0.4)).collect();
             let start = q[ri].clone();
@@ -243,7 +244,7 @@ pub fn write_example<W: Write + Seek>(
                 t += dt;
             }
             q[ri] = goal;
-            if skill.name == "Pick" {
+            if skill.name == skill::PICK {
                 rec.perception(
                     t,
                     &robot,
@@ -259,8 +260,11 @@ pub fn write_example<W: Write + Seek>(
                 )?;
                 stats.messages += 1;
             }
-            let (outcome, mode) =
-                if fails { (Outcome::Failure, Some("misaligned".to_string())) } else { (Outcome::Success, None) };
+            let (outcome, mode) = if fails {
+                (Outcome::Failure, Some(failure::MISALIGNED.to_string()))
+            } else {
+                (Outcome::Success, None)
+            };
             let post = skill
                 .post
                 .iter()
@@ -282,7 +286,7 @@ pub fn write_example<W: Write + Seek>(
             t,
             meta_id,
             meta_outcome,
-            (meta_outcome == Outcome::Failure).then(|| "misaligned".to_string()),
+            (meta_outcome == Outcome::Failure).then(|| failure::MISALIGNED.to_string()),
             None,
             vec![],
         )?;

@@ -26,7 +26,9 @@ pub mod log;
 pub mod logread;
 pub mod plan;
 pub mod recorder;
+pub mod sha256;
 pub mod tables;
+pub mod vocab;
 
 pub use diag::{Diagnostic, Diagnostics, LoadError, Severity};
 pub use graph::SkillGraph;

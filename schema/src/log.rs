@@ -360,14 +360,15 @@ pub mod context {
 
 /// The `reason`s the simulated cell ends a run with.
 pub mod reason {
+    use crate::vocab::RunEnd;
     /// Every step placed, no defect left.
-    pub const COMPLETED: &str = "completed";
+    pub const COMPLETED: &str = RunEnd::Completed.as_str();
     /// Every step done, but a defect nothing found is still in the structure.
-    pub const COMPLETED_WITH_DEFECTS: &str = "completed_with_defects";
+    pub const COMPLETED_WITH_DEFECTS: &str = RunEnd::CompletedWithDefects.as_str();
     /// The structure collapsed on an undetected defect.
-    pub const COLLAPSE: &str = "collapse";
+    pub const COLLAPSE: &str = RunEnd::Collapse.as_str();
     /// One action used up its attempts on noticed failures and false alarms.
-    pub const ABORTED_AFTER_RETRIES: &str = "aborted_after_retries";
+    pub const ABORTED_AFTER_RETRIES: &str = RunEnd::AbortedAfterRetries.as_str();
 }
 
 /// One joint of Foxglove `JointStates`, its name held as `S` (see [`JointState`], [`JointStateRef`]).

@@ -11,14 +11,14 @@ pub const PLAN_VERSION: u32 = 1;
 
 /// The step-level perception skill the planner inserts after a step's last action: a third-view
 /// comparison of the structure with its model that finds defects the per-action checks missed.
-pub const STRUCTURE_CHECK: &str = "AnomalyCheck";
+pub const STRUCTURE_CHECK: &str = crate::vocab::skill::ANOMALY_CHECK;
 
 /// Per-action perception checks that defer to the step's structure check on an action's last
 /// attempt: they verify an action that leaves a brick on the structure, so when their alarm
 /// comes with no attempts left (and the skill itself noticed nothing) the executor does not abort
 /// the run on the camera's word but goes ahead, and the [`STRUCTURE_CHECK`] closing the step
 /// decides (its alarm has the brick re-seated).
-pub const DEFERRING_CHECKS: [&str; 2] = ["DetectPlace", "DetectSupport"];
+pub const DEFERRING_CHECKS: [&str; 2] = [crate::vocab::skill::DETECT_PLACE, crate::vocab::skill::DETECT_SUPPORT];
 
 /// Whether `check`'s last-attempt alarm defers to the step's structure check ([`DEFERRING_CHECKS`]).
 pub fn defers_to_structure_check(check: &str) -> bool {

@@ -16,8 +16,8 @@ pub struct ExecuteArgs {
     #[command(flatten)]
     pub input: DesignInput,
     /// Executor: seq (AIDF's sequential chain) or tpg (a TPG built from the plan).
-    #[arg(long, default_value = "seq", value_parser = ["seq", "tpg"])]
-    pub mode: String,
+    #[arg(long, default_value = "seq", value_parser = super::word::<Mode>())]
+    pub mode: Mode,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -39,11 +39,11 @@ pub fn run(a: ExecuteArgs) -> anyhow::Result<ExitCode> {
         anyhow::bail!("{file}: schema = {}: expected \"aidf.skillplan\"", v["schema"]);
     }
     let (design, mut plan) = replay::aidf_plan::convert(&file, &v, &loaded.graph).map_err(|e| anyhow::anyhow!(e))?;
-    let mode = Mode::parse(&a.mode).expect("clap checked the value");
+    let mode = a.mode;
     if mode == Mode::Tpg {
         plan.tpg = Some(planner::tpg::build(&plan, &loaded.graph, &loaded.cell.library));
     }
-    let world = WorldConfig::load(a.world.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
+    let world = WorldConfig::load(a.world.as_deref())?;
     let f = std::fs::File::create(&a.out).map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
     let r = simulate(
         std::io::BufWriter::new(f),

@@ -68,6 +68,13 @@ pub enum Command {
     Demo(demo::DemoArgs),
 }
 
+/// The parser of a flag that takes a vocabulary word (`--mode`, `--bandit`): its possible values
+/// are the vocabulary's strings ([`schema::vocab`]).
+pub fn word<T: schema::vocab::Word + Send + Sync + Clone>() -> impl clap::builder::TypedValueParser<Value = T> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(T::NAMES).map(|s| T::from_name(&s).expect("a possible value parses"))
+}
+
 /// Runs the parsed command; the exit code is 0 on success, 1 when the input was rejected.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
