@@ -3,6 +3,7 @@
 use schema::design::Design;
 use schema::graph::SkillGraph;
 use schema::plan::{BrickSource, Plan};
+use schema::vocab::{meta, skill};
 use serde_json::{json, Value};
 
 /// The AIDF skill plan of `plan`. Actions keep AIDF's quirks: 7-entry joint vectors (a dummy
@@ -15,7 +16,7 @@ pub fn export(plan: &Plan, graph: &SkillGraph, design: &Design) -> Value {
         let ds = design.task.steps.iter().find(|d| d.index == s.step_index);
         let mut constraints = json!({
             "x": s.target.x, "y": s.target.y, "z": s.target.z, "ori": s.target.ori, "brick_id": s.brick_type,
-            "manipulate_type": if s.meta_skill == "PickHandoverAndPlace" { 1 } else { 0 },
+            "manipulate_type": if s.meta_skill == meta::PICK_HANDOVER_AND_PLACE { 1 } else { 0 },
             "press_side": ds.map(|d| d.press.side).unwrap_or(1), "press_offset": ds.map(|d| d.press.offset).unwrap_or(0),
             "press_x": ds.map(|d| d.press.x).unwrap_or(s.target.x), "press_y": ds.map(|d| d.press.y).unwrap_or(s.target.y),
             "press_z": ds.map(|d| d.press.z).unwrap_or(s.target.z + 1), "press_ori": ds.map(|d| d.press.ori).unwrap_or(s.target.ori),
@@ -41,11 +42,11 @@ pub fn export(plan: &Plan, graph: &SkillGraph, design: &Design) -> Value {
             let link = format!("{}_link_tool", a.robot);
             let mut attachments = vec![];
             match a.skill.as_str() {
-                "Pick" => {
+                skill::PICK => {
                     attachments.push(json!({"action": "attach", "link": link, "object": s.brick, "robot_id": rid}));
                     holder = Some(link.clone());
                 }
-                "Handover" => {
+                skill::HANDOVER => {
                     attachments.push(json!({"action": "detach", "link": link, "object": s.brick, "robot_id": rid}));
                     let other = plan.steps[si].robots.iter().find(|r| **r != a.robot).cloned().unwrap_or_default();
                     let ol = format!("{other}_link_tool");
@@ -53,7 +54,7 @@ pub fn export(plan: &Plan, graph: &SkillGraph, design: &Design) -> Value {
                         .push(json!({"action": "attach", "link": ol, "object": s.brick, "robot_id": robot_id(&other)}));
                     holder = Some(ol);
                 }
-                "Place-Down" | "Place-Up" => {
+                skill::PLACE_DOWN | skill::PLACE_UP => {
                     attachments.push(json!({"action": "detach", "link": holder.clone().unwrap_or(link.clone()), "object": s.brick, "robot_id": rid}));
                 }
                 _ => {}

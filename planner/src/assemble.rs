@@ -5,7 +5,7 @@ use crate::cost::{CostModel, SkillContext};
 use crate::problem::Problem;
 use crate::search::SearchResult;
 use schema::plan::{BrickSource, Plan, PlanAction, PlanStep, PLAN_FORMAT, PLAN_VERSION, STRUCTURE_CHECK};
-use sha2::{Digest, Sha256};
+use schema::vocab::{skill, Skill};
 use std::collections::BTreeSet;
 
 /// Which actions get a perception check: those whose probability of an unnoticed failure exceeds
@@ -15,48 +15,66 @@ pub struct Verify {
     /// Check where an unnoticed failure is likelier than this.
     pub threshold: f64,
     /// Checked actions, as (step index, index in the meta skill), left without their check.
-    pub skip: BTreeSet<(u32, usize)>,
+    pub skip: BTreeSet<CheckKey>,
     /// Most structure checks (looks) after a step (0 counts as 1): a further look is inserted
     /// while what the looks before it leave unnoticed is likelier than `threshold`.
     pub looks: u32,
 }
 
-/// Share of failures a perception check is assumed to catch when the cost model knows no better
-/// ([`CostModel::check_recall`]'s default).
-pub const CHECK_RECALL: f64 = 0.9;
+pub use crate::cost::{ASSUMED_INTERVENTION_S, CHECK_FALSE_ALARM, CHECK_RECALL};
 
-/// Share of successes a perception check is assumed to flag as failures before its own alarms
-/// were logged (the fitted false-alarm rates' prior mean: a deployed classifier's threshold is set
-/// for few false alarms, since each costs a retry or an intervention).
-pub const CHECK_FALSE_ALARM: f64 = 0.05;
-
-/// How long an alarm is assumed to pause the cell for the corrective intervention before any
-/// was logged (s): a person walks over and re-seats a brick. Without it the first plans with
-/// evaluators would count their looks' false alarms as free and overrun the checks' makespan
-/// budget.
-pub const ASSUMED_INTERVENTION_S: f64 = 30.0;
-
-/// `CheckInfo::key` index of a step's structure check (AnomalyCheck after its last action); its
-/// n-th further look has `STRUCTURE_KEY - n` ([`structure_look`]).
-pub const STRUCTURE_KEY: usize = usize::MAX;
-
-/// Most structure looks per step a plan can hold (keys below `STRUCTURE_KEY - MAX_LOOKS` are
-/// per-action checks).
+/// Most structure looks per step a plan can hold.
 pub const MAX_LOOKS: u32 = 8;
 
-/// Which look of its step's structure check a `CheckInfo::key` index is (0: the first), or None
-/// for a per-action check.
-pub fn structure_look(index: usize) -> Option<u32> {
-    let n = STRUCTURE_KEY - index;
-    (n < MAX_LOOKS as usize).then_some(n as u32)
+/// What a perception check verifies within its step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Checked {
+    /// The action at this index in the step's meta skill (a per-action check).
+    Action(usize),
+    /// The step's structure check (AnomalyCheck after its last action): its n-th look (0: the
+    /// first), each from another side view.
+    Look(u32),
 }
+
+impl Checked {
+    /// Which look of its step's structure check this is, or None for a per-action check.
+    pub fn look(self) -> Option<u32> {
+        match self {
+            Checked::Look(n) => Some(n),
+            Checked::Action(_) => None,
+        }
+    }
+}
+
+/// Per-action checks first (by action), then structure looks, later looks before earlier ones.
+/// The check search breaks ties in this order, so it decides which of two equally good plans
+/// is chosen.
+impl Ord for Checked {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        use std::cmp::Ordering::{Greater, Less};
+        match (self, other) {
+            (Checked::Action(a), Checked::Action(b)) => a.cmp(b),
+            (Checked::Action(_), Checked::Look(_)) => Less,
+            (Checked::Look(_), Checked::Action(_)) => Greater,
+            (Checked::Look(a), Checked::Look(b)) => b.cmp(a),
+        }
+    }
+}
+
+impl PartialOrd for Checked {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// A check's identity in a plan: (step index, what it verifies in the step).
+pub type CheckKey = (u32, Checked);
 
 /// A perception check the plan holds: the action it verifies and what it protects against.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CheckInfo {
-    /// The checked action as (step index, index in the meta skill); index [`STRUCTURE_KEY`] for
-    /// the step's structure check.
-    pub key: (u32, usize),
+    /// The step and what the check verifies in it.
+    pub key: CheckKey,
     /// Probability that the checked action fails unnoticed without the check (structure check:
     /// that the step leaves a defect its per-action checks miss).
     pub p_undetected: f64,
@@ -69,18 +87,13 @@ pub struct CheckInfo {
 }
 
 /// The per-action perception checks [`check_for`] inserts.
-pub const PER_ACTION_CHECKS: [&str; 3] = ["DetectPick", "DetectPlace", "DetectSupport"];
+pub const PER_ACTION_CHECKS: [&str; 3] = [skill::DETECT_PICK, skill::DETECT_PLACE, skill::DETECT_SUPPORT];
 
 /// The perception check that verifies `skill`, if any: DetectPick after a Pick (and after a
 /// Handover, the receiving arm's grasp), DetectPlace after a Place-*, DetectSupport after a
 /// Support-*.
 pub fn check_for(skill: &str) -> Option<&'static str> {
-    match skill {
-        "Pick" | "Handover" => Some(PER_ACTION_CHECKS[0]),
-        "Place-Down" | "Place-Up" => Some(PER_ACTION_CHECKS[1]),
-        "Support-Top" | "Support-Bottom" => Some(PER_ACTION_CHECKS[2]),
-        _ => None,
-    }
+    Skill::parse(skill).and_then(Skill::check).map(Skill::as_str)
 }
 
 /// What a per-action `check` adds to the probability that the run aborts: an attempt ends in a
@@ -245,7 +258,7 @@ fn assign_spares(p: &Problem, result: &SearchResult, steps: &mut [PlanStep]) {
     let chosen: Vec<&crate::problem::Grounding> =
         result.choices.iter().enumerate().map(|(k, &c)| &p.steps[k].groundings[c]).collect();
     let taken: BTreeSet<usize> = chosen.iter().map(|g| g.brick).filter(|&b| !p.bricks[b].station).collect();
-    let pick_of = |g: &crate::problem::Grounding| g.actions.iter().find(|a| a.skill == "Pick").cloned();
+    let pick_of = |g: &crate::problem::Grounding| g.actions.iter().find(|a| a.skill == skill::PICK).cloned();
     for (k, g) in chosen.iter().enumerate() {
         if p.bricks[g.brick].station {
             continue;
@@ -318,7 +331,7 @@ pub fn assemble(
         // inserted when what the per-action checks leave is risky enough: the step is laid out
         // assuming it closes where the settings allow one, and again without when it then does not
         // need one (and stays without, so plan and model agree).
-        let key = (info.index, STRUCTURE_KEY);
+        let key = (info.index, Checked::Look(0));
         let primary = g.actions.iter().rev().find(|a| a.role == 0);
         let structure = match (verify, primary, p.graph.skill(STRUCTURE_CHECK)) {
             (Some(v), Some(last), Some(skill)) if !v.skip.contains(&key) => Some((last, skill)),
@@ -368,7 +381,7 @@ pub fn assemble(
                 let mut checked_by = None;
                 if let (Some(v), Some(check)) = (verify, check_for(&a.skill)) {
                     let harm = abort_harm(cost, check, pf_a, p_und, closed);
-                    let key = (info.index, a.index_in_meta);
+                    let key = (info.index, Checked::Action(a.index_in_meta));
                     let recall = cost.check_recall(check).clamp(0.0, 1.0);
                     // a check whose retries abort more runs than its catches save is left out
                     let checked = p_und > v.threshold
@@ -449,7 +462,7 @@ pub fn assemble(
                 let false_alarm_s = cost.intervention_s().max(0.0) * cost.structure_false_alarm().clamp(0.0, 1.0);
                 let mut missed = 1.0;
                 for look in 0..v.looks.clamp(1, MAX_LOOKS) {
-                    let key = (info.index, STRUCTURE_KEY - look as usize);
+                    let key = (info.index, Checked::Look(look));
                     if look > 0 && (v.skip.contains(&key) || unchecked <= v.threshold) {
                         break;
                     }
@@ -534,7 +547,7 @@ pub fn assemble(
         tpg: None,
         notes,
     };
-    let digest = Sha256::digest(serde_json::to_vec(&plan).expect("plan serializes"));
-    plan.plan_id = format!("plan-{}-{}", plan.design, &hex::encode(digest)[..12]);
+    let digest = schema::sha256::hex(&serde_json::to_vec(&plan).expect("plan serializes"));
+    plan.plan_id = format!("plan-{}-{}", plan.design, &digest[..12]);
     (plan, checks)
 }

@@ -4,6 +4,8 @@
 //! kinematic distance at the configured joint speed, constant failure probabilities), and the
 //! evaluators' fitted models implement the same trait.
 
+use schema::vocab::skill;
+
 /// Everything known about a grounded atomic skill when it is costed.
 #[derive(Debug, Clone)]
 pub struct SkillContext<'a> {
@@ -36,6 +38,21 @@ pub struct SkillContext<'a> {
     /// The move goes into or out of the region over the structure.
     pub near_structure: bool,
 }
+
+/// Share of failures a perception check is assumed to catch when the cost model knows no better
+/// ([`CostModel::check_recall`]'s default).
+pub const CHECK_RECALL: f64 = 0.9;
+
+/// Share of successes a perception check is assumed to flag as failures before its own alarms
+/// were logged (the fitted false-alarm rates' prior mean: a deployed classifier's threshold is set
+/// for few false alarms, since each costs a retry or an intervention).
+pub const CHECK_FALSE_ALARM: f64 = 0.05;
+
+/// How long an alarm is assumed to pause the cell for the corrective intervention before any
+/// was logged (s): a person walks over and re-seats a brick. Without it the first plans with
+/// evaluators would count their looks' false alarms as free and overrun the checks' makespan
+/// budget.
+pub const ASSUMED_INTERVENTION_S: f64 = 30.0;
 
 /// The physical nominal duration of a grounded skill (s): the static model's estimate, which the
 /// simulated cell scales by its hidden per-context factors.
@@ -75,9 +92,9 @@ pub trait CostModel: Send + Sync {
     /// Share of the failures it guards against that perception check `check` catches: for a
     /// per-action check (DetectPick, …) the failures its action's own force check missed, for
     /// the structure check (AnomalyCheck) the unnoticed defects the structure holds. Default:
-    /// [`crate::assemble::CHECK_RECALL`].
+    /// [`CHECK_RECALL`].
     fn check_recall(&self, _check: &str) -> f64 {
-        crate::assemble::CHECK_RECALL
+        CHECK_RECALL
     }
     /// How long the cell pauses after a structure check's alarm for the corrective intervention
     /// (s). Default: 0 (unknown until an alarm is logged).
@@ -119,12 +136,12 @@ impl Default for StaticCostModel {
 /// Fixed durations (s) of non-transit skills in the static model.
 pub fn fixed_duration_s(skill: &str) -> f64 {
     match skill {
-        "Pick" => 2.5,
-        "Place-Down" => 3.0,
-        "Place-Up" => 3.5,
-        "Support-Top" | "Support-Bottom" => 1.5,
-        "Handover" => 3.0,
-        "DetectPick" | "DetectPlace" | "DetectSupport" | "AnomalyCheck" => 1.0,
+        skill::PICK => 2.5,
+        skill::PLACE_DOWN => 3.0,
+        skill::PLACE_UP => 3.5,
+        skill::SUPPORT_TOP | skill::SUPPORT_BOTTOM => 1.5,
+        skill::HANDOVER => 3.0,
+        skill::DETECT_PICK | skill::DETECT_PLACE | skill::DETECT_SUPPORT | skill::ANOMALY_CHECK => 1.0,
         _ => 1.0,
     }
 }
@@ -136,15 +153,15 @@ impl CostModel for StaticCostModel {
 
     fn duration_s(&self, ctx: &SkillContext) -> f64 {
         match ctx.skill {
-            "Transit" | "Translate" | "Rotate" => ctx.motion_s / self.speed_factor.max(1e-3) + self.settle_s,
+            skill::TRANSIT | "Translate" | "Rotate" => ctx.motion_s / self.speed_factor.max(1e-3) + self.settle_s,
             other => fixed_duration_s(other) + ctx.motion_s,
         }
     }
 
     fn p_fail(&self, ctx: &SkillContext) -> f64 {
         match ctx.skill {
-            "Transit" | "Translate" | "Rotate" => self.p_fail_transit,
-            "DetectPick" | "DetectPlace" | "DetectSupport" | "AnomalyCheck" => 0.0,
+            skill::TRANSIT | "Translate" | "Rotate" => self.p_fail_transit,
+            skill::DETECT_PICK | skill::DETECT_PLACE | skill::DETECT_SUPPORT | skill::ANOMALY_CHECK => 0.0,
             _ => self.p_fail_contact,
         }
     }

@@ -5,6 +5,7 @@
 
 use schema::condition::Condition;
 use schema::graph::SkillGraph;
+use schema::vocab::skill;
 
 /// One coupling: action `from` must finish before action `to` starts (indices into the list).
 #[derive(Debug, Clone, PartialEq)]
@@ -77,7 +78,7 @@ pub fn couplings(graph: &SkillGraph, meta: &str, step: u32, actions: &[(&str, &s
                 }
             }
         }
-        if bskill == "Handover" {
+        if bskill == skill::HANDOVER {
             if let Some(next) = (bi + 1..actions.len()).find(|&x| actions[x].1 != brobot) {
                 out.push(Coupling {
                     from: bi,

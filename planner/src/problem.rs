@@ -9,6 +9,7 @@ use schema::design::{Design, Manipulation, SupportPose};
 use schema::graph::{MetaSkill, SkillGraph};
 use schema::lego::{footprint, BrickType, Plate, BRICK_HEIGHT};
 use schema::plan::{BrickSource, Target};
+use schema::vocab::{meta, skill};
 use std::collections::{BTreeMap, HashMap, HashSet};
 
 /// Approach offset above (or below) a contact pose (m).
@@ -286,7 +287,7 @@ impl<'a> Problem<'a> {
         }
         // handover: the receiver at the Handover policy's receive_q, the giver facing it
         let receive_deg: Option<Vec<f64>> = graph
-            .skill("Handover")
+            .skill(skill::HANDOVER)
             .and_then(|s| s.default_policy())
             .and_then(|p| p.params.get("receive_q"))
             .and_then(|v| v.as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()));
@@ -362,11 +363,11 @@ impl<'a> Problem<'a> {
                 continue;
             }
             let meta_name = if place_up {
-                "PickHandoverAndPlace"
+                meta::PICK_HANDOVER_AND_PLACE
             } else if support.is_some() {
-                "PickAndPlaceWithSupport"
+                meta::PICK_AND_PLACE_WITH_SUPPORT
             } else {
-                "PickAndPlace"
+                meta::PICK_AND_PLACE
             };
             let Some(meta) = graph.meta_skill(meta_name) else {
                 info.infeasible = Some(format!("the skill graph has no meta skill {meta_name}"));
@@ -548,7 +549,7 @@ fn draft(
     let mut q: Vec<Vec<f64>> = asg.iter().map(|a| arms[*a].home.clone()).collect();
     let mut last_contact: Vec<Option<&str>> = vec![None; asg.len()];
     let mut actions = vec![];
-    let handover_at = meta.steps.iter().position(|s| s.skill == "Handover");
+    let handover_at = meta.steps.iter().position(|s| s.skill == skill::HANDOVER);
     for (k, st) in meta.steps.iter().enumerate() {
         let role = st.role.min(asg.len() - 1);
         let arm = asg[role];
@@ -556,32 +557,32 @@ fn draft(
         let policy = skill.and_then(|s| s.default_policy()).map(|p| p.id.clone()).unwrap_or_else(|| "default".into());
         let next_own = meta.steps[k + 1..]
             .iter()
-            .find(|n| n.role == st.role && !n.skill.starts_with("Transit"))
+            .find(|n| n.role == st.role && !n.skill.starts_with(skill::TRANSIT))
             .map(|n| n.skill.as_str());
         let next_transit_own = meta.steps[k + 1..]
             .iter()
-            .take_while(|n| n.skill.starts_with("Transit") || n.role != st.role)
-            .any(|n| n.role == st.role && n.skill.starts_with("Transit"));
-        let (goal, gq, xyz): (String, Vec<f64>, Option<[f64; 3]>) = if st.skill == "Transit" {
+            .take_while(|n| n.skill.starts_with(skill::TRANSIT) || n.role != st.role)
+            .any(|n| n.role == st.role && n.skill.starts_with(skill::TRANSIT));
+        let (goal, gq, xyz): (String, Vec<f64>, Option<[f64; 3]>) = if st.skill == skill::TRANSIT {
             let receiver = handover_at.is_some_and(|h| k < h && meta.steps[h].role != st.role)
-                && next_own.is_some_and(|n| n != "Handover");
+                && next_own.is_some_and(|n| n != skill::HANDOVER);
             if let (true, None, Some(h)) = (receiver, last_contact[role], handover) {
                 ("receive".into(), h.0.clone(), None)
-            } else if next_transit_own && last_contact[role] == Some("Pick") {
+            } else if next_transit_own && last_contact[role] == Some(skill::PICK) {
                 ("pick_retreat".into(), pick.0.clone(), Some([pick.2[0], pick.2[1], pick.2[2] + APPROACH_M]))
             } else if next_transit_own && last_contact[role].is_some() {
                 ("home".into(), arms[arm].home.clone(), None)
             } else {
                 match next_own {
-                    Some("Pick") => {
+                    Some(skill::PICK) => {
                         ("pick_approach".into(), pick.0.clone(), Some([pick.2[0], pick.2[1], pick.2[2] + APPROACH_M]))
                     }
-                    Some("Place-Down") => (
+                    Some(skill::PLACE_DOWN) => (
                         "place_approach".into(),
                         place.0.clone(),
                         Some([place.2[0], place.2[1], place.2[2] + APPROACH_M]),
                     ),
-                    Some("Place-Up") => (
+                    Some(skill::PLACE_UP) => (
                         "place_up_approach".into(),
                         place.0.clone(),
                         Some([place.2[0], place.2[1], place.2[2] - APPROACH_M]),
@@ -592,7 +593,7 @@ fn draft(
                         }
                         None => ("support_approach".into(), place.0.clone(), None),
                     },
-                    Some("Handover") => match handover {
+                    Some(skill::HANDOVER) => match handover {
                         Some(h) => ("handover".into(), h.1.clone(), Some(h.2)),
                         None => ("home".into(), arms[arm].home.clone(), None),
                     },
@@ -601,26 +602,26 @@ fn draft(
             }
         } else {
             last_contact[role] = Some(match st.skill.as_str() {
-                "Pick" => "Pick",
-                "Handover" => "Handover",
+                skill::PICK => skill::PICK,
+                skill::HANDOVER => skill::HANDOVER,
                 s if s.starts_with("Place") => "Place",
                 s if s.starts_with("Support") => "Support",
                 _ => "Other",
             });
             match st.skill.as_str() {
-                "Pick" => ("pick".into(), pick.1.clone(), Some(pick.2)),
-                "Place-Down" => ("place".into(), place.1.clone(), Some(place.2)),
-                "Place-Up" => ("place_up".into(), place.1.clone(), Some(place.2)),
+                skill::PICK => ("pick".into(), pick.1.clone(), Some(pick.2)),
+                skill::PLACE_DOWN => ("place".into(), place.1.clone(), Some(place.2)),
+                skill::PLACE_UP => ("place_up".into(), place.1.clone(), Some(place.2)),
                 s if s.starts_with("Support") => match support {
                     Some(sp) => ("support".into(), sp.1.clone(), Some(sp.2)),
                     None => ("support".into(), q[role].clone(), None),
                 },
-                "Handover" => ("handover".into(), q[role].clone(), handover.map(|h| h.2)),
+                skill::HANDOVER => ("handover".into(), q[role].clone(), handover.map(|h| h.2)),
                 _ => (st.skill.to_ascii_lowercase(), q[role].clone(), None),
             }
         };
         let motion = arms[arm].move_time(&q[role], &gq, 1.0) - 0.4;
-        let handles = matches!(st.skill.as_str(), "Pick" | "Place-Down" | "Place-Up" | "Handover");
+        let handles = matches!(st.skill.as_str(), skill::PICK | skill::PLACE_DOWN | skill::PLACE_UP | skill::HANDOVER);
         let zone_goal = |g: &str| g.starts_with("place") || g.starts_with("support");
         let near = zone_goal(&goal) || actions.last().is_some_and(|p: &ActionDraft| zone_goal(&p.goal));
         let ctx = SkillContext {
@@ -665,7 +666,7 @@ fn draft(
     // leaving transits: the first transit of a robot after it worked over the structure
     let mut was_in = vec![false; asg.len()];
     for a in actions.iter_mut() {
-        let transit = a.skill.starts_with("Transit");
+        let transit = a.skill.starts_with(skill::TRANSIT);
         a.leaving = transit && !a.in_plate_zone && was_in[a.role];
         was_in[a.role] = a.in_plate_zone;
     }

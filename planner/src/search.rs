@@ -9,6 +9,7 @@
 //! Duplicate states (same step, same bricks used, same relative clocks) are closed.
 
 use crate::problem::{Grounding, Problem};
+use schema::vocab::skill;
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashSet};
 
@@ -247,7 +248,7 @@ fn apply(nd: &Node, gr: &Grounding, choice: usize, parent: usize, p: &Problem) -
                 s = s.max(end[u]);
             }
         }
-        let transit = a.skill.starts_with("Transit");
+        let transit = a.skill.starts_with(skill::TRANSIT);
         if a.in_plate_zone {
             let lead = if transit { (1.0 - f) * a.duration_s } else { 0.0 };
             s = s.max(gate - lead);

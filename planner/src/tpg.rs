@@ -5,6 +5,7 @@ use schema::graph::SkillGraph;
 use schema::lego::footprint;
 use schema::lego::LegoLibrary;
 use schema::plan::{Plan, Tpg, TpgEdge, TpgEdgeKind, TpgNode, STRUCTURE_CHECK};
+use schema::vocab::skill;
 
 /// Studs around a footprint that count as the same workspace region.
 pub const WORKSPACE_MARGIN: i64 = 2;
@@ -50,7 +51,7 @@ pub fn build(plan: &Plan, graph: &SkillGraph, library: &LegoLibrary) -> Tpg {
     let mut lastn = vec![0usize; acts.len()];
     let mut prev_in_zone: std::collections::HashMap<&str, (u32, bool)> = Default::default();
     for a in acts {
-        let transit = a.skill.starts_with("Transit");
+        let transit = a.skill.starts_with(skill::TRANSIT);
         let was_in = prev_in_zone.get(a.robot.as_str()).is_some_and(|(st, z)| *st == a.step_index && *z);
         let entering = transit && plate_zone(&a.goal);
         let leaving = transit && !entering && was_in;

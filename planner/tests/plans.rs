@@ -813,7 +813,7 @@ impl planner::CostModel for WornCell {
 
 #[test]
 fn a_budget_keeps_the_checks_that_make_the_plan_likeliest_to_succeed() {
-    use planner::assemble::{self, Verify, STRUCTURE_KEY};
+    use planner::assemble::{self, CheckKey, Checked, Verify};
     use schema::plan::STRUCTURE_CHECK;
     use std::collections::BTreeSet;
     let (g, cell) = bundled_graph();
@@ -829,24 +829,24 @@ fn a_budget_keeps_the_checks_that_make_the_plan_likeliest_to_succeed() {
     // the same selection problem built by hand: any set of checks, with its plan's TPG
     let problem = planner::problem::Problem::new(&g, &cell, &d, &WornCell).unwrap();
     let result = planner::search::search(&problem, &Default::default()).unwrap();
-    let build = |skip: BTreeSet<(u32, usize)>, looks: u32| {
+    let build = |skip: BTreeSet<CheckKey>, looks: u32| {
         let v = Verify { threshold: 0.002, skip, looks };
         let (mut p, _) = assemble::assemble(&problem, &result, &WornCell, 10.0, Some(&v), false);
         p.tpg = Some(planner::tpg::build(&p, &g, &cell.library));
         p
     };
     // a plan's checks as keys: a per-action check carries its action's index in the meta skill,
-    // a step's n-th structure look is STRUCTURE_KEY − n
-    let held = |p: &Plan| -> BTreeSet<(u32, usize)> {
+    // a step's n-th structure look is Look(n)
+    let held = |p: &Plan| -> BTreeSet<CheckKey> {
         let mut keys = BTreeSet::new();
         for s in &p.steps {
             let mut look = 0;
             for a in s.actions.iter().map(|&a| &p.actions[a]).filter(|a| a.inserted) {
                 if a.skill == STRUCTURE_CHECK {
-                    keys.insert((s.step_index, STRUCTURE_KEY - look));
+                    keys.insert((s.step_index, Checked::Look(look)));
                     look += 1;
                 } else {
-                    keys.insert((s.step_index, a.index_in_meta));
+                    keys.insert((s.step_index, Checked::Action(a.index_in_meta)));
                 }
             }
         }
@@ -856,10 +856,10 @@ fn a_budget_keeps_the_checks_that_make_the_plan_likeliest_to_succeed() {
     for looks in [1, 2] {
         // every check a plan could hold: each step's looks and the per-action checks of a plan
         // without structure checks (where they are worth most)
-        let open: BTreeSet<_> = bare.steps.iter().map(|s| (s.step_index, STRUCTURE_KEY)).collect();
+        let open: BTreeSet<_> = bare.steps.iter().map(|s| (s.step_index, Checked::Look(0))).collect();
         let mut every = held(&build(open, looks));
         for s in &bare.steps {
-            every.extend((0..looks as usize).map(|n| (s.step_index, STRUCTURE_KEY - n)));
+            every.extend((0..looks).map(|n| (s.step_index, Checked::Look(n))));
         }
         let mut row = vec![];
         for budget in [0.05, 0.1, 0.15, 0.2] {
