@@ -3,6 +3,7 @@
 //! executor logs), e.g. `pick 2x4 brick b2_3 with left_arm and place it at (24, 25, layer 8)`.
 
 use schema::log::context as key;
+use schema::vocab::{meta, skill};
 use serde_json::Value;
 
 /// What an instruction is generated from (one candidate episode).
@@ -59,10 +60,10 @@ pub fn instruction(s: &Semantics) -> String {
     }
     if s.level == "meta" {
         return match s.skill {
-            "PickHandoverAndPlace" => {
+            meta::PICK_HANDOVER_AND_PLACE => {
                 format!("pick {brick} with {r0}, hand it over to {r1} and place it{at}")
             }
-            "PickAndPlaceWithSupport" => {
+            meta::PICK_AND_PLACE_WITH_SUPPORT => {
                 format!("pick {brick} with {r0} and place it{at} while {r1} supports the structure")
             }
             _ => format!("pick {brick} with {r0} and place it{at}"),
@@ -78,10 +79,10 @@ pub fn instruction(s: &Semantics) -> String {
             format!("move {r0} to {goal}")
         }
         "inspect" => match s.skill {
-            "DetectPick" => format!("check that {r0} holds {brick}"),
-            "DetectPlace" => format!("check that {brick} sits{at}"),
-            "DetectSupport" => format!("check that {r0} supports the structure{at}"),
-            "AnomalyCheck" => format!("compare the structure with its model after placing {brick}"),
+            skill::DETECT_PICK => format!("check that {r0} holds {brick}"),
+            skill::DETECT_PLACE => format!("check that {brick} sits{at}"),
+            skill::DETECT_SUPPORT => format!("check that {r0} supports the structure{at}"),
+            skill::ANOMALY_CHECK => format!("compare the structure with its model after placing {brick}"),
             other => format!("run {other} with {r0}"),
         },
         other => format!("{} {brick} with {r0}", other.replace('_', " ")),

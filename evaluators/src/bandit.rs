@@ -11,6 +11,7 @@ use crate::data::Invocation;
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 use rand_distr::{Beta as BetaDist, Distribution, Normal};
+use schema::vocab::skill;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -64,7 +65,7 @@ pub struct Pull<'a> {
 /// Logged transit pulls of the invocations.
 pub fn pulls(invs: &[Invocation]) -> Vec<Pull<'_>> {
     invs.iter()
-        .filter(|i| i.skill == "Transit" && i.nominal_duration_s > 0.0)
+        .filter(|i| i.skill == skill::TRANSIT && i.nominal_duration_s > 0.0)
         .map(|i| Pull {
             arm: &i.policy,
             ctx: BanditContext { cluttered: i.cluttered, near_structure: i.near_structure, layer: i.layer },

@@ -3,7 +3,6 @@
 use query::{string_rows, training, AsOf, SessionOptions};
 use schema::log::context as key;
 use serde_json::Value;
-use sha2::{Digest, Sha256};
 
 /// One ended atomic invocation with its context.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -123,6 +122,14 @@ pub enum DataError {
     /// The lake could not be queried.
     #[error(transparent)]
     Query(#[from] query::QueryError),
+    /// A training query's results could not be read back.
+    #[error("training query {query}: {source}")]
+    Results {
+        /// Query name.
+        query: &'static str,
+        /// The error.
+        source: query::ArrowError,
+    },
     /// A value did not parse.
     #[error("training query {query}: row {row}: column {column} = {value:?}: {message}")]
     Value {
@@ -210,11 +217,16 @@ fn residual(ctx: &Value) -> Option<f64> {
     Some(((x - cx).powi(2) + (y - cy).powi(2)).sqrt())
 }
 
+/// The rows of training query `name`, every value as a string.
+async fn rows(ctx: &query::Session, name: &'static str) -> Result<Vec<Vec<Option<String>>>, DataError> {
+    string_rows(&training(ctx, name).await?).map_err(|e| DataError::Results { query: name, source: e })
+}
+
 /// Reads the training data of the lake at `location` (as of `as_of`).
 pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError> {
     let ctx = query::open(location, &SessionOptions { as_of, ..Default::default() }).await?;
     let mut out = TrainingData { lake_version: query::lake_version(location).await?, ..Default::default() };
-    for (i, cells) in string_rows(&training(&ctx, "invocations").await?).iter().enumerate() {
+    for (i, cells) in rows(&ctx, "invocations").await?.iter().enumerate() {
         let r = Row { query: "invocations", i, cells, names: INV_COLS };
         let ctx_json: Value = serde_json::from_str(r.get("context").unwrap_or("{}"))
             .map_err(|e| r.err("context", r.get("context").unwrap_or(""), &e.to_string()))?;
@@ -255,7 +267,7 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             sim_residual_offset_mm: residual(&ctx_json),
         });
     }
-    for (i, cells) in string_rows(&training(&ctx, "offsets").await?).iter().enumerate() {
+    for (i, cells) in rows(&ctx, "offsets").await?.iter().enumerate() {
         let r = Row { query: "offsets", i, cells, names: OFF_COLS };
         out.offsets.push(OffsetObs {
             run_id: r.s("run_id"),
@@ -265,7 +277,7 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             offset_mm: [r.f64("offset_x")?.unwrap_or(0.0) * 1e3, r.f64("offset_y")?.unwrap_or(0.0) * 1e3],
         });
     }
-    for (i, cells) in string_rows(&training(&ctx, "runs").await?).iter().enumerate() {
+    for (i, cells) in rows(&ctx, "runs").await?.iter().enumerate() {
         let r = Row { query: "runs", i, cells, names: RUN_COLS };
         out.runs.push(RunRow {
             run_id: r.s("run_id"),
@@ -275,12 +287,12 @@ pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError
             reason: r.get("reason").map(str::to_string),
         });
     }
-    let mut h = Sha256::new();
-    for cells in string_rows(&training(&ctx, "watermark").await?) {
+    let mut h = schema::sha256::Sha256::new();
+    for cells in rows(&ctx, "watermark").await? {
         h.update(cells.first().cloned().flatten().unwrap_or_default().as_bytes());
         h.update(b"\n");
     }
-    out.fingerprint = hex::encode(h.finalize());
+    out.fingerprint = h.finish_hex();
     Ok(out)
 }
 

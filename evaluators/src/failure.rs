@@ -9,6 +9,7 @@
 //! (its interval's prior failure pseudo-count at least Jeffreys' 0.5).
 
 use crate::data::Invocation;
+use schema::vocab::skill;
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{Beta, ContinuousCDF};
 use std::collections::BTreeMap;
@@ -52,7 +53,7 @@ pub fn height_band(layer: i64) -> &'static str {
 
 /// The model's skill key: the skill, with the algorithm for transits.
 pub fn skill_key(skill: &str, policy: &str) -> String {
-    if skill == "Transit" {
+    if skill == skill::TRANSIT {
         format!("Transit/{policy}")
     } else {
         skill.to_string()

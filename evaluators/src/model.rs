@@ -9,6 +9,7 @@ use crate::kalman::CorrectorModel;
 use crate::metrics::{per_skill, score, Scores, SkillCalibration};
 use crate::wear::WearModel;
 use planner::{CostModel, SkillContext, StaticCostModel};
+use schema::vocab::skill;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -207,7 +208,8 @@ impl Evaluators {
     pub fn fit(train: &TrainingData, holdout: &TrainingData, kappa: f64, code_version: &str) -> Evaluators {
         let invs = &train.invocations;
         let arms: Vec<String> = {
-            let mut v: Vec<String> = invs.iter().filter(|i| i.skill == "Transit").map(|i| i.policy.clone()).collect();
+            let mut v: Vec<String> =
+                invs.iter().filter(|i| i.skill == skill::TRANSIT).map(|i| i.policy.clone()).collect();
             v.sort();
             v.dedup();
             v
@@ -219,7 +221,7 @@ impl Evaluators {
             linucb.update(&p);
         }
         let mut clutter: BTreeMap<String, (u64, u64)> = BTreeMap::new();
-        for i in invs.iter().filter(|i| i.skill == "Transit") {
+        for i in invs.iter().filter(|i| i.skill == skill::TRANSIT) {
             let e = clutter.entry(clutter_key(i.near_structure, i.layer)).or_default();
             e.0 += 1;
             e.1 += i.cluttered as u64;
@@ -318,7 +320,7 @@ impl Evaluators {
             near_structure: q.near_structure,
         });
         let mut p = est.p;
-        if q.skill == "Pick" && !q.inserted {
+        if q.skill == skill::PICK && !q.inserted {
             let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.design, q.brick));
             p += self.wear.pick_p_at(q.design, q.brick, uses) - self.wear.mean_pick_p();
         }
@@ -471,7 +473,7 @@ impl CostModel for Evaluators {
     }
 
     fn duration_s(&self, ctx: &SkillContext) -> f64 {
-        let policy = if ctx.skill == "Transit" {
+        let policy = if ctx.skill == skill::TRANSIT {
             self.transit_policy(ctx.near_structure, ctx.layer, ctx.policy)
         } else {
             ctx.policy.to_string()
@@ -481,7 +483,7 @@ impl CostModel for Evaluators {
     }
 
     fn p_fail(&self, ctx: &SkillContext) -> f64 {
-        let policy = if ctx.skill == "Transit" {
+        let policy = if ctx.skill == skill::TRANSIT {
             self.transit_policy(ctx.near_structure, ctx.layer, ctx.policy)
         } else {
             ctx.policy.to_string()

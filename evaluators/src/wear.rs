@@ -5,6 +5,7 @@
 //! with their own use counts), so instances are keyed by design and name ([`WearModel::key`]).
 
 use crate::data::Invocation;
+use schema::vocab::skill;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -47,7 +48,7 @@ pub struct WearModel {
 impl WearModel {
     /// Fits the model on the logged picks.
     pub fn fit(invs: &[Invocation]) -> WearModel {
-        let picks: Vec<&Invocation> = invs.iter().filter(|i| i.skill == "Pick" && !i.inserted).collect();
+        let picks: Vec<&Invocation> = invs.iter().filter(|i| i.skill == skill::PICK && !i.inserted).collect();
         let n = picks.len() as f64;
         if picks.is_empty() {
             return WearModel { base: 0.02, per_use: 0.0, mean_uses: 0.0, bricks: BTreeMap::new() };

@@ -10,16 +10,17 @@ use schema::design::{
 use schema::graph::SkillGraph;
 use schema::jv::{as_float, as_int};
 use schema::plan::{BrickSource, Plan, PlanAction, PlanStep, Target, PLAN_FORMAT, PLAN_VERSION};
+use schema::vocab::skill;
 use serde_json::Value;
 use std::collections::BTreeMap;
 
 /// Fixed durations (s) for actions without a trajectory, by skill.
 fn contact_duration(skill: &str) -> f64 {
     match skill {
-        "Pick" => 2.5,
-        "Place-Down" => 3.0,
-        "Place-Up" => 3.5,
-        "Handover" => 3.0,
+        skill::PICK => 2.5,
+        skill::PLACE_DOWN => 3.0,
+        skill::PLACE_UP => 3.5,
+        skill::HANDOVER => 3.0,
         s if s.starts_with("Support") => 1.5,
         _ => 1.0,
     }
@@ -189,17 +190,17 @@ pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Pla
         let id = plan_actions.len();
         ps.actions.push(id);
         ps.expected_duration_s += duration;
-        let handles = matches!(skill.as_str(), "Pick" | "Place-Down" | "Place-Up" | "Handover");
+        let handles = matches!(skill.as_str(), skill::PICK | skill::PLACE_DOWN | skill::PLACE_UP | skill::HANDOVER);
         let policy = graph
             .skill(&skill)
             .and_then(|s| s.default_policy())
             .map(|p| p.id.clone())
             .unwrap_or_else(|| "default".into());
         let goal_label = match skill.as_str() {
-            "Pick" => "pick",
-            "Place-Down" => "place",
-            "Place-Up" => "place_up",
-            "Handover" => "handover",
+            skill::PICK => "pick",
+            skill::PLACE_DOWN => "place",
+            skill::PLACE_UP => "place_up",
+            skill::HANDOVER => "handover",
             s if s.starts_with("Support") => "support",
             _ => "transit",
         };

@@ -23,37 +23,12 @@ use schema::log::{
 };
 use schema::plan::{Plan, PlanAction, STRUCTURE_CHECK};
 use schema::recorder::{Recorder, RecorderError, RecorderOptions, RunAttachments, RunEnd, RunInfo};
+use schema::vocab::skill;
 use serde_json::{json, Map};
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::io::{Seek, Write};
 
-/// How the plan is executed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// One robot active at a time, actions in plan order.
-    Sequential,
-    /// Both arms concurrently, respecting the plan's TPG edges.
-    Tpg,
-}
-
-impl Mode {
-    /// Name as logged (`seq`, `tpg`).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Mode::Sequential => "seq",
-            Mode::Tpg => "tpg",
-        }
-    }
-
-    /// Parses `seq` or `tpg`.
-    pub fn parse(s: &str) -> Option<Mode> {
-        match s {
-            "seq" | "sequential" => Some(Mode::Sequential),
-            "tpg" => Some(Mode::Tpg),
-            _ => None,
-        }
-    }
-}
+pub use schema::vocab::Mode;
 
 /// What the executor asks before a transit: the algorithm to use in this context.
 #[derive(Debug, Clone)]
@@ -348,7 +323,7 @@ fn world_state(
 }
 
 fn is_contact(skill: &str) -> bool {
-    matches!(skill, "Pick" | "Place-Down" | "Place-Up" | "Support-Top" | "Support-Bottom" | "Handover")
+    schema::vocab::Skill::parse(skill).is_some_and(schema::vocab::Skill::is_contact)
 }
 
 /// Simulates `plan` and writes its log to `w`, with the plan's policies and no calibration
@@ -397,7 +372,7 @@ pub fn simulate_with<W: Write + Seek>(
     let mut meas_rng = ChaCha8Rng::seed_from_u64(mix(mix(spec.seed ^ 0x0ff5_e7ed) ^ u64::from(spec.run_index)));
     let mut clock = 0.0f64; // execution clock: the sum of executed attempt durations (drift follows it)
     let transit_options: Vec<String> =
-        graph.skill("Transit").map(|s| s.policies.iter().map(|p| p.id.clone()).collect()).unwrap_or_default();
+        graph.skill(skill::TRANSIT).map(|s| s.policies.iter().map(|p| p.id.clone()).collect()).unwrap_or_default();
 
     // ---- outcome pass ----
     let mut state = State::default();
@@ -462,7 +437,7 @@ pub fn simulate_with<W: Write + Seek>(
                 let corr = if places { advisor.correction_mm(&me, clock) } else { [0.0, 0.0] };
                 let res = [off[0] - corr[0], off[1] - corr[1]];
                 let off_mm = (res[0] * res[0] + res[1] * res[1]).sqrt();
-                let policy = if act.skill == "Transit" {
+                let policy = if act.skill == skill::TRANSIT {
                     advisor
                         .transit_policy(&TransitQuery {
                             robot: &me,
@@ -480,13 +455,13 @@ pub fn simulate_with<W: Write + Seek>(
                     if act.nominal_duration_s > 0.0 { act.nominal_duration_s } else { act.expected_duration_s };
                 // duration and true failure probability
                 let cv = match act.skill.as_str() {
-                    "Pick" | "Place-Down" | "Place-Up" => Some((1.0, 0.08)),
-                    "Support-Top" | "Support-Bottom" => Some((1.0, 0.05)),
-                    "Handover" => Some((1.0, 0.1)),
+                    skill::PICK | skill::PLACE_DOWN | skill::PLACE_UP => Some((1.0, 0.08)),
+                    skill::SUPPORT_TOP | skill::SUPPORT_BOTTOM => Some((1.0, 0.05)),
+                    skill::HANDOVER => Some((1.0, 0.1)),
                     _ => None,
                 };
                 let mut dur = match act.skill.as_str() {
-                    "Transit" => {
+                    skill::TRANSIT => {
                         let mc = world.motion(&policy, cluttered);
                         nominal * lognormal(&mut rng, mc.duration_factor, mc.cv)
                     }
@@ -540,9 +515,9 @@ pub fn simulate_with<W: Write + Seek>(
                 } else if failed {
                     // the skill's own force check first; an inserted perception check comes on top
                     own_noticed = match act.skill.as_str() {
-                        "Transit" => true,
-                        "Pick" => rng.random::<f64>() < d.pick_force_check,
-                        "Handover" => rng.random::<f64>() < d.handover_force_check,
+                        skill::TRANSIT => true,
+                        skill::PICK => rng.random::<f64>() < d.pick_force_check,
+                        skill::HANDOVER => rng.random::<f64>() < d.handover_force_check,
                         _ => false,
                     };
                     Some(own_noticed || (check.is_some() && rng.random::<f64>() < d.perception_tpr))
@@ -582,7 +557,7 @@ pub fn simulate_with<W: Write + Seek>(
                 }
                 let dur = dur.max(0.05);
                 clock += dur;
-                if act.skill == "Transit" {
+                if act.skill == skill::TRANSIT {
                     let q = TransitQuery {
                         robot: &me,
                         cluttered,
@@ -592,7 +567,7 @@ pub fn simulate_with<W: Write + Seek>(
                     };
                     advisor.observe_transit(&q, &policy, !failed, dur / nominal.max(1e-9));
                 }
-                let measured = (act.skill == "Pick").then(|| {
+                let measured = (act.skill == skill::PICK).then(|| {
                     let sd = world.signals.tool_offset_noise_mm;
                     let m = [off[0] + normal(&mut meas_rng, sd), off[1] + normal(&mut meas_rng, sd)];
                     advisor.observe_offset(&me, clock, m);
@@ -605,7 +580,7 @@ pub fn simulate_with<W: Write + Seek>(
                             state.apply(&bind(c), &act.goal);
                         }
                     }
-                    if act.skill == "Pick" {
+                    if act.skill == skill::PICK {
                         if let Some(b) = &brick {
                             *uses_this_run.entry(b.clone()).or_default() += 1;
                         }
@@ -637,7 +612,7 @@ pub fn simulate_with<W: Write + Seek>(
                     cluttered,
                     alarm,
                     brick,
-                    goal_joints: if act.skill == "Pick" { pick_joints.clone() } else { None },
+                    goal_joints: if act.skill == skill::PICK { pick_joints.clone() } else { None },
                     reallocated_to: None,
                     flagged: act.inserted
                         && act.skill != STRUCTURE_CHECK
@@ -651,7 +626,7 @@ pub fn simulate_with<W: Write + Seek>(
                         break 'steps;
                     }
                     // a pick that failed (and was noticed) goes to the step's spare brick, if any
-                    if act.skill == "Pick" && failed {
+                    if act.skill == skill::PICK && failed {
                         if let Some(spare) = step.alternates.iter().find(|s| spent.insert(s.brick.clone())) {
                             brick_now = spare.brick.clone();
                             pick_joints = Some(spare.pick_joints.clone());
@@ -752,7 +727,7 @@ pub fn simulate_with<W: Write + Seek>(
 
     // ---- emission ----
     let run_id = format!("{}-{}-s{}-r{}", design.name, spec.mode.as_str(), spec.seed, spec.run_index);
-    let t0 = world.epoch_ns + u64::from(spec.run_index) * 3_600_000_000_000;
+    let t0 = world.run_start_ns(u64::from(spec.run_index));
     let ns = |s: f64| t0 + (s * 1e9).round() as u64;
     let mut rec = Recorder::new(w, RecorderOptions::default())?;
     let mut tags = BTreeMap::new();
@@ -1029,8 +1004,8 @@ pub fn simulate_with<W: Write + Seek>(
                     Some(("third_view_camera", "structure_anomaly", a.alarm.is_some()))
                 } else if act.inserted {
                     let kind = match act.skill.as_str() {
-                        "DetectPick" => "pick_classifier",
-                        "DetectSupport" => "support_classifier",
+                        skill::DETECT_PICK => "pick_classifier",
+                        skill::DETECT_SUPPORT => "support_classifier",
                         _ => "place_classifier",
                     };
                     Some(("wrist_camera", kind, a.flagged))

@@ -54,11 +54,44 @@ fn read_all(bytes: &[u8]) -> Logged {
     l
 }
 
-fn parse<T: serde::de::DeserializeOwned>(l: &Logged, name: &str, file: &str) -> Result<T, String> {
+fn parse<T: serde::de::DeserializeOwned>(l: &Logged, name: &str, file: &str) -> Result<T, VerifyError> {
     let data = l.attachments.get(name).ok_or_else(|| {
-        format!("{file}: no {name} attachment: not a simulated skillbase run (or written by an older version)")
+        bad(file, format!("no {name} attachment: not a simulated skillbase run (or written by an older version)"))
     })?;
-    serde_json::from_slice(data).map_err(|e| format!("{file}: attachment {name}: {e}"))
+    serde_json::from_slice(data).map_err(|e| bad(file, format!("attachment {name}: {e}")))
+}
+
+/// Why a run could not be replayed or reconstructed.
+#[derive(Debug, thiserror::Error)]
+pub enum VerifyError {
+    /// The log file could not be read.
+    #[error("{file}: {source}")]
+    Read {
+        /// The log file.
+        file: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The log is not a complete simulated skillbase run.
+    #[error("{file}: {message}")]
+    Log {
+        /// The log file.
+        file: String,
+        /// What is missing or wrong.
+        message: String,
+    },
+    /// Re-executing the run failed.
+    #[error("{file}: re-execution failed: {source}")]
+    Sim {
+        /// The log file.
+        file: String,
+        /// The cause.
+        source: crate::sim::SimError,
+    },
+}
+
+fn bad(file: &str, message: String) -> VerifyError {
+    VerifyError::Log { file: file.to_string(), message }
 }
 
 fn values_close(a: &Value, b: &Value) -> bool {
@@ -76,9 +109,10 @@ fn values_close(a: &Value, b: &Value) -> bool {
 }
 
 /// Re-executes the run logged in `path` and compares.
-pub fn verify(path: &Path) -> Result<VerifyReport, String> {
-    let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| format!("{file}: {e}"))?;
+pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
+    let file_name = path.display().to_string();
+    let file = file_name.as_str();
+    let bytes = std::fs::read(path).map_err(|source| VerifyError::Read { file: file.to_string(), source })?;
     let old = read_all(&bytes);
     if !old.complete || !old.problems.is_empty() {
         return Err(format!(
@@ -90,19 +124,19 @@ pub fn verify(path: &Path) -> Result<VerifyReport, String> {
     let design: schema::design::Design = parse(&old, log::ATTACH_TASK, &file)?;
     let plan: schema::plan::Plan = parse(&old, log::ATTACH_PLAN, &file)?;
     let world: WorldConfig = parse(&old, log::ATTACH_WORLD, &file)?;
-    let field = |k: &str| old.run.get(k).cloned().ok_or_else(|| format!("{file}: run metadata lacks {k}"));
-    let seed: u64 = field("seed")?.parse().map_err(|_| format!("{file}: run metadata seed is not a number"))?;
+    let field = |k: &str| old.run.get(k).cloned().ok_or_else(|| bad(file, format!("run metadata lacks {k}")));
+    let seed: u64 = field("seed")?.parse().map_err(|_| bad(file, "run metadata seed is not a number".into()))?;
     let tags: BTreeMap<String, String> =
-        serde_json::from_str(&field("tags")?).map_err(|e| format!("{file}: run metadata tags: {e}"))?;
+        serde_json::from_str(&field("tags")?).map_err(|e| bad(file, format!("run metadata tags: {e}")))?;
     let mode =
-        tags.get("mode").and_then(|m| Mode::parse(m)).ok_or_else(|| format!("{file}: run metadata tags lack mode"))?;
+        tags.get("mode").and_then(|m| Mode::parse(m)).ok_or_else(|| bad(file, "run metadata tags lack mode".into()))?;
     let run_index: u32 = tags
         .get("run_index")
         .and_then(|r| r.parse().ok())
-        .ok_or_else(|| format!("{file}: run metadata tags lack run_index"))?;
+        .ok_or_else(|| bad(file, "run metadata tags lack run_index".into()))?;
     let mut buf = Cursor::new(Vec::new());
     simulate(&mut buf, &graph, &design, &plan, &world, &RunSpec { seed, run_index, mode })
-        .map_err(|e| format!("{file}: re-execution failed: {e}"))?;
+        .map_err(|source| VerifyError::Sim { file: file.to_string(), source })?;
     let new_bytes = buf.into_inner();
     let new = read_all(&new_bytes);
     let run_id = field("run_id")?;
@@ -194,9 +228,10 @@ fn literal(name: &str) -> Option<(bool, String, Vec<String>)> {
 
 /// Rebuilds the world state after each invocation from the log alone (the post-conditions each
 /// successful invocation logged) and checks every logged pre-condition result against it.
-pub fn reconstruct(path: &Path) -> Result<ReconstructReport, String> {
-    let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| format!("{file}: {e}"))?;
+pub fn reconstruct(path: &Path) -> Result<ReconstructReport, VerifyError> {
+    let file_name = path.display().to_string();
+    let file = file_name.as_str();
+    let bytes = std::fs::read(path).map_err(|source| VerifyError::Read { file: file.to_string(), source })?;
     let mut events: Vec<(u64, bool, Value)> = vec![];
     read_log(Cursor::new(&bytes[..]), |item| {
         if let LogItem::Message { channel, log_time, data, .. } = item {

@@ -2,6 +2,7 @@
 //! drift, brick wear, motion-planner behaviour, perception quality, signal settings).
 //! Documented in `docs/world-config.md`; the bundled default is `replay/data/world.json`.
 
+use schema::vocab::{failure, policy, skill};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -10,6 +11,8 @@ pub const WORLD_FORMAT: &str = "skillbase.world";
 
 /// The bundled default world.
 pub const DEFAULT_WORLD: &str = include_str!("../data/world.json");
+/// Simulated time between the starts of two consecutive runs (one hour, ns).
+pub const RUN_SPACING_NS: u64 = 3_600_000_000_000;
 
 /// Pick failure model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -201,7 +204,8 @@ pub struct WorldConfig {
     pub signal_rate_hz: u32,
     /// Retries of a detected failure before the run aborts.
     pub max_retries: u32,
-    /// Simulated wall-clock start of run 0 (ns since the epoch); run k starts k hours later.
+    /// Simulated wall-clock start of run 0 (ns since the epoch); run k starts k hours later
+    /// ([`WorldConfig::run_start_ns`]).
     pub epoch_ns: u64,
     /// Seed of the world's persistent state (initial wear, initial calibration).
     pub world_seed: u64,
@@ -220,6 +224,11 @@ pub struct WorldConfig {
 }
 
 impl WorldConfig {
+    /// Simulated wall-clock start of run `run_index` (ns since the epoch): [`RUN_SPACING_NS`] apart.
+    pub fn run_start_ns(&self, run_index: u64) -> u64 {
+        self.epoch_ns + run_index * RUN_SPACING_NS
+    }
+
     /// The bundled default.
     pub fn default_world() -> WorldConfig {
         WorldConfig::parse("world.json (bundled)", DEFAULT_WORLD).expect("bundled world parses")
@@ -243,33 +252,56 @@ impl WorldConfig {
     }
 
     /// Reads the world file at `path`, or the bundled default when `None`.
-    pub fn load(path: Option<&std::path::Path>) -> Result<WorldConfig, String> {
+    pub fn load(path: Option<&std::path::Path>) -> Result<WorldConfig, WorldError> {
         match path {
             Some(p) => {
-                let name = p.display().to_string();
-                let text = std::fs::read_to_string(p).map_err(|e| format!("{name}: {e}"))?;
-                WorldConfig::parse(&name, &text)
+                let file = p.display().to_string();
+                let text =
+                    std::fs::read_to_string(p).map_err(|source| WorldError::Read { file: file.clone(), source })?;
+                WorldConfig::parse(&file, &text)
             }
             None => Ok(WorldConfig::default_world()),
         }
     }
 
     /// Parses a world file; errors name the file and JSON path.
-    pub fn parse(file: &str, text: &str) -> Result<WorldConfig, String> {
+    pub fn parse(file: &str, text: &str) -> Result<WorldConfig, WorldError> {
+        let bad = |message: String| WorldError::Invalid { file: file.to_string(), message };
         let de = &mut serde_json::Deserializer::from_str(text);
         let w: WorldConfig =
-            serde_path_to_error::deserialize(de).map_err(|e| format!("{file}: {}: {}", e.path(), e.inner()))?;
+            serde_path_to_error::deserialize(de).map_err(|e| bad(format!("{}: {}", e.path(), e.inner())))?;
         if w.format != WORLD_FORMAT {
-            return Err(format!("{file}: format = {:?}: expected {WORLD_FORMAT:?}", w.format));
+            return Err(bad(format!("format = {:?}: expected {WORLD_FORMAT:?}", w.format)));
         }
         if w.version != 1 {
-            return Err(format!("{file}: version = {}: this skillbase reads version 1", w.version));
+            return Err(bad(format!("version = {}: this skillbase reads version 1", w.version)));
         }
         if w.signal_rate_hz == 0 || w.signal_rate_hz > 10_000 {
-            return Err(format!("{file}: signal_rate_hz = {}: must be 1–10000", w.signal_rate_hz));
+            return Err(bad(format!("signal_rate_hz = {}: must be 1–10000", w.signal_rate_hz)));
         }
         Ok(w)
     }
+}
+
+/// Why a world file was not accepted.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// The file could not be read.
+    #[error("{file}: {source}")]
+    Read {
+        /// The world file.
+        file: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not a valid world configuration.
+    #[error("{file}: {message}")]
+    Invalid {
+        /// The world file.
+        file: String,
+        /// What is wrong, with the JSON path.
+        message: String,
+    },
 }
 
 /// The context the hidden failure model of one attempt depends on.
@@ -297,32 +329,37 @@ impl WorldConfig {
     pub fn failure_modes(&self, x: &FailureInputs) -> Vec<(&'static str, f64)> {
         let f = &self.failure;
         match x.skill {
-            "Transit" => vec![("planning_failed", self.motion(x.policy, x.cluttered).p_fail)],
-            "Pick" => vec![("grasp_failed", f.pick.base), ("worn_brick", f.pick.per_use * x.brick_uses as f64)],
-            "Place-Down" => {
+            skill::TRANSIT => vec![(failure::PLANNING_FAILED, self.motion(x.policy, x.cluttered).p_fail)],
+            skill::PICK => {
+                vec![(failure::GRASP_FAILED, f.pick.base), (failure::WORN_BRICK, f.pick.per_use * x.brick_uses as f64)]
+            }
+            skill::PLACE_DOWN => {
                 let h = if x.supported {
                     0.0
                 } else {
                     f.place_down.per_layer_unsupported * (x.layer - f.place_down.layer_free).max(0) as f64
                 };
                 vec![
-                    ("press_failed", f.place_down.base),
-                    ("misaligned", f.place_down.per_mm_offset * x.offset_mm),
-                    ("unsupported_deflection", h),
+                    (failure::PRESS_FAILED, f.place_down.base),
+                    (failure::MISALIGNED, f.place_down.per_mm_offset * x.offset_mm),
+                    (failure::UNSUPPORTED_DEFLECTION, h),
                 ]
             }
-            "Place-Up" => {
-                vec![("press_failed", f.place_up.base), ("misaligned", f.place_up.per_mm_offset * x.offset_mm)]
+            skill::PLACE_UP => {
+                vec![
+                    (failure::PRESS_FAILED, f.place_up.base),
+                    (failure::MISALIGNED, f.place_up.per_mm_offset * x.offset_mm),
+                ]
             }
-            "Support-Top" | "Support-Bottom" => vec![("support_slipped", f.support.base)],
-            "Handover" => vec![("handover_dropped", f.handover.base)],
+            skill::SUPPORT_TOP | skill::SUPPORT_BOTTOM => vec![(failure::SUPPORT_SLIPPED, f.support.base)],
+            skill::HANDOVER => vec![(failure::HANDOVER_DROPPED, f.handover.base)],
             _ => vec![],
         }
     }
 
     /// The motion planner model of a transit algorithm in a context.
     pub fn motion(&self, policy: &str, cluttered: bool) -> &MotionContext {
-        let algo = if policy == "bit_star" { &self.transit.bit_star } else { &self.transit.rrt_connect };
+        let algo = if policy == policy::BIT_STAR { &self.transit.bit_star } else { &self.transit.rrt_connect };
         if cluttered {
             &algo.cluttered
         } else {
