@@ -30,7 +30,6 @@ use deltalake::parquet::basic::{Compression, ZstdLevel};
 use deltalake::parquet::file::properties::WriterProperties;
 use polars::prelude::{AnyValue, AsofJoinBy, AsofStrategy, Column as PlColumn, DataFrame as PlFrame};
 use serde_json::{json, Map, Value};
-use sha2::{Digest, Sha256};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -615,7 +614,7 @@ fn write_parquet(path: &Path, batch: &RecordBatch) -> Result<(), ExportError> {
 
 /// The split of an episode: sha256 of its id mapped to [0, 1) against the cumulative fractions.
 fn split_of(key: &str, split: &[(String, f64)]) -> usize {
-    let h = Sha256::digest(key.as_bytes());
+    let h = schema::sha256::digest(key.as_bytes());
     let u = u64::from_be_bytes(h[..8].try_into().expect("8 bytes")) as f64 / 2f64.powi(64);
     let total: f64 = split.iter().map(|s| s.1).sum();
     let mut acc = 0.0;
@@ -881,22 +880,16 @@ pub async fn export_lerobot(
     let tmp = out.with_file_name(format!(".{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(tmp.join("meta")).map_err(|e| werr(&tmp)(e.to_string()))?;
-    let result = write_dataset(
-        &ctx,
-        opts,
-        &tmp,
-        &by_split,
-        &robot_names,
+    let layout = Layout {
+        robots: &robot_names,
         nrob,
         sdim,
         adim,
-        &schema,
-        &features,
-        &stat_features,
-        progress,
-        episodes.len() as u64,
-    )
-    .await;
+        schema: &schema,
+        features: &features,
+        stat_features: &stat_features,
+    };
+    let result = write_dataset(&ctx, opts, &tmp, &by_split, &layout, progress, episodes.len() as u64).await;
     let mut report = match result {
         Ok(r) => r,
         Err(e) => {
@@ -917,22 +910,29 @@ pub async fn export_lerobot(
     Ok(report)
 }
 
-#[allow(clippy::too_many_arguments)]
+/// What every frame of a dataset holds: the robots, the state and action widths, the data files'
+/// Arrow schema and the LeRobot features (with those that get statistics).
+struct Layout<'a> {
+    robots: &'a [String],
+    nrob: usize,
+    sdim: usize,
+    adim: usize,
+    schema: &'a Arc<Schema>,
+    features: &'a [(&'static str, &'static str, Kind, usize, Value)],
+    stat_features: &'a [(&'a str, Kind)],
+}
+
+/// Writes the dataset's episodes, split by split, into `root`.
 async fn write_dataset(
     ctx: &SessionContext,
     opts: &LerobotOptions,
     root: &Path,
     by_split: &[Vec<&Episode>],
-    robots: &[String],
-    nrob: usize,
-    sdim: usize,
-    adim: usize,
-    schema: &Arc<Schema>,
-    features: &[(&'static str, &'static str, Kind, usize, Value)],
-    stat_features: &[(&str, Kind)],
+    layout: &Layout<'_>,
     progress: &(dyn Fn(u64, u64) + Sync),
     total: u64,
 ) -> Result<LerobotReport, ExportError> {
+    let Layout { robots, nrob, sdim, adim, schema, features, stat_features } = *layout;
     let fps = opts.fps as f64;
     let tol = Some((opts.tolerance_ms * 1e6).round() as i64);
     let frame_bytes = 4 * (sdim + adim) + 3 + 8 * 6 + 4 + 16;

@@ -21,9 +21,8 @@ pub mod decode;
 pub mod lake;
 pub mod rows;
 
-use aws_lc_rs::digest::{self, SHA256};
 use deltalake::arrow::array::{AsArray, RecordBatch};
-use lake::{strings, Lake, LakeError};
+use lake::{results, strings, Lake, LakeError};
 use rows::{Rows, Val};
 use schema::tables::{self, FILES};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -201,7 +200,7 @@ fn lock(lake: &Lake) -> Result<LockGuard, IngestError> {
 /// sha256 (hex) and size of a file, streamed.
 pub fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
     let mut f = std::fs::File::open(path)?;
-    let mut h = digest::Context::new(&SHA256);
+    let mut h = schema::sha256::Sha256::new();
     let mut buf = vec![0u8; 1 << 20];
     let mut n = 0u64;
     loop {
@@ -212,20 +211,20 @@ pub fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
         n += k as u64;
         h.update(&buf[..k]);
     }
-    Ok((hex::encode(h.finish()), n))
+    Ok((h.finish_hex(), n))
 }
 
-/// sha256 (hex) of bytes in memory. aws-lc's SHA-256 instead of the `sha2` crate: hashing every
-/// file is a full pass over its bytes, and on CPUs without SHA-NI aws-lc's assembly runs at ~1.7x
-/// the portable code's throughput (`skillbase bench ingest` reports the hash pass alone).
+/// sha256 (hex) of bytes in memory ([`schema::sha256`]).
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    hex::encode(digest::digest(&SHA256, bytes))
+    schema::sha256::hex(bytes)
 }
 
 /// Registered files: sha256 → status.
 pub async fn registry(lake: &Lake) -> Result<HashMap<String, String>, LakeError> {
-    let b = lake.query(&["files"], "SELECT sha256, status FROM files").await?;
-    Ok(strings(&b, 0).into_iter().zip(strings(&b, 1)).filter_map(|(s, st)| Some((s?, st?))).collect())
+    let sql = "SELECT sha256, status FROM files";
+    let b = lake.query(&["files"], sql).await?;
+    let (sha, status) = (strings(&b, 0).map_err(results(sql))?, strings(&b, 1).map_err(results(sql))?);
+    Ok(sha.into_iter().zip(status).filter_map(|(s, st)| Some((s?, st?))).collect())
 }
 
 /// Deletes rows of interrupted batches (their file is not registered); returns how many files' rows.
@@ -238,7 +237,7 @@ pub async fn clean_orphans(lake: &Lake) -> Result<usize, LakeError> {
             tables::VISIBLE_FILES_SQL
         );
         let b = lake.query(&[t.name, "files"], &sql).await?;
-        let shas: Vec<String> = strings(&b, 0).into_iter().flatten().collect();
+        let shas: Vec<String> = strings(&b, 0).map_err(results(&sql))?.into_iter().flatten().collect();
         lake.delete_files(t, &shas).await?;
         total.extend(shas);
     }
@@ -265,11 +264,12 @@ pub async fn ingest(
     );
     let runs = lake.query(&["runs", "files"], &sql).await?;
     // run id → (source file, sha256, truncated)
-    let mut known_runs: HashMap<String, (String, String, bool)> = strings(&runs, 0)
+    let col = |k: usize| strings(&runs, k).map_err(results(&sql));
+    let mut known_runs: HashMap<String, (String, String, bool)> = col(0)?
         .into_iter()
-        .zip(strings(&runs, 1))
-        .zip(strings(&runs, 2))
-        .zip(strings(&runs, 3))
+        .zip(col(1)?)
+        .zip(col(2)?)
+        .zip(col(3)?)
         .filter_map(|(((r, f), s), t)| Some((r?, (f?, s?, t.is_some_and(|t| t == "true")))))
         .collect();
     let mut done: HashSet<String> =

@@ -3,7 +3,6 @@
 use crate::condition::Condition;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 
 /// A robot of the cell.
@@ -223,7 +222,7 @@ impl SkillGraph {
     /// A stable content hash (sha256 of the canonical JSON), logged with every run.
     pub fn content_hash(&self) -> String {
         let json = serde_json::to_vec(self).expect("skill graph serializes");
-        hex::encode(Sha256::digest(&json))
+        crate::sha256::hex(&json)
     }
 
     /// Graphviz DOT of the atomic skills (boxes), meta skills (clusters of their steps) and edges.
