@@ -46,21 +46,13 @@ fn simulate_in(
     w: &WorldConfig,
     opts: &planner::PlannerOptions,
 ) -> Vec<PathBuf> {
-    let (graph, cell) = bundled_graph();
-    let mut files = vec![];
-    for name in designs {
-        let d = bundled_design(name, &cell.library).unwrap();
-        let (plan, _) = planner::plan(&graph, &cell, &d, &planner::StaticCostModel::default(), opts).unwrap();
-        for k in 0..runs {
-            let seed = seed0 + u64::from(k);
-            let p = dir.join(format!("{name}-{seed}.mcap"));
-            let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
-            let spec = RunSpec { seed, run_index: k % 25, mode: Mode::Tpg };
-            replay::simulate(f, &graph, &d, &plan, w, &spec).unwrap();
-            files.push(p);
-        }
-    }
-    files
+    testkit::Simulation::new(designs, runs)
+        .seed(seed0)
+        .world(w.clone())
+        .index_cycle(25)
+        .planner(opts.clone())
+        .naming(|design, _, seed| format!("{design}-{seed}.mcap"))
+        .files(dir)
 }
 
 /// One lake of 200 simulated runs, built once for all tests.
@@ -541,13 +533,13 @@ fn a_steps_logged_prediction_matches_how_often_it_ends_unplaced() {
     let ctx = rt.block_on(query::open(&lake2, &Default::default())).unwrap();
     let sql = "SELECT COUNT(*), SUM(predicted_p_fail), SUM(predicted_p_fail * (1 - predicted_p_fail)), \
                SUM(CASE WHEN outcome = 'success' THEN 0 ELSE 1 END) FROM invocations WHERE kind = 'meta'";
-    let rows = ingest::lake::string_rows(&rt.block_on(query::run_sql(&ctx, sql, false)).unwrap());
+    let rows = ingest::lake::string_rows(&rt.block_on(query::run_sql(&ctx, sql, false)).unwrap()).unwrap();
     let num = |i: usize| rows[0][i].as_deref().unwrap().parse::<f64>().unwrap();
     let (n, expected, var, observed) = (num(0), num(1), num(2), num(3));
     // the chance that some action fails once, summed over the same started steps
     let p_fail: BTreeMap<u32, f64> = plan.steps.iter().map(|s| (s.step_index, s.p_fail)).collect();
     let sql = "SELECT step_index, COUNT(*) FROM invocations WHERE kind = 'meta' GROUP BY step_index";
-    let started = ingest::lake::string_rows(&rt.block_on(query::run_sql(&ctx, sql, false)).unwrap());
+    let started = ingest::lake::string_rows(&rt.block_on(query::run_sql(&ctx, sql, false)).unwrap()).unwrap();
     let once: f64 = started
         .iter()
         .map(|r| {

@@ -9,9 +9,9 @@ use schema::log::{
     self, ChannelKind, InvocationEnd, JointCommand, JointStates, JointStatesRef, Log, Perception, RunEvent,
     RunEventKind, Wrench,
 };
-use schema::logread::{read_log_with, read_summary_declarations, LogItem};
+use schema::logread::{read_log_with, read_summary_declarations, ChannelInfo, LogItem};
 use schema::tables;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::io::{Read, Seek};
 use std::sync::Arc;
 
@@ -104,277 +104,19 @@ pub fn decode<R: Read + Seek>(
     flush: &mut dyn FnMut(&mut BTreeMap<&'static str, Rows>),
 ) -> Decoded {
     let decl = read_summary_declarations(&mut src).unwrap_or_default();
-    let mut rows: BTreeMap<&'static str, Rows> =
-        tables::TABLES.iter().filter(|t| t.name != "files").map(|t| (t.name, Rows::new(t))).collect();
-    let mut counts: BTreeMap<&'static str, usize> = BTreeMap::new();
-    let mut run_md: BTreeMap<String, String> = BTreeMap::new();
-    let mut run_end: Option<RunEvent> = None;
-    let mut malformed = vec![];
-    let mut first_ns: Option<u64> = None;
-    let mut pending_runs = 0usize;
-    // per file, not per message: the run id and partition date (until the run metadata changes)
-    // and each channel's robot
-    let mut run_cache: Option<(Option<String>, String)> = None;
-    let mut robot_of: std::collections::HashMap<u16, String> = Default::default();
-    // a joint-states row's position, velocity and effort lists, reused from message to message
-    let mut scratch: (Vec<f64>, Vec<f64>, Vec<f64>) = Default::default();
-    let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| {
-        match item {
-            LogItem::Metadata { name, map } if name == log::RUN_METADATA => {
-                run_md = map.clone();
-                run_cache = None;
-            }
-            LogItem::Metadata { .. } | LogItem::Attachment { .. } => {}
-            LogItem::Message { channel, log_time, publish_time, sequence, data } => {
-                let first = *first_ns.get_or_insert(log_time);
-                let (run_id, date) = run_cache.get_or_insert_with(|| {
-                    let start = run_md.get("start_time_ns").and_then(|s| s.parse::<u64>().ok()).unwrap_or(first);
-                    (run_md.get("run_id").cloned(), date_of(start))
-                });
-                let (run_id, date) = (&*run_id, &*date);
-                let rid = run_id.as_deref().unwrap_or("");
-                let robot: &str = robot_of.entry(channel.id).or_insert_with(|| {
-                    channel.kind.and_then(|k| log::robot_of_topic(k, &channel.topic)).unwrap_or_default()
-                });
-                let ns = log_time as i64;
-                let mut keep_raw = channel.kind.is_none() || run_id.is_none();
-                let mut parsed = true;
-                macro_rules! parse {
-                    ($t:ty) => {
-                        match parse_payload::<$t>(data) {
-                            Ok(v) => Some(v),
-                            Err(e) => {
-                                malformed.push(format!("{path}: {} at {log_time} ns: {e}", channel.topic));
-                                parsed = false;
-                                None
-                            }
-                        }
-                    };
-                }
-                if !keep_raw {
-                    match channel.kind.unwrap() {
-                        ChannelKind::InvocationEnd => {
-                            if let Some(ev) = parse!(InvocationEnd) {
-                                let i = &ev.info;
-                                let ctx = |k: &str| i.context.get(k);
-                                let inv = rows.get_mut("invocations").unwrap();
-                                inv.push(&[
-                                    Val::Str(Some(rid)),
-                                    Val::Int(Some(i.invocation_id as i64)),
-                                    Val::Int(i.parent_id.map(|p| p as i64)),
-                                    // linked once the file's invocations are all known
-                                    Val::Int(None),
-                                    Val::Int(i.step_index.map(i64::from)),
-                                    Val::Str(Some(match i.kind {
-                                        log::InvocationKind::Atomic => "atomic",
-                                        log::InvocationKind::Meta => "meta",
-                                    })),
-                                    Val::Str(Some(&i.skill)),
-                                    Val::Str(Some(&i.verb)),
-                                    Val::Str(i.meta_skill.as_deref()),
-                                    Val::Str(Some(i.robots.first().map(String::as_str).unwrap_or(""))),
-                                    Val::Strs(i.robots.clone()),
-                                    Val::Str(i.object.as_deref()),
-                                    Val::Str(i.brick.as_deref()),
-                                    Val::Str(i.policy.as_deref()),
-                                    Val::String(Some(serde_json::Value::Object(i.params.clone()).to_string())),
-                                    Val::Int(Some(ev.start_ns as i64)),
-                                    Val::Int(Some(ev.end_ns as i64)),
-                                    Val::F64(Some(ev.duration_ns as f64 / 1e9)),
-                                    Val::Str(Some(ev.outcome.as_str())),
-                                    Val::Str(ev.failure_mode.as_deref()),
-                                    Val::Bool(ev.detected),
-                                    Val::F64(i.predicted_p_fail),
-                                    Val::Int(ctx(key::LAYER).and_then(|v| v.as_i64())),
-                                    Val::Bool(ctx(key::SUPPORTED).and_then(|v| v.as_bool())),
-                                    Val::Int(ctx(key::BRICK_USES).and_then(|v| v.as_i64())),
-                                    Val::Int(ctx(key::ATTEMPT).and_then(|v| v.as_i64())),
-                                    Val::Bool(ctx(key::CLUTTERED).and_then(|v| v.as_bool())),
-                                    Val::String(Some(serde_json::Value::Object(i.context.clone()).to_string())),
-                                    Val::Str(Some(sha256)),
-                                    Val::Str(Some(date)),
-                                ]);
-                                *counts.entry("invocations").or_default() += 1;
-                                let cond = rows.get_mut("conditions").unwrap();
-                                for (phase, list) in [("pre", &ev.pre), ("post", &ev.post)] {
-                                    for c in list {
-                                        let pred =
-                                            c.name.trim_start_matches('!').split('(').next().unwrap_or("").to_string();
-                                        cond.push(&[
-                                            Val::Str(Some(rid)),
-                                            Val::Int(Some(i.invocation_id as i64)),
-                                            Val::Str(Some(phase)),
-                                            Val::Str(Some(&c.name)),
-                                            Val::String(Some(pred)),
-                                            Val::Bool(Some(c.passed)),
-                                            Val::F64(c.value),
-                                            Val::Str(Some(sha256)),
-                                            Val::Str(Some(date)),
-                                        ]);
-                                        *counts.entry("conditions").or_default() += 1;
-                                    }
-                                }
-                            }
-                        }
-                        ChannelKind::InvocationStart => {
-                            // the end event repeats everything; a start without an end is an
-                            // invocation that never finished (cut off) and is not a row
-                        }
-                        ChannelKind::Run => {
-                            if let Some(ev) = parse!(RunEvent) {
-                                if ev.event == RunEventKind::End {
-                                    run_end = Some(ev);
-                                }
-                            }
-                        }
-                        ChannelKind::JointStates => {
-                            // names borrowed from the payload instead of a string allocated per
-                            // joint (~3% less ingest CPU on the bench logs); a name with escapes
-                            // cannot borrow and goes through the owned type, whose error is the
-                            // one reported
-                            let (p, v, e) = (&mut scratch.0, &mut scratch.1, &mut scratch.2);
-                            let owned_names: Vec<String>;
-                            let (mut names, mut invocation_id, mut ok) = (Vec::new(), None, true);
-                            match parse_payload::<JointStatesRef>(data) {
-                                Ok(m) => {
-                                    names.reserve(m.joints.len());
-                                    for j in &m.joints {
-                                        p.push(j.position);
-                                        v.push(j.velocity);
-                                        e.push(j.effort);
-                                        names.push(j.name);
-                                    }
-                                    invocation_id = m.invocation_id;
-                                }
-                                Err(_) => match parse!(JointStates) {
-                                    Some(m) => {
-                                        for j in &m.joints {
-                                            p.push(j.position);
-                                            v.push(j.velocity);
-                                            e.push(j.effort);
-                                        }
-                                        owned_names = m.joints.into_iter().map(|j| j.name).collect();
-                                        names.extend(owned_names.iter().map(String::as_str));
-                                        invocation_id = m.invocation_id;
-                                    }
-                                    None => ok = false,
-                                },
-                            }
-                            if ok {
-                                rows.get_mut("joint_states").unwrap().push(&[
-                                    Val::Str(Some(rid)),
-                                    Val::Str(Some(robot)),
-                                    Val::Int(invocation_id.map(|x| x as i64)),
-                                    Val::Int(Some(ns)),
-                                    Val::StrRefs(&names),
-                                    Val::F64s(p),
-                                    Val::F64s(v),
-                                    Val::F64s(e),
-                                    Val::Str(Some(sha256)),
-                                    Val::Str(Some(date)),
-                                ]);
-                                *counts.entry("joint_states").or_default() += 1;
-                            }
-                            p.clear();
-                            v.clear();
-                            e.clear();
-                        }
-                        ChannelKind::Wrench => {
-                            if let Some(m) = parse!(Wrench) {
-                                rows.get_mut("wrenches").unwrap().push(&[
-                                    Val::Str(Some(rid)),
-                                    Val::Str(Some(robot)),
-                                    Val::Int(m.invocation_id.map(|x| x as i64)),
-                                    Val::Int(Some(ns)),
-                                    Val::F64(Some(m.force.x)),
-                                    Val::F64(Some(m.force.y)),
-                                    Val::F64(Some(m.force.z)),
-                                    Val::F64(Some(m.torque.x)),
-                                    Val::F64(Some(m.torque.y)),
-                                    Val::F64(Some(m.torque.z)),
-                                    Val::Str(Some(sha256)),
-                                    Val::Str(Some(date)),
-                                ]);
-                                *counts.entry("wrenches").or_default() += 1;
-                            }
-                        }
-                        ChannelKind::Command => {
-                            if let Some(m) = parse!(JointCommand) {
-                                rows.get_mut("commands").unwrap().push(&[
-                                    Val::Str(Some(rid)),
-                                    Val::Str(Some(robot)),
-                                    Val::Int(m.invocation_id.map(|x| x as i64)),
-                                    Val::Int(Some(ns)),
-                                    Val::Str(Some(&m.mode)),
-                                    Val::F64s(&m.positions),
-                                    Val::Str(Some(sha256)),
-                                    Val::Str(Some(date)),
-                                ]);
-                                *counts.entry("commands").or_default() += 1;
-                            }
-                        }
-                        ChannelKind::Perception => {
-                            if let Some(m) = parse!(Perception) {
-                                rows.get_mut("perception").unwrap().push(&[
-                                    Val::Str(Some(rid)),
-                                    Val::Str(Some(robot)),
-                                    Val::Int(m.invocation_id.map(|x| x as i64)),
-                                    Val::Int(Some(ns)),
-                                    Val::Str(Some(&m.sensor)),
-                                    Val::Str(Some(&m.kind)),
-                                    Val::F64(m.offset.map(|o| o.x)),
-                                    Val::F64(m.offset.map(|o| o.y)),
-                                    Val::F64(m.offset.map(|o| o.z)),
-                                    Val::F64(m.score),
-                                    Val::Bool(m.label),
-                                    Val::Str(Some(sha256)),
-                                    Val::Str(Some(date)),
-                                ]);
-                                *counts.entry("perception").or_default() += 1;
-                            }
-                        }
-                        ChannelKind::Log => {
-                            if let Some(m) = parse!(Log) {
-                                rows.get_mut("logs").unwrap().push(&[
-                                    Val::Str(Some(rid)),
-                                    Val::Int(Some(ns)),
-                                    Val::Int(Some(u8::from(m.level) as i64)),
-                                    Val::Str(Some(&m.name)),
-                                    Val::Str(Some(&m.message)),
-                                    Val::Str(Some(sha256)),
-                                    Val::Str(Some(date)),
-                                ]);
-                                *counts.entry("logs").or_default() += 1;
-                            }
-                        }
-                    }
-                    keep_raw = !parsed;
-                }
-                if keep_raw {
-                    rows.get_mut("messages").unwrap().push(&[
-                        Val::Str(run_id.as_deref()),
-                        Val::Str(Some(&channel.topic)),
-                        Val::Str(Some(&channel.schema_name)),
-                        Val::Str(Some(&channel.schema_encoding)),
-                        Val::Str(Some(&channel.message_encoding)),
-                        Val::Int(Some(i64::from(channel.id))),
-                        Val::String(Some(serde_json::to_string(&channel.metadata).unwrap_or_default())),
-                        Val::Bytes(&channel.schema_data),
-                        Val::Int(Some(ns)),
-                        Val::Int(Some(publish_time as i64)),
-                        Val::Int(Some(i64::from(sequence))),
-                        Val::Bytes(data),
-                        Val::Str(Some(sha256)),
-                        Val::String(Some(date_of(log_time))),
-                    ]);
-                    *counts.entry("messages").or_default() += 1;
-                }
-                if rows.values().any(|r| r.len >= max_rows) {
-                    flush(&mut rows);
-                }
+    let mut d = FileDecoder::new(path, sha256);
+    let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| match item {
+        LogItem::Metadata { name, map } if name == log::RUN_METADATA => {
+            d.run_md = map.clone();
+            d.run_cache = None;
+        }
+        LogItem::Metadata { .. } | LogItem::Attachment { .. } => {}
+        LogItem::Message { channel, log_time, publish_time, sequence, data } => {
+            d.message(channel, log_time, publish_time, sequence, data);
+            if d.rows.values().any(|r| r.len >= max_rows) {
+                flush(&mut d.rows);
             }
         }
-        let _ = &mut pending_runs;
     });
     let verdict = if let Some(p) = report.problems.first() {
         Verdict::Corrupt { at: p.offset, message: p.message.clone() }
@@ -383,21 +125,301 @@ pub fn decode<R: Read + Seek>(
     } else {
         Verdict::Complete
     };
-    // the run row
-    if let Some(run_id) = run_md.get("run_id") {
-        let start: u64 = run_md.get("start_time_ns").and_then(|s| s.parse().ok()).unwrap_or(0);
+    d.run_row(&verdict);
+    Decoded { verdict, run_id: d.run_md.get("run_id").cloned(), rows: d.rows, malformed: d.malformed, counts: d.counts }
+}
+
+/// What [`decode`] knows while it reads one file.
+struct FileDecoder<'p> {
+    path: &'p str,
+    sha256: &'p str,
+    rows: BTreeMap<&'static str, Rows>,
+    counts: BTreeMap<&'static str, usize>,
+    run_md: BTreeMap<String, String>,
+    run_end: Option<RunEvent>,
+    malformed: Vec<String>,
+    first_ns: Option<u64>,
+    /// The run id and partition date, per file rather than per message (until the run metadata
+    /// changes).
+    run_cache: Option<(Option<String>, String)>,
+    /// Each channel's robot.
+    robot_of: HashMap<u16, String>,
+    /// A joint-states row's position, velocity and effort lists, reused from message to message.
+    scratch: (Vec<f64>, Vec<f64>, Vec<f64>),
+}
+
+/// The row keys every signal row of one message shares.
+struct Keys<'a> {
+    rid: &'a str,
+    robot: &'a str,
+    ns: i64,
+    sha256: &'a str,
+    date: &'a str,
+}
+
+impl<'p> FileDecoder<'p> {
+    fn new(path: &'p str, sha256: &'p str) -> Self {
+        FileDecoder {
+            path,
+            sha256,
+            rows: tables::TABLES
+                .iter()
+                .filter(|t| t.name != tables::FILES.name)
+                .map(|t| (t.name, Rows::new(t)))
+                .collect(),
+            counts: BTreeMap::new(),
+            run_md: BTreeMap::new(),
+            run_end: None,
+            malformed: vec![],
+            first_ns: None,
+            run_cache: None,
+            robot_of: HashMap::new(),
+            scratch: Default::default(),
+        }
+    }
+
+    /// Appends a row to table `t`.
+    fn push(
+        rows: &mut BTreeMap<&'static str, Rows>,
+        counts: &mut BTreeMap<&'static str, usize>,
+        t: &'static tables::Table,
+        vals: &[Val],
+    ) {
+        rows.entry(t.name).or_insert_with(|| Rows::new(t)).push(vals);
+        *counts.entry(t.name).or_default() += 1;
+    }
+
+    /// Parses a payload as `T`; a payload that does not parse is counted as malformed.
+    fn parse<'a, T: serde::Deserialize<'a>>(
+        &mut self,
+        channel: &ChannelInfo,
+        log_time: u64,
+        data: &'a [u8],
+    ) -> Option<T> {
+        match parse_payload::<T>(data) {
+            Ok(v) => Some(v),
+            Err(e) => {
+                self.malformed.push(format!("{}: {} at {log_time} ns: {e}", self.path, channel.topic));
+                None
+            }
+        }
+    }
+
+    /// One message: into its table, or kept raw in `messages` (foreign channels, messages before
+    /// the run metadata, payloads that do not parse).
+    fn message(&mut self, channel: &ChannelInfo, log_time: u64, publish_time: u64, sequence: u32, data: &[u8]) {
+        let first = *self.first_ns.get_or_insert(log_time);
+        // taken out of `self` for the message (moves, no copies) so that rows can borrow them
+        let (run_id, date) = self.run_cache.take().unwrap_or_else(|| {
+            let start = self.run_md.get("start_time_ns").and_then(|s| s.parse::<u64>().ok()).unwrap_or(first);
+            (self.run_md.get("run_id").cloned(), date_of(start))
+        });
+        let mut robot_of = std::mem::take(&mut self.robot_of);
+        let robot: &str = robot_of
+            .entry(channel.id)
+            .or_insert_with(|| channel.kind.and_then(|k| log::robot_of_topic(k, &channel.topic)).unwrap_or_default());
+        let parsed = match (channel.kind, &run_id) {
+            (Some(kind), Some(rid)) => {
+                let k = Keys { rid, robot, ns: log_time as i64, sha256: self.sha256, date: &date };
+                self.typed(kind, channel, log_time, data, &k)
+            }
+            _ => false,
+        };
+        if !parsed {
+            let raw = RawMessage { channel, log_time, publish_time, sequence, data };
+            Self::push(&mut self.rows, &mut self.counts, &tables::MESSAGES, &raw.row(run_id.as_deref(), self.sha256));
+        }
+        self.robot_of = robot_of;
+        self.run_cache = Some((run_id, date));
+    }
+
+    /// A skillbase channel's message into its table; false when its payload did not parse.
+    fn typed(&mut self, kind: ChannelKind, channel: &ChannelInfo, log_time: u64, data: &[u8], k: &Keys) -> bool {
+        macro_rules! parsed {
+            ($t:ty) => {
+                self.parse::<$t>(channel, log_time, data)
+            };
+        }
+        match kind {
+            ChannelKind::InvocationEnd => match parsed!(InvocationEnd) {
+                Some(ev) => {
+                    self.invocation(&ev, k);
+                    true
+                }
+                None => false,
+            },
+            // the end event repeats everything; a start without an end is an invocation that
+            // never finished (cut off) and is not a row
+            ChannelKind::InvocationStart => true,
+            ChannelKind::Run => match parsed!(RunEvent) {
+                Some(ev) => {
+                    if ev.event == RunEventKind::End {
+                        self.run_end = Some(ev);
+                    }
+                    true
+                }
+                None => false,
+            },
+            ChannelKind::JointStates => self.joint_states(channel, log_time, data, k),
+            ChannelKind::Wrench => parsed!(Wrench)
+                .map(|m| Self::push(&mut self.rows, &mut self.counts, &tables::WRENCHES, &wrench_row(&m, k)))
+                .is_some(),
+            ChannelKind::Command => parsed!(JointCommand)
+                .map(|m| Self::push(&mut self.rows, &mut self.counts, &tables::COMMANDS, &command_row(&m, k)))
+                .is_some(),
+            ChannelKind::Perception => parsed!(Perception)
+                .map(|m| Self::push(&mut self.rows, &mut self.counts, &tables::PERCEPTION, &perception_row(&m, k)))
+                .is_some(),
+            ChannelKind::Log => parsed!(Log)
+                .map(|m| Self::push(&mut self.rows, &mut self.counts, &tables::LOGS, &log_row(&m, k)))
+                .is_some(),
+        }
+    }
+
+    /// An ended invocation: its `invocations` row and its `conditions` rows.
+    fn invocation(&mut self, ev: &InvocationEnd, k: &Keys) {
+        let i = &ev.info;
+        let ctx = |name: &str| i.context.get(name);
+        let (rid, sha256, date) = (Some(k.rid), Some(k.sha256), Some(k.date));
+        Self::push(
+            &mut self.rows,
+            &mut self.counts,
+            &tables::INVOCATIONS,
+            &[
+                Val::Str(rid),
+                Val::Int(Some(i.invocation_id as i64)),
+                Val::Int(i.parent_id.map(|p| p as i64)),
+                // linked once the file's invocations are all known
+                Val::Int(None),
+                Val::Int(i.step_index.map(i64::from)),
+                Val::Str(Some(match i.kind {
+                    log::InvocationKind::Atomic => "atomic",
+                    log::InvocationKind::Meta => "meta",
+                })),
+                Val::Str(Some(&i.skill)),
+                Val::Str(Some(&i.verb)),
+                Val::Str(i.meta_skill.as_deref()),
+                Val::Str(Some(i.robots.first().map(String::as_str).unwrap_or(""))),
+                Val::Strs(i.robots.clone()),
+                Val::Str(i.object.as_deref()),
+                Val::Str(i.brick.as_deref()),
+                Val::Str(i.policy.as_deref()),
+                Val::String(Some(serde_json::Value::Object(i.params.clone()).to_string())),
+                Val::Int(Some(ev.start_ns as i64)),
+                Val::Int(Some(ev.end_ns as i64)),
+                Val::F64(Some(ev.duration_ns as f64 / 1e9)),
+                Val::Str(Some(ev.outcome.as_str())),
+                Val::Str(ev.failure_mode.as_deref()),
+                Val::Bool(ev.detected),
+                Val::F64(i.predicted_p_fail),
+                Val::Int(ctx(key::LAYER).and_then(|v| v.as_i64())),
+                Val::Bool(ctx(key::SUPPORTED).and_then(|v| v.as_bool())),
+                Val::Int(ctx(key::BRICK_USES).and_then(|v| v.as_i64())),
+                Val::Int(ctx(key::ATTEMPT).and_then(|v| v.as_i64())),
+                Val::Bool(ctx(key::CLUTTERED).and_then(|v| v.as_bool())),
+                Val::String(Some(serde_json::Value::Object(i.context.clone()).to_string())),
+                Val::Str(sha256),
+                Val::Str(date),
+            ],
+        );
+        for (phase, list) in [("pre", &ev.pre), ("post", &ev.post)] {
+            for c in list {
+                let pred = c.name.trim_start_matches('!').split('(').next().unwrap_or("").to_string();
+                Self::push(
+                    &mut self.rows,
+                    &mut self.counts,
+                    &tables::CONDITIONS,
+                    &[
+                        Val::Str(rid),
+                        Val::Int(Some(i.invocation_id as i64)),
+                        Val::Str(Some(phase)),
+                        Val::Str(Some(&c.name)),
+                        Val::String(Some(pred)),
+                        Val::Bool(Some(c.passed)),
+                        Val::F64(c.value),
+                        Val::Str(sha256),
+                        Val::Str(date),
+                    ],
+                );
+            }
+        }
+    }
+
+    /// A joint-states message. Names are borrowed from the payload instead of a string allocated
+    /// per joint (~3% less ingest CPU on the bench logs); a name with escapes cannot borrow and
+    /// goes through the owned type, whose error is the one reported.
+    fn joint_states(&mut self, channel: &ChannelInfo, log_time: u64, data: &[u8], k: &Keys) -> bool {
+        let (mut p, mut v, mut e) = std::mem::take(&mut self.scratch);
+        let owned_names: Vec<String>;
+        let (mut names, mut invocation_id, mut ok) = (Vec::new(), None, true);
+        match parse_payload::<JointStatesRef>(data) {
+            Ok(m) => {
+                names.reserve(m.joints.len());
+                for j in &m.joints {
+                    p.push(j.position);
+                    v.push(j.velocity);
+                    e.push(j.effort);
+                    names.push(j.name);
+                }
+                invocation_id = m.invocation_id;
+            }
+            Err(_) => match self.parse::<JointStates>(channel, log_time, data) {
+                Some(m) => {
+                    for j in &m.joints {
+                        p.push(j.position);
+                        v.push(j.velocity);
+                        e.push(j.effort);
+                    }
+                    owned_names = m.joints.into_iter().map(|j| j.name).collect();
+                    names.extend(owned_names.iter().map(String::as_str));
+                    invocation_id = m.invocation_id;
+                }
+                None => ok = false,
+            },
+        }
+        if ok {
+            Self::push(
+                &mut self.rows,
+                &mut self.counts,
+                &tables::JOINT_STATES,
+                &[
+                    Val::Str(Some(k.rid)),
+                    Val::Str(Some(k.robot)),
+                    Val::Int(invocation_id.map(|x| x as i64)),
+                    Val::Int(Some(k.ns)),
+                    Val::StrRefs(&names),
+                    Val::F64s(&p),
+                    Val::F64s(&v),
+                    Val::F64s(&e),
+                    Val::Str(Some(k.sha256)),
+                    Val::Str(Some(k.date)),
+                ],
+            );
+        }
+        p.clear();
+        v.clear();
+        e.clear();
+        self.scratch = (p, v, e);
+        ok
+    }
+
+    /// The file's `runs` row, from the run metadata and the run-end event.
+    fn run_row(&mut self, verdict: &Verdict) {
+        let md = &self.run_md;
+        let Some(run_id) = md.get("run_id") else { return };
+        let start: u64 = md.get("start_time_ns").and_then(|s| s.parse().ok()).unwrap_or(0);
         let tags: BTreeMap<String, String> =
-            run_md.get("tags").and_then(|t| serde_json::from_str(t).ok()).unwrap_or_default();
-        let robots: Vec<String> = run_md
+            md.get("tags").and_then(|t| serde_json::from_str(t).ok()).unwrap_or_default();
+        let robots: Vec<String> = md
             .get("robots")
             .map(|r| r.split(',').filter(|s| !s.is_empty()).map(String::from).collect())
             .unwrap_or_default();
-        let g = |k: &str| run_md.get(k).cloned().filter(|s| !s.is_empty());
-        let truncated = matches!(verdict, Verdict::Truncated { .. });
-        rows.get_mut("runs").unwrap().push(&[
+        let g = |k: &str| md.get(k).cloned().filter(|s| !s.is_empty());
+        let end = self.run_end.as_ref();
+        let row = [
             Val::Str(Some(run_id)),
             Val::String(g("design")),
-            Val::Int(run_md.get("seed").and_then(|s| s.parse::<u64>().ok()).map(|s| s as i64)),
+            Val::Int(md.get("seed").and_then(|s| s.parse::<u64>().ok()).map(|s| s as i64)),
             Val::String(g("plan_id")),
             Val::String(g("skill_graph_hash")),
             Val::String(g("evaluator_version")),
@@ -407,19 +429,109 @@ pub fn decode<R: Read + Seek>(
             Val::String(g("tags")),
             Val::Int(Some(start as i64)),
             Val::TimeUs((start / 1000) as i64),
-            Val::Int(run_end.as_ref().map(|e| e.time_ns as i64)),
-            Val::Str(run_end.as_ref().and_then(|e| e.outcome).map(|o| o.as_str())),
-            Val::Int(run_end.as_ref().and_then(|e| e.survival_length).map(i64::from)),
-            Val::Int(run_end.as_ref().and_then(|e| e.steps_total).map(i64::from)),
-            Val::String(run_end.as_ref().and_then(|e| e.reason.clone())),
-            Val::Str(Some(path)),
-            Val::Str(Some(sha256)),
-            Val::Bool(Some(truncated)),
+            Val::Int(end.map(|e| e.time_ns as i64)),
+            Val::Str(end.and_then(|e| e.outcome).map(|o| o.as_str())),
+            Val::Int(end.and_then(|e| e.survival_length).map(i64::from)),
+            Val::Int(end.and_then(|e| e.steps_total).map(i64::from)),
+            Val::String(end.and_then(|e| e.reason.clone())),
+            Val::Str(Some(self.path)),
+            Val::Str(Some(self.sha256)),
+            Val::Bool(Some(matches!(verdict, Verdict::Truncated { .. }))),
             Val::String(Some(date_of(start))),
-        ]);
-        *counts.entry("runs").or_default() += 1;
+        ];
+        Self::push(&mut self.rows, &mut self.counts, &tables::RUNS, &row);
     }
-    Decoded { rows, verdict, run_id: run_md.get("run_id").cloned(), malformed, counts }
+}
+
+/// A message kept as it was recorded (the `messages` table).
+struct RawMessage<'a> {
+    channel: &'a ChannelInfo,
+    log_time: u64,
+    publish_time: u64,
+    sequence: u32,
+    data: &'a [u8],
+}
+
+impl RawMessage<'_> {
+    fn row<'v>(&'v self, run_id: Option<&'v str>, sha256: &'v str) -> [Val<'v>; 14] {
+        let c = self.channel;
+        [
+            Val::Str(run_id),
+            Val::Str(Some(&c.topic)),
+            Val::Str(Some(&c.schema_name)),
+            Val::Str(Some(&c.schema_encoding)),
+            Val::Str(Some(&c.message_encoding)),
+            Val::Int(Some(i64::from(c.id))),
+            Val::String(Some(serde_json::to_string(&c.metadata).unwrap_or_default())),
+            Val::Bytes(&c.schema_data),
+            Val::Int(Some(self.log_time as i64)),
+            Val::Int(Some(self.publish_time as i64)),
+            Val::Int(Some(i64::from(self.sequence))),
+            Val::Bytes(self.data),
+            Val::Str(Some(sha256)),
+            Val::String(Some(date_of(self.log_time))),
+        ]
+    }
+}
+
+fn wrench_row<'a>(m: &Wrench, k: &Keys<'a>) -> [Val<'a>; 12] {
+    [
+        Val::Str(Some(k.rid)),
+        Val::Str(Some(k.robot)),
+        Val::Int(m.invocation_id.map(|x| x as i64)),
+        Val::Int(Some(k.ns)),
+        Val::F64(Some(m.force.x)),
+        Val::F64(Some(m.force.y)),
+        Val::F64(Some(m.force.z)),
+        Val::F64(Some(m.torque.x)),
+        Val::F64(Some(m.torque.y)),
+        Val::F64(Some(m.torque.z)),
+        Val::Str(Some(k.sha256)),
+        Val::Str(Some(k.date)),
+    ]
+}
+
+fn command_row<'a>(m: &'a JointCommand, k: &Keys<'a>) -> [Val<'a>; 8] {
+    [
+        Val::Str(Some(k.rid)),
+        Val::Str(Some(k.robot)),
+        Val::Int(m.invocation_id.map(|x| x as i64)),
+        Val::Int(Some(k.ns)),
+        Val::Str(Some(&m.mode)),
+        Val::F64s(&m.positions),
+        Val::Str(Some(k.sha256)),
+        Val::Str(Some(k.date)),
+    ]
+}
+
+fn perception_row<'a>(m: &'a Perception, k: &Keys<'a>) -> [Val<'a>; 13] {
+    [
+        Val::Str(Some(k.rid)),
+        Val::Str(Some(k.robot)),
+        Val::Int(m.invocation_id.map(|x| x as i64)),
+        Val::Int(Some(k.ns)),
+        Val::Str(Some(&m.sensor)),
+        Val::Str(Some(&m.kind)),
+        Val::F64(m.offset.map(|o| o.x)),
+        Val::F64(m.offset.map(|o| o.y)),
+        Val::F64(m.offset.map(|o| o.z)),
+        Val::F64(m.score),
+        Val::Bool(m.label),
+        Val::Str(Some(k.sha256)),
+        Val::Str(Some(k.date)),
+    ]
+}
+
+fn log_row<'a>(m: &'a Log, k: &Keys<'a>) -> [Val<'a>; 7] {
+    [
+        Val::Str(Some(k.rid)),
+        Val::Int(Some(k.ns)),
+        Val::Int(Some(i64::from(u8::from(m.level)))),
+        Val::Str(Some(&m.name)),
+        Val::Str(Some(&m.message)),
+        Val::Str(Some(k.sha256)),
+        Val::Str(Some(k.date)),
+    ]
 }
 
 /// Fills `invocations.next_invocation_id` across one file's invocation batches: within a lane (a

@@ -1,6 +1,7 @@
 //! The lake: one Delta table per `schema::tables` table under a root directory or URL.
 
 use deltalake::arrow::array::RecordBatch;
+use deltalake::arrow::error::ArrowError;
 use deltalake::datafusion::prelude::SessionContext;
 use deltalake::kernel::engine::arrow_conversion::TryIntoKernel;
 use deltalake::kernel::StructType;
@@ -35,6 +36,19 @@ pub enum LakeError {
     /// The lake location is unusable.
     #[error("lake {0}")]
     Location(String),
+    /// A query's results could not be read back.
+    #[error("results of {query}: {source}")]
+    Results {
+        /// The query (or the table it read).
+        query: String,
+        /// The error.
+        source: ArrowError,
+    },
+}
+
+/// `map_err` helper: reading back the results of `query` failed.
+pub fn results(query: &str) -> impl FnOnce(ArrowError) -> LakeError + '_ {
+    move |source| LakeError::Results { query: query.to_string(), source }
 }
 
 /// Parquet settings of every file the lake writes for `t`: zstd, page statistics, row groups of
@@ -258,7 +272,7 @@ impl Lake {
 
     /// Runs a query and returns its rows with every value cast to a string (for tools and tests).
     pub async fn query_strings(&self, names: &[&str], sql: &str) -> Result<Vec<Vec<Option<String>>>, LakeError> {
-        Ok(string_rows(&self.query(names, sql).await?))
+        string_rows(&self.query(names, sql).await?).map_err(results(sql))
     }
 
     /// Deletes rows of a table whose `file_sha256` is one of `shas` (orphans of an interrupted batch).
@@ -339,29 +353,56 @@ impl Lake {
     }
 }
 
-/// One column of query results as strings (every type cast to Utf8; null stays None).
-pub fn strings(batches: &[RecordBatch], col: usize) -> Vec<Option<String>> {
+/// One column of query results as strings (every type cast to Utf8; null stays None). A column
+/// whose type has no string form (a struct, a map) is an error naming the column: skipping it
+/// would shift the rows of every other column.
+pub fn strings(batches: &[RecordBatch], col: usize) -> Result<Vec<Option<String>>, ArrowError> {
     use deltalake::arrow::array::{Array, AsArray};
     let mut out = vec![];
     for b in batches {
-        let Ok(c) = deltalake::arrow::compute::cast(b.column(col), &deltalake::arrow::datatypes::DataType::Utf8) else {
-            continue;
-        };
+        let c = deltalake::arrow::compute::cast(b.column(col), &deltalake::arrow::datatypes::DataType::Utf8)
+            .map_err(|e| ArrowError::CastError(format!("column {}: {e}", b.schema().field(col).name())))?;
         let a = c.as_string::<i32>();
         for i in 0..a.len() {
             out.push(a.is_valid(i).then(|| a.value(i).to_string()));
         }
     }
-    out
+    Ok(out)
 }
 
-/// Query results as rows of strings (every value cast to Utf8; null stays None).
-pub fn string_rows(batches: &[RecordBatch]) -> Vec<Vec<Option<String>>> {
+/// Query results as rows of strings (every value cast to Utf8; null stays None); fails on a
+/// column that cannot be cast ([`strings`]).
+pub fn string_rows(batches: &[RecordBatch]) -> Result<Vec<Vec<Option<String>>>, ArrowError> {
     let ncol = batches.first().map(|b| b.num_columns()).unwrap_or(0);
-    let cols: Vec<Vec<Option<String>>> = (0..ncol).map(|c| strings(batches, c)).collect();
+    let cols: Vec<Vec<Option<String>>> = (0..ncol).map(|c| strings(batches, c)).collect::<Result<_, _>>()?;
     let n = cols.first().map(|c| c.len()).unwrap_or(0);
-    (0..n).map(|i| cols.iter().map(|c| c[i].clone()).collect()).collect()
+    Ok((0..n).map(|i| cols.iter().map(|c| c[i].clone()).collect()).collect())
 }
 
 /// Shared handle.
 pub type LakeRef = Arc<Lake>;
+
+#[cfg(test)]
+mod tests {
+    use super::string_rows;
+    use deltalake::arrow::array::{ArrayRef, Int64Array, RecordBatch, StringArray, StructArray};
+    use deltalake::arrow::datatypes::{DataType, Field};
+    use std::sync::Arc;
+
+    /// A column with no string form used to be skipped: with it first, every row vanished; with
+    /// it later, reading the rows indexed past its end. Now it is an error naming the column.
+    #[test]
+    fn a_column_that_cannot_be_cast_is_an_error_naming_it() {
+        let ids: ArrayRef = Arc::new(Int64Array::from(vec![1, 2, 3]));
+        let inner: ArrayRef = Arc::new(StringArray::from(vec!["a", "b", "c"]));
+        let nested: ArrayRef =
+            Arc::new(StructArray::from(vec![(Arc::new(Field::new("x", DataType::Utf8, false)), inner)]));
+        let b = RecordBatch::try_from_iter([("nested", nested.clone()), ("id", ids.clone())]).unwrap();
+        let e = string_rows(&[b]).unwrap_err().to_string();
+        assert!(e.contains("column nested"), "{e}");
+        let b = RecordBatch::try_from_iter([("id", ids), ("nested", nested)]).unwrap();
+        assert!(string_rows(&[b]).unwrap_err().to_string().contains("column nested"));
+        let ok = RecordBatch::try_from_iter([("id", Arc::new(Int64Array::from(vec![7])) as ArrayRef)]).unwrap();
+        assert_eq!(string_rows(&[ok]).unwrap(), vec![vec![Some("7".to_string())]]);
+    }
+}

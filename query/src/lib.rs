@@ -53,6 +53,8 @@ pub const EXPORT_SEGMENTS_SQL: &str = include_str!("../sql/export_segments.sql")
 /// The candidate episodes of `skillbase export lerobot` (runs, meta and atomic invocations).
 pub const EXPORT_EPISODES_SQL: &str = include_str!("../sql/export_episodes.sql");
 
+pub use deltalake::arrow::error::ArrowError;
+pub use deltalake::datafusion::prelude::SessionContext as Session;
 pub use ingest::lake::string_rows;
 
 /// Which state of the lake to read.
@@ -265,7 +267,8 @@ pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContex
 async fn fully_visible(ctx: &SessionContext) -> Result<std::collections::BTreeSet<&'static str>, QueryError> {
     let sql = format!("SELECT rows FROM files WHERE sha256 IN ({})", tables::VISIBLE_FILES_SQL);
     let mut expected: std::collections::BTreeMap<String, u64> = Default::default();
-    for row in string_rows(&ctx.sql(&sql).await.map_err(sql_err)?.collect().await.map_err(sql_err)?) {
+    let batches = ctx.sql(&sql).await.map_err(sql_err)?.collect().await.map_err(sql_err)?;
+    for row in string_rows(&batches).map_err(ingest::lake::results(&sql))? {
         let counts: std::collections::BTreeMap<String, u64> =
             row[0].as_deref().and_then(|j| serde_json::from_str(j).ok()).unwrap_or_default();
         for (t, n) in counts {
@@ -276,7 +279,8 @@ async fn fully_visible(ctx: &SessionContext) -> Result<std::collections::BTreeSe
     for t in tables::TABLES.iter().filter(|t| t.name != "files") {
         let sql = format!("SELECT COUNT(*) FROM lake_{}", t.name);
         let batches = ctx.sql(&sql).await.map_err(sql_err)?.collect().await.map_err(sql_err)?;
-        let total = string_rows(&batches)[0][0].as_deref().and_then(|n| n.parse::<u64>().ok());
+        let rows = string_rows(&batches).map_err(ingest::lake::results(&sql))?;
+        let total = rows.first().and_then(|r| r.first()).and_then(|n| n.as_deref()).and_then(|n| n.parse::<u64>().ok());
         if total == Some(expected.get(t.name).copied().unwrap_or(0)) {
             clean.insert(t.name);
         }

@@ -28,19 +28,13 @@ fn simulate_design(
     n: u32,
     world: &replay::WorldConfig,
 ) -> Vec<(PathBuf, String, Outcome, u32)> {
-    let l = schema::load::load(&schema::load::InputSpec { design: Some(design.into()), ..Default::default() }).unwrap();
-    let d = l.design.unwrap();
-    let (plan, _) =
-        planner::plan(&l.graph, &l.cell, &d, &planner::StaticCostModel::default(), &planner::PlannerOptions::default())
-            .unwrap();
-    (0..n)
-        .map(|k| {
-            let path = dir.join(format!("{design}-{k:02}.mcap"));
-            let w = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
-            let spec = replay::RunSpec { seed: 500 + u64::from(k), run_index: k, mode: replay::Mode::Tpg };
-            let r = replay::simulate(w, &l.graph, &d, &plan, world, &spec).unwrap();
-            (path, r.run_id, r.outcome, r.survival_length)
-        })
+    testkit::Simulation::new(&[design], n)
+        .seed(500)
+        .world(world.clone())
+        .naming(|design, k, _| format!("{design}-{k:02}.mcap"))
+        .write(dir)
+        .into_iter()
+        .map(|r| (r.path, r.result.run_id, r.result.outcome, r.result.survival_length))
         .collect()
 }
 
@@ -59,7 +53,7 @@ fn ends(path: &Path) -> Vec<InvocationEnd> {
 type Ctx = deltalake::datafusion::prelude::SessionContext;
 
 fn rows(ctx: &Ctx, sql: &str) -> Vec<Vec<Option<String>>> {
-    ingest::lake::string_rows(&rt().block_on(query::run_sql(ctx, sql, false)).unwrap())
+    ingest::lake::string_rows(&rt().block_on(query::run_sql(ctx, sql, false)).unwrap()).unwrap()
 }
 
 fn open(lake: &str, opts: &SessionOptions) -> Ctx {

@@ -523,7 +523,7 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
             false,
         ))
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let counts = ingest::lake::string_rows(&counts);
+    let counts = ingest::lake::string_rows(&counts)?;
     println!(
         "lake {} ({} layout): {} invocations, {} signal rows (session opened in {open_s:.2} s)",
         lake.display(),
