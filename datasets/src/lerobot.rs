@@ -923,6 +923,10 @@ struct Layout<'a> {
 }
 
 /// Writes the dataset's episodes, split by split, into `root`.
+///
+/// Not yet split (issue 42): the per-episode alignment, labels, statistics and file rolling share
+/// the writer's state in locals.
+#[allow(clippy::too_many_lines)]
 async fn write_dataset(
     ctx: &SessionContext,
     opts: &LerobotOptions,

@@ -358,37 +358,7 @@ pub async fn ingest(
             next_decoder = Some(Decoder::start(c, chunk_sizes(k + 1), &done, workers, opts.max_buffered_rows));
         }
         // the commit point: register the batch's files, after all of its rows are written
-        let mut reg = Rows::new(&FILES);
-        let now_us = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_micros() as i64)
-            .unwrap_or(0);
-        for r in &batch_reports {
-            let (status, error) = match &r.status {
-                FileStatus::Ingested => ("ingested", None),
-                FileStatus::Truncated(e) => ("truncated", Some(e.clone())),
-                FileStatus::Failed(e) => ("failed", Some(e.clone())),
-                FileStatus::DuplicateRun(e) => ("duplicate_run", Some(e.clone())),
-                FileStatus::Skipped => continue,
-            };
-            if r.sha256.is_empty() {
-                continue;
-            }
-            let rows_json = serde_json::to_string(&r.rows).unwrap_or_default();
-            reg.push(&[
-                Val::Str(Some(&r.sha256)),
-                Val::Str(Some(&r.path)),
-                Val::Int(Some(r.size as i64)),
-                Val::Str(Some(status)),
-                Val::String(error),
-                Val::Str(r.run_id.as_deref()),
-                Val::String(Some(rows_json)),
-                Val::Str(Some(&batch_id)),
-                Val::TimeUs(now_us),
-                Val::Str(r.supersedes.as_deref()),
-            ]);
-        }
-        let registry = reg.finish();
+        let registry = registry_rows(&batch_reports, &batch_id);
         if let Some(h) = inflight.take() {
             join(h).await?;
         }
@@ -409,6 +379,39 @@ pub async fn ingest(
         clean_orphans(&lake).await?; // the replaced truncated copies' rows
     }
     Ok(reports)
+}
+
+/// The `files` rows that register a batch's files (its commit point).
+fn registry_rows(batch_reports: &[FileReport], batch_id: &str) -> Option<RecordBatch> {
+    let mut reg = Rows::new(&FILES);
+    let now_us =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_micros() as i64).unwrap_or(0);
+    for r in batch_reports {
+        let (status, error) = match &r.status {
+            FileStatus::Ingested => ("ingested", None),
+            FileStatus::Truncated(e) => ("truncated", Some(e.clone())),
+            FileStatus::Failed(e) => ("failed", Some(e.clone())),
+            FileStatus::DuplicateRun(e) => ("duplicate_run", Some(e.clone())),
+            FileStatus::Skipped => continue,
+        };
+        if r.sha256.is_empty() {
+            continue;
+        }
+        let rows_json = serde_json::to_string(&r.rows).unwrap_or_default();
+        reg.push(&[
+            Val::Str(Some(&r.sha256)),
+            Val::Str(Some(&r.path)),
+            Val::Int(Some(r.size as i64)),
+            Val::Str(Some(status)),
+            Val::String(error),
+            Val::Str(r.run_id.as_deref()),
+            Val::String(Some(rows_json)),
+            Val::Str(Some(batch_id)),
+            Val::TimeUs(now_us),
+            Val::Str(r.supersedes.as_deref()),
+        ]);
+    }
+    reg.finish()
 }
 
 async fn join(h: tokio::task::JoinHandle<Result<(), LakeError>>) -> Result<(), LakeError> {

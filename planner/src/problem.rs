@@ -5,9 +5,9 @@ use crate::cost::{risk, CostModel, SkillContext};
 use crate::kin::{horizontal_pose, tool_pose, Arm};
 use nalgebra::Matrix4;
 use schema::cell::Cell;
-use schema::design::{Design, Manipulation, SupportPose};
+use schema::design::{AssemblyStep, Design, Manipulation, SupportPose};
 use schema::graph::{MetaSkill, SkillGraph};
-use schema::lego::{footprint, BrickType, Plate, BRICK_HEIGHT};
+use schema::lego::{footprint, BrickType, LegoLibrary, Plate, BRICK_HEIGHT};
 use schema::plan::{BrickSource, Target};
 use schema::vocab::{meta, skill};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -301,214 +301,20 @@ impl<'a> Problem<'a> {
                 }
             }
         }
+        let ctx = StepCtx {
+            graph,
+            design,
+            cost,
+            arms: &arms,
+            assemble: &assemble,
+            lib,
+            bricks: &bricks,
+            pick_q: &pick_q,
+            receive_deg: receive_deg.as_deref(),
+        };
         let mut steps = vec![];
         for s in &design.task.steps {
-            let bt = btype(s.brick_type)?;
-            let cells = footprint(bt, s.x, s.y, s.ori);
-            let target = Target { x: s.x, y: s.y, z: s.z, ori: s.ori };
-            let mut info = StepInfo {
-                index: s.index,
-                target,
-                brick_type: s.brick_type,
-                cells: cells.clone(),
-                label: bt.label(),
-                groundings: vec![],
-                infeasible: None,
-                note: None,
-            };
-            let label = bt.label();
-            // collision with the structure
-            if let Some((x, y)) = cells.iter().find(|(x, y)| occ.contains_key(&(*x, *y, s.z))) {
-                let by = occ[&(*x, *y, s.z)];
-                info.infeasible = Some(format!(
-                    "target cell ({x}, {y}, layer {}) is already occupied by {}",
-                    s.z,
-                    if by == 0 { "a fixed brick".to_string() } else { format!("step {by}") }
-                ));
-            }
-            // stability: connected through ≥ 1 stud below (or above, for place-up), or on the plate
-            let below: HashSet<(i64, i64)> =
-                cells.iter().copied().filter(|(x, y)| s.z == 1 || occ.contains_key(&(*x, *y, s.z - 1))).collect();
-            let above = cells.iter().filter(|(x, y)| occ.contains_key(&(*x, *y, s.z + 1))).count();
-            let place_up = s.manipulation == Manipulation::HandoverPlaceUp;
-            if info.infeasible.is_none() && below.is_empty() && (above == 0 || !place_up) {
-                info.infeasible =
-                    Some(format!("the {label} brick would float: no stud connects it to the plate or a placed brick"));
-            }
-            let mut support = s.support;
-            let mut by_planner = false;
-            if support.is_none()
-                && !place_up
-                && s.z > 1
-                && !below.contains(&(s.press.x, s.press.y))
-                && cells.contains(&(s.press.x, s.press.y))
-            {
-                support = Some(SupportPose { x: s.press.x, y: s.press.y, z: s.z - 1, ori: s.ori });
-                by_planner = true;
-                info.note = Some(format!(
-                    "step {}: the press point ({}, {}) overhangs with nothing below: the planner added a support at ({}, {}, layer {})",
-                    s.index,
-                    s.press.x,
-                    s.press.y,
-                    s.press.x,
-                    s.press.y,
-                    s.z - 1
-                ));
-            }
-            for (x, y) in &cells {
-                occ.insert((*x, *y, s.z), s.index);
-            }
-            if info.infeasible.is_some() {
-                steps.push(info);
-                continue;
-            }
-            let meta_name = if place_up {
-                meta::PICK_HANDOVER_AND_PLACE
-            } else if support.is_some() {
-                meta::PICK_AND_PLACE_WITH_SUPPORT
-            } else {
-                meta::PICK_AND_PLACE
-            };
-            let Some(meta) = graph.meta_skill(meta_name) else {
-                info.infeasible = Some(format!("the skill graph has no meta skill {meta_name}"));
-                steps.push(info);
-                continue;
-            };
-            if meta.roles.len() > arms.len() {
-                info.infeasible =
-                    Some(format!("{meta_name} needs {} robots, the cell has {}", meta.roles.len(), arms.len()));
-                steps.push(info);
-                continue;
-            }
-            // place poses per arm
-            let tpose = to_m(&assemble.brick_pose(bt, s.x, s.y, s.z, s.ori));
-            let tp = pos(&tpose);
-            let tyaw = yaw_of(&assemble, s.ori);
-            let place: Vec<Option<PoseSolution>> = (0..arms.len())
-                .map(|ai| {
-                    if place_up {
-                        let p = lifted(tp, -BRICK_HEIGHT);
-                        let qc = ik.solve(ai, p, tyaw, false);
-                        Some((ik.solve_near(ai, lifted(p, -APPROACH_M), tyaw, false, &qc)?, qc?, p))
-                    } else {
-                        let qc = ik.solve(ai, tp, tyaw, true);
-                        Some((ik.solve_near(ai, lifted(tp, APPROACH_M), tyaw, true, &qc)?, qc?, tp))
-                    }
-                })
-                .collect();
-            let support_q: Vec<Option<PoseSolution>> = (0..arms.len())
-                .map(|ai| {
-                    let sp = support?;
-                    let sb = lib.get(12).unwrap_or(bt);
-                    let p = pos(&to_m(&assemble.brick_pose(sb, sp.x, sp.y, sp.z.max(1), sp.ori.min(1))));
-                    let y = yaw_of(&assemble, sp.ori.min(1));
-                    let qc = ik.solve(ai, p, y, true);
-                    Some((ik.solve_near(ai, lifted(p, APPROACH_M), y, true, &qc)?, qc?, p))
-                })
-                .collect();
-            let mut reasons: BTreeMap<String, ()> = BTreeMap::new();
-            let candidates: Vec<&BrickOption> = bricks.iter().filter(|b| b.brick_type == s.brick_type).collect();
-            if candidates.is_empty() {
-                info.infeasible = Some(format!("no {label} brick (type {}) in storage or at a station", s.brick_type));
-                steps.push(info);
-                continue;
-            }
-            let assignments: Vec<Vec<usize>> = if meta.roles.len() == 1 {
-                (0..arms.len()).map(|a| vec![a]).collect()
-            } else {
-                let mut v = vec![];
-                for a in 0..arms.len() {
-                    for b in 0..arms.len() {
-                        if a != b {
-                            v.push(vec![a, b]);
-                        }
-                    }
-                }
-                v
-            };
-            for asg in &assignments {
-                let (primary, helper) = (asg[0], asg.get(1).copied());
-                let picker = if place_up { helper.unwrap_or(primary) } else { primary };
-                let Some(pl) = &place[primary] else {
-                    reasons.insert(format!("target unreachable for {}", arms[primary].name), ());
-                    continue;
-                };
-                let sup = match (support, helper) {
-                    (Some(_), Some(h)) => match &support_q[h] {
-                        Some(x) => Some(x.clone()),
-                        None => {
-                            reasons.insert(format!("support pose unreachable for {}", arms[h].name), ());
-                            continue;
-                        }
-                    },
-                    _ => None,
-                };
-                // handover goals
-                let handover = if place_up {
-                    let h = helper.expect("handover has two roles");
-                    let recv: Vec<f64> = match &receive_deg {
-                        Some(d) if d.len() >= arms[primary].dof() => {
-                            d.iter().take(arms[primary].dof()).map(|x| x.to_radians()).collect()
-                        }
-                        _ => arms[primary].home.clone(),
-                    };
-                    let t = arms[primary].fk(&recv);
-                    let z = nalgebra::Vector3::new(t[(0, 2)], t[(1, 2)], t[(2, 2)]);
-                    let gap = 0.01;
-                    let meet = [t[(0, 3)] + z[0] * gap, t[(1, 3)] + z[1] * gap, t[(2, 3)] + z[2] * gap];
-                    let heading = (-z[1]).atan2(-z[0]);
-                    let target = horizontal_pose(meet, heading);
-                    let a = &arms[h];
-                    match a.ik(&target, &a.seeds_toward(&target)) {
-                        Some(qg) if arms[primary].within_limits(&recv) => Some((recv, qg, meet)),
-                        _ => {
-                            reasons.insert(format!("handover pose unreachable for {}", arms[h].name), ());
-                            continue;
-                        }
-                    }
-                } else {
-                    None
-                };
-                let mut any_brick = false;
-                for b in &candidates {
-                    let Some((qa, qp)) = &pick_q[picker][b.id] else { continue };
-                    any_brick = true;
-                    let g = draft(
-                        &design.name,
-                        graph,
-                        meta,
-                        cost,
-                        &arms,
-                        asg,
-                        s.index,
-                        s.z,
-                        support.is_some(),
-                        b,
-                        (qa, qp, pos(&b.pose)),
-                        pl,
-                        sup.as_ref(),
-                        handover.as_ref(),
-                    );
-                    let mut g = g;
-                    g.support = support;
-                    g.support_by_planner = by_planner;
-                    info.groundings.push(g);
-                }
-                if !any_brick {
-                    reasons.insert(format!("no reachable {label} brick for {}", arms[picker].name), ());
-                }
-            }
-            if info.groundings.is_empty() {
-                let names: Vec<&str> = arms.iter().map(|a| a.name.as_str()).collect();
-                let all_unreachable = (0..arms.len()).all(|a| place[a].is_none());
-                info.infeasible = Some(if all_unreachable {
-                    format!("target unreachable for {}", names.join(" and "))
-                } else {
-                    reasons.keys().cloned().collect::<Vec<_>>().join("; ")
-                });
-            }
-            info.groundings.sort_by(|a, b| a.total_s().total_cmp(&b.total_s()));
-            steps.push(info);
+            steps.push(ctx.step(s, &mut occ, &mut ik)?);
         }
         let conflicts = (0..steps.len())
             .map(|j| {
@@ -524,12 +330,284 @@ impl<'a> Problem<'a> {
     }
 }
 
+/// Where a step's brick goes and what holds the structure: the poses per arm.
+struct StepPoses {
+    /// The brick is pressed up from below after a handover.
+    place_up: bool,
+    /// Where the other arm supports the structure, if it does.
+    support: Option<SupportPose>,
+    /// The support was added by the planner (an overhanging press point).
+    by_planner: bool,
+    /// Per arm: approach and contact IK of the placement, and its position.
+    place: Vec<Option<PoseSolution>>,
+    /// Per arm: approach and contact IK of the support, and its position.
+    support_q: Vec<Option<PoseSolution>>,
+}
+
+/// What the analysis of every step shares: the cell, the bricks and where each arm can pick them.
+struct StepCtx<'a, 'g> {
+    graph: &'g SkillGraph,
+    design: &'g Design,
+    cost: &'a dyn CostModel,
+    arms: &'a [Arm],
+    assemble: &'a Plate,
+    lib: &'a LegoLibrary,
+    bricks: &'a [BrickOption],
+    pick_q: &'a [Vec<Option<ApproachContact>>],
+    receive_deg: Option<&'a [f64]>,
+}
+
+impl StepCtx<'_, '_> {
+    /// One step: collision with the structure, stability, support, the poses per arm, and every
+    /// grounding per robot assignment and brick. `occ` gains the step's cells.
+    fn step(
+        &self,
+        s: &AssemblyStep,
+        occ: &mut HashMap<(i64, i64, i64), u32>,
+        ik: &mut IkCache,
+    ) -> Result<StepInfo, String> {
+        let (graph, design, cost, arms, assemble, lib, bricks, pick_q) =
+            (self.graph, self.design, self.cost, self.arms, self.assemble, self.lib, self.bricks, self.pick_q);
+        let receive_deg = self.receive_deg;
+        let btype = |t: u32| -> Result<&BrickType, String> {
+            lib.get(t).ok_or_else(|| format!("brick type {t} is not in the library"))
+        };
+        let bt = btype(s.brick_type)?;
+        let cells = footprint(bt, s.x, s.y, s.ori);
+        let target = Target { x: s.x, y: s.y, z: s.z, ori: s.ori };
+        let mut info = StepInfo {
+            index: s.index,
+            target,
+            brick_type: s.brick_type,
+            cells: cells.clone(),
+            label: bt.label(),
+            groundings: vec![],
+            infeasible: None,
+            note: None,
+        };
+        let label = bt.label();
+        // collision with the structure
+        if let Some((x, y)) = cells.iter().find(|(x, y)| occ.contains_key(&(*x, *y, s.z))) {
+            let by = occ[&(*x, *y, s.z)];
+            info.infeasible = Some(format!(
+                "target cell ({x}, {y}, layer {}) is already occupied by {}",
+                s.z,
+                if by == 0 { "a fixed brick".to_string() } else { format!("step {by}") }
+            ));
+        }
+        // stability: connected through ≥ 1 stud below (or above, for place-up), or on the plate
+        let below: HashSet<(i64, i64)> =
+            cells.iter().copied().filter(|(x, y)| s.z == 1 || occ.contains_key(&(*x, *y, s.z - 1))).collect();
+        let above = cells.iter().filter(|(x, y)| occ.contains_key(&(*x, *y, s.z + 1))).count();
+        let place_up = s.manipulation == Manipulation::HandoverPlaceUp;
+        if info.infeasible.is_none() && below.is_empty() && (above == 0 || !place_up) {
+            info.infeasible =
+                Some(format!("the {label} brick would float: no stud connects it to the plate or a placed brick"));
+        }
+        let mut support = s.support;
+        let mut by_planner = false;
+        if support.is_none()
+            && !place_up
+            && s.z > 1
+            && !below.contains(&(s.press.x, s.press.y))
+            && cells.contains(&(s.press.x, s.press.y))
+        {
+            support = Some(SupportPose { x: s.press.x, y: s.press.y, z: s.z - 1, ori: s.ori });
+            by_planner = true;
+            info.note = Some(format!(
+                "step {}: the press point ({}, {}) overhangs with nothing below: the planner added a support at ({}, {}, layer {})",
+                s.index,
+                s.press.x,
+                s.press.y,
+                s.press.x,
+                s.press.y,
+                s.z - 1
+            ));
+        }
+        for (x, y) in &cells {
+            occ.insert((*x, *y, s.z), s.index);
+        }
+        if info.infeasible.is_some() {
+            return Ok(info);
+        }
+        let meta_name = if place_up {
+            meta::PICK_HANDOVER_AND_PLACE
+        } else if support.is_some() {
+            meta::PICK_AND_PLACE_WITH_SUPPORT
+        } else {
+            meta::PICK_AND_PLACE
+        };
+        let Some(meta) = graph.meta_skill(meta_name) else {
+            info.infeasible = Some(format!("the skill graph has no meta skill {meta_name}"));
+            return Ok(info);
+        };
+        if meta.roles.len() > arms.len() {
+            info.infeasible =
+                Some(format!("{meta_name} needs {} robots, the cell has {}", meta.roles.len(), arms.len()));
+            return Ok(info);
+        }
+        // place poses per arm
+        let tpose = to_m(&assemble.brick_pose(bt, s.x, s.y, s.z, s.ori));
+        let tp = pos(&tpose);
+        let tyaw = yaw_of(&assemble, s.ori);
+        let place: Vec<Option<PoseSolution>> = (0..arms.len())
+            .map(|ai| {
+                if place_up {
+                    let p = lifted(tp, -BRICK_HEIGHT);
+                    let qc = ik.solve(ai, p, tyaw, false);
+                    Some((ik.solve_near(ai, lifted(p, -APPROACH_M), tyaw, false, &qc)?, qc?, p))
+                } else {
+                    let qc = ik.solve(ai, tp, tyaw, true);
+                    Some((ik.solve_near(ai, lifted(tp, APPROACH_M), tyaw, true, &qc)?, qc?, tp))
+                }
+            })
+            .collect();
+        let support_q: Vec<Option<PoseSolution>> = (0..arms.len())
+            .map(|ai| {
+                let sp = support?;
+                let sb = lib.get(12).unwrap_or(bt);
+                let p = pos(&to_m(&assemble.brick_pose(sb, sp.x, sp.y, sp.z.max(1), sp.ori.min(1))));
+                let y = yaw_of(&assemble, sp.ori.min(1));
+                let qc = ik.solve(ai, p, y, true);
+                Some((ik.solve_near(ai, lifted(p, APPROACH_M), y, true, &qc)?, qc?, p))
+            })
+            .collect();
+        let mut reasons: BTreeMap<String, ()> = BTreeMap::new();
+        let candidates: Vec<&BrickOption> = bricks.iter().filter(|b| b.brick_type == s.brick_type).collect();
+        if candidates.is_empty() {
+            info.infeasible = Some(format!("no {label} brick (type {}) in storage or at a station", s.brick_type));
+            return Ok(info);
+        }
+        let assignments: Vec<Vec<usize>> = if meta.roles.len() == 1 {
+            (0..arms.len()).map(|a| vec![a]).collect()
+        } else {
+            let mut v = vec![];
+            for a in 0..arms.len() {
+                for b in 0..arms.len() {
+                    if a != b {
+                        v.push(vec![a, b]);
+                    }
+                }
+            }
+            v
+        };
+        let poses = StepPoses { place_up, support, by_planner, place, support_q };
+        for asg in &assignments {
+            match self.ground(s, meta, asg, &poses, &candidates, &label) {
+                Ok(g) => info.groundings.extend(g),
+                Err(why) => {
+                    reasons.insert(why, ());
+                }
+            }
+        }
+        let place = poses.place;
+        if info.groundings.is_empty() {
+            let names: Vec<&str> = arms.iter().map(|a| a.name.as_str()).collect();
+            let all_unreachable = (0..arms.len()).all(|a| place[a].is_none());
+            info.infeasible = Some(if all_unreachable {
+                format!("target unreachable for {}", names.join(" and "))
+            } else {
+                reasons.keys().cloned().collect::<Vec<_>>().join("; ")
+            });
+        }
+        info.groundings.sort_by(|a, b| a.total_s().total_cmp(&b.total_s()));
+        Ok(info)
+    }
+
+    /// The groundings of step `s` with robot assignment `asg`, one per brick the picker reaches,
+    /// or why there are none.
+    fn ground(
+        &self,
+        s: &AssemblyStep,
+        meta: &MetaSkill,
+        asg: &[usize],
+        poses: &StepPoses,
+        candidates: &[&BrickOption],
+        label: &str,
+    ) -> Result<Vec<Grounding>, String> {
+        let (graph, design, cost, arms, pick_q, receive_deg) =
+            (self.graph, self.design, self.cost, self.arms, self.pick_q, self.receive_deg);
+        let StepPoses { place_up, support, by_planner, place, support_q } = poses;
+        let (place_up, support, by_planner) = (*place_up, *support, *by_planner);
+        let (primary, helper) = (asg[0], asg.get(1).copied());
+        let picker = if place_up { helper.unwrap_or(primary) } else { primary };
+        let Some(pl) = &place[primary] else {
+            return Err(format!("target unreachable for {}", arms[primary].name));
+        };
+        let sup = match (support, helper) {
+            (Some(_), Some(h)) => match &support_q[h] {
+                Some(x) => Some(x.clone()),
+                None => {
+                    return Err(format!("support pose unreachable for {}", arms[h].name));
+                }
+            },
+            _ => None,
+        };
+        // handover goals
+        let handover = if place_up {
+            let h = helper.expect("handover has two roles");
+            let recv: Vec<f64> = match &receive_deg {
+                Some(d) if d.len() >= arms[primary].dof() => {
+                    d.iter().take(arms[primary].dof()).map(|x| x.to_radians()).collect()
+                }
+                _ => arms[primary].home.clone(),
+            };
+            let t = arms[primary].fk(&recv);
+            let z = nalgebra::Vector3::new(t[(0, 2)], t[(1, 2)], t[(2, 2)]);
+            let gap = 0.01;
+            let meet = [t[(0, 3)] + z[0] * gap, t[(1, 3)] + z[1] * gap, t[(2, 3)] + z[2] * gap];
+            let heading = (-z[1]).atan2(-z[0]);
+            let target = horizontal_pose(meet, heading);
+            let a = &arms[h];
+            match a.ik(&target, &a.seeds_toward(&target)) {
+                Some(qg) if arms[primary].within_limits(&recv) => Some((recv, qg, meet)),
+                _ => {
+                    return Err(format!("handover pose unreachable for {}", arms[h].name));
+                }
+            }
+        } else {
+            None
+        };
+        let mut any_brick = false;
+        let mut groundings = vec![];
+        for b in &candidates {
+            let Some((qa, qp)) = &pick_q[picker][b.id] else { continue };
+            any_brick = true;
+            let g = draft(
+                &design.name,
+                graph,
+                meta,
+                cost,
+                arms,
+                asg,
+                s.index,
+                s.z,
+                support.is_some(),
+                b,
+                (qa, qp, pos(&b.pose)),
+                pl,
+                sup.as_ref(),
+                handover.as_ref(),
+            );
+            let mut g = g;
+            g.support = support;
+            g.support_by_planner = by_planner;
+            groundings.push(g);
+        }
+        if !any_brick {
+            return Err(format!("no reachable {label} brick for {}", arms[picker].name));
+        }
+        Ok(groundings)
+    }
+}
+
 fn to_m(t: &schema::lego::Transform) -> Matrix4<f64> {
     crate::kin::to_matrix(t)
 }
 
-/// Drafts the actions of one grounding by walking the meta skill's steps.
-#[allow(clippy::too_many_arguments)]
+/// Drafts the actions of one grounding by walking the meta skill's steps. One walk: each step's
+/// goal depends on the steps before it (the last contact) and after it (the next own skill).
+#[allow(clippy::too_many_arguments, clippy::too_many_lines)]
 fn draft(
     design: &str,
     graph: &SkillGraph,

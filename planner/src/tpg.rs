@@ -280,7 +280,7 @@ pub fn critical_path(tpg: &Tpg) -> Vec<usize> {
         return vec![];
     }
     let finish = |v: usize| tpg.start_s[v] + tpg.nodes[v].duration_s;
-    let mut v = (0..n).max_by(|&a, &b| finish(a).total_cmp(&finish(b))).unwrap();
+    let mut v = (0..n).max_by(|&a, &b| finish(a).total_cmp(&finish(b))).expect("n > 0");
     let mut path = vec![v];
     loop {
         let pred =

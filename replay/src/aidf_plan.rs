@@ -27,6 +27,9 @@ fn contact_duration(skill: &str) -> f64 {
 }
 
 /// Converts an AIDF skill plan into (design, plan). Errors name the action and field.
+///
+/// One pass over the AIDF plan's entries in file order, each problem reported with its index.
+#[allow(clippy::too_many_lines)]
 pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Plan), String> {
     let actions = v
         .get("actions")

@@ -341,6 +341,10 @@ pub fn simulate<W: Write + Seek>(
 
 /// Simulates `plan` with `advisor` choosing transit algorithms and correcting calibration.
 /// Deterministic in (world, plan, spec, advisor state).
+///
+/// Not yet split (issue 42): its outcome, schedule and emission passes share the run's state in
+/// some forty locals, and splitting them needs that state as a type of its own first.
+#[allow(clippy::too_many_lines)]
 pub fn simulate_with<W: Write + Seek>(
     w: W,
     graph: &SkillGraph,
@@ -402,7 +406,7 @@ pub fn simulate_with<W: Write + Seek>(
             // a structure check closes the step after this action
             let closed = step.actions[i + 1..].iter().any(|&n| plan.actions[n].skill == STRUCTURE_CHECK);
             let skill = graph.skill(&act.skill);
-            let ri = robot_index(&act.robot).unwrap();
+            let ri = robot_index(&act.robot).expect("every action's robot was checked against the graph");
             let me = act.robot.clone();
             let peer = peer_of(&me);
             let bind_brick = |c: &schema::condition::Condition, brick: &str| {
@@ -672,7 +676,7 @@ pub fn simulate_with<W: Write + Seek>(
             }
         }
         Mode::Tpg => {
-            let tpg = plan.tpg.as_ref().unwrap();
+            let tpg = plan.tpg.as_ref().expect("a TPG run was checked to have a TPG");
             // an alarm's intervention halts the whole cell: scheduled without it, then every node
             // not yet started when the alarm is raised moves back by the pause
             let pause = |k: usize| if attempts[k].alarm.is_some() { world.detection.repair_s } else { 0.0 };
@@ -809,7 +813,7 @@ pub fn simulate_with<W: Write + Seek>(
     // per-robot attempt intervals for signal generation
     let mut lanes: Vec<Vec<usize>> = vec![vec![]; robots.len()];
     for (k, a) in attempts.iter().enumerate() {
-        lanes[robot_index(&plan.actions[a.action].robot).unwrap()].push(k);
+        lanes[robot_index(&plan.actions[a.action].robot).expect("every action's robot was checked")].push(k);
     }
     for l in lanes.iter_mut() {
         l.sort_by(|&x, &y| attempts[x].start_s.total_cmp(&attempts[y].start_s));

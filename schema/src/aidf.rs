@@ -331,6 +331,10 @@ pub struct AidfImport {
 /// Imports `skillgraph.json` and everything it references. `design` swaps in
 /// `assembly_tasks/NAME.json` + `env_setup/env_setup_NAME.json` from the same tree.
 /// `vocabulary` supplies verbs, conditions and policies for known skill names.
+///
+/// One pass over an AIDF tree's files in the order they depend on each other (skill graph, cell,
+/// robots, design), each problem reported where it is found: long, but read top to bottom.
+#[allow(clippy::too_many_lines)]
 pub fn import(
     skillgraph: &Path,
     tree: &AidfTree,
@@ -599,7 +603,10 @@ pub fn import(
         if let Some(cal) = env.obj("calibration", true, diags) {
             if let Some(w) = cal.string("world", false, diags) {
                 let p = tree.resolve(&w);
-                match std::fs::read_to_string(&p).map_err(|e| e.to_string()).and_then(|t| parse_transform(&t)) {
+                match std::fs::read_to_string(&p)
+                    .map_err(|e| e.to_string())
+                    .and_then(|t| parse_transform(&t).map_err(|e| e.to_string()))
+                {
                     Ok(t) => cell.world_base = t,
                     Err(e) => diags.error(&display(&p), "", "", e),
                 }
@@ -644,19 +651,19 @@ pub fn import(
                     if k == "robot_base" {
                         match parse_transform(&text) {
                             Ok(t) => model.base = t,
-                            Err(e) => diags.error(&display(&p), "", "", e),
+                            Err(e) => diags.error(&display(&p), "", "", e.to_string()),
                         }
                     } else if k == "DH" {
                         match parse_dh(&text) {
                             Ok(t) => model.dh = t,
-                            Err(e) => diags.error(&display(&p), "", "", e),
+                            Err(e) => diags.error(&display(&p), "", "", e.to_string()),
                         }
                     } else if let Some(tool) = k.strip_prefix("DH_") {
                         match parse_dh(&text) {
                             Ok(t) => {
                                 model.tools.insert(tool.to_string(), t);
                             }
-                            Err(e) => diags.error(&display(&p), "", "", e),
+                            Err(e) => diags.error(&display(&p), "", "", e.to_string()),
                         }
                     }
                 }

@@ -69,7 +69,37 @@ impl Cell {
 }
 
 /// Parses whitespace-separated numbers line by line; errors name the 1-based line and token.
-pub fn parse_number_rows(text: &str) -> Result<Vec<Vec<f64>>, String> {
+/// Why a DH table or transform file was not accepted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NumbersError {
+    /// A token is not a number.
+    #[error("line {line}: {token:?} is not a number")]
+    NotANumber {
+        /// 1-based line.
+        line: usize,
+        /// The token.
+        token: String,
+    },
+    /// A DH table without rows.
+    #[error("no DH rows")]
+    NoRows,
+    /// A DH row without exactly four columns.
+    #[error("row {row}: expected 4 columns (theta d a alpha), got {got}")]
+    DhColumns {
+        /// 1-based row.
+        row: usize,
+        /// Columns found.
+        got: usize,
+    },
+    /// A transform that is not 4 × 4.
+    #[error("expected 4 rows of 4 numbers, got {0} row(s)")]
+    TransformShape(usize),
+    /// A transform whose last row is not 0 0 0 1.
+    #[error("last row must be 0 0 0 1")]
+    TransformLastRow,
+}
+
+pub fn parse_number_rows(text: &str) -> Result<Vec<Vec<f64>>, NumbersError> {
     let mut rows = vec![];
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -78,7 +108,7 @@ pub fn parse_number_rows(text: &str) -> Result<Vec<Vec<f64>>, String> {
         }
         let mut row = vec![];
         for tok in line.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty()) {
-            row.push(tok.parse::<f64>().map_err(|_| format!("line {}: {tok:?} is not a number", i + 1))?);
+            row.push(tok.parse::<f64>().map_err(|_| NumbersError::NotANumber { line: i + 1, token: tok.to_string() })?);
         }
         rows.push(row);
     }
@@ -86,16 +116,16 @@ pub fn parse_number_rows(text: &str) -> Result<Vec<Vec<f64>>, String> {
 }
 
 /// Parses a DH file (one row per joint: θ offset, d, a, α).
-pub fn parse_dh(text: &str) -> Result<Vec<DhRow>, String> {
+pub fn parse_dh(text: &str) -> Result<Vec<DhRow>, NumbersError> {
     let rows = parse_number_rows(text)?;
     if rows.is_empty() {
-        return Err("no DH rows".into());
+        return Err(NumbersError::NoRows);
     }
     rows.iter()
         .enumerate()
         .map(|(i, r)| {
             if r.len() != 4 {
-                Err(format!("row {}: expected 4 columns (theta d a alpha), got {}", i + 1, r.len()))
+                Err(NumbersError::DhColumns { row: i + 1, got: r.len() })
             } else {
                 Ok(DhRow { theta: r[0], d: r[1], a: r[2], alpha: r[3] })
             }
@@ -104,17 +134,17 @@ pub fn parse_dh(text: &str) -> Result<Vec<DhRow>, String> {
 }
 
 /// Parses a 4×4 transform file (four rows of four numbers).
-pub fn parse_transform(text: &str) -> Result<Transform, String> {
+pub fn parse_transform(text: &str) -> Result<Transform, NumbersError> {
     let rows = parse_number_rows(text)?;
     if rows.len() != 4 || rows.iter().any(|r| r.len() != 4) {
-        return Err(format!("expected 4 rows of 4 numbers, got {} row(s)", rows.len()));
+        return Err(NumbersError::TransformShape(rows.len()));
     }
     let mut t = [[0.0; 4]; 4];
     for (i, r) in rows.iter().enumerate() {
         t[i].copy_from_slice(r);
     }
     if (t[3][0], t[3][1], t[3][2], t[3][3]) != (0.0, 0.0, 0.0, 1.0) {
-        return Err("last row must be 0 0 0 1".into());
+        return Err(NumbersError::TransformLastRow);
     }
     Ok(t)
 }

@@ -121,7 +121,7 @@ impl fmt::Display for LoadError {
 pub fn key_segment(parent: &str, key: &str) -> String {
     let bare = !key.is_empty()
         && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-        && !key.chars().next().unwrap().is_ascii_digit();
+        && !key.chars().next().is_some_and(|c| c.is_ascii_digit());
     let seg = if bare { key.to_string() } else { format!("{key:?}") };
     if parent.is_empty() {
         seg

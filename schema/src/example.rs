@@ -76,6 +76,9 @@ impl Rng {
 const JOINTS: [&str; 6] = ["s", "l", "u", "r", "b", "t"];
 
 /// Writes an example run of `design` on `graph` to `w`.
+///
+/// A scripted run written top to bottom, message by message, as a real executor would log it.
+#[allow(clippy::too_many_lines)]
 pub fn write_example<W: Write + Seek>(
     w: W,
     graph: &SkillGraph,

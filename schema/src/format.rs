@@ -332,7 +332,12 @@ pub fn parse_design(file: &str, text: &str, library: &LegoLibrary, diags: &mut D
     let root = Obj::new(file, String::new(), &value, diags)?;
     let fmt = root.string("format", true, diags);
     if fmt.as_deref().is_some_and(|f| f != DESIGN_FORMAT) {
-        diags.error(file, "format", short(root.get("format").unwrap()), format!("expected {DESIGN_FORMAT:?}"));
+        diags.error(
+            file,
+            "format",
+            short(root.get("format").expect("format was read")),
+            format!("expected {DESIGN_FORMAT:?}"),
+        );
     }
     if let Some(v) = root.int("version", None, diags) {
         if v as u64 != FORMAT_VERSION {

@@ -508,16 +508,21 @@ impl From<LogLevel> for u8 {
     }
 }
 
+/// A log level outside 1–5.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("log level {0} is not 1–5")]
+pub struct UnknownLogLevel(pub u8);
+
 impl TryFrom<u8> for LogLevel {
-    type Error = String;
-    fn try_from(v: u8) -> Result<Self, String> {
+    type Error = UnknownLogLevel;
+    fn try_from(v: u8) -> Result<Self, UnknownLogLevel> {
         Ok(match v {
             1 => LogLevel::Debug,
             2 => LogLevel::Info,
             3 => LogLevel::Warning,
             4 => LogLevel::Error,
             5 => LogLevel::Fatal,
-            other => return Err(format!("log level {other} is not 1–5")),
+            other => return Err(UnknownLogLevel(other)),
         })
     }
 }
@@ -577,7 +582,7 @@ fn info_props() -> Map<String, Value> {
         "predicted_p_fail": {"type": ["number", "null"], "minimum": 0, "maximum": 1},
         "context": {"type": "object"}
     });
-    v.as_object().unwrap().clone()
+    v.as_object().expect("an object literal").clone()
 }
 
 const INFO_REQUIRED: &[&str] = &[
@@ -692,7 +697,7 @@ pub fn json_schema(kind: ChannelKind) -> Value {
             "required": ["timestamp", "level", "message", "name", "file", "line"]
         }),
     };
-    let o = schema.as_object_mut().unwrap();
+    let o = schema.as_object_mut().expect("an object literal");
     let mut out = Map::new();
     out.insert("$schema".into(), json!("https://json-schema.org/draft/2020-12/schema"));
     out.insert("title".into(), json!(def.schema_name));

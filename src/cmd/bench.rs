@@ -160,7 +160,7 @@ fn bench_plan(a: BenchPlanArgs) -> anyhow::Result<ExitCode> {
     for n in load::bundled_design_names() {
         let l = load::load(&InputSpec { design: Some(n.into()), ..Default::default() })
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        cases.push((format!("bundled/{n}"), l.graph, l.cell, l.design.unwrap()));
+        cases.push((format!("bundled/{n}"), l.graph, l.cell, l.design.expect("a design was asked for")));
     }
     let block = planner::bench::synthetic_block(258, &bundled.cell.library);
     cases.push(("synthetic/block258".into(), bundled.graph.clone(), bundled.cell.clone(), block));
@@ -174,7 +174,7 @@ fn bench_plan(a: BenchPlanArgs) -> anyhow::Result<ExitCode> {
         names.sort();
         for n in names {
             match load::load(&InputSpec { aidf_root: Some(root.clone()), graph: None, design: Some(n.clone()) }) {
-                Ok(l) => cases.push((format!("aidf/{n}"), l.graph, l.cell, l.design.unwrap())),
+                Ok(l) => cases.push((format!("aidf/{n}"), l.graph, l.cell, l.design.expect("a design was asked for"))),
                 Err(e) => eprintln!("skipping aidf/{n}: {}", e.to_string().lines().nth(1).unwrap_or("").trim()),
             }
         }
@@ -194,9 +194,9 @@ fn bench_plan(a: BenchPlanArgs) -> anyhow::Result<ExitCode> {
             last = Some(r);
         }
         let median_ms = median(&mut times);
-        match last.unwrap() {
+        match last.expect("at least one repetition") {
             Ok((p, s)) => {
-                let t = p.tpg.as_ref().unwrap();
+                let t = p.tpg.as_ref().expect("plans carry their TPG");
                 println!(
                     "{name:<24} {:>6} {:>10.2} {:>10.2} {:>10.2} {:>8} {:>7.2}",
                     d.task.steps.len(),
@@ -298,7 +298,7 @@ fn bench_logs(dir: &std::path::Path, size: u64) -> anyhow::Result<Vec<PathBuf>> 
         indicatif::ProgressStyle::with_template(
             "generating logs [{bar:30}] {bytes}/{total_bytes} {msg} {elapsed_precise}",
         )
-        .unwrap()
+        .expect("a valid progress template")
         .progress_chars("=> "),
     );
     let (mut bytes, mut files, mut seed) = (0u64, vec![], 0u64);
@@ -333,7 +333,7 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
             indicatif::ProgressStyle::with_template(&format!(
                 "{what} [{{bar:30}}] {{bytes}}/{{total_bytes}} {{elapsed_precise}}"
             ))
-            .unwrap()
+            .expect("a valid progress template")
             .progress_chars("=> "),
         );
         b
@@ -484,7 +484,7 @@ fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow:
         indicatif::ProgressStyle::with_template(
             "building the bench lake [{bar:30}] {pos}/{len} invocations {elapsed_precise}",
         )
-        .unwrap()
+        .expect("a valid progress template")
         .progress_chars("=> "),
     );
     let got = rt.block_on(query::bench::replicate(&l, a.invocations, a.signal_rows, &|n| {
@@ -567,7 +567,9 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
     let repeat = a.repeat.max(1);
     let bar = indicatif::ProgressBar::new((repeat * jobs.len()) as u64);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("timing [{bar:30}] {pos}/{len} {msg}").unwrap().progress_chars("=> "),
+        indicatif::ProgressStyle::with_template("timing [{bar:30}] {pos}/{len} {msg}")
+            .expect("a valid progress template")
+            .progress_chars("=> "),
     );
     // the name column fits the longest job name (a `--sql` file may be named anything)
     let w = jobs.iter().map(|(n, _)| n.chars().count()).max().unwrap_or(0).max(14);
@@ -698,7 +700,7 @@ fn simulate_bundled_runs(logs: &std::path::Path, n: usize) -> anyhow::Result<Vec
     let bar = indicatif::ProgressBar::new(n as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("simulating runs [{bar:30}] {pos}/{len} {elapsed_precise}")
-            .unwrap()
+            .expect("a valid progress template")
             .progress_chars("=> "),
     );
     let mut files = vec![];

@@ -85,8 +85,7 @@ pub fn run(a: IngestArgs) -> anyhow::Result<ExitCode> {
     }
     let bar = ProgressBar::new(0);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} ingesting [{bar:30}] {bytes}/{total_bytes} {msg} {elapsed_precise}")
-            .unwrap()
+        ProgressStyle::with_template("{spinner} ingesting [{bar:30}] {bytes}/{total_bytes} {msg} {elapsed_precise}")?
             .progress_chars("=> "),
     );
     let d = IngestOptions::default();

@@ -125,10 +125,10 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
         "{:>4}  {:<34} {:<8} {:>9} {:>10} {:>9}  reason",
         "run", "run id", "outcome", "survival", "makespan s", "failures"
     );
-    for r in &ok {
+    for (i, r) in ok.iter().enumerate() {
         println!(
             "{:>4}  {:<34} {:<8} {:>4} / {:<3} {:>10.1} {:>9}  {}",
-            ok.iter().position(|x| x.run_id == r.run_id).unwrap(),
+            i,
             r.run_id,
             r.outcome.as_str(),
             r.survival_length,
