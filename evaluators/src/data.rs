@@ -1,6 +1,9 @@
 //! The training data, read from the lake through `query`'s training queries only.
 
-use query::{string_rows, training, AsOf, SessionOptions};
+use query::arrow::array::{Array, ArrayRef, AsArray, RecordBatch};
+use query::arrow::compute::{cast_with_options, concat_batches, CastOptions};
+use query::arrow::datatypes::{DataType, Float64Type, Int64Type, Schema};
+use query::{training, AsOf, SessionOptions};
 use schema::log::context as key;
 use serde_json::Value;
 
@@ -130,6 +133,14 @@ pub enum DataError {
         /// The error.
         source: query::ArrowError,
     },
+    /// A training query did not return a column the evaluators read.
+    #[error("training query {query}: no column {column}")]
+    Column {
+        /// Query name.
+        query: &'static str,
+        /// Column.
+        column: &'static str,
+    },
     /// A value did not parse.
     #[error("training query {query}: row {row}: column {column} = {value:?}: {message}")]
     Value {
@@ -146,69 +157,67 @@ pub enum DataError {
     },
 }
 
-struct Row<'a> {
+/// A training query's result, its columns read by name and type. The SQL file is the one
+/// definition of what a query returns: a column it does not return is an error naming it.
+struct Columns {
     query: &'static str,
-    i: usize,
-    cells: &'a [Option<String>],
-    names: &'static [&'static str],
+    batch: RecordBatch,
 }
 
-impl Row<'_> {
-    fn get(&self, col: &'static str) -> Option<&str> {
-        let k = self.names.iter().position(|n| *n == col).expect("known column");
-        self.cells.get(k).and_then(|c| c.as_deref())
+impl Columns {
+    /// Runs training query `query`.
+    async fn read(ctx: &query::Session, query: &'static str) -> Result<Columns, DataError> {
+        let batches = training(ctx, query).await?;
+        let batch = match batches.first() {
+            Some(first) => {
+                concat_batches(&first.schema(), &batches).map_err(|source| DataError::Results { query, source })?
+            }
+            None => RecordBatch::new_empty(std::sync::Arc::new(Schema::empty())),
+        };
+        Ok(Columns { query, batch })
     }
-    fn err(&self, column: &'static str, value: &str, message: &str) -> DataError {
-        DataError::Value { query: self.query, row: self.i, column, value: value.into(), message: message.into() }
+
+    fn rows(&self) -> usize {
+        self.batch.num_rows()
     }
-    fn s(&self, col: &'static str) -> String {
-        self.get(col).unwrap_or_default().to_string()
-    }
-    fn i64(&self, col: &'static str) -> Result<i64, DataError> {
-        match self.get(col) {
-            None => Ok(0),
-            Some(v) => v.parse().map_err(|_| self.err(col, v, "not an integer")),
+
+    /// Column `name` cast to `to`; a value that does not convert is an error, not a null.
+    fn column(&self, name: &'static str, to: &DataType) -> Result<ArrayRef, DataError> {
+        if self.batch.num_columns() == 0 {
+            return Ok(query::arrow::array::new_empty_array(to));
         }
+        let c = self.batch.column_by_name(name).ok_or(DataError::Column { query: self.query, column: name })?;
+        let opts = CastOptions { safe: false, ..Default::default() };
+        cast_with_options(c, to, &opts).map_err(|e| DataError::Value {
+            query: self.query,
+            row: 0,
+            column: name,
+            value: c.data_type().to_string(),
+            message: e.to_string(),
+        })
     }
-    fn f64(&self, col: &'static str) -> Result<Option<f64>, DataError> {
-        match self.get(col) {
-            None => Ok(None),
-            Some(v) => v.parse().map(Some).map_err(|_| self.err(col, v, "not a number")),
-        }
+
+    fn strs(&self, name: &'static str) -> Result<Vec<Option<String>>, DataError> {
+        let a = self.column(name, &DataType::Utf8)?;
+        let a = a.as_string::<i32>();
+        Ok((0..a.len()).map(|i| a.is_valid(i).then(|| a.value(i).to_string())).collect())
     }
-    fn bool(&self, col: &'static str) -> bool {
-        self.get(col) == Some("true")
+
+    fn i64s(&self, name: &'static str) -> Result<Vec<Option<i64>>, DataError> {
+        let a = self.column(name, &DataType::Int64)?;
+        Ok(a.as_primitive::<Int64Type>().iter().collect())
+    }
+
+    fn f64s(&self, name: &'static str) -> Result<Vec<Option<f64>>, DataError> {
+        let a = self.column(name, &DataType::Float64)?;
+        Ok(a.as_primitive::<Float64Type>().iter().collect())
+    }
+
+    fn bools(&self, name: &'static str) -> Result<Vec<Option<bool>>, DataError> {
+        let a = self.column(name, &DataType::Boolean)?;
+        Ok(a.as_boolean().iter().collect())
     }
 }
-
-const INV_COLS: &[&str] = &[
-    "run_id",
-    "run_start_ns",
-    "design",
-    "invocation_id",
-    "start_ns",
-    "end_ns",
-    "step_index",
-    "skill",
-    "meta_skill",
-    "robot",
-    "brick",
-    "policy",
-    "outcome",
-    "failure_mode",
-    "detected",
-    "duration_s",
-    "predicted_p_fail",
-    "layer",
-    "supported",
-    "brick_uses",
-    "attempt",
-    "cluttered",
-    "context",
-    "alarm",
-];
-const OFF_COLS: &[&str] = &["run_id", "run_start_ns", "robot", "log_ns", "offset_x", "offset_y"];
-const RUN_COLS: &[&str] = &["run_id", "start_ns", "design", "outcome", "survival_length", "steps_total", "reason"];
 
 fn residual(ctx: &Value) -> Option<f64> {
     let v = |k: &str, i: usize| ctx.get(k).and_then(|a| a.get(i)).and_then(Value::as_f64);
@@ -217,82 +226,112 @@ fn residual(ctx: &Value) -> Option<f64> {
     Some(((x - cx).powi(2) + (y - cy).powi(2)).sqrt())
 }
 
-/// The rows of training query `name`, every value as a string.
-async fn rows(ctx: &query::Session, name: &'static str) -> Result<Vec<Vec<Option<String>>>, DataError> {
-    string_rows(&training(ctx, name).await?).map_err(|e| DataError::Results { query: name, source: e })
-}
-
 /// Reads the training data of the lake at `location` (as of `as_of`).
 pub async fn load(location: &str, as_of: AsOf) -> Result<TrainingData, DataError> {
     let ctx = query::open(location, &SessionOptions { as_of, ..Default::default() }).await?;
     let mut out = TrainingData { lake_version: query::lake_version(location).await?, ..Default::default() };
-    for (i, cells) in rows(&ctx, "invocations").await?.iter().enumerate() {
-        let r = Row { query: "invocations", i, cells, names: INV_COLS };
-        let ctx_json: Value = serde_json::from_str(r.get("context").unwrap_or("{}"))
-            .map_err(|e| r.err("context", r.get("context").unwrap_or(""), &e.to_string()))?;
+    out.invocations = invocations(&Columns::read(&ctx, "invocations").await?)?;
+    out.offsets = offsets(&Columns::read(&ctx, "offsets").await?)?;
+    let c = Columns::read(&ctx, "runs").await?;
+    let (run, start, design) = (c.strs("run_id")?, c.i64s("start_ns")?, c.strs("design")?);
+    let (outcome, reason) = (c.strs("outcome")?, c.strs("reason")?);
+    for i in 0..c.rows() {
+        out.runs.push(RunRow {
+            run_id: run[i].clone().unwrap_or_default(),
+            start_ns: start[i].unwrap_or(0),
+            design: design[i].clone().unwrap_or_default(),
+            outcome: outcome[i].clone(),
+            reason: reason[i].clone(),
+        });
+    }
+    // the watermark's one column, whatever its name, as text
+    let c = Columns::read(&ctx, "watermark").await?;
+    let mut h = schema::sha256::Sha256::new();
+    if c.batch.num_columns() > 0 {
+        let col = query::arrow::compute::cast(c.batch.column(0), &DataType::Utf8)
+            .map_err(|source| DataError::Results { query: c.query, source })?;
+        let col = col.as_string::<i32>();
+        for i in 0..col.len() {
+            h.update(if col.is_valid(i) { col.value(i) } else { "" }.as_bytes());
+            h.update(b"\n");
+        }
+    }
+    out.fingerprint = h.finish_hex();
+    Ok(out)
+}
+
+/// The `offsets` training rows (tool-offset estimates, m → mm).
+fn offsets(c: &Columns) -> Result<Vec<OffsetObs>, DataError> {
+    let (run, start, robot, log_ns) = (c.strs("run_id")?, c.i64s("run_start_ns")?, c.strs("robot")?, c.i64s("log_ns")?);
+    let (x, y) = (c.f64s("offset_x")?, c.f64s("offset_y")?);
+    Ok((0..c.rows())
+        .map(|i| OffsetObs {
+            run_id: run[i].clone().unwrap_or_default(),
+            run_start_ns: start[i].unwrap_or(0),
+            robot: robot[i].clone().unwrap_or_default(),
+            log_ns: log_ns[i].unwrap_or(0),
+            offset_mm: [x[i].unwrap_or(0.0) * 1e3, y[i].unwrap_or(0.0) * 1e3],
+        })
+        .collect())
+}
+
+/// The `invocations` training rows.
+fn invocations(c: &Columns) -> Result<Vec<Invocation>, DataError> {
+    let s = |n| c.strs(n);
+    let (run, design, skill, meta, robot) = (s("run_id")?, s("design")?, s("skill")?, s("meta_skill")?, s("robot")?);
+    let (brick, policy, outcome) = (s("brick")?, s("policy")?, s("outcome")?);
+    let (mode, context) = (s("failure_mode")?, s("context")?);
+    let n = |n| c.i64s(n);
+    let (run_start, id, start, end) = (n("run_start_ns")?, n("invocation_id")?, n("start_ns")?, n("end_ns")?);
+    let (step, layer, uses, attempt) = (n("step_index")?, n("layer")?, n("brick_uses")?, n("attempt")?);
+    let (duration, predicted) = (c.f64s("duration_s")?, c.f64s("predicted_p_fail")?);
+    let b = |n| c.bools(n);
+    let (detected, supported, cluttered, alarm) = (b("detected")?, b("supported")?, b("cluttered")?, b("alarm")?);
+    let mut out = Vec::with_capacity(c.rows());
+    for i in 0..c.rows() {
+        let text = context[i].as_deref().unwrap_or("{}");
+        let ctx_json: Value = serde_json::from_str(text).map_err(|e| DataError::Value {
+            query: c.query,
+            row: i,
+            column: "context",
+            value: text.to_string(),
+            message: e.to_string(),
+        })?;
         let cb = |k: &str| ctx_json.get(k).and_then(Value::as_bool).unwrap_or(false);
-        out.invocations.push(Invocation {
-            run_id: r.s("run_id"),
-            run_start_ns: r.i64("run_start_ns")?,
-            design: r.s("design"),
-            invocation_id: r.i64("invocation_id")?,
-            start_ns: r.i64("start_ns")?,
-            end_ns: match r.get("end_ns") {
-                Some(_) => r.i64("end_ns")?,
-                None => r.i64("start_ns")?,
-            },
-            step_index: r.i64("step_index")?,
-            skill: r.s("skill"),
-            meta_skill: r.s("meta_skill"),
-            robot: r.s("robot"),
-            brick: r.get("brick").map(str::to_string),
-            policy: r.s("policy"),
-            failed: r.get("outcome") != Some("success"),
-            failure_mode: r.get("failure_mode").map(str::to_string),
-            duration_s: r.f64("duration_s")?.unwrap_or(0.0),
-            predicted_p_fail: r.f64("predicted_p_fail")?,
-            layer: r.i64("layer")?,
-            supported: r.bool("supported"),
-            brick_uses: r.i64("brick_uses")?,
+        let owned = |v: &[Option<String>]| v[i].clone().unwrap_or_default();
+        out.push(Invocation {
+            run_id: owned(&run),
+            run_start_ns: run_start[i].unwrap_or(0),
+            design: owned(&design),
+            invocation_id: id[i].unwrap_or(0),
+            start_ns: start[i].unwrap_or(0),
+            end_ns: end[i].or(start[i]).unwrap_or(0),
+            step_index: step[i].unwrap_or(0),
+            skill: owned(&skill),
+            meta_skill: owned(&meta),
+            robot: owned(&robot),
+            brick: brick[i].clone(),
+            policy: owned(&policy),
+            failed: outcome[i].as_deref() != Some("success"),
+            failure_mode: mode[i].clone(),
+            duration_s: duration[i].unwrap_or(0.0),
+            predicted_p_fail: predicted[i],
+            layer: layer[i].unwrap_or(0),
+            supported: supported[i] == Some(true),
+            brick_uses: uses[i].unwrap_or(0),
             brick_serial: ctx_json.get(key::BRICK_SERIAL).and_then(Value::as_u64).unwrap_or(0) as u32,
-            attempt: r.i64("attempt")?,
-            cluttered: r.bool("cluttered"),
+            attempt: attempt[i].unwrap_or(0),
+            cluttered: cluttered[i] == Some(true),
             near_structure: cb(key::NEAR_STRUCTURE),
             brick_type: ctx_json.get(key::BRICK_TYPE).and_then(Value::as_u64).unwrap_or(0) as u32,
             nominal_duration_s: ctx_json.get(key::NOMINAL_DURATION_S).and_then(Value::as_f64).unwrap_or(0.0),
             inserted: cb(key::INSERTED),
             verified: cb(key::VERIFIED),
-            detected: r.get("detected").map(|d| d == "true"),
-            alarm: r.get("alarm").map(|d| d == "true"),
+            detected: detected[i],
+            alarm: alarm[i],
             sim_residual_offset_mm: residual(&ctx_json),
         });
     }
-    for (i, cells) in rows(&ctx, "offsets").await?.iter().enumerate() {
-        let r = Row { query: "offsets", i, cells, names: OFF_COLS };
-        out.offsets.push(OffsetObs {
-            run_id: r.s("run_id"),
-            run_start_ns: r.i64("run_start_ns")?,
-            robot: r.s("robot"),
-            log_ns: r.i64("log_ns")?,
-            offset_mm: [r.f64("offset_x")?.unwrap_or(0.0) * 1e3, r.f64("offset_y")?.unwrap_or(0.0) * 1e3],
-        });
-    }
-    for (i, cells) in rows(&ctx, "runs").await?.iter().enumerate() {
-        let r = Row { query: "runs", i, cells, names: RUN_COLS };
-        out.runs.push(RunRow {
-            run_id: r.s("run_id"),
-            start_ns: r.i64("start_ns")?,
-            design: r.s("design"),
-            outcome: r.get("outcome").map(str::to_string),
-            reason: r.get("reason").map(str::to_string),
-        });
-    }
-    let mut h = schema::sha256::Sha256::new();
-    for cells in rows(&ctx, "watermark").await? {
-        h.update(cells.first().cloned().flatten().unwrap_or_default().as_bytes());
-        h.update(b"\n");
-    }
-    out.fingerprint = h.finish_hex();
     Ok(out)
 }
 

@@ -53,6 +53,7 @@ pub const EXPORT_SEGMENTS_SQL: &str = include_str!("../sql/export_segments.sql")
 /// The candidate episodes of `skillbase export lerobot` (runs, meta and atomic invocations).
 pub const EXPORT_EPISODES_SQL: &str = include_str!("../sql/export_episodes.sql");
 
+pub use deltalake::arrow;
 pub use deltalake::arrow::error::ArrowError;
 pub use deltalake::datafusion::prelude::SessionContext as Session;
 pub use ingest::lake::string_rows;
