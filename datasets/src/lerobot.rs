@@ -4,7 +4,7 @@
 //! - Episodes are the rows of `query/sql/export_episodes.sql` at the chosen level, filtered by
 //!   `--where` (parsed as a DataFusion expression over those columns, not spliced into SQL).
 //! - Each episode's frames lie on a fixed grid `start + k/fps`; every signal stream (joint states,
-//!   wrenches, commands of each chosen arm) is aligned onto it with a backward polars as-of join
+//!   wrenches, commands of each chosen arm) is aligned onto it with a backward as-of join
 //!   per (run, robot). Joint states and wrenches must be at most `tolerance` old; frames where one
 //!   is stale are trimmed from the episode's ends and counted, and an episode with a stale frame
 //!   in its middle is dropped and counted (its timestamps could not be spaced exactly 1/fps).
@@ -28,7 +28,6 @@ use deltalake::datafusion::prelude::{col, lit, SessionContext};
 use deltalake::parquet::arrow::ArrowWriter;
 use deltalake::parquet::basic::{Compression, ZstdLevel};
 use deltalake::parquet::file::properties::WriterProperties;
-use polars::prelude::{AnyValue, AsofJoinBy, AsofStrategy, Column as PlColumn, DataFrame as PlFrame};
 use serde_json::{json, Map, Value};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -222,40 +221,24 @@ fn column(b: &RecordBatch, name: &str) -> Result<ArrayRef, String> {
 }
 
 /// For each query `(group, time)` the row of the latest sample of the same group at or before
-/// that time, at most `tolerance_ns` old (`None`: any age). Both inputs sorted by (group, time).
-/// A backward as-of join in polars.
-fn asof_backward(
-    queries: &[(i64, i64)],
-    samples: &[(i64, i64)],
-    tolerance_ns: Option<i64>,
-) -> Result<Vec<Option<u32>>, String> {
-    let perr = |e: polars::prelude::PolarsError| format!("as-of join: {e}");
-    let left = PlFrame::new_infer_height(vec![
-        PlColumn::new("grp".into(), queries.iter().map(|q| q.0).collect::<Vec<i64>>()),
-        PlColumn::new("t".into(), queries.iter().map(|q| q.1).collect::<Vec<i64>>()),
-    ])
-    .map_err(perr)?;
-    let right = PlFrame::new_infer_height(vec![
-        PlColumn::new("grp".into(), samples.iter().map(|s| s.0).collect::<Vec<i64>>()),
-        PlColumn::new("ts".into(), samples.iter().map(|s| s.1).collect::<Vec<i64>>()),
-        PlColumn::new("row".into(), (0..samples.len() as u32).collect::<Vec<u32>>()),
-    ])
-    .map_err(perr)?;
-    let joined = left
-        .join_asof_by(
-            &right,
-            "t",
-            "ts",
-            ["grp"],
-            ["grp"],
-            AsofStrategy::Backward,
-            tolerance_ns.map(AnyValue::Int64),
-            true,
-            false,
-        )
-        .map_err(perr)?;
-    let rows = joined.column("row").map_err(perr)?.u32().map_err(perr)?;
-    Ok(rows.iter().collect())
+/// that time, at most `tolerance_ns` old (`None`: any age). Samples are sorted by time within
+/// each group; of samples with equal times the last one is taken.
+/// A backward as-of join, by binary search per query.
+fn asof_backward(queries: &[(i64, i64)], samples: &[(i64, i64)], tolerance_ns: Option<i64>) -> Vec<Option<u32>> {
+    let mut by_group: HashMap<i64, Vec<u32>> = HashMap::new();
+    for (k, s) in samples.iter().enumerate() {
+        by_group.entry(s.0).or_default().push(k as u32);
+    }
+    queries
+        .iter()
+        .map(|&(g, t)| {
+            let rows = by_group.get(&g)?;
+            let n = rows.partition_point(|&k| samples[k as usize].1 <= t);
+            let k = *rows.get(n.checked_sub(1)?)?;
+            let age = t - samples[k as usize].1;
+            tolerance_ns.is_none_or(|tol| age <= tol).then_some(k)
+        })
+        .collect()
 }
 
 /// One signal stream of a chunk of runs, sorted by (group, time).
@@ -796,7 +779,7 @@ fn align(
     tol: Option<i64>,
 ) -> Result<Vec<Option<u32>>, String> {
     let keys: Vec<(i64, i64)> = queries.iter().map(|q| (q.0, q.1)).collect();
-    let rows = asof_backward(&keys, &stream.keys, tol)?;
+    let rows = asof_backward(&keys, &stream.keys, tol);
     let mut out = vec![None; n_slots];
     for (q, r) in queries.iter().zip(rows) {
         out[q.2] = r;
@@ -1336,10 +1319,41 @@ mod tests {
     fn asof_join_takes_the_latest_sample_within_tolerance_per_group() {
         let samples = [(0, 10), (0, 20), (1, 5)];
         let queries = [(0, 9), (0, 10), (0, 25), (0, 100), (1, 4), (1, 6)];
-        let rows = asof_backward(&queries, &samples, Some(10)).unwrap();
+        let rows = asof_backward(&queries, &samples, Some(10));
         assert_eq!(rows, vec![None, Some(0), Some(1), None, None, Some(2)]);
-        let rows = asof_backward(&queries, &samples, None).unwrap();
+        let rows = asof_backward(&queries, &samples, None);
         assert_eq!(rows[3], Some(1));
+    }
+
+    /// Against the definition, on random groups with repeated times: the last sample of the group
+    /// at or before the query time, within the tolerance.
+    #[test]
+    fn asof_join_matches_its_definition() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |m: u64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % m) as i64
+        };
+        for _ in 0..200 {
+            let mut samples: Vec<(i64, i64)> = (0..next(40)).map(|_| (next(3), next(50))).collect();
+            samples.sort_unstable();
+            let mut queries: Vec<(i64, i64)> = (0..next(40)).map(|_| (next(4), next(60))).collect();
+            queries.sort_unstable();
+            let tol = (next(2) == 0).then(|| next(20));
+            let want: Vec<Option<u32>> = queries
+                .iter()
+                .map(|&(g, t)| {
+                    (0..samples.len())
+                        .rev()
+                        .find(|&k| samples[k].0 == g && samples[k].1 <= t)
+                        .filter(|&k| tol.is_none_or(|tol| t - samples[k].1 <= tol))
+                        .map(|k| k as u32)
+                })
+                .collect();
+            assert_eq!(asof_backward(&queries, &samples, tol), want, "{samples:?} {queries:?} {tol:?}");
+        }
     }
 
     #[test]
