@@ -70,7 +70,7 @@ pub struct RunJob<'a> {
 impl RunJob<'_> {
     /// Simulates one run into `path`: written as `path.partial` and renamed when complete, so a
     /// crash never leaves a file that looks finished.
-    pub fn to_file(&self, spec: &RunSpec, path: &Path) -> Result<RunResult, RunError> {
+    pub fn write_log(&self, spec: &RunSpec, path: &Path) -> Result<RunResult, RunError> {
         let mut partial = path.as_os_str().to_owned();
         partial.push(".partial");
         let partial = PathBuf::from(partial);
@@ -85,7 +85,7 @@ impl RunJob<'_> {
     }
 
     /// Simulates one run without keeping its log (for the outcome and makespan only).
-    pub fn in_memory(&self, spec: &RunSpec) -> Result<RunResult, RunError> {
+    pub fn outcome_only(&self, spec: &RunSpec) -> Result<RunResult, RunError> {
         Ok(self.simulate(std::io::Cursor::new(Vec::new()), spec)?)
     }
 

@@ -351,11 +351,11 @@ fn simulate_round(
     dir: &Path,
     obs: &dyn Observer,
 ) -> Result<Vec<SimulatedRun>, CampaignError> {
-    let one = |k: u32| {
+    let one = |k: u32| -> Result<SimulatedRun, crate::pool::RunError> {
         let seed = seed + u64::from(round) * ROUND_SEED_STRIDE + u64::from(k);
         let path = dir.join(format!("{}-tpg-s{seed}-r{k}.mcap", job.design.name));
-        let tpg = job.to_file(&RunSpec { seed, run_index: k, mode: Mode::Tpg }, &path)?;
-        let seq = job.in_memory(&RunSpec { seed, run_index: k, mode: Mode::Sequential })?;
+        let tpg = job.write_log(&RunSpec { seed, run_index: k, mode: Mode::Tpg }, &path)?;
+        let seq = job.outcome_only(&RunSpec { seed, run_index: k, mode: Mode::Sequential })?;
         obs.run_done();
         Ok((tpg, seq.makespan_s, path))
     };

@@ -156,10 +156,9 @@ fn bench_plan(a: BenchPlanArgs) -> anyhow::Result<ExitCode> {
         eprintln!("warning: this is a debug build; run `cargo run --release -- bench plan` for meaningful numbers");
     }
     let mut cases = vec![];
-    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bundled = load::load(&InputSpec::default())?;
     for n in load::bundled_design_names() {
-        let l = load::load(&InputSpec { design: Some(n.into()), ..Default::default() })
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let l = load::load(&InputSpec { design: Some(n.into()), ..Default::default() })?;
         cases.push((format!("bundled/{n}"), l.graph, l.cell, l.design.expect("a design was asked for")));
     }
     let block = planner::bench::synthetic_block(258, &bundled.cell.library);
@@ -218,7 +217,7 @@ fn bench_simulate(a: BenchSimArgs) -> anyhow::Result<ExitCode> {
     if cfg!(debug_assertions) {
         eprintln!("warning: this is a debug build; run `cargo run --release -- bench simulate` for meaningful numbers");
     }
-    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bundled = load::load(&InputSpec::default())?;
     let mut designs: Vec<schema::design::Design> = vec![];
     for n in load::bundled_design_names() {
         designs.push(schema::format::bundled_design(n, &bundled.cell.library).expect("bundled design"));
@@ -230,8 +229,7 @@ fn bench_simulate(a: BenchSimArgs) -> anyhow::Result<ExitCode> {
         "design", "mode", "runs", "simulated s", "wall s", "sim/wall", "MB written"
     );
     for d in &designs {
-        let (p, _) = plan(&bundled.graph, &bundled.cell, d, &StaticCostModel::default(), &PlannerOptions::default())
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (p, _) = plan(&bundled.graph, &bundled.cell, d, &StaticCostModel::default(), &PlannerOptions::default())?;
         for mode in [replay::Mode::Sequential, replay::Mode::Tpg] {
             let (mut sim_s, mut bytes) = (0.0, 0usize);
             let t = Instant::now();
@@ -280,7 +278,7 @@ fn bench_logs(dir: &std::path::Path, size: u64) -> anyhow::Result<Vec<PathBuf>> 
     }
     let _ = std::fs::remove_dir_all(&logs);
     std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
-    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bundled = load::load(&InputSpec::default())?;
     let mut designs = vec![];
     for n in load::bundled_design_names() {
         designs.push(schema::format::bundled_design(n, &bundled.cell.library).expect("bundled design"));
@@ -288,8 +286,7 @@ fn bench_logs(dir: &std::path::Path, size: u64) -> anyhow::Result<Vec<PathBuf>> 
     designs.push(planner::bench::synthetic_block(258, &bundled.cell.library));
     let mut plans = vec![];
     for d in &designs {
-        let (p, _) = plan(&bundled.graph, &bundled.cell, d, &StaticCostModel::default(), &PlannerOptions::default())
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (p, _) = plan(&bundled.graph, &bundled.cell, d, &StaticCostModel::default(), &PlannerOptions::default())?;
         plans.push(p);
     }
     let world = replay::WorldConfig::default_world();
@@ -514,15 +511,14 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
     let signal =
         std::fs::read_to_string(&signal_path).map_err(|e| anyhow::anyhow!("{}: {e}", signal_path.display()))?;
     let t = Instant::now();
-    let ctx = rt.block_on(query::open(&l, &query::SessionOptions::default())).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let ctx = rt.block_on(query::open(&l, &query::SessionOptions::default()))?;
     let open_s = t.elapsed().as_secs_f64();
     let counts = rt
         .block_on(query::run_sql(
             &ctx,
             "SELECT (SELECT COUNT(*) FROM invocations) AS i, (SELECT COUNT(*) FROM wrenches) AS w",
             false,
-        ))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        ))?;
     let counts = ingest::lake::string_rows(&counts)?;
     println!(
         "lake {} ({} layout): {} invocations, {} signal rows (session opened in {open_s:.2} s)",
@@ -695,7 +691,7 @@ impl Drop for DuckServer {
 
 /// Simulates `n` TPG runs of the bundled designs in turn (seed = run index) into `logs`.
 fn simulate_bundled_runs(logs: &std::path::Path, n: usize) -> anyhow::Result<Vec<PathBuf>> {
-    let bundled = load::load(&InputSpec::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bundled = load::load(&InputSpec::default())?;
     let world = replay::WorldConfig::default_world();
     let bar = indicatif::ProgressBar::new(n as u64);
     bar.set_style(
@@ -706,8 +702,7 @@ fn simulate_bundled_runs(logs: &std::path::Path, n: usize) -> anyhow::Result<Vec
     let mut files = vec![];
     for (i, name) in load::bundled_design_names().iter().cycle().take(n).enumerate() {
         let d = schema::format::bundled_design(name, &bundled.cell.library).expect("bundled design");
-        let (p, _) = plan(&bundled.graph, &bundled.cell, &d, &StaticCostModel::default(), &PlannerOptions::default())
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (p, _) = plan(&bundled.graph, &bundled.cell, &d, &StaticCostModel::default(), &PlannerOptions::default())?;
         let path = logs.join(format!("{name}-{i:03}.mcap"));
         let w = std::io::BufWriter::new(std::fs::File::create(&path)?);
         let spec = replay::RunSpec { seed: i as u64, run_index: i as u32, mode: replay::Mode::Tpg };

@@ -100,7 +100,7 @@ fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                         for n in load::bundled_design_names() {
                             let spec = load::InputSpec { design: Some(n.to_string()), ..Default::default() };
                             let d =
-                                load::load(&spec).map_err(|e| anyhow::anyhow!("{e}"))?.design.expect("bundled design");
+                                load::load(&spec)?.design.expect("bundled design");
                             println!("ok    bundled design {n:?}: {} steps", d.task.steps.len());
                         }
                     }

@@ -26,7 +26,7 @@ impl DesignInput {
     pub fn load(&self) -> anyhow::Result<Loaded> {
         let spec =
             InputSpec { aidf_root: self.aidf_root.clone(), graph: self.graph.clone(), design: self.design.clone() };
-        let loaded = load::load(&spec).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let loaded = load::load(&spec)?;
         for w in &loaded.warnings.items {
             eprintln!("{w}");
         }

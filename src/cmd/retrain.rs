@@ -110,7 +110,7 @@ pub fn print_summary(c: &Evaluators) {
 /// Loads an evaluator artifact (a registry version directory, `current`, or a model.json); warns
 /// when it was fitted with other context keys than this build looks up.
 pub fn load_evaluators(path: &Path) -> anyhow::Result<Evaluators> {
-    let e = evaluators::registry::load(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let e = evaluators::registry::load(path)?;
     if e.context_keys != evaluators::model::CONTEXT_KEYS {
         eprintln!(
             "warning: {} (v{}) was fitted with context keys v{}, this build uses v{}: contexts it has no key \

@@ -105,7 +105,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
     let results = run_indexed(a.runs, jobs, |k| {
         let seed = a.seed.wrapping_add(u64::from(k));
         let path = a.out.join(format!("{}-{}-s{seed}-r{k}.mcap", design.name, mode.as_str()));
-        let r = job.to_file(&RunSpec { seed, run_index: k, mode }, &path);
+        let r = job.write_log(&RunSpec { seed, run_index: k, mode }, &path);
         bar.inc(1);
         r
     });
