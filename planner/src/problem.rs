@@ -366,9 +366,7 @@ impl StepCtx<'_, '_> {
         occ: &mut HashMap<(i64, i64, i64), u32>,
         ik: &mut IkCache,
     ) -> Result<StepInfo, String> {
-        let (graph, design, cost, arms, assemble, lib, bricks, pick_q) =
-            (self.graph, self.design, self.cost, self.arms, self.assemble, self.lib, self.bricks, self.pick_q);
-        let receive_deg = self.receive_deg;
+        let (graph, arms, assemble, lib, bricks) = (self.graph, self.arms, self.assemble, self.lib, self.bricks);
         let btype = |t: u32| -> Result<&BrickType, String> {
             lib.get(t).ok_or_else(|| format!("brick type {t} is not in the library"))
         };
@@ -570,7 +568,7 @@ impl StepCtx<'_, '_> {
         };
         let mut any_brick = false;
         let mut groundings = vec![];
-        for b in &candidates {
+        for b in candidates {
             let Some((qa, qp)) = &pick_q[picker][b.id] else { continue };
             any_brick = true;
             let g = draft(

@@ -115,9 +115,12 @@ pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
     let bytes = std::fs::read(path).map_err(|source| VerifyError::Read { file: file.to_string(), source })?;
     let old = read_all(&bytes);
     if !old.complete || !old.problems.is_empty() {
-        return Err(format!(
-            "{file}: the log is truncated or damaged ({}); replay needs a complete file",
-            old.problems.first().cloned().unwrap_or_else(|| "no footer".into())
+        return Err(bad(
+            file,
+            format!(
+                "the log is truncated or damaged ({}); replay needs a complete file",
+                old.problems.first().cloned().unwrap_or_else(|| "no footer".into())
+            ),
         ));
     }
     let graph: SkillGraph = parse(&old, log::ATTACH_SKILL_GRAPH, &file)?;

@@ -68,7 +68,6 @@ impl Cell {
     }
 }
 
-/// Parses whitespace-separated numbers line by line; errors name the 1-based line and token.
 /// Why a DH table or transform file was not accepted.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NumbersError {
@@ -99,6 +98,7 @@ pub enum NumbersError {
     TransformLastRow,
 }
 
+/// Parses whitespace-separated numbers line by line; errors name the 1-based line and token.
 pub fn parse_number_rows(text: &str) -> Result<Vec<Vec<f64>>, NumbersError> {
     let mut rows = vec![];
     for (i, line) in text.lines().enumerate() {
