@@ -1,5 +1,8 @@
 //! End-to-end tests of the `skillbase` binary.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

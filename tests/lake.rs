@@ -1,6 +1,9 @@
 //! The lake through the `skillbase` binary: kill -9 mid-ingest, two ingests at once, and
 //! independent readers (Python `deltalake`/pyarrow, DuckDB) and writers (Python `mcap`).
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

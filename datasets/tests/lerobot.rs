@@ -3,6 +3,9 @@
 //! frame time, frames are spaced exactly 1/fps, the labels match the logged outcomes; and the real
 //! `lerobot` package opens the result (SKILLBASE_LEROBOT_PYTHON; CI sets it, see .ci/run).
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use datasets::lerobot::{export_lerobot, EpisodeLevel, LerobotOptions, RobotSelection};

@@ -1,6 +1,9 @@
 //! `export segments` against the MCAP sources: every ended invocation is one row, with the
 //! outcome label, failure mode and failed conditions the log recorded.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use deltalake::arrow::array::{Array, AsArray};

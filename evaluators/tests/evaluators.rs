@@ -2,6 +2,9 @@
 //! bandit regret, the calibration corrector. Real logs through the recorder, a real Delta lake,
 //! reads only through `query`.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use evaluators::advice::{Advice, BanditKind};
 use evaluators::bandit::{BanditContext, LinUcb, Pull, Thompson};
 use evaluators::failure::skill_key;

@@ -1,5 +1,8 @@
 //! Ingest into a real Delta lake: exactly once, damage, foreign files, interrupted batches.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use deltalake::arrow::array::Array;
 use ingest::{ingest, row_counts, FileStatus, IngestOptions};
 use schema::example::{write_example, ExampleOptions};

@@ -447,7 +447,7 @@ impl StepCtx<'_, '_> {
         // place poses per arm
         let tpose = to_m(&assemble.brick_pose(bt, s.x, s.y, s.z, s.ori));
         let tp = pos(&tpose);
-        let tyaw = yaw_of(&assemble, s.ori);
+        let tyaw = yaw_of(assemble, s.ori);
         let place: Vec<Option<PoseSolution>> = (0..arms.len())
             .map(|ai| {
                 if place_up {
@@ -465,7 +465,7 @@ impl StepCtx<'_, '_> {
                 let sp = support?;
                 let sb = lib.get(12).unwrap_or(bt);
                 let p = pos(&to_m(&assemble.brick_pose(sb, sp.x, sp.y, sp.z.max(1), sp.ori.min(1))));
-                let y = yaw_of(&assemble, sp.ori.min(1));
+                let y = yaw_of(assemble, sp.ori.min(1));
                 let qc = ik.solve(ai, p, y, true);
                 Some((ik.solve_near(ai, lifted(p, APPROACH_M), y, true, &qc)?, qc?, p))
             })

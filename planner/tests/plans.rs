@@ -1,6 +1,9 @@
 //! Plans for the bundled designs and the AIDF designs in ../shared/aidf, checked by an
 //! independent validator (written against the design, not the planner's internals).
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use planner::{plan, PlannerOptions, StaticCostModel};
 use schema::design::{Design, Manipulation};
 use schema::format::{bundled_design, bundled_graph};

@@ -1,6 +1,9 @@
 //! The query layer on a simulated lake, checked against counts computed independently from the
 //! recorded MCAP files (our reader + serde, no SQL).
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use query::{AsOf, QueryError, SessionOptions};
 use schema::log::{ChannelKind, InvocationEnd, InvocationKind, Outcome};
 use schema::logread::{read_log, LogItem};

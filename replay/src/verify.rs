@@ -123,10 +123,10 @@ pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
             ),
         ));
     }
-    let graph: SkillGraph = parse(&old, log::ATTACH_SKILL_GRAPH, &file)?;
-    let design: schema::design::Design = parse(&old, log::ATTACH_TASK, &file)?;
-    let plan: schema::plan::Plan = parse(&old, log::ATTACH_PLAN, &file)?;
-    let world: WorldConfig = parse(&old, log::ATTACH_WORLD, &file)?;
+    let graph: SkillGraph = parse(&old, log::ATTACH_SKILL_GRAPH, file)?;
+    let design: schema::design::Design = parse(&old, log::ATTACH_TASK, file)?;
+    let plan: schema::plan::Plan = parse(&old, log::ATTACH_PLAN, file)?;
+    let world: WorldConfig = parse(&old, log::ATTACH_WORLD, file)?;
     let field = |k: &str| old.run.get(k).cloned().ok_or_else(|| bad(file, format!("run metadata lacks {k}")));
     let seed: u64 = field("seed")?.parse().map_err(|_| bad(file, "run metadata seed is not a number".into()))?;
     let tags: BTreeMap<String, String> =

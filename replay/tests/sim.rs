@@ -1,5 +1,8 @@
 //! The simulated cell: determinism, failure picture, logs readable by our reader.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use planner::{plan, PlannerOptions, StaticCostModel};
 use replay::{simulate, Mode, RunSpec, WorldConfig};
 use schema::format::{bundled_design, bundled_graph};

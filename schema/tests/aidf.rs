@@ -1,6 +1,9 @@
 //! The AIDF importer against the real AIDF files in `../shared/aidf` (skipped when absent).
 //! The flat copy is laid out as a real AIDF checkout (`config/lego_tasks/...`) in a temp dir.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use schema::aidf::{self, AidfTree};
 use schema::diag::Diagnostics;
 use schema::format::bundled_graph;

@@ -1,5 +1,8 @@
 //! docs/log-format.md cannot drift from the definitions in schema::log.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 fn section(doc: &str, name: &str) -> String {
     let begin = format!("<!-- BEGIN GENERATED: {name} -->\n");
     let end = format!("<!-- END GENERATED: {name} -->");

@@ -1,5 +1,8 @@
 //! The bundled skill graph and designs, edges and meta-skill composition.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use schema::diag::Diagnostics;
 use schema::format::{self, bundled_design, bundled_graph};
 

@@ -1,6 +1,9 @@
 //! Recorder crash safety: a file cut off at any byte yields exactly the invocations whose end
 //! events lie in completed chunks, with both the `mcap` crate's streaming reader and ours.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
 use schema::example::{write_example, ExampleOptions};
 use schema::format::{bundled_design, bundled_graph};
 use schema::log::{self, ChannelKind, InvocationEnd};

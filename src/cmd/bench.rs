@@ -513,12 +513,11 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
     let t = Instant::now();
     let ctx = rt.block_on(query::open(&l, &query::SessionOptions::default()))?;
     let open_s = t.elapsed().as_secs_f64();
-    let counts = rt
-        .block_on(query::run_sql(
-            &ctx,
-            "SELECT (SELECT COUNT(*) FROM invocations) AS i, (SELECT COUNT(*) FROM wrenches) AS w",
-            false,
-        ))?;
+    let counts = rt.block_on(query::run_sql(
+        &ctx,
+        "SELECT (SELECT COUNT(*) FROM invocations) AS i, (SELECT COUNT(*) FROM wrenches) AS w",
+        false,
+    ))?;
     let counts = ingest::lake::string_rows(&counts)?;
     println!(
         "lake {} ({} layout): {} invocations, {} signal rows (session opened in {open_s:.2} s)",

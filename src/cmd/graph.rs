@@ -99,8 +99,7 @@ fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                     } else if a.input.aidf_root.is_none() && a.input.graph.is_none() {
                         for n in load::bundled_design_names() {
                             let spec = load::InputSpec { design: Some(n.to_string()), ..Default::default() };
-                            let d =
-                                load::load(&spec)?.design.expect("bundled design");
+                            let d = load::load(&spec)?.design.expect("bundled design");
                             println!("ok    bundled design {n:?}: {} steps", d.task.steps.len());
                         }
                     }

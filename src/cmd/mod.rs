@@ -72,7 +72,8 @@ pub enum Command {
 /// are the vocabulary's strings ([`schema::vocab`]).
 pub fn word<T: schema::vocab::Word + Send + Sync + Clone>() -> impl clap::builder::TypedValueParser<Value = T> {
     use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(T::NAMES.iter().copied()).map(|s| T::from_name(&s).expect("a possible value parses"))
+    clap::builder::PossibleValuesParser::new(T::NAMES.iter().copied())
+        .map(|s| T::from_name(&s).expect("a possible value parses"))
 }
 
 /// Runs the parsed command; the exit code is 0 on success, 1 when the input was rejected.
