@@ -141,6 +141,18 @@ pub enum DataError {
         /// Column.
         column: &'static str,
     },
+    /// A column's values do not convert to the type the evaluators read it as.
+    #[error("training query {query}: column {column} ({from}): {source}")]
+    Cast {
+        /// Query name.
+        query: &'static str,
+        /// Column.
+        column: &'static str,
+        /// The column's type.
+        from: String,
+        /// The error.
+        source: query::ArrowError,
+    },
     /// A value did not parse.
     #[error("training query {query}: row {row}: column {column} = {value:?}: {message}")]
     Value {
@@ -188,12 +200,11 @@ impl Columns {
         }
         let c = self.batch.column_by_name(name).ok_or(DataError::Column { query: self.query, column: name })?;
         let opts = CastOptions { safe: false, ..Default::default() };
-        cast_with_options(c, to, &opts).map_err(|e| DataError::Value {
+        cast_with_options(c, to, &opts).map_err(|source| DataError::Cast {
             query: self.query,
-            row: 0,
             column: name,
-            value: c.data_type().to_string(),
-            message: e.to_string(),
+            from: c.data_type().to_string(),
+            source,
         })
     }
 
