@@ -15,6 +15,10 @@ use std::collections::{BTreeMap, HashMap};
 use std::io::{Read, Seek};
 use std::sync::Arc;
 
+mod ros;
+pub use ros::fix_ros_rows;
+use schema::cellmap::CellMap;
+
 /// How a file ended up.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Verdict {
@@ -46,6 +50,8 @@ pub struct Decoded {
     pub malformed: Vec<String>,
     /// Rows per table.
     pub counts: BTreeMap<&'static str, usize>,
+    /// For ROS recordings, what [`fix_ros_rows`] completes once the file is read.
+    pub ros: Option<ros::RowFix>,
 }
 
 fn date_of(ns: u64) -> String {
@@ -94,45 +100,106 @@ fn has_negative_zero(data: &[u8]) -> bool {
     })
 }
 
-/// Decodes `src` (a file's bytes, seekable) into rows; `flush` is called with the tables whose
-/// builders grew past `max_rows` so memory stays bounded.
+/// What [`decode`] needs besides the bytes.
+pub struct DecodeOptions<'a> {
+    /// The file's path (in errors and the `runs` row).
+    pub path: &'a str,
+    /// The file's sha256.
+    pub sha256: &'a str,
+    /// Rows a table's builder holds before `flush` is called.
+    pub max_rows: usize,
+    /// Where ROS topics go.
+    pub cell: &'a CellMap,
+    /// Skill events from a sidecar file (ROS recordings made without `/skillbase/*` topics).
+    pub sidecar: Vec<SidecarEvent>,
+}
+
+/// Decodes `src` (a file's bytes, seekable: an MCAP file or a ROS 1 bag) into rows; `flush` is
+/// called with the tables whose builders grew past `max_rows`.
 pub fn decode<R: Read + Seek>(
     mut src: R,
-    path: &str,
-    sha256: &str,
-    max_rows: usize,
+    opts: DecodeOptions,
     flush: &mut dyn FnMut(&mut BTreeMap<&'static str, Rows>),
 ) -> Decoded {
-    let decl = read_summary_declarations(&mut src).unwrap_or_default();
-    let mut d = FileDecoder::new(path, sha256);
-    let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| match item {
-        LogItem::Metadata { name, map } if name == log::RUN_METADATA => {
-            d.run_md = map.clone();
-            d.run_cache = None;
-        }
-        LogItem::Metadata { .. } | LogItem::Attachment { .. } => {}
-        LogItem::Message { channel, log_time, publish_time, sequence, data } => {
-            d.message(channel, log_time, publish_time, sequence, data);
+    let mut head = [0u8; 13];
+    let is_bag = src.read_exact(&mut head).is_ok() && rosmsg::bag::is_bag(&head);
+    let _ = src.seek(std::io::SeekFrom::Start(0));
+    let mut d = FileDecoder::new(&opts);
+    if is_bag || !opts.sidecar.is_empty() {
+        d.ros = Some(ros::RosFile::new(opts.path, opts.sha256));
+    }
+    for ev in &opts.sidecar {
+        d.sidecar(ev);
+    }
+    let max_rows = opts.max_rows;
+    let verdict = if is_bag {
+        let report = rosmsg::bag::read_bag(std::io::BufReader::with_capacity(1 << 20, src), |item| {
+            let rosmsg::bag::BagItem::Message { conn, time_ns, data } = item;
+            let channel = d.bag_channel(conn);
+            d.message(&channel, time_ns, time_ns, 0, data);
             if d.rows.values().any(|r| r.len >= max_rows) {
                 flush(&mut d.rows);
             }
+        });
+        if let Some(p) = report.problems.first() {
+            Verdict::Corrupt { at: p.offset, message: p.message.clone() }
+        } else if report.truncated {
+            Verdict::Truncated { at: report.valid_until }
+        } else {
+            Verdict::Complete
         }
-    });
-    let verdict = if let Some(p) = report.problems.first() {
-        Verdict::Corrupt { at: p.offset, message: p.message.clone() }
-    } else if report.truncated {
-        Verdict::Truncated { at: report.valid_until }
     } else {
-        Verdict::Complete
+        let decl = read_summary_declarations(&mut src).unwrap_or_default();
+        let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| match item {
+            LogItem::Metadata { name, map } if name == log::RUN_METADATA => {
+                d.run_md = map.clone();
+                d.run_cache = None;
+            }
+            LogItem::Metadata { .. } | LogItem::Attachment { .. } => {}
+            LogItem::Message { channel, log_time, publish_time, sequence, data } => {
+                d.message(channel, log_time, publish_time, sequence, data);
+                if d.rows.values().any(|r| r.len >= max_rows) {
+                    flush(&mut d.rows);
+                }
+            }
+        });
+        if let Some(p) = report.problems.first() {
+            Verdict::Corrupt { at: p.offset, message: p.message.clone() }
+        } else if report.truncated {
+            Verdict::Truncated { at: report.valid_until }
+        } else {
+            Verdict::Complete
+        }
     };
+    d.finish_ros();
     d.run_row(&verdict);
-    Decoded { verdict, run_id: d.run_md.get("run_id").cloned(), rows: d.rows, malformed: d.malformed, counts: d.counts }
+    let ros = d.ros.take().map(|r| r.fix(d.run_md.get("run_id").cloned().unwrap_or_default()));
+    Decoded {
+        verdict,
+        run_id: d.run_md.get("run_id").cloned(),
+        rows: d.rows,
+        malformed: d.malformed,
+        counts: d.counts,
+        ros,
+    }
+}
+
+/// One line of a sidecar file: a skill event as it would have been published on its topic.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct SidecarEvent {
+    /// `/skillbase/run`, `/skillbase/invocation/start` or `/skillbase/invocation/end`.
+    pub topic: String,
+    /// When it was (or would have been) received, ns since the epoch.
+    pub time_ns: u64,
+    /// The event (log format v1 JSON).
+    pub data: serde_json::Value,
 }
 
 /// What [`decode`] knows while it reads one file.
 struct FileDecoder<'p> {
     path: &'p str,
     sha256: &'p str,
+    cell: &'p CellMap,
     rows: BTreeMap<&'static str, Rows>,
     counts: BTreeMap<&'static str, usize>,
     run_md: BTreeMap<String, String>,
@@ -146,6 +213,10 @@ struct FileDecoder<'p> {
     robot_of: HashMap<u16, String>,
     /// A joint-states row's position, velocity and effort lists, reused from message to message.
     scratch: (Vec<f64>, Vec<f64>, Vec<f64>),
+    /// Set once the file shows a ROS channel: decode plans, routes, the file-derived run id.
+    ros: Option<ros::RosFile>,
+    /// Channels made up for a bag's connections.
+    bag_channels: HashMap<u32, Arc<ChannelInfo>>,
 }
 
 /// The row keys every signal row of one message shares.
@@ -158,10 +229,11 @@ struct Keys<'a> {
 }
 
 impl<'p> FileDecoder<'p> {
-    fn new(path: &'p str, sha256: &'p str) -> Self {
+    fn new(opts: &DecodeOptions<'p>) -> Self {
         FileDecoder {
-            path,
-            sha256,
+            path: opts.path,
+            sha256: opts.sha256,
+            cell: opts.cell,
             rows: tables::TABLES
                 .iter()
                 .filter(|t| t.name != tables::FILES.name)
@@ -175,7 +247,54 @@ impl<'p> FileDecoder<'p> {
             run_cache: None,
             robot_of: HashMap::new(),
             scratch: Default::default(),
+            ros: None,
+            bag_channels: HashMap::new(),
         }
+    }
+
+    /// A bag connection as the channel [`FileDecoder::message`] reads (made once per connection).
+    fn bag_channel(&mut self, conn: &rosmsg::bag::Connection) -> Arc<ChannelInfo> {
+        self.bag_channels
+            .entry(conn.id)
+            .or_insert_with(|| {
+                let mut metadata = BTreeMap::from([("md5sum".to_string(), conn.md5sum.clone())]);
+                if let Some(c) = &conn.callerid {
+                    metadata.insert("callerid".into(), c.clone());
+                }
+                metadata.insert("latching".into(), if conn.latching { "1" } else { "0" }.into());
+                Arc::new(ChannelInfo {
+                    id: u16::try_from(conn.id).unwrap_or(u16::MAX),
+                    topic: conn.topic.clone(),
+                    schema_name: conn.msg_type.clone(),
+                    schema_encoding: "ros1msg".into(),
+                    schema_data: conn.definition.clone().into_bytes(),
+                    message_encoding: "ros1".into(),
+                    metadata,
+                    kind: None,
+                })
+            })
+            .clone()
+    }
+
+    /// A sidecar event, read as if it were a message on its topic.
+    fn sidecar(&mut self, ev: &SidecarEvent) {
+        let Some(kind) = ros::event_kind(&ev.topic) else {
+            self.malformed
+                .push(format!("{}: sidecar event on {:?}, which is not a skill-event topic", self.path, ev.topic));
+            return;
+        };
+        let channel = ChannelInfo {
+            id: u16::MAX,
+            topic: ev.topic.clone(),
+            schema_name: log::channel(kind).schema_name.into(),
+            schema_encoding: log::SCHEMA_ENCODING.into(),
+            schema_data: vec![],
+            message_encoding: log::MESSAGE_ENCODING.into(),
+            metadata: BTreeMap::new(),
+            kind: Some(kind),
+        };
+        let data = ev.data.to_string();
+        self.message(&channel, ev.time_ns, ev.time_ns, 0, data.as_bytes());
     }
 
     /// Appends a row to table `t`.
@@ -209,28 +328,46 @@ impl<'p> FileDecoder<'p> {
     /// the run metadata, payloads that do not parse).
     fn message(&mut self, channel: &ChannelInfo, log_time: u64, publish_time: u64, sequence: u32, data: &[u8]) {
         let first = *self.first_ns.get_or_insert(log_time);
+        let encoding = rosmsg::Encoding::of_mcap(&channel.message_encoding);
+        if encoding.is_some() && self.ros.is_none() {
+            self.ros = Some(ros::RosFile::new(self.path, self.sha256));
+            self.run_cache = None;
+        }
         // taken out of `self` for the message (moves, no copies) so that rows can borrow them
         let (run_id, date) = self.run_cache.take().unwrap_or_else(|| {
             let start = self.run_md.get("start_time_ns").and_then(|s| s.parse::<u64>().ok()).unwrap_or(first);
-            (self.run_md.get("run_id").cloned(), date_of(start))
+            let rid =
+                self.run_md.get("run_id").cloned().or_else(|| self.ros.as_ref().map(|r| r.derived_run_id.clone()));
+            (rid, date_of(start))
         });
         let mut robot_of = std::mem::take(&mut self.robot_of);
         let robot: &str = robot_of
             .entry(channel.id)
             .or_insert_with(|| channel.kind.and_then(|k| log::robot_of_topic(k, &channel.topic)).unwrap_or_default());
-        let parsed = match (channel.kind, &run_id) {
-            (Some(kind), Some(rid)) => {
-                let k = Keys { rid, robot, ns: log_time as i64, sha256: self.sha256, date: &date };
-                self.typed(kind, channel, log_time, data, &k)
+        let md_before = self.run_md.len();
+        let (parsed, decoded) = match (channel.kind, &run_id, encoding) {
+            (_, Some(rid), Some(enc)) => {
+                let k = Keys { rid, robot: "", ns: log_time as i64, sha256: self.sha256, date: &date };
+                match self.ros_message(enc, channel, log_time, data, &k) {
+                    ros::Outcome::Row => (true, None),
+                    ros::Outcome::Raw(json) => (false, json),
+                }
             }
-            _ => false,
+            (Some(kind), Some(rid), None) => {
+                let k = Keys { rid, robot, ns: log_time as i64, sha256: self.sha256, date: &date };
+                (self.typed(kind, channel, log_time, data, &k), None)
+            }
+            _ => (false, None),
         };
         if !parsed {
-            let raw = RawMessage { channel, log_time, publish_time, sequence, data };
+            let raw = RawMessage { channel, log_time, publish_time, sequence, data, decoded };
             Self::push(&mut self.rows, &mut self.counts, &tables::MESSAGES, &raw.row(run_id.as_deref(), self.sha256));
         }
         self.robot_of = robot_of;
-        self.run_cache = Some((run_id, date));
+        // a run start event that filled the run metadata changes the run id and date
+        if self.run_md.len() == md_before {
+            self.run_cache = Some((run_id, date));
+        }
     }
 
     /// A skillbase channel's message into its table; false when its payload did not parse.
@@ -253,8 +390,16 @@ impl<'p> FileDecoder<'p> {
             ChannelKind::InvocationStart => true,
             ChannelKind::Run => match parsed!(RunEvent) {
                 Some(ev) => {
-                    if ev.event == RunEventKind::End {
-                        self.run_end = Some(ev);
+                    match ev.event {
+                        RunEventKind::End => self.run_end = Some(ev),
+                        // a ROS executor's start event is the run metadata (skillbase's own
+                        // logs have a metadata record before it)
+                        RunEventKind::Start if !self.run_md.contains_key("run_id") => {
+                            self.run_md = ev.metadata.clone();
+                            self.run_md.insert("run_id".into(), ev.run_id.clone());
+                            self.run_md.insert("start_time_ns".into(), ev.time_ns.to_string());
+                        }
+                        RunEventKind::Start => {}
                     }
                     true
                 }
@@ -387,6 +532,7 @@ impl<'p> FileDecoder<'p> {
                     Val::Str(Some(k.robot)),
                     Val::Int(invocation_id.map(|x| x as i64)),
                     Val::Int(Some(k.ns)),
+                    Val::Int(None), // stamp_ns: skillbase payloads carry none
                     Val::StrRefs(&names),
                     Val::F64s(&p),
                     Val::F64s(&v),
@@ -450,10 +596,12 @@ struct RawMessage<'a> {
     publish_time: u64,
     sequence: u32,
     data: &'a [u8],
+    /// The decoded value as JSON (ROS messages).
+    decoded: Option<String>,
 }
 
 impl RawMessage<'_> {
-    fn row<'v>(&'v self, run_id: Option<&'v str>, sha256: &'v str) -> [Val<'v>; 14] {
+    fn row<'v>(&'v self, run_id: Option<&'v str>, sha256: &'v str) -> [Val<'v>; 15] {
         let c = self.channel;
         [
             Val::Str(run_id),
@@ -468,18 +616,20 @@ impl RawMessage<'_> {
             Val::Int(Some(self.publish_time as i64)),
             Val::Int(Some(i64::from(self.sequence))),
             Val::Bytes(self.data),
+            Val::Str(self.decoded.as_deref()),
             Val::Str(Some(sha256)),
             Val::String(Some(date_of(self.log_time))),
         ]
     }
 }
 
-fn wrench_row<'a>(m: &Wrench, k: &Keys<'a>) -> [Val<'a>; 12] {
+fn wrench_row<'a>(m: &Wrench, k: &Keys<'a>) -> [Val<'a>; 13] {
     [
         Val::Str(Some(k.rid)),
         Val::Str(Some(k.robot)),
         Val::Int(m.invocation_id.map(|x| x as i64)),
         Val::Int(Some(k.ns)),
+        Val::Int(None), // stamp_ns: skillbase payloads carry none
         Val::F64(Some(m.force.x)),
         Val::F64(Some(m.force.y)),
         Val::F64(Some(m.force.z)),
@@ -491,12 +641,13 @@ fn wrench_row<'a>(m: &Wrench, k: &Keys<'a>) -> [Val<'a>; 12] {
     ]
 }
 
-fn command_row<'a>(m: &'a JointCommand, k: &Keys<'a>) -> [Val<'a>; 8] {
+fn command_row<'a>(m: &'a JointCommand, k: &Keys<'a>) -> [Val<'a>; 9] {
     [
         Val::Str(Some(k.rid)),
         Val::Str(Some(k.robot)),
         Val::Int(m.invocation_id.map(|x| x as i64)),
         Val::Int(Some(k.ns)),
+        Val::Int(None), // stamp_ns: skillbase payloads carry none
         Val::Str(Some(&m.mode)),
         Val::F64s(&m.positions),
         Val::Str(Some(k.sha256)),
@@ -504,12 +655,13 @@ fn command_row<'a>(m: &'a JointCommand, k: &Keys<'a>) -> [Val<'a>; 8] {
     ]
 }
 
-fn perception_row<'a>(m: &'a Perception, k: &Keys<'a>) -> [Val<'a>; 13] {
+fn perception_row<'a>(m: &'a Perception, k: &Keys<'a>) -> [Val<'a>; 14] {
     [
         Val::Str(Some(k.rid)),
         Val::Str(Some(k.robot)),
         Val::Int(m.invocation_id.map(|x| x as i64)),
         Val::Int(Some(k.ns)),
+        Val::Int(None), // stamp_ns: skillbase payloads carry none
         Val::Str(Some(&m.sensor)),
         Val::Str(Some(&m.kind)),
         Val::F64(m.offset.map(|o| o.x)),
@@ -679,7 +831,10 @@ mod tests {
         }
         w.finish().unwrap();
         let bytes = w.into_inner().into_inner();
-        let mut d = super::decode(std::io::Cursor::new(bytes), "t.mcap", "sha", 1 << 20, &mut |_| {});
+        let cell = schema::cellmap::CellMap::default_cell();
+        let opts =
+            super::DecodeOptions { path: "t.mcap", sha256: "sha", max_rows: 1 << 20, cell: &cell, sidecar: vec![] };
+        let mut d = super::decode(std::io::Cursor::new(bytes), opts, &mut |_| {});
         assert_eq!(d.malformed.len(), 1, "the payload with a numeric name: {:?}", d.malformed);
         assert!(d.malformed[0].contains("invalid type"), "{:?}", d.malformed);
         let b = d.rows.get_mut("joint_states").unwrap().finish().unwrap();

@@ -24,6 +24,7 @@ pub mod rows;
 use deltalake::arrow::array::{AsArray, RecordBatch};
 use lake::{results, strings, Lake, LakeError};
 use rows::{Rows, Val};
+use schema::cellmap::CellMap;
 use schema::tables::{self, FILES};
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Read;
@@ -103,6 +104,8 @@ pub struct IngestOptions {
     pub max_buffered_rows: usize,
     /// Files decoded in parallel.
     pub threads: usize,
+    /// Which ROS topics go to which robot and table.
+    pub cell: std::sync::Arc<schema::cellmap::CellMap>,
 }
 
 impl Default for IngestOptions {
@@ -111,6 +114,7 @@ impl Default for IngestOptions {
             batch_files: 64,
             max_buffered_rows: 200_000,
             threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(4),
+            cell: std::sync::Arc::new(schema::cellmap::CellMap::default_cell()),
         }
     }
 }
@@ -126,7 +130,39 @@ pub enum IngestError {
     Lock(String),
 }
 
-/// Collects `.mcap` files under `paths` (directories recursively, sorted).
+/// The sidecar file of skill events next to a recording: `cell.bag` → `cell.skillbase.jsonl`.
+pub fn sidecar_path(recording: &Path) -> PathBuf {
+    let name = recording.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    let stem = name.split('.').next().unwrap_or(name);
+    recording.with_file_name(format!("{stem}{SIDECAR_SUFFIX}"))
+}
+
+/// How a sidecar file's name ends.
+pub const SIDECAR_SUFFIX: &str = ".skillbase.jsonl";
+
+/// The events of a recording's sidecar file (none when there is no such file).
+fn read_sidecar(recording: &Path) -> Result<Vec<decode::SidecarEvent>, String> {
+    let p = sidecar_path(recording);
+    let text = match std::fs::read_to_string(&p) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
+        Err(e) => return Err(format!("{}: cannot read: {e}", p.display())),
+    };
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| serde_json::from_str(l).map_err(|e| format!("{}: line {}: {e}", p.display(), i + 1)))
+        .collect()
+}
+
+/// Whether a file found in a directory is a recording ingest reads: `.mcap`, `.bag`, `.bag.active`.
+fn is_recording(p: &Path) -> bool {
+    let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    name.ends_with(".mcap") || name.ends_with(".bag") || name.ends_with(".bag.active")
+}
+
+/// Collects recordings (`.mcap`, `.bag`, `.bag.active`) under `paths` (directories recursively,
+/// sorted; a rosbag2 directory's `.mcap` files are found like any other).
 pub fn collect_files(paths: &[PathBuf]) -> Vec<PathBuf> {
     let mut out = vec![];
     fn walk(p: &Path, out: &mut Vec<PathBuf>) {
@@ -137,7 +173,7 @@ pub fn collect_files(paths: &[PathBuf]) -> Vec<PathBuf> {
             for e in entries {
                 walk(&e, out);
             }
-        } else if p.extension().is_some_and(|x| x == "mcap") {
+        } else if is_recording(p) {
             out.push(p.to_path_buf());
         }
     }
@@ -292,8 +328,9 @@ pub async fn ingest(
     // The previous write runs while the next files are decoded: at most one write task (which
     // may end with its batch's commit) and one buffer filling, so memory stays bounded.
     let mut inflight: Option<tokio::task::JoinHandle<Result<(), LakeError>>> = None;
-    let mut next_decoder =
-        chunks.first().map(|c| Decoder::start(c, chunk_sizes(0), &done, workers, opts.max_buffered_rows));
+    let mut next_decoder = chunks
+        .first()
+        .map(|c| Decoder::start(c, chunk_sizes(0), &done, workers, (opts.max_buffered_rows, opts.cell.clone())));
     for k in 0..chunks.len() {
         let mut pending: BTreeMap<&'static str, Vec<RecordBatch>> = BTreeMap::new();
         let mut pending_rows = 0usize;
@@ -355,7 +392,13 @@ pub async fn ingest(
         }
         // the next batch's files start decoding while this one's last rows are written
         if let Some(c) = chunks.get(k + 1) {
-            next_decoder = Some(Decoder::start(c, chunk_sizes(k + 1), &done, workers, opts.max_buffered_rows));
+            next_decoder = Some(Decoder::start(
+                c,
+                chunk_sizes(k + 1),
+                &done,
+                workers,
+                (opts.max_buffered_rows, opts.cell.clone()),
+            ));
         }
         // the commit point: register the batch's files, after all of its rows are written
         let registry = registry_rows(&batch_reports, &batch_id);
@@ -443,7 +486,13 @@ struct Decoder {
 
 impl Decoder {
     /// Starts the threads on `files` (with their `sizes`), skipping the sha256s in `done`.
-    fn start(files: &[PathBuf], sizes: Vec<u64>, done: &HashSet<String>, workers: usize, max_rows: usize) -> Self {
+    fn start(
+        files: &[PathBuf],
+        sizes: Vec<u64>,
+        done: &HashSet<String>,
+        workers: usize,
+        (max_rows, cell): (usize, std::sync::Arc<CellMap>),
+    ) -> Self {
         let (job_tx, job_rx) = std::sync::mpsc::channel::<usize>();
         let (res_tx, results) = tokio::sync::mpsc::unbounded_channel();
         let job_rx = std::sync::Arc::new(std::sync::Mutex::new(job_rx));
@@ -452,14 +501,14 @@ impl Decoder {
         let done = std::sync::Arc::new(done.clone());
         for _ in 0..workers.min(files.len()) {
             let (job_rx, res_tx) = (job_rx.clone(), res_tx.clone());
-            let (files, sizes, done) = (files.clone(), sizes.clone(), done.clone());
+            let (files, sizes, done, cell) = (files.clone(), sizes.clone(), done.clone(), cell.clone());
             std::thread::spawn(move || loop {
                 let Ok(i) = job_rx.lock().map_err(|_| ()).and_then(|rx| rx.recv().map_err(|_| ())) else {
                     return; // the batch is over
                 };
                 let path = &files[i];
                 let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    read_file(path, sizes[i], &done, max_rows)
+                    read_file(path, sizes[i], &done, max_rows, &cell)
                 }))
                 .unwrap_or_else(|p| {
                     let why = p
@@ -519,7 +568,13 @@ trait ReadSeek: Read + std::io::Seek {}
 impl<T: Read + std::io::Seek> ReadSeek for T {}
 
 /// Hashes and (unless already ingested) decodes one file; runs on a decode thread.
-fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) -> (FileReport, Option<ReadFile>) {
+fn read_file(
+    path: &Path,
+    size: u64,
+    done: &HashSet<String>,
+    max_rows: usize,
+    cell: &CellMap,
+) -> (FileReport, Option<ReadFile>) {
     let name = path.display().to_string();
     let mut report = FileReport::new(name.clone(), size, FileStatus::Skipped);
     // a small file is read once, hashed and decoded from memory; a large one is streamed twice
@@ -561,8 +616,22 @@ fn read_file(path: &Path, size: u64, done: &HashSet<String>, max_rows: usize) ->
             }
         }
     };
-    let mut d = decode::decode(src, &name, &sha, max_rows, &mut flush);
+    let sidecar = match read_sidecar(path) {
+        Ok(s) => s,
+        Err(e) => {
+            report.status = FileStatus::Failed(e);
+            return (report, None);
+        }
+    };
+    let opts = decode::DecodeOptions { path: &name, sha256: &sha, max_rows, cell, sidecar };
+    let mut d = decode::decode(src, opts, &mut flush);
     flush(&mut d.rows);
+    if let Some(fix) = &d.ros {
+        if let Err(e) = decode::fix_ros_rows(&mut spill, fix) {
+            report.status = FileStatus::Failed(format!("{name}: assigning signals to invocations: {e}"));
+            return (report, None);
+        }
+    }
     if let Err(e) = decode::link_successors(&mut spill) {
         report.status = FileStatus::Failed(format!("{name}: linking invocations to their successors: {e}"));
         return (report, None);

@@ -205,7 +205,15 @@ fn rows_of_an_interrupted_batch_are_invisible_and_removed_by_the_next_ingest() {
     let l = ingest::lake::Lake::open(&lake).unwrap();
     let f = std::fs::File::open(&b).unwrap();
     let mut batches = vec![];
-    let mut d = ingest::decode::decode(f, "crashed.mcap", "deadbeef", 1_000_000, &mut |_| {});
+    let cell = schema::cellmap::CellMap::default_cell();
+    let opts = ingest::decode::DecodeOptions {
+        path: "crashed.mcap",
+        sha256: "deadbeef",
+        max_rows: 1_000_000,
+        cell: &cell,
+        sidecar: vec![],
+    };
+    let mut d = ingest::decode::decode(f, opts, &mut |_| {});
     for (t, r) in d.rows.iter_mut() {
         if let Some(batch) = r.finish() {
             batches.push((*t, batch));

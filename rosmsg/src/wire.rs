@@ -6,6 +6,7 @@
 //!   XCDR2 to at most 4 bytes, both relative to the end of the header. Strings are u32 length
 //!   (terminating NUL included) + bytes + NUL. XCDR2 puts a u32 `DHEADER` (byte length) before
 //!   sequences and arrays of non-primitive elements; delimited CDR2 also before every struct.
+//!   Parameter-list CDR (mutable types) is not read. Up to 3 padding bytes may follow the body.
 
 use crate::{DecodeError, Encoding};
 
@@ -27,10 +28,11 @@ impl Cdr {
             return Err(DecodeError::Short { field: "CDR header".into(), needed: 4, len: data.len() });
         };
         let id = u16::from_be_bytes([h[0], h[1]]);
+        // the ids Cyclone DDS and Fast-CDR write, and the XTypes aliases (0x10…)
         let (xcdr2, delimited) = match id {
             0x0000 | 0x0001 => (false, false),
-            0x0006 | 0x0007 => (true, false),
-            0x0008 | 0x0009 => (true, true),
+            0x0006 | 0x0007 | 0x0010 | 0x0011 => (true, false),
+            0x0008 | 0x0009 | 0x0014 | 0x0015 => (true, true),
             _ => return Err(DecodeError::Representation { id }),
         };
         Ok(Cdr { big_endian: id & 1 == 0, xcdr2, delimited })

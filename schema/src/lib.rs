@@ -13,6 +13,7 @@
 
 pub mod aidf;
 pub mod cell;
+pub mod cellmap;
 pub mod condition;
 pub mod design;
 pub mod diag;

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
+use std::collections::BTreeMap;
 
 /// MCAP profile string of skillbase logs.
 pub const PROFILE: &str = "skillbase";
@@ -319,6 +320,11 @@ pub struct RunEvent {
     /// (the simulated cell's reasons are in [`reason`]).
     #[serde(default)]
     pub reason: Option<String>,
+    /// Run metadata a ROS executor sends with the start event (the keys of the MCAP run
+    /// metadata record: `design`, `robots`, `seed`, `tags`, …); skillbase's own logs carry it in
+    /// that record instead.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub metadata: BTreeMap<String, String>,
 }
 
 /// The keys of an invocation's `context` object (`docs/log-format.md`), written by the cell and
@@ -615,7 +621,8 @@ pub fn json_schema(kind: ChannelKind) -> Value {
                 "outcome": {"enum": ["success", "failure", "aborted", null]},
                 "survival_length": {"type": ["integer", "null"], "minimum": 0},
                 "steps_total": {"type": ["integer", "null"], "minimum": 0},
-                "reason": opt("string")
+                "reason": opt("string"),
+                "metadata": {"type": "object", "additionalProperties": {"type": "string"}}
             },
             "required": ["event", "run_id", "time_ns"]
         }),

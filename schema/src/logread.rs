@@ -243,7 +243,8 @@ pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: im
     report
 }
 
-/// Unpacks chunks into their records with one zstd context and one buffer for the whole file.
+/// Unpacks chunks (uncompressed, zstd, lz4 frames) into their records with one zstd context and
+/// one buffer for the whole file.
 ///
 /// `mcap::read::ChunkReader` creates a decompression context per chunk (a `cpuid` probe each,
 /// slow under virtualisation), copies the compressed bytes into its reader and every record out
@@ -279,6 +280,17 @@ impl ChunkDecoder {
                 })?;
                 let n = z.decompress_to_buffer(data, &mut self.buf).map_err(|e| format!("zstd: {e}"))?;
                 &self.buf[..n]
+            }
+            "lz4" => {
+                use std::io::Read as _;
+                self.buf.clear();
+                self.buf.try_reserve(size).map_err(|e| {
+                    format!("chunk header claims {size} bytes uncompressed, which cannot be allocated ({e})")
+                })?;
+                // one byte more than the header claims, so that a longer chunk is caught below
+                let mut frames = lz4_flex::frame::FrameDecoder::new(data).take(size as u64 + 1);
+                frames.read_to_end(&mut self.buf).map_err(|e| format!("lz4: {e}"))?;
+                &self.buf[..]
             }
             other => return Err(format!("unsupported chunk compression {other:?}")),
         };

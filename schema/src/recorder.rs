@@ -249,6 +249,7 @@ impl<W: Write + Seek> Recorder<W> {
             survival_length: None,
             steps_total: None,
             reason: None,
+            metadata: BTreeMap::new(),
         };
         self.write(ChannelKind::Run, "", info.start_time_ns, &ev)?;
         self.writer.flush()?;
@@ -376,6 +377,7 @@ impl<W: Write + Seek> Recorder<W> {
             survival_length: Some(end.survival_length),
             steps_total: Some(end.steps_total),
             reason: Some(end.reason.clone()),
+            metadata: BTreeMap::new(),
         };
         self.write(ChannelKind::Run, "", t_ns, &ev)?;
         let mut md = BTreeMap::new();

@@ -109,6 +109,8 @@ const DATE: Column = c("date", Str, false, "UTC date of the run start, `YYYY-MM-
 const ROBOT: Column = c("robot", Str, false, "robot name");
 const INV: Column = c("invocation_id", I64, true, "the robot's active invocation (join key to `invocations`)");
 const LOG_NS: Column = c("log_ns", I64, false, "log time, ns since the epoch");
+const STAMP: Column =
+    c("stamp_ns", I64, true, "the message's own header stamp, ns since the epoch (ROS recordings; null otherwise)");
 
 /// `files`: the ingest registry (the commit point of every batch).
 pub const FILES: Table = Table {
@@ -236,6 +238,7 @@ pub const JOINT_STATES: Table = Table {
         ROBOT,
         INV,
         LOG_NS,
+        STAMP,
         c("names", StrList, false, "joint names"),
         c("position", F64List, false, "positions (rad)"),
         c("velocity", F64List, false, "velocities (rad/s)"),
@@ -255,6 +258,7 @@ pub const WRENCHES: Table = Table {
         ROBOT,
         INV,
         LOG_NS,
+        STAMP,
         c("fx", F64, false, "force x (N)"),
         c("fy", F64, false, "force y (N)"),
         c("fz", F64, false, "force z (N)"),
@@ -276,6 +280,7 @@ pub const COMMANDS: Table = Table {
         ROBOT,
         INV,
         LOG_NS,
+        STAMP,
         c("mode", Str, false, "control mode"),
         c("positions", F64List, false, "target joint positions (rad)"),
         FILE,
@@ -293,6 +298,7 @@ pub const PERCEPTION: Table = Table {
         ROBOT,
         INV,
         LOG_NS,
+        STAMP,
         c("sensor", Str, false, "sensor, e.g. `wrist_camera`, `third_view_camera`"),
         c("kind", Str, false, "`tool_offset`, `pick_classifier`, `place_classifier`, `support_classifier`, `structure_anomaly` (AnomalyCheck)"),
         c("offset_x", F64, true, "tool offset estimate x (m)"),
@@ -324,7 +330,7 @@ pub const LOGS: Table = Table {
 /// `messages`: everything skillbase does not know, losslessly.
 pub const MESSAGES: Table = Table {
     name: "messages",
-    doc: "one row per message on a channel skillbase does not know (foreign MCAP files lose nothing)",
+    doc: "one row per message on a channel skillbase does not map to a table (foreign files lose nothing)",
     partition_by: &["date"],
     columns: &[
         c("run_id", Str, true, "run id, when the file has skillbase run metadata"),
@@ -344,6 +350,7 @@ pub const MESSAGES: Table = Table {
         c("publish_ns", I64, false, "publish time, ns"),
         c("sequence", I64, false, "sequence number"),
         c("payload", Bytes, false, "message bytes as recorded"),
+        c("decoded", Str, true, "the decoded message as JSON (ROS messages whose type decodes; null otherwise)"),
         FILE,
         c("date", Str, false, "UTC date of the message, `YYYY-MM-DD` (partition)"),
     ],

@@ -9,7 +9,8 @@ use std::process::ExitCode;
 /// Arguments of `ingest`.
 #[derive(Debug, Args)]
 pub struct IngestArgs {
-    /// MCAP files or directories (searched recursively for *.mcap).
+    /// Recordings or directories (searched recursively for *.mcap, *.bag, *.bag.active): skillbase
+    /// logs, ROS 2 MCAP (rosbag2 directories too), ROS 1 MCAP and ROS 1 bags.
     #[arg(value_name = "PATH", required = true)]
     pub paths: Vec<PathBuf>,
     /// The lake: a directory (created if absent) or a URL (s3://bucket/prefix with the object
@@ -25,6 +26,10 @@ pub struct IngestArgs {
     /// Rows buffered before they are written out (more: fewer, larger commits and more memory).
     #[arg(long, default_value_t = 200_000)]
     pub buffer_rows: usize,
+    /// Cell map of ROS recordings: which topics are which robot's and go to which table
+    /// (JSON; default: the paper's dual-arm cell, see docs/real-cell.md).
+    #[arg(long, value_name = "FILE")]
+    pub cell: Option<PathBuf>,
 }
 
 /// Lake maintenance.
@@ -79,7 +84,7 @@ pub fn run(a: IngestArgs) -> anyhow::Result<ExitCode> {
     let files = ingest::collect_files(&a.paths);
     if files.is_empty() {
         anyhow::bail!(
-            "no .mcap files under {}",
+            "no recordings (.mcap, .bag, .bag.active) under {}",
             a.paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
         );
     }
@@ -93,6 +98,10 @@ pub fn run(a: IngestArgs) -> anyhow::Result<ExitCode> {
         batch_files: a.batch_files,
         max_buffered_rows: a.buffer_rows,
         threads: a.threads.unwrap_or(d.threads),
+        cell: match &a.cell {
+            Some(p) => std::sync::Arc::new(schema::cellmap::CellMap::load(p)?),
+            None => d.cell.clone(),
+        },
     };
     let reports = runtime()?.block_on(ingest::ingest(&a.lake, &files, &opts, &|p| {
         bar.set_length(p.bytes_total);

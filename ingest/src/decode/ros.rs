@@ -1,0 +1,484 @@
+//! ROS recordings (ROS 1 bags, ROS 1 and ROS 2 MCAP): each channel's messages decoded by the
+//! definition it carries and routed by the cell map; skill events from `/skillbase/*` topics.
+
+use super::{FileDecoder, Keys};
+use crate::rows::Val;
+use deltalake::arrow::array::{Array, AsArray, Int64Array, RecordBatch, StringArray};
+use deltalake::arrow::datatypes::Int64Type;
+use deltalake::arrow::error::ArrowError;
+use rosmsg::grammar::Dialect;
+use rosmsg::{Encoding, Plan, Value};
+use schema::cellmap::SignalTable;
+use schema::log::{self, ChannelKind};
+use schema::logread::ChannelInfo;
+use schema::tables;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
+
+/// Messages bigger than this keep only their raw payload in `messages` (images, point clouds).
+const JSON_MAX_BYTES: usize = 256 << 10;
+
+/// The skill-event kind a topic carries (`/skillbase/run`, `/skillbase/invocation/start|end`).
+pub fn event_kind(topic: &str) -> Option<ChannelKind> {
+    [ChannelKind::Run, ChannelKind::InvocationStart, ChannelKind::InvocationEnd]
+        .into_iter()
+        .find(|&k| log::channel(k).topic == topic)
+}
+
+/// What a ROS message became.
+pub(super) enum Outcome {
+    /// A row of its table.
+    Row,
+    /// Kept in `messages`, with its decoded JSON when it decoded.
+    Raw(Option<String>),
+}
+
+/// Per-file ROS state.
+pub(super) struct RosFile {
+    /// The run id rows get until a run start event names the run: the file's stem and hash.
+    pub derived_run_id: String,
+    channels: HashMap<u16, Channel>,
+}
+
+/// One channel: its plan (or why it has none), its route and what it counted.
+struct Channel {
+    topic: String,
+    plan: Result<Arc<Plan>, String>,
+    route: Route,
+    undecoded: u64,
+}
+
+/// Field paths of a route, resolved once per channel.
+enum Route {
+    Event(ChannelKind),
+    Joints {
+        robot: String,
+        stamp: Option<Vec<usize>>,
+        name: Vec<usize>,
+        pos: Vec<usize>,
+        vel: Vec<usize>,
+        eff: Vec<usize>,
+    },
+    Wrench {
+        robot: String,
+        stamp: Option<Vec<usize>>,
+        force: Vec<usize>,
+        torque: Vec<usize>,
+    },
+    Command {
+        robot: String,
+        stamp: Option<Vec<usize>>,
+        points: Vec<usize>,
+        positions: usize,
+    },
+    Perception {
+        robot: String,
+        sensor: String,
+        kind: String,
+        scale: f64,
+        data: Vec<usize>,
+    },
+    Log {
+        ros1: bool,
+        level: Vec<usize>,
+        name: Vec<usize>,
+        msg: Vec<usize>,
+    },
+    Messages,
+}
+
+/// What [`fix_ros_rows`] needs: the run id the rows were written with, and the final one.
+#[derive(Debug, Clone)]
+pub struct RowFix {
+    derived_run_id: String,
+    final_run_id: String,
+}
+
+impl RosFile {
+    pub(super) fn new(path: &str, sha256: &str) -> RosFile {
+        let name = std::path::Path::new(path).file_name().and_then(|n| n.to_str()).unwrap_or("ros");
+        let stem = name.split('.').next().unwrap_or(name);
+        RosFile { derived_run_id: format!("{stem}-{}", &sha256[..sha256.len().min(12)]), channels: HashMap::new() }
+    }
+
+    pub(super) fn fix(self, final_run_id: String) -> RowFix {
+        RowFix { derived_run_id: self.derived_run_id, final_run_id }
+    }
+}
+
+impl Channel {
+    fn new(c: &ChannelInfo, enc: Encoding, cell: &schema::cellmap::CellMap) -> Channel {
+        let dialect = match c.schema_encoding.as_str() {
+            "ros1msg" => Ok(Dialect::Ros1),
+            "ros2msg" => Ok(Dialect::Ros2),
+            other => Err(format!("schema encoding {other:?} is not decoded")),
+        };
+        let text = std::str::from_utf8(&c.schema_data).map_err(|_| "schema text is not UTF-8".to_string());
+        let plan = dialect
+            .and_then(|d| Plan::from_text(&c.schema_name, text?, d, enc).map(Arc::new).map_err(|e| e.to_string()));
+        let route = match &plan {
+            Ok(p) => route(p, c, cell),
+            Err(_) => Route::Messages,
+        };
+        Channel { topic: c.topic.clone(), plan, route, undecoded: 0 }
+    }
+}
+
+/// The route of a channel whose plan is `p`.
+fn route(p: &Plan, c: &ChannelInfo, cell: &schema::cellmap::CellMap) -> Route {
+    if let Some(kind) = event_kind(&c.topic) {
+        if p.type_name() == "std_msgs/String" {
+            return Route::Event(kind);
+        }
+    }
+    let Some(r) = cell.route(&c.topic, p.type_name()) else { return Route::Messages };
+    let stamp = p.path(&["header", "stamp"]);
+    let robot = r.robot;
+    let built = match r.table {
+        SignalTable::JointStates => (|| {
+            Some(Route::Joints {
+                robot,
+                stamp,
+                name: p.path(&["name"])?,
+                pos: p.path(&["position"])?,
+                vel: p.path(&["velocity"])?,
+                eff: p.path(&["effort"])?,
+            })
+        })(),
+        SignalTable::Wrenches => (|| {
+            Some(Route::Wrench {
+                robot,
+                stamp,
+                force: p.path(&["wrench", "force"])?,
+                torque: p.path(&["wrench", "torque"])?,
+            })
+        })(),
+        SignalTable::Commands => command_route(p, robot),
+        SignalTable::Perception => p.path(&["data"]).map(|data| Route::Perception {
+            robot,
+            sensor: r.sensor.unwrap_or_default(),
+            kind: r.kind.unwrap_or_else(|| "score".into()),
+            scale: r.scale,
+            data,
+        }),
+        SignalTable::Logs => (|| {
+            Some(Route::Log {
+                ros1: c.schema_encoding == "ros1msg",
+                level: p.path(&["level"])?,
+                name: p.path(&["name"])?,
+                msg: p.path(&["msg"])?,
+            })
+        })(),
+        SignalTable::Messages => None,
+    };
+    built.unwrap_or(Route::Messages)
+}
+
+/// A `JointTrajectory`, at the root or as an action goal's `goal.trajectory`.
+fn command_route(p: &Plan, robot: String) -> Option<Route> {
+    let base: &[&str] = if p.path(&["points"]).is_some() { &[] } else { &["goal", "trajectory"] };
+    let with = |tail: &[&str]| p.path(&[base, tail].concat());
+    let points = with(&["points"])?;
+    let mut s = 0;
+    for &i in &points {
+        s = match p.structs[s].fields[i].elem {
+            rosmsg::Elem::Struct(n) => n,
+            _ => return None,
+        };
+    }
+    let positions = p.structs[s].fields.iter().position(|f| f.name == "positions")?;
+    Some(Route::Command { robot, stamp: with(&["header", "stamp"]), points, positions })
+}
+
+/// ROS 1 log levels are bits (1, 2, 4, 8, 16), ROS 2 levels tens (10 … 50); the table's are 1 … 5.
+fn log_level(ros1: bool, level: i64) -> i64 {
+    if ros1 {
+        match level {
+            ..=1 => 1,
+            2 | 3 => 2,
+            4..=7 => 3,
+            8..=15 => 4,
+            _ => 5,
+        }
+    } else {
+        (level / 10).clamp(1, 5)
+    }
+}
+
+impl FileDecoder<'_> {
+    /// A ROS message into its table, as a skill event, or (decoded as JSON when it decodes)
+    /// into `messages`.
+    pub(super) fn ros_message(
+        &mut self,
+        enc: Encoding,
+        channel: &ChannelInfo,
+        log_time: u64,
+        data: &[u8],
+        k: &Keys,
+    ) -> Outcome {
+        let mut file = self.ros.take().expect("a ROS channel makes the file a ROS file");
+        let ch = file.channels.entry(channel.id).or_insert_with(|| Channel::new(channel, enc, self.cell));
+        let out = match &ch.plan {
+            Err(_) => {
+                ch.undecoded += 1;
+                Outcome::Raw(None)
+            }
+            Ok(plan) => match plan.decode(data) {
+                Err(e) => {
+                    self.malformed.push(format!("{}: {} at {log_time} ns: {e}", self.path, channel.topic));
+                    Outcome::Raw(None)
+                }
+                Ok(v) => {
+                    let json = || (data.len() <= JSON_MAX_BYTES).then(|| plan.to_json(&v).to_string());
+                    match self.route_row(&ch.route, &v, channel, log_time, k) {
+                        true => Outcome::Row,
+                        false => Outcome::Raw(json()),
+                    }
+                }
+            },
+        };
+        self.ros = Some(file);
+        out
+    }
+
+    /// Writes the row `route` makes of `v`; false when it goes to `messages`.
+    fn route_row(&mut self, route: &Route, v: &Value, channel: &ChannelInfo, log_time: u64, k: &Keys) -> bool {
+        let stamp = |p: &Option<Vec<usize>>| p.as_ref().and_then(|p| v.at(p)).and_then(Value::as_time_ns);
+        let f64s = |p: &[usize]| v.at(p).and_then(Value::as_f64s);
+        let xyz = |p: &[usize]| -> Option<[f64; 3]> {
+            let s = v.at(p)?;
+            Some([s.at(&[0])?.as_f64()?, s.at(&[1])?.as_f64()?, s.at(&[2])?.as_f64()?])
+        };
+        let (rid, sha, date, ns) = (Some(k.rid), Some(k.sha256), Some(k.date), Some(k.ns));
+        match route {
+            Route::Messages => false,
+            Route::Event(kind) => match v.at(&[0]).and_then(Value::as_str) {
+                Some(s) => self.typed(*kind, channel, log_time, s.as_bytes(), k),
+                None => false,
+            },
+            Route::Joints { robot, stamp: st, name, pos, vel, eff } => {
+                let (Some(Value::Strs(names)), Some(p), Some(ve), Some(e)) =
+                    (v.at(name), f64s(pos), f64s(vel), f64s(eff))
+                else {
+                    return false;
+                };
+                let names: Vec<&str> = names.iter().map(String::as_str).collect();
+                let row = [
+                    Val::Str(rid),
+                    Val::Str(Some(robot)),
+                    Val::Int(None),
+                    Val::Int(ns),
+                    Val::Int(stamp(st)),
+                    Val::StrRefs(&names),
+                    Val::F64s(&p),
+                    Val::F64s(&ve),
+                    Val::F64s(&e),
+                    Val::Str(sha),
+                    Val::Str(date),
+                ];
+                Self::push(&mut self.rows, &mut self.counts, &tables::JOINT_STATES, &row);
+                true
+            }
+            Route::Wrench { robot, stamp: st, force, torque } => {
+                let (Some(f), Some(t)) = (xyz(force), xyz(torque)) else { return false };
+                let row = [
+                    Val::Str(rid),
+                    Val::Str(Some(robot)),
+                    Val::Int(None),
+                    Val::Int(ns),
+                    Val::Int(stamp(st)),
+                    Val::F64(Some(f[0])),
+                    Val::F64(Some(f[1])),
+                    Val::F64(Some(f[2])),
+                    Val::F64(Some(t[0])),
+                    Val::F64(Some(t[1])),
+                    Val::F64(Some(t[2])),
+                    Val::Str(sha),
+                    Val::Str(date),
+                ];
+                Self::push(&mut self.rows, &mut self.counts, &tables::WRENCHES, &row);
+                true
+            }
+            Route::Command { robot, stamp: st, points, positions } => {
+                let Some(Value::List(pts)) = v.at(points) else { return false };
+                let target = pts.last().and_then(|p| p.at(&[*positions])).and_then(Value::as_f64s).unwrap_or_default();
+                let row = [
+                    Val::Str(rid),
+                    Val::Str(Some(robot)),
+                    Val::Int(None),
+                    Val::Int(ns),
+                    Val::Int(stamp(st)),
+                    Val::Str(Some("trajectory")),
+                    Val::F64s(&target),
+                    Val::Str(sha),
+                    Val::Str(date),
+                ];
+                Self::push(&mut self.rows, &mut self.counts, &tables::COMMANDS, &row);
+                true
+            }
+            Route::Perception { robot, sensor, kind, scale, data } => {
+                let (mut offset, mut score, mut label) = ([None; 3], None, None);
+                match v.at(data) {
+                    Some(Value::Bool(b)) => label = Some(*b),
+                    Some(x @ (Value::F32(_) | Value::F64(_))) => score = x.as_f64(),
+                    Some(x) => match x.as_f64s() {
+                        Some(xs) => {
+                            for (o, x) in offset.iter_mut().zip(xs) {
+                                *o = Some(x * scale);
+                            }
+                        }
+                        None => return false,
+                    },
+                    None => return false,
+                }
+                let row = [
+                    Val::Str(rid),
+                    Val::Str(Some(robot)),
+                    Val::Int(None),
+                    Val::Int(ns),
+                    Val::Int(None),
+                    Val::Str(Some(sensor)),
+                    Val::Str(Some(kind)),
+                    Val::F64(offset[0]),
+                    Val::F64(offset[1]),
+                    Val::F64(offset[2]),
+                    Val::F64(score),
+                    Val::Bool(label),
+                    Val::Str(sha),
+                    Val::Str(date),
+                ];
+                Self::push(&mut self.rows, &mut self.counts, &tables::PERCEPTION, &row);
+                true
+            }
+            Route::Log { ros1, level, name, msg } => {
+                let (Some(l), Some(n), Some(m)) = (v.at(level).and_then(Value::as_i64), v.at(name), v.at(msg)) else {
+                    return false;
+                };
+                let row = [
+                    Val::Str(rid),
+                    Val::Int(ns),
+                    Val::Int(Some(log_level(*ros1, l))),
+                    Val::Str(n.as_str()),
+                    Val::Str(m.as_str()),
+                    Val::Str(sha),
+                    Val::Str(date),
+                ];
+                Self::push(&mut self.rows, &mut self.counts, &tables::LOGS, &row);
+                true
+            }
+        }
+    }
+
+    /// After the last message: reports the channels whose type could not be decoded, and gives
+    /// a ROS file with no run event its `runs` row under the derived run id.
+    pub(super) fn finish_ros(&mut self) {
+        let Some(file) = &self.ros else { return };
+        let mut undecoded: Vec<&Channel> = file.channels.values().filter(|c| c.undecoded > 0).collect();
+        undecoded.sort_by(|a, b| a.topic.cmp(&b.topic));
+        for c in undecoded {
+            let why = c.plan.as_ref().err().map(String::as_str).unwrap_or_default();
+            self.malformed
+                .push(format!("{}: {}: {} messages kept raw, not decoded: {why}", self.path, c.topic, c.undecoded));
+        }
+        if !self.run_md.contains_key("run_id") {
+            let start = self.first_ns.unwrap_or(0);
+            self.run_md.insert("run_id".into(), file.derived_run_id.clone());
+            self.run_md.insert("start_time_ns".into(), start.to_string());
+        }
+    }
+}
+
+/// Completes one ROS file's batches: rows written before the run start event get its run id,
+/// and every signal row gets the `invocation_id` of the atomic invocation active on its robot
+/// at its log time (start inclusive, end exclusive).
+pub fn fix_ros_rows(batches: &mut [(&'static str, RecordBatch)], fix: &RowFix) -> Result<(), ArrowError> {
+    let lanes = intervals(batches);
+    for (t, b) in batches.iter_mut() {
+        let Some(table) = tables::table(t) else { continue };
+        let mut cols = b.columns().to_vec();
+        if fix.derived_run_id != fix.final_run_id {
+            if let Some(i) = table.index("run_id") {
+                let ids = cols[i].as_string::<i32>();
+                let fixed: StringArray = ids
+                    .iter()
+                    .map(|s| if s == Some(fix.derived_run_id.as_str()) { Some(fix.final_run_id.as_str()) } else { s })
+                    .collect();
+                cols[i] = Arc::new(fixed);
+            }
+        }
+        let signal = [&tables::JOINT_STATES, &tables::WRENCHES, &tables::COMMANDS, &tables::PERCEPTION];
+        if signal.iter().any(|s| s.name == *t) {
+            let at = |n: &str| table.index(n).expect("signal tables have robot, invocation_id and log_ns");
+            let (robot, inv, ns) = (at("robot"), at("invocation_id"), at("log_ns"));
+            let robots = cols[robot].as_string::<i32>();
+            let old = cols[inv].as_primitive::<Int64Type>();
+            let times = cols[ns].as_primitive::<Int64Type>();
+            let ids: Int64Array = (0..b.num_rows())
+                .map(|r| {
+                    if old.is_valid(r) {
+                        return Some(old.value(r));
+                    }
+                    lanes.get(robots.value(r)).and_then(|l| active(l, times.value(r)))
+                })
+                .collect();
+            cols[inv] = Arc::new(ids);
+        }
+        *b = RecordBatch::try_new(b.schema(), cols)?;
+    }
+    Ok(())
+}
+
+/// Each robot's atomic invocations as (start, end, id), sorted by start.
+fn intervals(batches: &[(&'static str, RecordBatch)]) -> BTreeMap<String, Vec<(i64, i64, i64)>> {
+    let mut lanes: BTreeMap<String, Vec<(i64, i64, i64)>> = BTreeMap::new();
+    for (t, b) in batches {
+        if *t != tables::INVOCATIONS.name {
+            continue;
+        }
+        let col = |n: &str| b.column(tables::INVOCATIONS.index(n).expect("invocations column"));
+        let (kind, robots, start, end, id) =
+            (col("kind"), col("robots"), col("start_ns"), col("end_ns"), col("invocation_id"));
+        let (kind, robots) = (kind.as_string::<i32>(), robots.as_list::<i32>());
+        let (start, end, id) =
+            (start.as_primitive::<Int64Type>(), end.as_primitive::<Int64Type>(), id.as_primitive::<Int64Type>());
+        for r in 0..b.num_rows() {
+            if kind.value(r) != "atomic" {
+                continue;
+            }
+            let names = robots.value(r);
+            for robot in names.as_string::<i32>().iter().flatten() {
+                lanes.entry(robot.to_string()).or_default().push((start.value(r), end.value(r), id.value(r)));
+            }
+        }
+    }
+    for l in lanes.values_mut() {
+        l.sort_unstable();
+    }
+    lanes
+}
+
+/// The id of the interval of `lane` that holds `t` (the latest started, if several do).
+fn active(lane: &[(i64, i64, i64)], t: i64) -> Option<i64> {
+    let n = lane.partition_point(|iv| iv.0 <= t);
+    lane[..n].iter().rev().find(|iv| t < iv.1).map(|iv| iv.2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_active_interval_is_start_inclusive_end_exclusive() {
+        let lane = [(10, 20, 1), (20, 30, 2), (40, 50, 3)];
+        let got: Vec<_> = [9, 10, 19, 20, 30, 35, 45, 50].iter().map(|&t| active(&lane, t)).collect();
+        assert_eq!(got, [None, Some(1), Some(1), Some(2), None, None, Some(3), None]);
+    }
+
+    #[test]
+    fn log_levels_of_both_generations_map_to_one_to_five() {
+        let ros1: Vec<_> = [1, 2, 4, 8, 16].iter().map(|&l| log_level(true, l)).collect();
+        let ros2: Vec<_> = [10, 20, 30, 40, 50].iter().map(|&l| log_level(false, l)).collect();
+        assert_eq!(ros1, [1, 2, 3, 4, 5]);
+        assert_eq!(ros2, [1, 2, 3, 4, 5]);
+    }
+}
