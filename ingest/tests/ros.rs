@@ -222,14 +222,10 @@ fn every_signal_row_carries_the_invocation_active_on_its_robot() {
         let b = query(&lake, &[table], &format!("SELECT robot, log_ns, invocation_id FROM {table}"));
         let (mut inside, mut outside) = (0, 0);
         for b in &b {
-            let (r, t, id) = (
-                strs(b.column(0)),
-                b.column(1).as_primitive::<Int64Type>(),
-                b.column(2).as_primitive::<Int64Type>(),
-            );
+            let (r, t, id) =
+                (strs(b.column(0)), b.column(1).as_primitive::<Int64Type>(), b.column(2).as_primitive::<Int64Type>());
             for i in 0..b.num_rows() {
-                let want =
-                    lanes.iter().find(|l| l.0 == r[i] && l.1 <= t.value(i) && t.value(i) < l.2).map(|l| l.3);
+                let want = lanes.iter().find(|l| l.0 == r[i] && l.1 <= t.value(i) && t.value(i) < l.2).map(|l| l.3);
                 let got = id.is_valid(i).then(|| id.value(i));
                 assert_eq!(got, want, "{table} row {i}: robot {} at {}", r[i], t.value(i));
                 if want.is_some() {
@@ -275,4 +271,34 @@ fn damaged_recordings_ingest_what_they_hold_and_a_short_payload_is_counted() {
     assert_eq!(r[0].rows["joint_states"], 199);
     let kept = query(&lake, &["messages"], "SELECT payload FROM messages WHERE topic = '/yk_architect/joint_states'");
     assert_eq!(kept.iter().map(RecordBatch::num_rows).sum::<usize>(), 1, "the short payload is kept raw");
+}
+
+#[test]
+fn a_type_that_cannot_be_decoded_keeps_its_raw_bytes_and_is_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("wide.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+    let schema = w.add_schema("t/msg/Wide", "ros2msg", b"wstring label\nint32 x").unwrap();
+    let ch = w.add_channel(schema, "/wide", "cdr", &Default::default()).unwrap();
+    for i in 0..3u64 {
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: i as u32,
+            log_time: 1_000 + i,
+            publish_time: 1_000 + i,
+        };
+        w.write_to_known_channel(&header, &[0, 1, 0, 0, 0, 0, 0, 0, 7, 0, 0, 0]).unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let lake = dir.path().join("lake");
+    let r = ingest_into(&lake, &[path]);
+    assert_eq!(r[0].status, FileStatus::Ingested, "{r:?}");
+    assert_eq!(r[0].rows["messages"], 3);
+    assert_eq!(r[0].malformed.len(), 1, "{:?}", r[0].malformed);
+    assert!(
+        r[0].malformed[0].contains("/wide: 3 messages kept raw") && r[0].malformed[0].contains("wstring"),
+        "{:?}",
+        r[0].malformed
+    );
 }
