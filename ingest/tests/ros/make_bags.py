@@ -1064,7 +1064,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("outdir", type=Path)
     parser.add_argument("--seconds", type=int, default=2, help="recording length (default 2)")
+    parser.add_argument("--run-id", default=RUN_ID, help=f"the run id of the skill events (default {RUN_ID})")
     args = parser.parse_args(argv)
+    globals()["RUN_ID"] = args.run_id  # read by the event builders
     if args.seconds < 1:
         parser.error("--seconds must be at least 1")
     out: Path = args.outdir
