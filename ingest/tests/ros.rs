@@ -224,10 +224,10 @@ fn every_signal_row_carries_the_invocation_active_on_its_robot() {
         for b in &b {
             let (r, t, id) =
                 (strs(b.column(0)), b.column(1).as_primitive::<Int64Type>(), b.column(2).as_primitive::<Int64Type>());
-            for i in 0..b.num_rows() {
-                let want = lanes.iter().find(|l| l.0 == r[i] && l.1 <= t.value(i) && t.value(i) < l.2).map(|l| l.3);
+            for (i, robot) in r.iter().enumerate() {
+                let want = lanes.iter().find(|l| &l.0 == robot && l.1 <= t.value(i) && t.value(i) < l.2).map(|l| l.3);
                 let got = id.is_valid(i).then(|| id.value(i));
-                assert_eq!(got, want, "{table} row {i}: robot {} at {}", r[i], t.value(i));
+                assert_eq!(got, want, "{table} row {i}: robot {robot} at {}", t.value(i));
                 if want.is_some() {
                     inside += 1
                 } else {

@@ -21,7 +21,7 @@ impl Cdr {
     }
     fn align(&mut self, n: usize) {
         let a = n.min(self.max_align);
-        while (self.buf.len() - 4) % a != 0 {
+        while !(self.buf.len() - 4).is_multiple_of(a) {
             self.buf.push(0);
         }
     }
