@@ -1,6 +1,21 @@
 //! Measurements for `skillbase bench ingest`: the raw-decode ceiling and peak memory.
 
+use std::collections::HashMap;
 use std::path::PathBuf;
+
+/// A file a benchmark pass could not read.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct BenchError {
+    /// The file.
+    pub path: String,
+    /// What went wrong.
+    pub message: String,
+}
+
+fn err(f: &std::path::Path) -> impl Fn(String) -> BenchError + '_ {
+    move |message| BenchError { path: f.display().to_string(), message }
+}
 
 /// What one pass over a log set read.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -17,17 +32,18 @@ pub struct Pass {
 
 /// The practical ceiling of any ingest: every file through `mcap::MessageStream` and every JSON
 /// payload through `serde_json` (into a `Value`, dropped), nothing written.
-pub fn raw_decode(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, String> {
+pub fn raw_decode(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, BenchError> {
     let mut p = Pass::default();
     for f in files {
-        let buf = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
-        let stream = mcap::MessageStream::new(&buf).map_err(|e| format!("{}: {e}", f.display()))?;
+        let e = err(f);
+        let buf = std::fs::read(f).map_err(|x| e(x.to_string()))?;
+        let stream = mcap::MessageStream::new(&buf).map_err(|x| e(x.to_string()))?;
         for m in stream {
-            let m = m.map_err(|e| format!("{}: {e}", f.display()))?;
+            let m = m.map_err(|x| e(x.to_string()))?;
             p.messages += 1;
             if m.channel.message_encoding == "json" {
-                let v: serde_json::Value = serde_json::from_slice(&m.data)
-                    .map_err(|e| format!("{}: {}: {e}", f.display(), m.channel.topic))?;
+                let v: serde_json::Value =
+                    serde_json::from_slice(&m.data).map_err(|x| e(format!("{}: {x}", m.channel.topic)))?;
                 std::hint::black_box(&v);
                 p.parsed += 1;
             }
@@ -41,10 +57,10 @@ pub fn raw_decode(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, Str
 
 /// The hash pass alone: every file read and hashed with [`crate::sha256_hex`] (ingest's first
 /// pass over each file, to skip what the lake already holds).
-pub fn hash_pass(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, String> {
+pub fn hash_pass(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, BenchError> {
     let mut p = Pass::default();
     for f in files {
-        let buf = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
+        let buf = std::fs::read(f).map_err(|x| err(f)(x.to_string()))?;
         std::hint::black_box(crate::sha256_hex(&buf));
         p.files += 1;
         p.bytes += buf.len() as u64;
@@ -53,20 +69,89 @@ pub fn hash_pass(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, Stri
     Ok(p)
 }
 
-/// [`raw_decode`] on `threads` threads (files dealt round-robin), for a like-for-like ceiling
+/// A raw-decode pass ([`raw_decode`] or [`raw_decode_ros`]).
+pub type RawPass = fn(&[PathBuf], &dyn Fn(u64)) -> Result<Pass, BenchError>;
+
+/// The ceiling of a ROS ingest: every message of every file (ROS 1 bags, ROS MCAP) read by its
+/// container reader and decoded by its schema's plan into values (dropped), nothing written.
+pub fn raw_decode_ros(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass, BenchError> {
+    let mut p = Pass::default();
+    for f in files {
+        let e = err(f);
+        let buf = std::fs::read(f).map_err(|x| e(x.to_string()))?;
+        // a plan per channel (bag connection), made at its first message
+        let mut plans: HashMap<u32, Option<rosmsg::Plan>> = HashMap::new();
+        let mut decoded = 0u64;
+        let mut visit = |id: u32, schema: &str, encoding: &str, text: &[u8], msg_encoding: &str, data: &[u8]| {
+            let plan = plans.entry(id).or_insert_with(|| {
+                let dialect =
+                    if encoding == "ros1msg" { rosmsg::grammar::Dialect::Ros1 } else { rosmsg::grammar::Dialect::Ros2 };
+                let enc = rosmsg::Encoding::of_mcap(msg_encoding)?;
+                rosmsg::Plan::from_text(schema, std::str::from_utf8(text).ok()?, dialect, enc).ok()
+            });
+            if let Some(v) = plan.as_ref().and_then(|pl| pl.decode(data).ok()) {
+                std::hint::black_box(&v);
+                decoded += 1;
+            }
+        };
+        let messages = if rosmsg::bag::is_bag(&buf) {
+            let mut n = 0;
+            let r = rosmsg::bag::read_bag(&buf[..], |rosmsg::bag::BagItem::Message { conn, data, .. }| {
+                n += 1;
+                visit(conn.id, &conn.msg_type, "ros1msg", conn.definition.as_bytes(), "ros1", data);
+            });
+            if let Some(x) = r.problems.first() {
+                return Err(e(format!("byte {}: {}", x.offset, x.message)));
+            }
+            n
+        } else {
+            let mut n = 0;
+            let r = schema::logread::read_log(&buf[..], |item| {
+                if let schema::logread::LogItem::Message { channel: c, data, .. } = item {
+                    n += 1;
+                    visit(
+                        u32::from(c.id),
+                        &c.schema_name,
+                        &c.schema_encoding,
+                        &c.schema_data,
+                        &c.message_encoding,
+                        data,
+                    );
+                }
+            });
+            if let Some(x) = r.problems.first() {
+                return Err(e(format!("byte {}: {}", x.offset, x.message)));
+            }
+            n
+        };
+        p.messages += messages;
+        p.parsed += decoded;
+        p.files += 1;
+        p.bytes += buf.len() as u64;
+        progress(p.bytes);
+    }
+    Ok(p)
+}
+
+/// A raw-decode pass on `threads` threads (files dealt round-robin), for a like-for-like ceiling
 /// of a parallel ingest.
-pub fn raw_decode_parallel(files: &[PathBuf], threads: usize, progress: &(dyn Fn(u64) + Sync)) -> Result<Pass, String> {
+pub fn raw_decode_parallel(
+    files: &[PathBuf],
+    threads: usize,
+    pass: RawPass,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Pass, BenchError> {
     let done = std::sync::atomic::AtomicU64::new(0);
     let parts: Vec<Vec<PathBuf>> =
         (0..threads.max(1)).map(|k| files.iter().skip(k).step_by(threads.max(1)).cloned().collect()).collect();
-    let results: Vec<Result<Pass, String>> = std::thread::scope(|sc| {
+    let results: Vec<Result<Pass, BenchError>> = std::thread::scope(|sc| {
         let hs: Vec<_> = parts
             .iter()
             .map(|part| {
                 let done = &done;
                 sc.spawn(move || {
                     let last = std::cell::Cell::new(0);
-                    raw_decode(part, &|n| {
+                    pass(part, &|n| {
                         let step = n - last.replace(n);
                         progress(done.fetch_add(step, std::sync::atomic::Ordering::Relaxed) + step);
                     })

@@ -94,6 +94,15 @@ fn every_container_ingests_to_the_same_rows_and_reingesting_adds_nothing() {
         assert_eq!(want[t].len(), n, "{t}");
     }
     assert!(want["messages"].iter().all(|r| r[2].as_deref() == Some("true")), "every foreign message decodes");
+    // the one failed invocation of the recording (make_bags.py): yk_destroyer's Place slipped
+    let failed: Vec<_> = want["invocations"].iter().filter(|r| r[10].as_deref() == Some("failure")).collect();
+    assert_eq!(failed.len(), 1, "{failed:?}");
+    let f = failed[0];
+    assert_eq!(
+        (f[3].as_deref(), f[5].as_deref(), f[11].as_deref(), f[12].as_deref()),
+        (Some("Place"), Some("yk_destroyer"), Some("slip"), Some("true"))
+    );
+    assert_eq!(want["conditions"].len(), 12, "one pre- and one post-condition per invocation");
     for name in [
         "cell_bz2.bag",
         "cell_lz4.bag",
@@ -180,6 +189,16 @@ fn signal_values_are_bit_exact_against_what_rosbags_deserializes() {
                 assert_eq!(pos[i], json_bits(&w["position"]), "{source} {robot} #{i} position");
                 assert_eq!(vel[i], json_bits(&w["velocity"]), "{source} {robot} #{i} velocity");
                 assert_eq!(eff[i], json_bits(&w["effort"]), "{source} {robot} #{i} effort");
+            }
+            let want = &expected["sources"][source][format!("/{robot}/tool_offset")];
+            let b = query(
+                &lake,
+                &["perception"],
+                &format!("SELECT offset_x, offset_y FROM perception WHERE robot = '{robot}' AND kind = 'tool_offset' ORDER BY log_ns"),
+            );
+            let (x, y) = (bits(&b, 0), bits(&b, 1));
+            for (i, w) in want.as_array().unwrap().iter().enumerate() {
+                assert_eq!(vec![x[i][0], y[i][0]], json_bits(&w["data"]), "{source} {robot} tool offset #{i}");
             }
             let want = &expected["sources"][source][format!("/{robot}/fts")];
             let b = query(
@@ -301,4 +320,38 @@ fn a_type_that_cannot_be_decoded_keeps_its_raw_bytes_and_is_counted() {
         "{:?}",
         r[0].malformed
     );
+}
+
+#[test]
+fn skillbase_logs_with_lz4_chunks_ingest_like_the_zstd_original() {
+    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let probe = Command::new(&python).args(["-c", "import mcap"]).output();
+    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
+        assert!(
+            std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
+            "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks mcap"
+        );
+        eprintln!("NOTICE: {python} lacks mcap; test skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (g, cell) = schema::format::bundled_graph();
+    let design = schema::format::bundled_design("tower", &cell.library).unwrap();
+    let zstd = dir.path().join("tower.mcap");
+    let opts = schema::example::ExampleOptions { seed: 3, rate_hz: 20, ..Default::default() };
+    let f = std::io::BufWriter::new(std::fs::File::create(&zstd).unwrap());
+    schema::example::write_example(f, &g, &design, &opts).unwrap();
+    let lz4 = dir.path().join("tower-lz4.mcap");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/ros/rechunk_lz4.py");
+    let o = Command::new(&python).arg(script).arg(&zstd).arg(&lz4).output().unwrap();
+    assert!(o.status.success(), "rechunk_lz4.py: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(&lz4).unwrap().windows(3).any(|w| w == b"lz4"), "the copy has lz4 chunks");
+    let a = ingest_into(&dir.path().join("a"), &[zstd]);
+    let b = ingest_into(&dir.path().join("b"), &[lz4]);
+    assert_eq!(b[0].status, FileStatus::Ingested, "{b:?}");
+    assert_eq!(a[0].rows, b[0].rows);
+    let (ra, rb) = (rows(&dir.path().join("a")), rows(&dir.path().join("b")));
+    for t in ["invocations", "conditions", "joint_states", "wrenches"] {
+        assert_eq!(ra[t], rb[t], "table {t}");
+    }
 }

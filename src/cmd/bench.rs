@@ -16,11 +16,13 @@ pub enum BenchCommand {
     /// Simulated seconds per wall second of the simulator at 100 Hz signals on one core, logs
     /// encoded into memory (zstd MCAP), for the bundled designs and a 258-step block.
     Simulate(BenchSimArgs),
-    /// Ingest throughput: generates a log set with the simulator (reused when present), then
-    /// reports MB/s, messages/s and peak RSS of (a) raw decode (`mcap` MessageStream + serde_json,
-    /// the ceiling; also the sha256 pass alone), (b) full `skillbase ingest` into a fresh lake, and
-    /// (c) the Python baseline `bench/ingest_baseline.py` (`mcap` reader + pyarrow Parquet) when
-    /// its Python is available.
+    /// Ingest throughput: generates a log set (reused when present) with the simulator, or ROS 1
+    /// bags / ROS 2 rosbag2 directories with `rosbags` (`--log-set ros1|ros2`), then reports MB/s,
+    /// messages/s and peak RSS of (a) raw decode (the ceiling: every message read and decoded,
+    /// nothing written; also the sha256 pass alone), (b) full `skillbase ingest` into a fresh
+    /// lake, and (c) the Python baseline when its Python is available: `bench/ingest_baseline.py`
+    /// (`mcap` reader + pyarrow Parquet) or, for ROS, `bench/ros_baseline.py` (`rosbags`
+    /// deserializing every message).
     Ingest(BenchIngestArgs),
     /// Query speed: a lake of >= 1 M invocations and >= 50 M signal rows (simulated runs,
     /// replicated; reused when present), each `stats` analysis and a signal aggregation timed in
@@ -99,16 +101,31 @@ pub enum BenchLayout {
     Appended,
 }
 
+/// The recordings `bench ingest` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogSet {
+    /// skillbase's own simulated logs (JSON payloads, zstd MCAP).
+    Skillbase,
+    /// ROS 1 bags written by rosbags: JointState 100 Hz + WrenchStamped 500 Hz per arm.
+    Ros1,
+    /// ROS 2 rosbag2 directories (MCAP, CDR) written by rosbags, the same signals.
+    Ros2,
+}
+
 /// Arguments of `bench ingest`.
 #[derive(Debug, Args)]
 pub struct BenchIngestArgs {
+    /// Which recordings: skillbase's own logs, or a real cell's ROS 1 / ROS 2 recordings.
+    #[arg(long, value_enum, default_value_t = LogSet::Skillbase)]
+    pub log_set: LogSet,
     /// Working directory: logs/ (generated once, deterministic, reused), lake/ and python/ (rebuilt).
     #[arg(long, default_value = "skillbase-bench/ingest")]
     pub dir: PathBuf,
     /// Size of the generated log set in MiB.
     #[arg(long, default_value_t = 1024)]
     pub size_mib: u64,
-    /// Python with `mcap` and `pyarrow` for the baseline (skipped if it lacks them).
+    /// Python with `mcap` and `pyarrow` for the baseline (skipped if it lacks them); for the ROS
+    /// log sets, with `rosbags` (needed to write them too).
     #[arg(long, env = "SKILLBASE_PYTHON", default_value = "python3")]
     pub python: String,
     /// Run the Python baseline on only N files, spread evenly over the log set so they hold its
@@ -322,7 +339,10 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
     if cfg!(debug_assertions) {
         eprintln!("warning: this is a debug build; run `cargo run --release -- bench ingest` for meaningful numbers");
     }
-    let files = bench_logs(&a.dir, a.size_mib << 20)?;
+    let (files, pass): (Vec<PathBuf>, ingest::bench::RawPass) = match a.log_set {
+        LogSet::Skillbase => (bench_logs(&a.dir, a.size_mib << 20)?, ingest::bench::raw_decode),
+        ros => (ros_logs(&a.dir, &a.python, ros, a.size_mib)?, ingest::bench::raw_decode_ros),
+    };
     let total: u64 = files.iter().map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0)).sum();
     let bar = |what: &str| {
         let b = indicatif::ProgressBar::new(total);
@@ -340,20 +360,19 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
     // (a) raw decode
     let b = bar("raw decode");
     let t = Instant::now();
-    let raw = ingest::bench::raw_decode(&files, &|n| b.set_position(n)).map_err(|e| anyhow::anyhow!(e))?;
+    let raw = pass(&files, &|n| b.set_position(n))?;
     let raw_s = t.elapsed().as_secs_f64();
     b.finish_and_clear();
     let raw_rss = ingest::bench::peak_rss();
     let threads = ingest::IngestOptions::default().threads;
     let b = bar("raw decode, parallel");
     let t = Instant::now();
-    let raw_par =
-        ingest::bench::raw_decode_parallel(&files, threads, &|n| b.set_position(n)).map_err(|e| anyhow::anyhow!(e))?;
+    let raw_par = ingest::bench::raw_decode_parallel(&files, threads, pass, &|n| b.set_position(n))?;
     let raw_par_s = t.elapsed().as_secs_f64();
     b.finish_and_clear();
     let b = bar("sha256");
     let t = Instant::now();
-    let hashed = ingest::bench::hash_pass(&files, &|n| b.set_position(n)).map_err(|e| anyhow::anyhow!(e))?;
+    let hashed = ingest::bench::hash_pass(&files, &|n| b.set_position(n))?;
     let hash_s = t.elapsed().as_secs_f64();
     b.finish_and_clear();
     // (b) full ingest into a fresh lake
@@ -400,17 +419,29 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         raw_par_s / ing_s
     );
     // (c) the Python baseline
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/ingest_baseline.py");
-    let probe = std::process::Command::new(&a.python).args(["-c", "import mcap, pyarrow"]).output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        println!("(c) Python baseline skipped: {} lacks mcap/pyarrow (pip install mcap pyarrow; --python)", a.python);
-        return Ok(ExitCode::SUCCESS);
-    }
     let subset = spread(&files, a.python_files.unwrap_or(files.len()));
     let out = a.dir.join("python");
     let _ = std::fs::remove_dir_all(&out);
+    let (script, modules, args): (&str, &str, Vec<PathBuf>) = match a.log_set {
+        LogSet::Skillbase => {
+            ("bench/ingest_baseline.py", "mcap, pyarrow", [out].into_iter().chain(subset.clone()).collect())
+        }
+        // rosbags opens a rosbag2 recording by its directory
+        LogSet::Ros1 => ("bench/ros_baseline.py", "rosbags", subset.clone()),
+        LogSet::Ros2 => (
+            "bench/ros_baseline.py",
+            "rosbags",
+            subset.iter().filter_map(|f| f.parent().map(Path::to_path_buf)).collect(),
+        ),
+    };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join(script);
+    let probe = std::process::Command::new(&a.python).args(["-c", &format!("import {modules}")]).output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        println!("(c) Python baseline skipped: {} lacks {modules} (pip install it; --python)", a.python);
+        return Ok(ExitCode::SUCCESS);
+    }
     eprintln!("running the Python baseline on {} file(s)…", subset.len());
-    let o = std::process::Command::new(&a.python).arg(&script).arg(&out).args(&subset).output()?;
+    let o = std::process::Command::new(&a.python).arg(&script).args(&args).output()?;
     if !o.status.success() {
         anyhow::bail!("{}: {}", script.display(), String::from_utf8_lossy(&o.stderr));
     }
@@ -444,6 +475,38 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         (mb(total) / ing_s) / (mb(py_b) / py_s)
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The ROS log set of `kind` in `dir/logs-<kind>` (written by `bench/ros_logs.py` with rosbags
+/// once, reused while its manifest matches).
+fn ros_logs(dir: &Path, python: &str, kind: LogSet, size_mib: u64) -> anyhow::Result<Vec<PathBuf>> {
+    let name = if kind == LogSet::Ros1 { "ros1" } else { "ros2" };
+    let logs = dir.join(format!("logs-{name}"));
+    let manifest = logs.join("manifest.json");
+    let want = serde_json::json!({ "size_mib": size_mib, "kind": name, "generator": "bench/ros_logs.py" });
+    let found = std::fs::read(&manifest).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok());
+    if found.as_ref().and_then(|m| m.get("want")) != Some(&want) {
+        let _ = std::fs::remove_dir_all(&logs);
+        std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/ros_logs.py");
+        eprintln!("writing a {size_mib} MiB {name} log set with rosbags ({}); this takes minutes…", script.display());
+        let o = std::process::Command::new(python)
+            .arg(&script)
+            .arg(&logs)
+            .arg(name)
+            .arg(size_mib.to_string())
+            .stderr(std::process::Stdio::inherit())
+            .output()
+            .map_err(|e| anyhow::anyhow!("{python}: {e}"))?;
+        if !o.status.success() {
+            anyhow::bail!("{} failed (it needs rosbags: pip install rosbags==0.11.9; --python)", script.display());
+        }
+        let made: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+        std::fs::write(&manifest, serde_json::to_vec(&serde_json::json!({ "want": want, "made": made }))?)?;
+    }
+    let files = ingest::collect_files(std::slice::from_ref(&logs));
+    eprintln!("{} {name} recording(s) in {}", files.len(), logs.display());
+    Ok(files)
 }
 
 /// `n` of `files` (all when `n` is not less), evenly spaced: the generated logs cycle through the
