@@ -91,12 +91,13 @@ impl Value {
         }
     }
 
-    /// A float array as f64s (float32 widened exactly).
-    pub fn as_f64s(&self) -> Option<Vec<f64>> {
+    /// A numeric array as f64s: float64 borrowed, float32 widened exactly, integers converted.
+    pub fn as_f64s(&self) -> Option<std::borrow::Cow<'_, [f64]>> {
+        use std::borrow::Cow;
         match self {
-            Value::F64s(v) => Some(v.clone()),
-            Value::F32s(v) => Some(v.iter().map(|&x| f64::from(x)).collect()),
-            Value::Ints(v) => Some(v.iter().map(|&x| x as f64).collect()),
+            Value::F64s(v) => Some(Cow::Borrowed(v)),
+            Value::F32s(v) => Some(Cow::Owned(v.iter().map(|&x| f64::from(x)).collect())),
+            Value::Ints(v) => Some(Cow::Owned(v.iter().map(|&x| x as f64).collect())),
             _ => None,
         }
     }

@@ -402,7 +402,7 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         files.len(),
         mb(total),
         raw.messages,
-        a.dir.join("logs").display()
+        files.first().and_then(|f| f.parent()).map(|d| d.display().to_string()).unwrap_or_default()
     );
     println!("{:<28} {:>9} {:>10} {:>12} {:>11}", "phase", "seconds", "MB/s", "messages/s", "peak RSS");
     let row = |name: &str, s: f64, bytes: u64, msgs: u64, rss: String| {

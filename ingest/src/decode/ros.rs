@@ -302,6 +302,7 @@ impl FileDecoder<'_> {
             Route::Command { robot, stamp: st, points, positions } => {
                 let Some(Value::List(pts)) = v.at(points) else { return false };
                 let target = pts.last().and_then(|p| p.at(&[*positions])).and_then(Value::as_f64s).unwrap_or_default();
+                let target: &[f64] = &target;
                 let row = [
                     Val::Str(rid),
                     Val::Str(Some(robot)),
@@ -323,7 +324,7 @@ impl FileDecoder<'_> {
                     Some(x @ (Value::F32(_) | Value::F64(_))) => score = x.as_f64(),
                     Some(x) => match x.as_f64s() {
                         Some(xs) => {
-                            for (o, x) in offset.iter_mut().zip(xs) {
+                            for (o, x) in offset.iter_mut().zip(xs.iter().copied()) {
                                 *o = Some(x * scale);
                             }
                         }
