@@ -110,6 +110,10 @@ pub fn read_bag<R: Read>(src: R, mut visit: impl FnMut(BagItem<'_>)) -> BagRepor
             r.report.truncated = true;
             return r.report;
         }
+        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+            r.report.truncated = true;
+            return r.report;
+        }
         Err(e) => {
             r.problem(0, format!("read error: {e}"));
             return r.report;
@@ -219,16 +223,18 @@ impl<R: Read> Bag<R> {
         if n > MAX_RECORD {
             return Err(Stop::Bad(format!("record {what} claims {n} bytes")));
         }
+        // grown as the bytes arrive: a damaged length costs the bytes the file really has
         let mut buf = Vec::new();
-        buf.try_reserve_exact(n).map_err(|e| Stop::Bad(format!("record {what} of {n} bytes: {e}")))?;
-        buf.resize(n, 0);
-        match self.fill(&mut buf) {
-            Ok(true) => Ok(Some(buf)),
-            Ok(false) if n == 0 => Ok(Some(buf)),
-            Ok(false) => Err(Stop::Eof),
-            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Err(Stop::Eof),
-            Err(e) => Err(Stop::Bad(format!("read error: {e}"))),
+        buf.try_reserve_exact(n.min(1 << 20)).map_err(|e| Stop::Bad(format!("record {what} of {n} bytes: {e}")))?;
+        let got = (&mut self.src)
+            .take(n as u64)
+            .read_to_end(&mut buf)
+            .map_err(|e| Stop::Bad(format!("read error: {e}")))?;
+        self.report.bytes += got as u64;
+        if got < n {
+            return Err(Stop::Eof);
         }
+        Ok(Some(buf))
     }
 
     /// The next record of the outer stream; None at a clean end of file.
@@ -296,7 +302,7 @@ impl<R: Read> Bag<R> {
     fn inflate(&mut self, mut d: impl Read, size: usize, what: &str) -> Result<&[u8], String> {
         self.scratch.clear();
         self.scratch
-            .try_reserve(size.min(MAX_RECORD))
+            .try_reserve(size.min(1 << 26))
             .map_err(|e| format!("corrupt chunk skipped: size {size} cannot be allocated ({e})"))?;
         let mut limited = (&mut d).take(size as u64 + 1);
         limited.read_to_end(&mut self.scratch).map_err(|e| format!("corrupt chunk skipped: {what}: {e}"))?;

@@ -204,3 +204,128 @@ fn json_names_every_field_and_writes_non_finite_floats_as_null() {
         r#"{"header":{"stamp":{"sec":1,"nanosec":2},"frame_id":"f"},"position":[null,1.5],"name":[]}"#
     );
 }
+
+/// A tiny deterministic generator (xorshift64*), so the damage tests need no dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+/// `data` with a few bytes overwritten, inserted or removed.
+fn mutate(rng: &mut Rng, data: &[u8]) -> Vec<u8> {
+    let mut d = data.to_vec();
+    for _ in 0..1 + rng.below(4) {
+        let at = rng.below(d.len() + 1);
+        match rng.below(3) {
+            0 if at < d.len() => d[at] = rng.next() as u8,
+            1 => d.insert(at, rng.next() as u8),
+            _ if at < d.len() => {
+                d.remove(at);
+            }
+            _ => {}
+        }
+    }
+    d
+}
+
+#[test]
+fn mutated_payloads_never_panic() {
+    let p = plan(STAMPED);
+    let good = stamped(Cdr::new(0x0001), false);
+    let mut rng = Rng(0x5eed);
+    for _ in 0..20_000 {
+        let _ = p.decode(&mutate(&mut rng, &good));
+    }
+}
+
+/// A bag: header record, one chunk (`compression`) holding a connection and `n` messages.
+fn bag(n: u32) -> Vec<u8> {
+    fn field(name: &str, value: &[u8]) -> Vec<u8> {
+        let mut f = ((name.len() + 1 + value.len()) as u32).to_le_bytes().to_vec();
+        f.extend(name.as_bytes());
+        f.push(b'=');
+        f.extend(value);
+        f
+    }
+    fn record(header: &[Vec<u8>], data: &[u8]) -> Vec<u8> {
+        let h: Vec<u8> = header.concat();
+        let mut r = (h.len() as u32).to_le_bytes().to_vec();
+        r.extend(h);
+        r.extend((data.len() as u32).to_le_bytes());
+        r.extend(data);
+        r
+    }
+    let conn_data = [
+        field("topic", b"/x"),
+        field("type", b"std_msgs/Float64"),
+        field("md5sum", b"*"),
+        field("message_definition", b"float64 data"),
+    ]
+    .concat();
+    let mut chunk =
+        record(&[field("op", &[0x07]), field("conn", &0u32.to_le_bytes()), field("topic", b"/x")], &conn_data);
+    for i in 0..n {
+        let time = (u64::from(i) << 32) | 1_700_000_000;
+        chunk.extend(record(
+            &[field("op", &[0x02]), field("conn", &0u32.to_le_bytes()), field("time", &time.to_le_bytes())],
+            &f64::from(i).to_le_bytes(),
+        ));
+    }
+    let mut out = b"#ROSBAG V2.0\n".to_vec();
+    let chunk_rec = record(
+        &[field("op", &[0x05]), field("compression", b"none"), field("size", &(chunk.len() as u32).to_le_bytes())],
+        &chunk,
+    );
+    let index_pos = (13 + 4096 + chunk_rec.len()) as u64;
+    let head = [
+        field("op", &[0x03]),
+        field("index_pos", &index_pos.to_le_bytes()),
+        field("conn_count", &1u32.to_le_bytes()),
+        field("chunk_count", &1u32.to_le_bytes()),
+    ];
+    let hlen: usize = head.iter().map(Vec::len).sum();
+    out.extend(record(&head, &vec![b' '; 4096 - 8 - hlen]));
+    out.extend(chunk_rec);
+    out
+}
+
+#[test]
+fn a_hand_built_bag_reads_and_mutated_or_cut_bags_never_panic() {
+    let good = bag(5);
+    let mut got = vec![];
+    let r = rosmsg::bag::read_bag(&good[..], |rosmsg::bag::BagItem::Message { conn, time_ns, data }| {
+        got.push((conn.topic.clone(), time_ns, data.to_vec()));
+    });
+    assert_eq!((r.problems.len(), r.chunks, r.unindexed), (0, 1, false), "{r:?}");
+    assert_eq!(got.len(), 5);
+    assert_eq!(got[3], ("/x".to_string(), 1_700_000_000_000_000_003, 3f64.to_le_bytes().to_vec()));
+    for cut in [0, 12, 13, 100, 4108, 4109, 4200, good.len() - 1] {
+        let mut n = 0;
+        let r = rosmsg::bag::read_bag(&good[..cut], |_| n += 1);
+        assert!(r.truncated && n == 0, "cut at {cut}: {r:?}, {n} messages");
+    }
+    let mut rng = Rng(0xba9);
+    for _ in 0..5_000 {
+        let _ = rosmsg::bag::read_bag(&mutate(&mut rng, &good)[..], |_| {});
+    }
+}
+
+#[test]
+fn random_definition_text_never_panics() {
+    let text = STAMPED.as_bytes();
+    let mut rng = Rng(0x7e57);
+    for _ in 0..5_000 {
+        let t = mutate(&mut rng, text);
+        let _ = Plan::from_text("t/msg/T", &String::from_utf8_lossy(&t), Dialect::Ros2, Encoding::Cdr);
+        let _ = Plan::from_text("t/T", &String::from_utf8_lossy(&t), Dialect::Ros1, Encoding::Ros1);
+    }
+}
