@@ -150,17 +150,7 @@ fn two_ingests_at_once_on_overlapping_files_never_duplicate() {
 /// A Python with the packages `import`ed by `modules`, or None with a notice
 /// (SKILLBASE_REQUIRE_PYTHON=1 turns a missing one into a failure).
 fn python(modules: &str) -> Option<String> {
-    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
-    let probe = Command::new(&python).args(["-c", &format!("import {modules}")]).output();
-    if probe.as_ref().is_ok_and(|o| o.status.success()) {
-        return Some(python);
-    }
-    assert!(
-        std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
-        "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks {modules}"
-    );
-    eprintln!("NOTICE: {python} lacks {modules}; test skipped");
-    None
+    testkit::python("SKILLBASE_PYTHON", modules)
 }
 
 fn script(name: &str) -> PathBuf {

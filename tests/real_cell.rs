@@ -19,21 +19,6 @@ fn ok(o: &Output) -> String {
     text
 }
 
-/// A Python that imports `modules`, or None with a notice.
-fn python(var: &str, modules: &str) -> Option<String> {
-    let python = std::env::var(var).unwrap_or_else(|_| "python3".into());
-    let probe = Command::new(&python).args(["-c", &format!("import {modules}")]).output();
-    if probe.as_ref().is_ok_and(|o| o.status.success()) {
-        return Some(python);
-    }
-    assert!(
-        std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
-        "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks {modules}"
-    );
-    eprintln!("NOTICE: {python} lacks {modules}; test skipped");
-    None
-}
-
 /// One run's recordings, with the given run id.
 fn bags(python: &str, out: &Path, run_id: &str) -> PathBuf {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("ingest/tests/ros/make_bags.py");
@@ -44,7 +29,7 @@ fn bags(python: &str, out: &Path, run_id: &str) -> PathBuf {
 
 #[test]
 fn sql_stats_retrain_and_lerobot_export_run_on_a_lake_made_only_from_ros_recordings() {
-    let Some(py) = python("SKILLBASE_PYTHON", "rosbags, mcap_ros1, mcap_ros2") else { return };
+    let Some(py) = testkit::python("SKILLBASE_PYTHON", "rosbags, mcap_ros1, mcap_ros2") else { return };
     let dir = tempfile::tempdir().unwrap();
     // three runs, three containers: ROS 1 bag (lz4), ROS 2 MCAP, ROS 1 bag with a sidecar file
     let a = bags(&py, &dir.path().join("a"), "cell-run-1");
@@ -83,7 +68,7 @@ fn sql_stats_retrain_and_lerobot_export_run_on_a_lake_made_only_from_ros_recordi
     assert_eq!(info["features"]["observation.state"]["shape"], serde_json::json!([24]));
     assert_eq!(info["features"]["action"]["shape"], serde_json::json!([12]));
 
-    let Some(lerobot) = python("SKILLBASE_LEROBOT_PYTHON", "lerobot.datasets.lerobot_dataset") else { return };
+    let Some(lerobot) = testkit::python("SKILLBASE_LEROBOT_PYTHON", "lerobot.datasets.lerobot_dataset") else { return };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/tests/lerobot_open.py");
     let o = Command::new(lerobot)
         .arg(script)

@@ -38,6 +38,17 @@ pub enum Verdict {
     },
 }
 
+impl Verdict {
+    /// A reader's report as a verdict: its first problem, else whether it was cut off.
+    fn of(problem: Option<(u64, &String)>, truncated: bool, valid_until: u64) -> Verdict {
+        match problem {
+            Some((at, message)) => Verdict::Corrupt { at, message: message.clone() },
+            None if truncated => Verdict::Truncated { at: valid_until },
+            None => Verdict::Complete,
+        }
+    }
+}
+
 /// All rows of one file, by table name.
 pub struct Decoded {
     /// Rows per table (registry excluded).
@@ -141,13 +152,7 @@ pub fn decode<R: Read + Seek>(
                 flush(&mut d.rows);
             }
         });
-        if let Some(p) = report.problems.first() {
-            Verdict::Corrupt { at: p.offset, message: p.message.clone() }
-        } else if report.truncated {
-            Verdict::Truncated { at: report.valid_until }
-        } else {
-            Verdict::Complete
-        }
+        Verdict::of(report.problems.first().map(|p| (p.offset, &p.message)), report.truncated, report.valid_until)
     } else {
         let decl = read_summary_declarations(&mut src).unwrap_or_default();
         let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| match item {
@@ -163,13 +168,7 @@ pub fn decode<R: Read + Seek>(
                 }
             }
         });
-        if let Some(p) = report.problems.first() {
-            Verdict::Corrupt { at: p.offset, message: p.message.clone() }
-        } else if report.truncated {
-            Verdict::Truncated { at: report.valid_until }
-        } else {
-            Verdict::Complete
-        }
+        Verdict::of(report.problems.first().map(|p| (p.offset, &p.message)), report.truncated, report.valid_until)
     };
     d.finish_ros();
     d.run_row(&verdict);

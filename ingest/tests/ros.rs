@@ -16,16 +16,7 @@ fn rt() -> tokio::runtime::Runtime {
 
 /// The bags `make_bags.py` writes (1 s of recording), or None when the Python tools are missing.
 fn fixtures() -> Option<(tempfile::TempDir, PathBuf)> {
-    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
-    let probe = Command::new(&python).args(["-c", "import rosbags, mcap_ros1, mcap_ros2"]).output();
-    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
-        assert!(
-            std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
-            "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks rosbags, mcap-ros1-support or mcap-ros2-support"
-        );
-        eprintln!("NOTICE: {python} lacks rosbags / mcap-ros1-support / mcap-ros2-support; test skipped");
-        return None;
-    }
+    let python = testkit::python("SKILLBASE_PYTHON", "rosbags, mcap_ros1, mcap_ros2")?;
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("bags");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/ros/make_bags.py");
@@ -324,16 +315,7 @@ fn a_type_that_cannot_be_decoded_keeps_its_raw_bytes_and_is_counted() {
 
 #[test]
 fn skillbase_logs_with_lz4_chunks_ingest_like_the_zstd_original() {
-    let python = std::env::var("SKILLBASE_PYTHON").unwrap_or_else(|_| "python3".into());
-    let probe = Command::new(&python).args(["-c", "import mcap"]).output();
-    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
-        assert!(
-            std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
-            "SKILLBASE_REQUIRE_PYTHON is set but {python} lacks mcap"
-        );
-        eprintln!("NOTICE: {python} lacks mcap; test skipped");
-        return;
-    }
+    let Some(python) = testkit::python("SKILLBASE_PYTHON", "mcap") else { return };
     let dir = tempfile::tempdir().unwrap();
     let (g, cell) = schema::format::bundled_graph();
     let design = schema::format::bundled_design("tower", &cell.library).unwrap();

@@ -226,10 +226,8 @@ impl<R: Read> Bag<R> {
         // grown as the bytes arrive: a damaged length costs the bytes the file really has
         let mut buf = Vec::new();
         buf.try_reserve_exact(n.min(1 << 20)).map_err(|e| Stop::Bad(format!("record {what} of {n} bytes: {e}")))?;
-        let got = (&mut self.src)
-            .take(n as u64)
-            .read_to_end(&mut buf)
-            .map_err(|e| Stop::Bad(format!("read error: {e}")))?;
+        let got =
+            (&mut self.src).take(n as u64).read_to_end(&mut buf).map_err(|e| Stop::Bad(format!("read error: {e}")))?;
         self.report.bytes += got as u64;
         if got < n {
             return Err(Stop::Eof);

@@ -137,3 +137,20 @@ pub fn ingest_all(lake: &str, files: &[PathBuf]) -> Vec<ingest::FileReport> {
     }
     reports
 }
+
+/// The Python named by environment variable `var` (default `python3`) when it imports `modules`
+/// (`"rosbags, mcap"`); otherwise None with a notice, or a panic when SKILLBASE_REQUIRE_PYTHON is
+/// set (CI sets it, so a missing package fails instead of skipping).
+pub fn python(var: &str, modules: &str) -> Option<String> {
+    let python = std::env::var(var).unwrap_or_else(|_| "python3".into());
+    let probe = std::process::Command::new(&python).args(["-c", &format!("import {modules}")]).output();
+    if probe.as_ref().is_ok_and(|o| o.status.success()) {
+        return Some(python);
+    }
+    assert!(
+        std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
+        "SKILLBASE_REQUIRE_PYTHON is set but {python} ({var}) lacks {modules}"
+    );
+    eprintln!("NOTICE: {python} ({var}) lacks {modules}; test skipped");
+    None
+}
