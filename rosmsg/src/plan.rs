@@ -172,7 +172,7 @@ impl Plan {
         names.join(".")
     }
 
-    fn read_field(&self, f: &FieldPlan, r: &mut Reader, path: &[usize]) -> Result<Value, DecodeError> {
+    fn read_field(&self, f: &FieldPlan, r: &mut Reader, path: &mut Vec<usize>) -> Result<Value, DecodeError> {
         let name = || self.field_name(path);
         let count = match f.array {
             Array::Scalar => return self.read_one(f.elem, r, path),
@@ -242,7 +242,7 @@ impl Plan {
         })
     }
 
-    fn read_one(&self, elem: Elem, r: &mut Reader, path: &[usize]) -> Result<Value, DecodeError> {
+    fn read_one(&self, elem: Elem, r: &mut Reader, path: &mut Vec<usize>) -> Result<Value, DecodeError> {
         let name = || self.field_name(path);
         Ok(match elem {
             Elem::Prim(p) => match p {
@@ -273,10 +273,7 @@ impl Plan {
                 }
                 Value::Str(s)
             }
-            Elem::Struct(i) => {
-                let mut p = path.to_vec();
-                self.read_struct(i, r, &mut p)?
-            }
+            Elem::Struct(i) => self.read_struct(i, r, path)?,
         })
     }
 
