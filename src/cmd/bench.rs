@@ -402,12 +402,13 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
         files.len(),
         mb(total),
         raw.messages,
-        a.dir.join(match a.log_set {
-            LogSet::Skillbase => "logs",
-            LogSet::Ros1 => "logs-ros1",
-            LogSet::Ros2 => "logs-ros2",
-        })
-        .display()
+        a.dir
+            .join(match a.log_set {
+                LogSet::Skillbase => "logs",
+                LogSet::Ros1 => "logs-ros1",
+                LogSet::Ros2 => "logs-ros2",
+            })
+            .display()
     );
     println!("{:<28} {:>9} {:>10} {:>12} {:>11}", "phase", "seconds", "MB/s", "messages/s", "peak RSS");
     let row = |name: &str, s: f64, bytes: u64, msgs: u64, rss: String| {
