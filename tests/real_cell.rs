@@ -82,3 +82,61 @@ fn sql_stats_retrain_and_lerobot_export_run_on_a_lake_made_only_from_ros_recordi
     assert_eq!(v["episodes"], info["total_episodes"], "{v}");
     assert_eq!(v["frames"], info["total_frames"], "{v}");
 }
+
+#[test]
+fn the_executor_helper_writes_events_that_ingest_as_invocations() {
+    let Some(py) = testkit::python("SKILLBASE_PYTHON", "rosbags, mcap_ros1, mcap_ros2") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let bags = bags(&py, &dir.path().join("bags"), "unused");
+    let bag = dir.path().join("helper.bag");
+    std::fs::copy(bags.join("cell_nosk.bag"), &bag).unwrap();
+    // python/skillbase_events.py, as an executor would use it: a run with a Pick that succeeds and
+    // a Place that fails, written to the bag's sidecar
+    let helper = Path::new(env!("CARGO_MANIFEST_DIR")).join("python");
+    let script = format!(
+        r#"
+import sys
+sys.path.insert(0, {helper:?})
+from skillbase_events import Run, Sidecar, TOPICS
+t0 = 1_700_000_000 * 10**9
+side = Sidecar({bag:?})
+run = Run("helper-run", robots=["yk_architect", "yk_destroyer"], design="tower_4")
+side.write(TOPICS["run"], t0, run.start(t0))
+pick = run.invocation("Pick", "pick", robots=["yk_architect"], brick="b1", step_index=1, context={{"layer": 0}})
+side.write(TOPICS["invocation_start"], t0 + 10**8, pick.start(t0 + 10**8, pre=[("Reachable(b1)", True, None)]))
+side.write(TOPICS["invocation_end"], t0 + 4 * 10**8, pick.end(t0 + 4 * 10**8, "success", post=[("Holding(b1)", True, 0.93)]))
+place = run.invocation("Place", "place", robots=["yk_architect"], brick="b1", step_index=1)
+side.write(TOPICS["invocation_start"], t0 + 5 * 10**8, place.start(t0 + 5 * 10**8))
+side.write(TOPICS["invocation_end"], t0 + 8 * 10**8, place.end(t0 + 8 * 10**8, "failure", failure_mode="slip", detected=True))
+side.write(TOPICS["run"], t0 + 9 * 10**8, run.end(t0 + 9 * 10**8, "failure", survival_length=0, steps_total=1, reason="aborted_after_retries"))
+side.close()
+"#,
+        helper = helper.display().to_string(),
+        bag = bag.display().to_string()
+    );
+    let o = Command::new(&py).args(["-c", &script]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.path().join("helper.skillbase.jsonl").is_file());
+    let lake = dir.path().join("lake").display().to_string();
+    ok(&skillbase(&["ingest", "--lake", &lake, &bag.display().to_string()]));
+    let inv = ok(&skillbase(&[
+        "sql",
+        "--lake",
+        &lake,
+        "--format",
+        "csv",
+        "SELECT run_id, invocation_id, skill, outcome, failure_mode, detected, layer FROM invocations ORDER BY invocation_id",
+    ]));
+    assert!(inv.contains("helper-run,1,Pick,success,,,0"), "{inv}");
+    assert!(inv.contains("helper-run,2,Place,failure,slip,true,"), "{inv}");
+    let sig = ok(&skillbase(&[
+        "sql",
+        "--lake",
+        &lake,
+        "--format",
+        "csv",
+        "SELECT invocation_id, count(*) AS n FROM joint_states WHERE robot = 'yk_architect' GROUP BY 1 ORDER BY 1",
+    ]));
+    // 100 Hz: 30 joint states in each 300 ms invocation, the other 40 of the second outside both
+    assert!(sig.contains("1,30") && sig.contains("2,30") && sig.contains(",40"), "{sig}");
+}

@@ -310,7 +310,7 @@ impl FileDecoder<'_> {
                     Val::Int(ns),
                     Val::Int(stamp(st)),
                     Val::Str(Some("trajectory")),
-                    Val::F64s(&target),
+                    Val::F64s(target),
                     Val::Str(sha),
                     Val::Str(date),
                 ];
