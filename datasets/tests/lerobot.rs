@@ -128,17 +128,7 @@ fn vectors(b: &RecordBatch, name: &str) -> Vec<Vec<f32>> {
 /// The Python with `lerobot` (SKILLBASE_LEROBOT_PYTHON), or None with a notice;
 /// SKILLBASE_REQUIRE_PYTHON=1 turns a missing one into a failure.
 fn lerobot_python() -> Option<String> {
-    let python = std::env::var("SKILLBASE_LEROBOT_PYTHON").unwrap_or_else(|_| "python3".into());
-    let probe = std::process::Command::new(&python).args(["-c", "import lerobot.datasets.lerobot_dataset"]).output();
-    if probe.as_ref().is_ok_and(|o| o.status.success()) {
-        return Some(python);
-    }
-    assert!(
-        std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
-        "SKILLBASE_REQUIRE_PYTHON is set but {python} cannot import lerobot (set SKILLBASE_LEROBOT_PYTHON)"
-    );
-    eprintln!("NOTICE: {python} lacks the lerobot package; the LeRobotDataset check is skipped");
-    None
+    testkit::python("SKILLBASE_LEROBOT_PYTHON", "lerobot.datasets.lerobot_dataset")
 }
 
 #[test]

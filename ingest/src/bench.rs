@@ -84,8 +84,7 @@ pub fn raw_decode_ros(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass,
         let mut decoded = 0u64;
         let mut visit = |id: u32, schema: &str, encoding: &str, text: &[u8], msg_encoding: &str, data: &[u8]| {
             let plan = plans.entry(id).or_insert_with(|| {
-                let dialect =
-                    if encoding == "ros1msg" { rosmsg::grammar::Dialect::Ros1 } else { rosmsg::grammar::Dialect::Ros2 };
+                let dialect = rosmsg::grammar::Dialect::of_mcap(encoding)?;
                 let enc = rosmsg::Encoding::of_mcap(msg_encoding)?;
                 rosmsg::Plan::from_text(schema, std::str::from_utf8(text).ok()?, dialect, enc).ok()
             });
@@ -98,7 +97,9 @@ pub fn raw_decode_ros(files: &[PathBuf], progress: &dyn Fn(u64)) -> Result<Pass,
             let mut n = 0;
             let r = rosmsg::bag::read_bag(&buf[..], |rosmsg::bag::BagItem::Message { conn, data, .. }| {
                 n += 1;
-                visit(conn.id, &conn.msg_type, "ros1msg", conn.definition.as_bytes(), "ros1", data);
+                let (schema_enc, msg_enc) =
+                    (rosmsg::grammar::Dialect::ROS1_SCHEMA_ENCODING, rosmsg::Encoding::ROS1_MESSAGE_ENCODING);
+                visit(conn.id, &conn.msg_type, schema_enc, conn.definition.as_bytes(), msg_enc, data);
             });
             if let Some(x) = r.problems.first() {
                 return Err(e(format!("byte {}: {}", x.offset, x.message)));

@@ -265,9 +265,9 @@ impl<'p> FileDecoder<'p> {
                     id: u16::try_from(conn.id).unwrap_or(u16::MAX),
                     topic: conn.topic.clone(),
                     schema_name: conn.msg_type.clone(),
-                    schema_encoding: "ros1msg".into(),
+                    schema_encoding: rosmsg::grammar::Dialect::ROS1_SCHEMA_ENCODING.into(),
                     schema_data: conn.definition.clone().into_bytes(),
-                    message_encoding: "ros1".into(),
+                    message_encoding: rosmsg::Encoding::ROS1_MESSAGE_ENCODING.into(),
                     metadata,
                     kind: None,
                 })

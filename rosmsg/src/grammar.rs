@@ -53,6 +53,20 @@ pub enum Prim {
     Duration,
 }
 
+impl Dialect {
+    /// The dialect an MCAP schema encoding names (`ros1msg`, `ros2msg`).
+    pub fn of_mcap(schema_encoding: &str) -> Option<Dialect> {
+        match schema_encoding {
+            Dialect::ROS1_SCHEMA_ENCODING => Some(Dialect::Ros1),
+            "ros2msg" => Some(Dialect::Ros2),
+            _ => None,
+        }
+    }
+
+    /// The MCAP schema encoding of ROS 1 definitions (also what a bag's connections hold).
+    pub const ROS1_SCHEMA_ENCODING: &'static str = "ros1msg";
+}
+
 impl Prim {
     /// Bytes on the wire (time and duration: two 4-byte fields).
     pub fn size(self) -> usize {

@@ -37,10 +37,13 @@ pub enum Encoding {
 }
 
 impl Encoding {
+    /// The MCAP message encoding of ROS 1 serialization (also what a bag's messages are).
+    pub const ROS1_MESSAGE_ENCODING: &'static str = "ros1";
+
     /// The encoding an MCAP channel's `message_encoding` names.
     pub fn of_mcap(message_encoding: &str) -> Option<Encoding> {
         match message_encoding {
-            "ros1" => Some(Encoding::Ros1),
+            Encoding::ROS1_MESSAGE_ENCODING => Some(Encoding::Ros1),
             "cdr" => Some(Encoding::Cdr),
             _ => None,
         }

@@ -108,11 +108,8 @@ impl RosFile {
 
 impl Channel {
     fn new(c: &ChannelInfo, enc: Encoding, cell: &schema::cellmap::CellMap) -> Channel {
-        let dialect = match c.schema_encoding.as_str() {
-            "ros1msg" => Ok(Dialect::Ros1),
-            "ros2msg" => Ok(Dialect::Ros2),
-            other => Err(format!("schema encoding {other:?} is not decoded")),
-        };
+        let dialect = Dialect::of_mcap(&c.schema_encoding)
+            .ok_or_else(|| format!("schema encoding {:?} is not decoded", c.schema_encoding));
         let text = std::str::from_utf8(&c.schema_data).map_err(|_| "schema text is not UTF-8".to_string());
         let plan = dialect
             .and_then(|d| Plan::from_text(&c.schema_name, text?, d, enc).map(Arc::new).map_err(|e| e.to_string()));
@@ -163,7 +160,7 @@ fn route(p: &Plan, c: &ChannelInfo, cell: &schema::cellmap::CellMap) -> Route {
         }),
         SignalTable::Logs => (|| {
             Some(Route::Log {
-                ros1: c.schema_encoding == "ros1msg",
+                ros1: Dialect::of_mcap(&c.schema_encoding) == Some(Dialect::Ros1),
                 level: p.path(&["level"])?,
                 name: p.path(&["name"])?,
                 msg: p.path(&["msg"])?,
