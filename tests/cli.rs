@@ -560,3 +560,19 @@ fn python() -> Option<String> {
     notice(&format!("{python} lacks the mcap/jsonschema packages; Python reader test skipped"));
     None
 }
+
+/// `bench --dir` clears what is in its directory: a directory it did not make, holding a user's
+/// file, is refused and left as it was (it used to be deleted whole).
+#[test]
+fn bench_refuses_a_directory_it_did_not_make() {
+    let dir = tempfile::tempdir().unwrap();
+    let mine = dir.path().join("notes.txt");
+    std::fs::write(&mine, "a user's file").unwrap();
+    let d = dir.path().display().to_string();
+    for cmd in ["query", "export", "ingest"] {
+        let o = skillbase(&["bench", cmd, "--dir", &d]);
+        assert!(!o.status.success(), "bench {cmd}: {}", text(&o));
+        assert!(text(&o).contains("not a bench directory") && text(&o).contains(&d), "{}", text(&o));
+        assert_eq!(std::fs::read_to_string(&mine).unwrap(), "a user's file", "bench {cmd} touched it");
+    }
+}

@@ -24,6 +24,7 @@ use deltalake::arrow::array::{
 };
 use deltalake::arrow::compute::{cast, concat_batches};
 use deltalake::arrow::datatypes::{DataType, Field, Float64Type, Int64Type, Schema};
+use deltalake::arrow::error::ArrowError;
 use deltalake::datafusion::prelude::{col, lit, SessionContext};
 use deltalake::parquet::arrow::ArrowWriter;
 use deltalake::parquet::basic::{Compression, ZstdLevel};
@@ -139,6 +140,8 @@ pub struct LerobotReport {
     pub episodes_dropped_gap: u64,
     /// Episodes dropped because no frame had fresh signals.
     pub episodes_dropped_empty: u64,
+    /// Episodes dropped because they never ended (runs of cut-off recordings): no end, no label.
+    pub episodes_dropped_unended: u64,
     /// Data files written.
     pub data_files: u64,
     /// Bytes written.
@@ -180,28 +183,28 @@ fn werr(p: &Path) -> impl Fn(String) -> ExportError + '_ {
     move |message| ExportError::Write { path: p.display().to_string(), message }
 }
 
-fn utf8(a: &ArrayRef) -> Result<Vec<Option<String>>, String> {
-    let a = cast(a, &DataType::Utf8).map_err(|e| e.to_string())?;
+fn utf8(a: &ArrayRef) -> Result<Vec<Option<String>>, ArrowError> {
+    let a = cast(a, &DataType::Utf8)?;
     let s = a.as_string::<i32>();
     Ok((0..s.len()).map(|i| s.is_valid(i).then(|| s.value(i).to_string())).collect())
 }
 
-fn i64s(a: &ArrayRef) -> Result<Vec<Option<i64>>, String> {
-    let a = cast(a, &DataType::Int64).map_err(|e| e.to_string())?;
+fn i64s(a: &ArrayRef) -> Result<Vec<Option<i64>>, ArrowError> {
+    let a = cast(a, &DataType::Int64)?;
     let s = a.as_primitive::<Int64Type>();
     Ok((0..s.len()).map(|i| s.is_valid(i).then(|| s.value(i))).collect())
 }
 
-fn f64s(a: &ArrayRef) -> Result<Vec<f64>, String> {
-    let a = cast(a, &DataType::Float64).map_err(|e| e.to_string())?;
+fn f64s(a: &ArrayRef) -> Result<Vec<f64>, ArrowError> {
+    let a = cast(a, &DataType::Float64)?;
     let s = a.as_primitive::<Float64Type>();
     Ok((0..s.len()).map(|i| if s.is_valid(i) { s.value(i) } else { f64::NAN }).collect())
 }
 
 /// A list<float64> column as (values, offsets).
-fn f64_lists(a: &ArrayRef) -> Result<(Vec<f64>, Vec<usize>), String> {
+fn f64_lists(a: &ArrayRef) -> Result<(Vec<f64>, Vec<usize>), ArrowError> {
     let t = DataType::List(Arc::new(Field::new("item", DataType::Float64, true)));
-    let a = cast(a, &t).map_err(|e| e.to_string())?;
+    let a = cast(a, &t)?;
     let l = a.as_list::<i32>();
     let offs: Vec<usize> = l.value_offsets().iter().map(|&o| o as usize).collect();
     let vals = l.values().as_primitive::<Float64Type>();
@@ -209,15 +212,15 @@ fn f64_lists(a: &ArrayRef) -> Result<(Vec<f64>, Vec<usize>), String> {
 }
 
 /// The batches as one (their own schema: DataFusion may return views where the plan said Utf8).
-fn concat(schema: &Arc<Schema>, batches: &[RecordBatch]) -> Result<RecordBatch, deltalake::arrow::error::ArrowError> {
+fn concat(schema: &Arc<Schema>, batches: &[RecordBatch]) -> Result<RecordBatch, ArrowError> {
     match batches.first() {
         Some(b) => concat_batches(&b.schema(), batches),
         None => Ok(RecordBatch::new_empty(schema.clone())),
     }
 }
 
-fn column(b: &RecordBatch, name: &str) -> Result<ArrayRef, String> {
-    b.column_by_name(name).cloned().ok_or_else(|| format!("column {name} missing"))
+fn column(b: &RecordBatch, name: &str) -> Result<ArrayRef, ArrowError> {
+    b.column_by_name(name).cloned().ok_or_else(|| ArrowError::SchemaError(format!("column {name} missing")))
 }
 
 /// For each query `(group, time)` the row of the latest sample of the same group at or before
@@ -385,13 +388,10 @@ impl Frames {
         self.timestamp.len()
     }
 
-    fn batch(&mut self, schema: &Arc<Schema>, state_dim: i32, action_dim: i32) -> Result<RecordBatch, String> {
-        let fsl = |v: Vec<f32>, dim: i32| -> Result<ArrayRef, String> {
+    fn batch(&mut self, schema: &Arc<Schema>, state_dim: i32, action_dim: i32) -> Result<RecordBatch, ArrowError> {
+        let fsl = |v: Vec<f32>, dim: i32| -> Result<ArrayRef, ArrowError> {
             let item = Arc::new(Field::new("element", DataType::Float32, true));
-            Ok(Arc::new(
-                FixedSizeListArray::try_new(item, dim, Arc::new(Float32Array::from(v)), None)
-                    .map_err(|e| e.to_string())?,
-            ))
+            Ok(Arc::new(FixedSizeListArray::try_new(item, dim, Arc::new(Float32Array::from(v)), None)?))
         };
         let f = std::mem::take(self);
         let cols: Vec<ArrayRef> = vec![
@@ -409,7 +409,7 @@ impl Frames {
             Arc::new(Int64Array::from(f.index)),
             Arc::new(Int64Array::from(f.task_index)),
         ];
-        RecordBatch::try_new(schema.clone(), cols).map_err(|e| e.to_string())
+        RecordBatch::try_new(schema.clone(), cols)
     }
 }
 
@@ -531,7 +531,7 @@ impl EpisodeRows {
         }
     }
 
-    fn finish(mut self) -> Result<RecordBatch, String> {
+    fn finish(mut self) -> Result<RecordBatch, ArrowError> {
         let mut fields: Vec<Field> = vec![];
         let mut cols: Vec<ArrayRef> = vec![];
         let mut push = |name: &str, a: ArrayRef| {
@@ -557,8 +557,7 @@ impl EpisodeRows {
                         cast(&a, &DataType::List(Arc::new(Field::new("item", DataType::Boolean, true))))
                     }
                     _ => Ok(a),
-                }
-                .map_err(|e| e.to_string())?;
+                }?;
                 push(&format!("stats/{name}/{stat}"), a);
                 if *stat == "std" {
                     push(&format!("stats/{name}/count"), Arc::new(count.finish()));
@@ -576,7 +575,7 @@ impl EpisodeRows {
         push("failure_mode", Arc::new(self.failure_mode.finish()));
         push("design", Arc::new(self.design.finish()));
         push("frames_dropped", Arc::new(self.frames_dropped.finish()));
-        RecordBatch::try_new(Arc::new(Schema::new(fields)), cols).map_err(|e| e.to_string())
+        RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)
     }
 }
 
@@ -610,30 +609,42 @@ fn split_of(key: &str, split: &[(String, f64)]) -> usize {
     split.len() - 1
 }
 
+/// A split specification that does not parse: the whole text and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("split {spec:?}: {problem}")]
+pub struct SplitError {
+    /// The text given, e.g. `train=0.9,val=0.2`.
+    pub spec: String,
+    /// What is wrong with it.
+    pub problem: String,
+}
+
 /// Parses `train=0.9,val=0.1`.
-pub fn parse_split(s: &str) -> Result<Vec<(String, f64)>, String> {
+pub fn parse_split(s: &str) -> Result<Vec<(String, f64)>, SplitError> {
+    let err = |problem: String| SplitError { spec: s.to_string(), problem };
     let mut out = vec![];
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         let (name, frac) = part
             .split_once('=')
-            .ok_or_else(|| format!("--split {s:?}: {part:?} is not NAME=FRACTION (e.g. train=0.9,val=0.1)"))?;
-        let f: f64 = frac.trim().parse().map_err(|_| format!("--split {s:?}: {frac:?} is not a number"))?;
+            .ok_or_else(|| err(format!("{part:?} is not NAME=FRACTION (e.g. train=0.9,val=0.1)")))?;
+        let f: f64 = frac.trim().parse().map_err(|_| err(format!("{frac:?} is not a number")))?;
         if !(0.0..=1.0).contains(&f) {
-            return Err(format!("--split {s:?}: fraction {f} of {name:?} is not in [0, 1]"));
+            return Err(err(format!("fraction {f} of {name:?} is not in [0, 1]")));
         }
         if out.iter().any(|(n, _): &(String, f64)| n == name.trim()) {
-            return Err(format!("--split {s:?}: split {name:?} given twice"));
+            return Err(err(format!("split {name:?} given twice")));
         }
         out.push((name.trim().to_string(), f));
     }
     let total: f64 = out.iter().map(|s| s.1).sum();
     if out.is_empty() || (total - 1.0).abs() > 1e-6 {
-        return Err(format!("--split {s:?}: fractions must sum to 1 (they sum to {total})"));
+        return Err(err(format!("fractions must sum to 1 (they sum to {total})")));
     }
     Ok(out)
 }
 
-async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<Vec<Episode>, ExportError> {
+/// The episodes of the selection that ended, and how many never did.
+async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<(Vec<Episode>, u64), ExportError> {
     let mut df = ctx.sql(query::EXPORT_EPISODES_SQL).await.map_err(qerr("query/sql/export_episodes.sql"))?;
     df = df.filter(col("level").eq(lit(opts.episode.as_str()))).map_err(qerr("--episode"))?;
     if let Some(w) = &opts.where_sql {
@@ -651,13 +662,13 @@ async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<Vec<E
     let schema = Arc::new(df.schema().as_arrow().clone());
     let batches = df.collect().await.map_err(qerr("--where"))?;
     let b = concat(&schema, &batches).map_err(|e| ExportError::Query(query::QueryError::Sql(e.to_string())))?;
-    let bad = |e: String| ExportError::Query(query::QueryError::Sql(format!("episodes: {e}")));
+    let bad = |e: ArrowError| ExportError::Query(query::QueryError::Sql(format!("episodes: {e}")));
     let s = |n: &str| column(&b, n).and_then(|c| utf8(&c)).map_err(bad);
     let i = |n: &str| column(&b, n).and_then(|c| i64s(&c)).map_err(bad);
     let (run, inv, design, skill, verb) = (s("run_id")?, i("invocation_id")?, s("design")?, s("skill")?, s("verb")?);
     let (robots, brick, context, start, end) = (s("robots")?, s("brick")?, s("context")?, i("start_ns")?, i("end_ns")?);
     let (outcome, fmode, level) = (s("outcome")?, s("failure_mode")?, s("level")?);
-    let mut out = vec![];
+    let (mut out, mut unended) = (vec![], 0u64);
     for k in 0..b.num_rows() {
         let robots: Vec<String> =
             robots[k].clone().unwrap_or_default().split(',').filter(|r| !r.is_empty()).map(String::from).collect();
@@ -666,7 +677,10 @@ async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<Vec<E
                 continue;
             }
         }
-        let (Some(start_ns), Some(end_ns)) = (start[k], end[k]) else { continue };
+        let (Some(start_ns), Some(end_ns), Some(label)) = (start[k], end[k], outcome[k].clone()) else {
+            unended += 1;
+            continue;
+        };
         out.push(Episode {
             run_id: run[k].clone().unwrap_or_default(),
             invocation_id: inv[k],
@@ -678,12 +692,12 @@ async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<Vec<E
             context: context[k].clone().unwrap_or_else(|| "{}".into()),
             start_ns,
             end_ns,
-            outcome: outcome[k].clone().unwrap_or_default(),
+            outcome: label,
             failure_mode: fmode[k].clone(),
             level: level[k].clone().unwrap_or_default(),
         });
     }
-    Ok(out)
+    Ok((out, unended))
 }
 
 /// The robots of the lake with their joint names (from their first joint-state row).
@@ -693,11 +707,10 @@ async fn robot_joints(ctx: &SessionContext) -> Result<Vec<(String, Vec<String>)>
     let batches = query::run_sql(ctx, sql, false).await?;
     let mut out = vec![];
     for b in &batches {
-        let bad = |e: String| ExportError::Query(query::QueryError::Sql(format!("joint names: {e}")));
+        let bad = |e: ArrowError| ExportError::Query(query::QueryError::Sql(format!("joint names: {e}")));
         let robots = column(b, "robot").and_then(|c| utf8(&c)).map_err(bad)?;
         let names = column(b, "names").map_err(bad)?;
-        let names = cast(&names, &DataType::List(Arc::new(Field::new("item", DataType::Utf8, true))))
-            .map_err(|e| bad(e.to_string()))?;
+        let names = cast(&names, &DataType::List(Arc::new(Field::new("item", DataType::Utf8, true)))).map_err(bad)?;
         let l = names.as_list::<i32>();
         for (k, r) in robots.into_iter().enumerate() {
             let v = l.value(k);
@@ -736,7 +749,7 @@ async fn load_stream(
     let schema = Arc::new(df.schema().as_arrow().clone());
     let batches = df.collect().await.map_err(qerr(&what))?;
     let b = concat(&schema, &batches).map_err(|e| qerr(&what)(e.into()))?;
-    let bad = |e: String| ExportError::Query(query::QueryError::Sql(format!("{what}: {e}")));
+    let bad = |e: ArrowError| ExportError::Query(query::QueryError::Sql(format!("{what}: {e}")));
     let run = column(&b, "run_id").and_then(|c| utf8(&c)).map_err(bad)?;
     let robot = column(&b, "robot").and_then(|c| utf8(&c)).map_err(bad)?;
     let t = column(&b, "log_ns").and_then(|c| i64s(&c)).map_err(bad)?;
@@ -803,7 +816,7 @@ pub async fn export_lerobot(
         return Err(ExportError::Exists(out.display().to_string()));
     }
     let ctx = query::open(lake, &opts.session).await?;
-    let episodes = candidates(&ctx, opts).await?;
+    let (episodes, unended) = candidates(&ctx, opts).await?;
     let joints = robot_joints(&ctx).await?;
     let robots: Vec<(String, Vec<String>)> = match &opts.robot {
         RobotSelection::Both => joints,
@@ -861,6 +874,7 @@ pub async fn export_lerobot(
 
     let name = out.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "dataset".into());
     let tmp = out.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+    schema::durable::remove_stale_partials(out);
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(tmp.join("meta")).map_err(|e| werr(&tmp)(e.to_string()))?;
     let layout = Layout {
@@ -880,16 +894,26 @@ pub async fn export_lerobot(
             return Err(e);
         }
     };
-    // swap in: the old dataset (with --force) moves aside first, then the new one takes its name
-    let old = out.with_file_name(format!(".{name}.old-{}", std::process::id()));
-    if out.exists() {
-        std::fs::rename(out, &old).map_err(|e| werr(out)(e.to_string()))?;
+    // swap in, in one step: the synced new dataset takes the name, the old one (with --force)
+    // gets the temporary name and is removed; a reader finds the old or the new one, whole
+    let swapped = schema::durable::sync_tree(&tmp).and_then(|()| {
+        if out.exists() {
+            schema::durable::exchange(&tmp, out)
+        } else {
+            schema::durable::publish(&tmp, out)
+        }
+    });
+    if let Err(e) = swapped {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(werr(out)(e.to_string()));
     }
-    std::fs::rename(&tmp, out).map_err(|e| werr(out)(e.to_string()))?;
-    if old.exists() {
-        let _ = if old.is_dir() { std::fs::remove_dir_all(&old) } else { std::fs::remove_file(&old) };
+    if tmp.is_dir() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    } else if tmp.exists() {
+        let _ = std::fs::remove_file(&tmp);
     }
     report.path = out.to_path_buf();
+    report.episodes_dropped_unended = unended;
     Ok(report)
 }
 
@@ -934,6 +958,7 @@ async fn write_dataset(
         frames_dropped_stale: 0,
         episodes_dropped_gap: 0,
         episodes_dropped_empty: 0,
+        episodes_dropped_unended: 0,
         data_files: 0,
         bytes: 0,
     };
@@ -1160,14 +1185,14 @@ async fn write_dataset(
     if report.frames == 0 {
         // lerobot needs at least one data file; an empty selection writes an empty one
         let p = data_path(0);
-        let b = frames.batch(schema, sdim as i32, adim as i32).map_err(werr(&p))?;
+        let b = frames.batch(schema, sdim as i32, adim as i32).map_err(|e| werr(&p)(e.to_string()))?;
         write_parquet(&p, &b)?;
         report.data_files = 1;
     }
     report.tasks = tasks.len() as u64;
 
     // meta/episodes, meta/tasks, meta/stats.json, meta/info.json
-    let ep = rows.finish().map_err(werr(root))?;
+    let ep = rows.finish().map_err(|e| werr(root)(e.to_string()))?;
     write_parquet(&root.join("meta/episodes/chunk-000/file-000.parquet"), &ep)?;
     write_tasks(&root.join("meta/tasks.parquet"), &tasks)?;
     let mut stats = Map::new();
@@ -1218,7 +1243,7 @@ fn flush(
     if frames.len() == 0 {
         return Ok(());
     }
-    let b = frames.batch(schema, sdim as i32, adim as i32).map_err(werr(path))?;
+    let b = frames.batch(schema, sdim as i32, adim as i32).map_err(|e| werr(path)(e.to_string()))?;
     if writer.is_none() {
         if let Some(d) = path.parent() {
             std::fs::create_dir_all(d).map_err(|e| werr(d)(e.to_string()))?;
@@ -1245,7 +1270,7 @@ async fn invocation_skills(
         .map_err(qerr(what))?;
     let mut out = HashMap::new();
     for b in df.collect().await.map_err(qerr(what))? {
-        let bad = |e: String| ExportError::Query(query::QueryError::Sql(format!("{what}: {e}")));
+        let bad = |e: ArrowError| ExportError::Query(query::QueryError::Sql(format!("{what}: {e}")));
         let run = column(&b, "run_id").and_then(|c| utf8(&c)).map_err(bad)?;
         let id = column(&b, "invocation_id").and_then(|c| i64s(&c)).map_err(bad)?;
         let skill = column(&b, "skill").and_then(|c| utf8(&c)).map_err(bad)?;

@@ -71,6 +71,7 @@ pub async fn export_segments(lake: &str, out: &Path, opts: &SegmentsOptions) -> 
     let successes = count_true(&batches, "success");
     let name = out.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "segments".into());
     let tmp = out.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+    schema::durable::remove_stale_partials(out);
     let write = || -> Result<u64, ExportError> {
         let f = std::fs::File::create(&tmp).map_err(|e| werr(&tmp)(e.to_string()))?;
         let props = WriterProperties::builder()
@@ -80,7 +81,7 @@ pub async fn export_segments(lake: &str, out: &Path, opts: &SegmentsOptions) -> 
         for b in &batches {
             w.write(b).map_err(|e| werr(&tmp)(e.to_string()))?;
         }
-        w.close().map_err(|e| werr(&tmp)(e.to_string()))?;
+        w.into_inner().and_then(|f| Ok(f.sync_all()?)).map_err(|e| werr(&tmp)(e.to_string()))?;
         Ok(std::fs::metadata(&tmp).map(|m| m.len()).unwrap_or(0))
     };
     let bytes = match write() {
@@ -90,7 +91,7 @@ pub async fn export_segments(lake: &str, out: &Path, opts: &SegmentsOptions) -> 
             return Err(e);
         }
     };
-    std::fs::rename(&tmp, out).map_err(|e| werr(out)(e.to_string()))?;
+    schema::durable::publish(&tmp, out).map_err(|e| werr(out)(e.to_string()))?;
     Ok(SegmentsReport { path: out.to_path_buf(), rows, successes, bytes })
 }
 

@@ -299,3 +299,27 @@ fn lerobot_export_reproduces_the_logged_signals_and_labels() {
     }
     assert!(v["task0"].as_str().unwrap().contains("_arm"), "{}", v["task0"]);
 }
+
+/// A run cut off before its end has no end time and no label: `--episode run` counts and skips it
+/// (the query used to drop it before the export could count it).
+#[test]
+fn runs_that_never_ended_are_counted_not_silently_dropped() {
+    let tmp = tempfile::tempdir().unwrap();
+    let files = common::simulate_runs(tmp.path(), &["tower"], 2, 20, 90);
+    let bytes = std::fs::read(&files[1]).unwrap();
+    std::fs::write(&files[1], &bytes[..bytes.len() / 2]).unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let lake = tmp.path().join("lake").display().to_string();
+    let r = rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    assert!(matches!(r[1].status, ingest::FileStatus::Truncated(_)), "{r:?}");
+    let opts = LerobotOptions { fps: 10, episode: EpisodeLevel::Run, ..Default::default() };
+    // a killed export's leftover (its process is gone) is cleaned up by the next one
+    let stale = tmp.path().join(".ds.partial-4000000000");
+    std::fs::create_dir_all(stale.join("meta")).unwrap();
+    let r = rt.block_on(export_lerobot(&lake, &tmp.path().join("ds"), &opts, &|_, _| {})).unwrap();
+    assert_eq!((r.episodes, r.episodes_dropped_unended), (1, 1), "{r:?}");
+    assert!(!stale.exists(), "the stale partial export is removed");
+    let names: Vec<String> =
+        std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(!names.iter().any(|n| n.starts_with(".ds.")), "nothing left beside the dataset: {names:?}");
+}

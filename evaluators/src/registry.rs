@@ -128,9 +128,7 @@ impl Registry {
             out.push(serial);
         }
         let p = self.root.join(MAINTENANCE);
-        let tmp = self.root.join(format!(".{MAINTENANCE}.tmp"));
-        std::fs::write(&tmp, serde_json::to_vec_pretty(&rec).expect("json")).map_err(io(&tmp))?;
-        std::fs::rename(&tmp, &p).map_err(io(&p))?;
+        schema::durable::replace_file(&p, &serde_json::to_vec_pretty(&rec).expect("json")).map_err(io(&p))?;
         Ok(out)
     }
 
@@ -144,7 +142,7 @@ impl Registry {
         std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
         let write = |name: &str, v: &serde_json::Value| -> Result<(), RegistryError> {
             let p = tmp.join(name);
-            std::fs::write(&p, serde_json::to_vec_pretty(v).expect("json")).map_err(io(&p))
+            schema::durable::write_synced(&p, &serde_json::to_vec_pretty(v).expect("json")).map_err(io(&p))
         };
         write("model.json", &serde_json::to_value(&*e).expect("artifact serializes"))?;
         let mut metrics = serde_json::json!({
@@ -156,8 +154,9 @@ impl Registry {
         });
         metrics["decision"] = decision.clone();
         write("metrics.json", &metrics)?;
+        schema::durable::sync_dir(&tmp).map_err(io(&tmp))?;
         let dir = self.dir(n);
-        std::fs::rename(&tmp, &dir).map_err(io(&dir))?;
+        schema::durable::publish(&tmp, &dir).map_err(io(&dir))?;
         Ok(n)
     }
 
@@ -167,7 +166,7 @@ impl Registry {
         let _ = std::fs::remove_file(&tmp);
         std::os::unix::fs::symlink(format!("v{n}"), &tmp).map_err(io(&tmp))?;
         let cur = self.root.join("current");
-        std::fs::rename(&tmp, &cur).map_err(io(&cur))
+        schema::durable::publish(&tmp, &cur).map_err(io(&cur))
     }
 }
 

@@ -47,6 +47,13 @@ pub enum Decision {
         /// The version it replaced.
         previous: Option<u32>,
     },
+    /// Stored but not promoted: the held-out runs hold no invocation to score it on.
+    Unscored {
+        /// The new version.
+        version: u32,
+        /// The version still serving, if any.
+        current: Option<u32>,
+    },
     /// Stored but not promoted: the serving version stays.
     Kept {
         /// The new version.
@@ -70,6 +77,17 @@ pub enum RetrainError {
     /// Too little data.
     #[error("{0}")]
     NoData(String),
+    /// A model's held-out log-loss is not a number: it cannot be compared.
+    #[error(
+        "{model} scores NaN on the {invocations} held-out invocations: no comparison is possible (a NaN serving \
+         version is repaired by pointing the registry's `current` link at a sound version)"
+    )]
+    NotANumber {
+        /// Which model: `the candidate` or `vN, the serving version`.
+        model: String,
+        /// Held-out invocations scored.
+        invocations: usize,
+    },
 }
 
 /// A retrain's result.
@@ -181,36 +199,54 @@ pub async fn retrain(lake: &str, registry: &Path, opts: &RetrainOptions) -> Resu
             previous.map(|p| format!("v{p}")).unwrap_or("none".into())
         ),
         Decision::Kept { version, current, reason } => format!("stored v{version}, kept v{current}: {reason}"),
+        Decision::Unscored { version, current } => format!(
+            "stored v{version}, not promoted: the held-out runs hold no invocation to score it on (serving: {})",
+            current.map(|c| format!("v{c}")).unwrap_or("none".into())
+        ),
         Decision::NothingNew { latest } => format!("nothing new since v{latest}"),
     });
     Ok(RetrainReport { decision, candidate: Some(candidate), lines })
 }
 
 /// Stores `candidate` and promotes it if its serving model's log-loss on `holdout` is not worse
-/// than the current version's on the same runs (or if nothing serves yet).
+/// than the current version's on the same runs (or if nothing serves yet). No held-out
+/// invocation: stored, not promoted. A NaN score (candidate or serving): an error, nothing stored.
 pub fn submit(
     reg: &Registry,
     mut candidate: Evaluators,
     holdout: &TrainingData,
 ) -> Result<(Decision, Evaluators), RetrainError> {
+    let invocations = holdout.invocations.len();
+    let nan = |model: String| RetrainError::NotANumber { model, invocations };
     let cand = candidate.score_on(holdout);
+    if cand.log_loss.is_nan() {
+        return Err(nan("the candidate".into()));
+    }
     let current = match reg.current_version() {
         Some(v) => Some((v, reg.load(v)?)),
         None => None,
     };
-    let verdict = current.as_ref().map(|(v, cur)| {
-        let s = cur.score_on(holdout);
-        (*v, s.log_loss, cand.log_loss <= s.log_loss + 1e-9)
-    });
+    let verdict = match &current {
+        Some((v, cur)) => {
+            let s = cur.score_on(holdout);
+            if s.log_loss.is_nan() {
+                return Err(nan(format!("v{v}, the serving version,")));
+            }
+            Some((*v, s.log_loss, cand.log_loss <= s.log_loss + 1e-9))
+        }
+        None => None,
+    };
+    let scored = invocations > 0;
     let record = json!({
         "holdout_runs": holdout.runs.len(),
-        "holdout_invocations": holdout.invocations.len(),
+        "holdout_invocations": invocations,
         "candidate_log_loss": cand.log_loss,
         "current": verdict.map(|(v, ll, _)| json!({"version": v, "log_loss": ll})),
-        "promoted": verdict.is_none_or(|v| v.2),
+        "promoted": scored && verdict.is_none_or(|v| v.2),
     });
     let n = reg.store(&mut candidate, &record)?;
     let decision = match verdict {
+        _ if !scored => Decision::Unscored { version: n, current: current.map(|c| c.0) },
         Some((v, ll, false)) => Decision::Kept {
             version: n,
             current: v,

@@ -10,7 +10,7 @@ use evaluators::bandit::{BanditContext, LinUcb, Pull, Thompson};
 use evaluators::failure::skill_key;
 use evaluators::model::Evaluators;
 use evaluators::registry::Registry;
-use evaluators::retrain::{retrain, submit, Decision, RetrainOptions};
+use evaluators::retrain::{retrain, submit, Decision, RetrainError, RetrainOptions};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, LogNormal};
@@ -203,6 +203,47 @@ fn first_retrain(rt: &tokio::runtime::Runtime) -> (tempfile::TempDir, PathBuf) {
     let first = rt.block_on(retrain(lake(), &reg_dir, &RetrainOptions::default())).unwrap();
     assert_eq!(first.decision, Decision::Promoted { version: 1, previous: None });
     (tmp, reg_dir)
+}
+
+/// The promotion gate: no held-out invocation promotes nothing (both log-losses used to be 0, so
+/// any candidate passed); a NaN score, the candidate's or the serving version's, is an error
+/// (a NaN serving version used to keep every candidate out, silently, forever).
+#[test]
+fn the_gate_promotes_nothing_without_held_out_data_and_refuses_nan() {
+    let rt = rt();
+    let (_tmp, reg_dir) = first_retrain(&rt);
+    let reg = Registry::open(&reg_dir).unwrap();
+    let data = rt.block_on(evaluators::data::load(lake(), query::AsOf::Latest)).unwrap();
+    let (train, holdout) = data.split(0.2);
+    let fit = || Evaluators::fit(&train, &holdout, 0.5, "test");
+    let (d, _) = submit(&reg, fit(), &evaluators::data::TrainingData::default()).unwrap();
+    assert_eq!(d, Decision::Unscored { version: 2, current: Some(1) });
+    assert_eq!(reg.current_version(), Some(1));
+    // a Beta(0, 0) everywhere predicts 0/0 (a NaN that survives the registry's JSON)
+    let nan = || {
+        let mut e = fit();
+        for n in e.failure.nodes.values_mut() {
+            (n.alpha, n.beta) = (0.0, 0.0);
+        }
+        e.classifier = None;
+        e.serving = evaluators::model::Serving::BetaBinomial;
+        e
+    };
+    match submit(&reg, nan(), &holdout) {
+        Err(RetrainError::NotANumber { model, .. }) => assert_eq!(model, "the candidate"),
+        other => panic!("a NaN candidate: {other:?}"),
+    }
+    assert_eq!(reg.versions().unwrap(), vec![1, 2], "nothing stored for a NaN candidate");
+    let mut broken = nan();
+    let n = reg.store(&mut broken, &serde_json::json!({})).unwrap();
+    reg.promote(n).unwrap();
+    match submit(&reg, fit(), &holdout) {
+        Err(e @ RetrainError::NotANumber { .. }) => {
+            assert!(e.to_string().contains(&format!("v{n}, the serving")), "{e}")
+        }
+        other => panic!("a NaN serving version: {other:?}"),
+    }
+    assert_eq!(reg.current_version(), Some(n));
 }
 
 #[test]

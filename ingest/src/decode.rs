@@ -9,7 +9,7 @@ use schema::log::{
     self, ChannelKind, InvocationEnd, JointCommand, JointStates, JointStatesRef, Log, Perception, RunEvent,
     RunEventKind, Wrench,
 };
-use schema::logread::{read_log_with, read_summary_declarations, ChannelInfo, LogItem};
+use schema::logread::{read_declarations, read_log_with, ChannelInfo, LogItem};
 use schema::tables;
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Read, Seek};
@@ -84,12 +84,23 @@ fn date_of(ns: u64) -> String {
 /// ~5% less CPU over the whole ingest. It rounds floats exactly, as serde_json's `float_roundtrip`
 /// does, except that sonic-number 0.1 reads `-0.0` as `0.0`: a payload holding a negative-zero
 /// literal goes through serde_json instead (tested below).
-pub fn parse_payload<'a, T: serde::Deserialize<'a>>(data: &'a [u8]) -> Result<T, String> {
+pub fn parse_payload<'a, T: serde::Deserialize<'a>>(data: &'a [u8]) -> Result<T, PayloadError> {
     if has_negative_zero(data) {
-        serde_json::from_slice(data).map_err(|e| e.to_string())
+        Ok(serde_json::from_slice(data)?)
     } else {
-        sonic_rs::from_slice(data).map_err(|e| e.to_string())
+        Ok(sonic_rs::from_slice(data)?)
     }
+}
+
+/// A JSON payload that does not parse as its channel's type, from whichever parser read it.
+#[derive(Debug, thiserror::Error)]
+pub enum PayloadError {
+    /// Read by serde_json (payloads holding a negative zero).
+    #[error(transparent)]
+    Serde(#[from] serde_json::Error),
+    /// Read by sonic-rs (every other payload).
+    #[error(transparent)]
+    Sonic(#[from] sonic_rs::Error),
 }
 
 /// Whether `data` may hold a JSON number that is a negative zero (`-0`, `-0.000`, `-0e5`, …).
@@ -125,16 +136,37 @@ pub struct DecodeOptions<'a> {
     pub sidecar: Vec<SidecarEvent>,
 }
 
+/// What the rows flushed before a file's end may do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flushed {
+    /// Final as they are, except `invocations` (linked to their successors at the file's end):
+    /// they may be written out at once.
+    Final,
+    /// Held to the file's end: skill events may still come that rewrite their run id and
+    /// invocation (a ROS recording with `/skillbase/*` topics or a sidecar, or one whose topics
+    /// are not known before a full read).
+    Held,
+}
+
 /// Decodes `src` (a file's bytes, seekable: an MCAP file or a ROS 1 bag) into rows; `flush` is
-/// called with the tables whose builders grew past `max_rows`.
+/// called with the tables whose builders grew past `max_rows`, and says what those rows may do.
 pub fn decode<R: Read + Seek>(
     mut src: R,
     opts: DecodeOptions,
-    flush: &mut dyn FnMut(&mut BTreeMap<&'static str, Rows>),
+    flush: &mut dyn FnMut(&mut BTreeMap<&'static str, Rows>, Flushed),
 ) -> Decoded {
     let mut head = [0u8; 13];
     let is_bag = src.read_exact(&mut head).is_ok() && rosmsg::bag::is_bag(&head);
     let _ = src.seek(std::io::SeekFrom::Start(0));
+    let decl = (!is_bag).then(|| read_declarations(&mut src));
+    let topics: Option<Vec<String>> = match &decl {
+        None => rosmsg::bag::indexed_topics(&mut src),
+        Some(d) => d.summary_topics().map(|t| t.into_iter().map(String::from).collect()),
+    };
+    // skill events rewrite ROS rows at the file's end; skillbase's own rows carry their ids
+    let events_possible =
+        !opts.sidecar.is_empty() || topics.is_none_or(|t| t.iter().any(|t| ros::event_kind(t).is_some()));
+    let ros_held = if events_possible { Flushed::Held } else { Flushed::Final };
     let mut d = FileDecoder::new(&opts);
     if is_bag || !opts.sidecar.is_empty() {
         d.ros = Some(ros::RosFile::new(opts.path, opts.sha256));
@@ -149,12 +181,12 @@ pub fn decode<R: Read + Seek>(
             let channel = d.bag_channel(conn);
             d.message(&channel, time_ns, time_ns, 0, data);
             if d.rows.values().any(|r| r.len >= max_rows) {
-                flush(&mut d.rows);
+                flush(&mut d.rows, ros_held);
             }
         });
         Verdict::of(report.problems.first().map(|p| (p.offset, &p.message)), report.truncated, report.valid_until)
     } else {
-        let decl = read_summary_declarations(&mut src).unwrap_or_default();
+        let decl = decl.unwrap_or_default();
         let report = read_log_with(std::io::BufReader::with_capacity(1 << 20, src), decl, |item| match item {
             LogItem::Metadata { name, map } if name == log::RUN_METADATA => {
                 d.run_md = map.clone();
@@ -164,7 +196,7 @@ pub fn decode<R: Read + Seek>(
             LogItem::Message { channel, log_time, publish_time, sequence, data } => {
                 d.message(channel, log_time, publish_time, sequence, data);
                 if d.rows.values().any(|r| r.len >= max_rows) {
-                    flush(&mut d.rows);
+                    flush(&mut d.rows, if d.ros.is_some() { ros_held } else { Flushed::Final });
                 }
             }
         });
@@ -334,7 +366,7 @@ impl<'p> FileDecoder<'p> {
         }
         // taken out of `self` for the message (moves, no copies) so that rows can borrow them
         let (run_id, date) = self.run_cache.take().unwrap_or_else(|| {
-            let start = self.run_md.get("start_time_ns").and_then(|s| s.parse::<u64>().ok()).unwrap_or(first);
+            let start = self.metadata_start_ns().unwrap_or(first);
             let rid =
                 self.run_md.get("run_id").cloned().or_else(|| self.ros.as_ref().map(|r| r.derived_run_id.clone()));
             (rid, date_of(start))
@@ -548,11 +580,33 @@ impl<'p> FileDecoder<'p> {
         ok
     }
 
+    /// The run start the metadata gives, if it gives a number.
+    fn metadata_start_ns(&self) -> Option<u64> {
+        self.run_md.get("start_time_ns").and_then(|s| s.parse::<u64>().ok())
+    }
+
     /// The file's `runs` row, from the run metadata and the run-end event.
     fn run_row(&mut self, verdict: &Verdict) {
+        if !self.run_md.contains_key("run_id") {
+            return;
+        }
+        // the run's partition is the one its rows went to: the first message's when the metadata
+        // has no start time (it used to be 1970-01-01 for the run and the message date for the rest)
+        let start = match self.metadata_start_ns() {
+            Some(t) => t,
+            None => {
+                let first = self.first_ns.unwrap_or(0);
+                let given = self.run_md.get("start_time_ns").map(String::as_str).unwrap_or("(none)");
+                self.malformed.push(format!(
+                    "{}: run metadata start_time_ns {given:?} is not a time in ns; the run starts at its first \
+                     message ({first} ns)",
+                    self.path
+                ));
+                first
+            }
+        };
         let md = &self.run_md;
         let Some(run_id) = md.get("run_id") else { return };
-        let start: u64 = md.get("start_time_ns").and_then(|s| s.parse().ok()).unwrap_or(0);
         let tags: BTreeMap<String, String> =
             md.get("tags").and_then(|t| serde_json::from_str(t).ok()).unwrap_or_default();
         let robots: Vec<String> = md
@@ -801,7 +855,7 @@ mod tests {
         assert_eq!(w.invocation_id, None);
         assert_eq!(w.force, Vector3 { x: 1.0, y: 2.0, z: 3.0 });
         let e = parse_payload::<Wrench>(br#"{"timestamp":{"sec":1,"nsec":2},"frame_id":7}"#).unwrap_err();
-        assert!(e.contains("invalid type"), "{e}");
+        assert!(e.to_string().contains("invalid type"), "{e}");
         assert!(parse_payload::<Wrench>(br#"{"timestamp":{"sec":1,"nsec":2},"frame_id":"f""#).is_err());
         assert!(parse_payload::<Wrench>(b"not json").is_err());
     }
@@ -810,7 +864,7 @@ mod tests {
     fn joint_names_borrow_from_the_payload_and_escaped_ones_are_read_owned() {
         use deltalake::arrow::array::{Array, AsArray};
         let mut w = mcap::WriteOptions::new().create(std::io::Cursor::new(Vec::new())).unwrap();
-        let md = [("run_id".to_string(), "r1".to_string())].into_iter().collect();
+        let md = [("run_id", "r1"), ("start_time_ns", "1")].into_iter().map(|(k, v)| (k.into(), v.into())).collect();
         w.write_metadata(&mcap::records::Metadata { name: schema::log::RUN_METADATA.into(), metadata: md }).unwrap();
         let sid = w.add_schema("foxglove.JointStates", "jsonschema", b"{}").unwrap();
         let cid = w.add_channel(sid, "/robot/left_arm/joint_states", "json", &Default::default()).unwrap();
@@ -833,7 +887,7 @@ mod tests {
         let cell = schema::cellmap::CellMap::default_cell();
         let opts =
             super::DecodeOptions { path: "t.mcap", sha256: "sha", max_rows: 1 << 20, cell: &cell, sidecar: vec![] };
-        let mut d = super::decode(std::io::Cursor::new(bytes), opts, &mut |_| {});
+        let mut d = super::decode(std::io::Cursor::new(bytes), opts, &mut |_, _| {});
         assert_eq!(d.malformed.len(), 1, "the payload with a numeric name: {:?}", d.malformed);
         assert!(d.malformed[0].contains("invalid type"), "{:?}", d.malformed);
         let b = d.rows.get_mut("joint_states").unwrap().finish().unwrap();

@@ -162,16 +162,22 @@ fn is_recording(p: &Path) -> bool {
 }
 
 /// Collects recordings (`.mcap`, `.bag`, `.bag.active`) under `paths` (directories recursively,
-/// sorted; a rosbag2 directory's `.mcap` files are found like any other).
+/// sorted; a rosbag2 directory's `.mcap` files are found like any other). Each directory is
+/// walked once, however many symbolic links lead to it, so a link loop ends the walk there.
 pub fn collect_files(paths: &[PathBuf]) -> Vec<PathBuf> {
     let mut out = vec![];
-    fn walk(p: &Path, out: &mut Vec<PathBuf>) {
+    let mut seen: HashSet<PathBuf> = HashSet::new();
+    fn walk(p: &Path, out: &mut Vec<PathBuf>, seen: &mut HashSet<PathBuf>) {
         if p.is_dir() {
+            let Ok(real) = std::fs::canonicalize(p) else { return };
+            if !seen.insert(real) {
+                return; // reached again through a link
+            }
             let mut entries: Vec<PathBuf> =
                 std::fs::read_dir(p).into_iter().flatten().flatten().map(|e| e.path()).collect();
             entries.sort();
             for e in entries {
-                walk(&e, out);
+                walk(&e, out, seen);
             }
         } else if is_recording(p) {
             out.push(p.to_path_buf());
@@ -181,7 +187,7 @@ pub fn collect_files(paths: &[PathBuf]) -> Vec<PathBuf> {
         if p.is_file() {
             out.push(p.clone()); // named explicitly: whatever its extension
         } else {
-            walk(p, &mut out);
+            walk(p, &mut out, &mut seen);
         }
     }
     out
@@ -327,16 +333,24 @@ pub async fn ingest(
     };
     // The previous write runs while the next files are decoded: at most one write task (which
     // may end with its batch's commit) and one buffer filling, so memory stays bounded.
-    let mut inflight: Option<tokio::task::JoinHandle<Result<(), LakeError>>> = None;
-    let mut next_decoder = chunks
-        .first()
-        .map(|c| Decoder::start(c, chunk_sizes(0), &done, workers, (opts.max_buffered_rows, opts.cell.clone())));
+    let mut writes = Writes { lake: lake.clone(), inflight: None };
+    let settings = DecodeSettings { max_rows: opts.max_buffered_rows, cell: opts.cell.clone() };
+    let mut next_decoder = chunks.first().map(|c| Decoder::start(c, chunk_sizes(0), &done, workers, settings.clone()));
     for k in 0..chunks.len() {
-        let mut pending: BTreeMap<&'static str, Vec<RecordBatch>> = BTreeMap::new();
-        let mut pending_rows = 0usize;
+        let mut pending = Pending::default();
         let mut batch_reports: Vec<FileReport> = vec![];
         let mut decoder = next_decoder.take().expect("each batch's decoder is started before it");
-        while let Some((mut report, read)) = decoder.next().await {
+        while let Some(event) = decoder.next().await {
+            let (mut report, read) = match event {
+                DecodeEvent::File(f) => *f,
+                DecodeEvent::Rows(t, b) => {
+                    pending.push(t, b);
+                    if pending.rows >= opts.max_buffered_rows {
+                        writes.start(pending.take(), None).await?;
+                    }
+                    continue;
+                }
+            };
             let size = report.size;
             if let Some(read) = read {
                 let name = report.path.clone();
@@ -372,8 +386,7 @@ pub async fn ingest(
                     }
                     done.insert(sha);
                     for (t, b) in read.spill {
-                        pending_rows += b.num_rows();
-                        pending.entry(t).or_default().push(b);
+                        pending.push(t, b);
                     }
                 }
             }
@@ -381,51 +394,87 @@ pub async fn ingest(
             prog.files_done += 1;
             prog.bytes_done += size;
             progress(&prog);
-            if pending_rows >= opts.max_buffered_rows {
-                if let Some(h) = inflight.take() {
-                    join(h).await?;
-                }
-                let (l, p) = (lake.clone(), std::mem::take(&mut pending));
-                inflight = Some(tokio::spawn(async move { write_pending(&l, p).await }));
-                pending_rows = 0;
+            if pending.rows >= opts.max_buffered_rows {
+                writes.start(pending.take(), None).await?;
             }
         }
         // the next batch's files start decoding while this one's last rows are written
         if let Some(c) = chunks.get(k + 1) {
-            next_decoder = Some(Decoder::start(
-                c,
-                chunk_sizes(k + 1),
-                &done,
-                workers,
-                (opts.max_buffered_rows, opts.cell.clone()),
-            ));
+            next_decoder = Some(Decoder::start(c, chunk_sizes(k + 1), &done, workers, settings.clone()));
         }
         // the commit point: register the batch's files, after all of its rows are written
-        let registry = registry_rows(&batch_reports, &batch_id);
-        if let Some(h) = inflight.take() {
-            join(h).await?;
-        }
-        let (l, p) = (lake.clone(), std::mem::take(&mut pending));
-        inflight = Some(tokio::spawn(async move {
-            write_pending(&l, p).await?;
+        let registry = registry_rows(&batch_reports, &batch_id, &known);
+        writes.start(pending.take(), registry).await?;
+        reports.extend(batch_reports);
+    }
+    writes.finish().await?;
+    // the replaced truncated copies' rows, and what rejected files wrote before their verdict
+    let rejected = |r: &FileReport| matches!(r.status, FileStatus::Failed(_) | FileStatus::DuplicateRun(_));
+    if reports.iter().any(|r| r.supersedes.is_some() || rejected(r)) {
+        clean_orphans(&lake).await?;
+    }
+    Ok(reports)
+}
+
+/// Rows waiting to be written, per table.
+#[derive(Default)]
+struct Pending {
+    tables: BTreeMap<&'static str, Vec<RecordBatch>>,
+    rows: usize,
+}
+
+impl Pending {
+    fn push(&mut self, t: &'static str, b: RecordBatch) {
+        self.rows += b.num_rows();
+        self.tables.entry(t).or_default().push(b);
+    }
+
+    fn take(&mut self) -> BTreeMap<&'static str, Vec<RecordBatch>> {
+        self.rows = 0;
+        std::mem::take(&mut self.tables)
+    }
+}
+
+/// The lake writes of an ingest: one task at a time, so that decoding goes on while it runs
+/// and memory stays bounded.
+struct Writes {
+    lake: Lake,
+    inflight: Option<tokio::task::JoinHandle<Result<(), LakeError>>>,
+}
+
+impl Writes {
+    /// Waits for the previous write, then starts writing `pending` and, after it, `registry` (a
+    /// batch's commit point).
+    async fn start(
+        &mut self,
+        pending: BTreeMap<&'static str, Vec<RecordBatch>>,
+        registry: Option<RecordBatch>,
+    ) -> Result<(), LakeError> {
+        self.finish().await?;
+        let l = self.lake.clone();
+        self.inflight = Some(tokio::spawn(async move {
+            write_pending(&l, pending).await?;
             if let Some(b) = registry {
                 l.append(&FILES, vec![b]).await?;
             }
             Ok(())
         }));
-        reports.extend(batch_reports);
+        Ok(())
     }
-    if let Some(h) = inflight.take() {
-        join(h).await?;
+
+    /// Waits for the write in flight.
+    async fn finish(&mut self) -> Result<(), LakeError> {
+        match self.inflight.take() {
+            Some(h) => join(h).await,
+            None => Ok(()),
+        }
     }
-    if reports.iter().any(|r| r.supersedes.is_some()) {
-        clean_orphans(&lake).await?; // the replaced truncated copies' rows
-    }
-    Ok(reports)
 }
 
-/// The `files` rows that register a batch's files (its commit point).
-fn registry_rows(batch_reports: &[FileReport], batch_id: &str) -> Option<RecordBatch> {
+/// The `files` rows that register a batch's files (its commit point). A file the registry already
+/// holds as failed or duplicate, with the same verdict, is reported again but not registered again
+/// (every rerun used to add a row for it).
+fn registry_rows(batch_reports: &[FileReport], batch_id: &str, known: &HashMap<String, String>) -> Option<RecordBatch> {
     let mut reg = Rows::new(&FILES);
     let now_us =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_micros() as i64).unwrap_or(0);
@@ -437,7 +486,8 @@ fn registry_rows(batch_reports: &[FileReport], batch_id: &str) -> Option<RecordB
             FileStatus::DuplicateRun(e) => ("duplicate_run", Some(e.clone())),
             FileStatus::Skipped => continue,
         };
-        if r.sha256.is_empty() {
+        let rejected = matches!(r.status, FileStatus::Failed(_) | FileStatus::DuplicateRun(_));
+        if r.sha256.is_empty() || (rejected && known.get(&r.sha256).is_some_and(|k| k == status)) {
             continue;
         }
         let rows_json = serde_json::to_string(&r.rows).unwrap_or_default();
@@ -466,11 +516,25 @@ struct ReadFile {
     verdict: decode::Verdict,
     run_id: Option<String>,
     counts: BTreeMap<&'static str, usize>,
+    /// The rows held to the file's end (the others went out as they were made).
     spill: Vec<(&'static str, RecordBatch)>,
 }
 
 /// What a decode thread hands back for one file.
 type Decoded = (FileReport, Option<ReadFile>);
+
+/// What the decoder hands the consumer: rows that are final before their file's end, or a
+/// file's result (in the given file order).
+enum DecodeEvent {
+    /// Rows of some file of the batch, final as they are.
+    Rows(&'static str, RecordBatch),
+    /// One file, done.
+    File(Box<Decoded>),
+}
+
+/// Batches of final rows waiting for the consumer, over all decode threads: the decode threads
+/// wait when it is full, so memory stays bounded however large a file is.
+const STREAMED_BATCHES: usize = 2;
 
 /// Decodes a batch's files on `workers` threads and hands them out in the given order. A thread
 /// takes the next file as soon as it is free (no waiting for the slowest file of a group), and
@@ -478,53 +542,59 @@ type Decoded = (FileReport, Option<ReadFile>);
 struct Decoder {
     jobs: Option<std::sync::mpsc::Sender<usize>>,
     results: tokio::sync::mpsc::UnboundedReceiver<(usize, Decoded)>,
+    rows: tokio::sync::mpsc::Receiver<(&'static str, RecordBatch)>,
     held: BTreeMap<usize, Decoded>,
     next: usize,
     sent: usize,
     n: usize,
 }
 
+/// How a batch's decode threads read: rows per flush and the cell map.
+#[derive(Clone)]
+struct DecodeSettings {
+    max_rows: usize,
+    cell: std::sync::Arc<CellMap>,
+}
+
 impl Decoder {
     /// Starts the threads on `files` (with their `sizes`), skipping the sha256s in `done`.
-    fn start(
-        files: &[PathBuf],
-        sizes: Vec<u64>,
-        done: &HashSet<String>,
-        workers: usize,
-        (max_rows, cell): (usize, std::sync::Arc<CellMap>),
-    ) -> Self {
+    fn start(files: &[PathBuf], sizes: Vec<u64>, done: &HashSet<String>, workers: usize, set: DecodeSettings) -> Self {
         let (job_tx, job_rx) = std::sync::mpsc::channel::<usize>();
         let (res_tx, results) = tokio::sync::mpsc::unbounded_channel();
+        let (rows_tx, rows) = tokio::sync::mpsc::channel(STREAMED_BATCHES);
         let job_rx = std::sync::Arc::new(std::sync::Mutex::new(job_rx));
         let files = std::sync::Arc::new(files.to_vec());
         let sizes = std::sync::Arc::new(sizes);
-        let done = std::sync::Arc::new(done.clone());
+        let claimed = std::sync::Arc::new(std::sync::Mutex::new(done.clone()));
         for _ in 0..workers.min(files.len()) {
-            let (job_rx, res_tx) = (job_rx.clone(), res_tx.clone());
-            let (files, sizes, done, cell) = (files.clone(), sizes.clone(), done.clone(), cell.clone());
+            let (job_rx, res_tx, rows_tx) = (job_rx.clone(), res_tx.clone(), rows_tx.clone());
+            let (files, sizes, claimed, set) = (files.clone(), sizes.clone(), claimed.clone(), set.clone());
             std::thread::spawn(move || loop {
                 let Ok(i) = job_rx.lock().map_err(|_| ()).and_then(|rx| rx.recv().map_err(|_| ())) else {
                     return; // the batch is over
                 };
                 let path = &files[i];
-                let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    read_file(path, sizes[i], &done, max_rows, &cell)
-                }))
-                .unwrap_or_else(|p| {
-                    let why = p
-                        .downcast_ref::<String>()
-                        .cloned()
-                        .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                        .unwrap_or_default();
-                    let failed = FileStatus::Failed(format!("{}: the decoder crashed: {why}", path.display()));
-                    (FileReport::new(path.display().to_string(), sizes[i], failed), None)
-                });
+                let sink = |t: &'static str, b: RecordBatch| {
+                    let _ = rows_tx.blocking_send((t, b)); // a consumer gone ends the ingest anyway
+                };
+                let cx = ReadContext { claimed: &claimed, max_rows: set.max_rows, cell: &set.cell, sink: &sink };
+                let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_file(path, sizes[i], &cx)))
+                    .unwrap_or_else(|p| {
+                        let why = p
+                            .downcast_ref::<String>()
+                            .cloned()
+                            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                            .unwrap_or_default();
+                        let failed = FileStatus::Failed(format!("{}: the decoder crashed: {why}", path.display()));
+                        (FileReport::new(path.display().to_string(), sizes[i], failed), None)
+                    });
                 if res_tx.send((i, out)).is_err() {
                     return;
                 }
             });
         }
-        let mut d = Decoder { jobs: Some(job_tx), results, held: BTreeMap::new(), next: 0, sent: 0, n: files.len() };
+        let mut d =
+            Decoder { jobs: Some(job_tx), results, rows, held: BTreeMap::new(), next: 0, sent: 0, n: files.len() };
         for _ in 0..(workers + 1).min(d.n) {
             d.send_one();
         }
@@ -543,8 +613,9 @@ impl Decoder {
         }
     }
 
-    /// The next file's result, in the given order; `None` after the last.
-    async fn next(&mut self) -> Option<Decoded> {
+    /// The next event: final rows as they come, files in the given order; `None` after the last
+    /// file.
+    async fn next(&mut self) -> Option<DecodeEvent> {
         if self.next == self.n {
             return None;
         }
@@ -552,10 +623,17 @@ impl Decoder {
             if let Some(r) = self.held.remove(&self.next) {
                 self.next += 1;
                 self.send_one();
-                return Some(r);
+                return Some(DecodeEvent::File(Box::new(r)));
             }
-            let (i, r) = self.results.recv().await.expect("decode threads answer every file they take");
-            self.held.insert(i, r);
+            tokio::select! {
+                // rows first: a thread waiting to hand over rows cannot finish its file
+                biased;
+                Some((t, b)) = self.rows.recv() => return Some(DecodeEvent::Rows(t, b)),
+                r = self.results.recv() => {
+                    let (i, r) = r.expect("decode threads answer every file they take");
+                    self.held.insert(i, r);
+                }
+            }
         }
     }
 }
@@ -567,14 +645,21 @@ const READ_WHOLE_MAX: u64 = 16 << 20;
 trait ReadSeek: Read + std::io::Seek {}
 impl<T: Read + std::io::Seek> ReadSeek for T {}
 
-/// Hashes and (unless already ingested) decodes one file; runs on a decode thread.
-fn read_file(
-    path: &Path,
-    size: u64,
-    done: &HashSet<String>,
+/// What a decode thread reads with besides the file: the shas taken (ingested before, or
+/// claimed by a thread of this batch), the rows per flush, the cell map, and where rows that are
+/// final before the file's end go.
+struct ReadContext<'a> {
+    claimed: &'a std::sync::Mutex<HashSet<String>>,
     max_rows: usize,
-    cell: &CellMap,
-) -> (FileReport, Option<ReadFile>) {
+    cell: &'a CellMap,
+    sink: &'a (dyn Fn(&'static str, RecordBatch) + Sync),
+}
+
+/// Hashes and (unless already ingested or claimed) decodes one file; runs on a decode thread.
+///
+/// Rows that are final before the file's end ([`decode::Flushed::Final`]) go to `sink` as they
+/// are made, so memory does not grow with the file; the rest come back with the file.
+fn read_file(path: &Path, size: u64, cx: &ReadContext<'_>) -> (FileReport, Option<ReadFile>) {
     let name = path.display().to_string();
     let mut report = FileReport::new(name.clone(), size, FileStatus::Skipped);
     // a small file is read once, hashed and decoded from memory; a large one is streamed twice
@@ -595,7 +680,8 @@ fn read_file(
         Ok(x) => x,
     };
     report.sha256 = sha.clone();
-    if done.contains(&sha) {
+    // taken once: the same bytes twice in a batch must not stream their rows twice
+    if !cx.claimed.lock().map(|mut c| c.insert(sha.clone())).unwrap_or(false) {
         return (report, None);
     }
     let src: Box<dyn ReadSeek> = match whole {
@@ -609,10 +695,14 @@ fn read_file(
         },
     };
     let mut spill: Vec<(&'static str, RecordBatch)> = vec![];
-    let mut flush = |rows: &mut BTreeMap<&'static str, Rows>| {
+    let mut flush = |rows: &mut BTreeMap<&'static str, Rows>, how: decode::Flushed| {
         for (t, r) in rows.iter_mut() {
             if let Some(b) = r.finish() {
-                spill.push((t, b));
+                if how == decode::Flushed::Final && *t != tables::INVOCATIONS.name {
+                    (cx.sink)(t, b);
+                } else {
+                    spill.push((t, b));
+                }
             }
         }
     };
@@ -623,9 +713,9 @@ fn read_file(
             return (report, None);
         }
     };
-    let opts = decode::DecodeOptions { path: &name, sha256: &sha, max_rows, cell, sidecar };
+    let opts = decode::DecodeOptions { path: &name, sha256: &sha, max_rows: cx.max_rows, cell: cx.cell, sidecar };
     let mut d = decode::decode(src, opts, &mut flush);
-    flush(&mut d.rows);
+    flush(&mut d.rows, decode::Flushed::Held);
     if let Some(fix) = &d.ros {
         if let Err(e) = decode::fix_ros_rows(&mut spill, fix) {
             report.status = FileStatus::Failed(format!("{name}: assigning signals to invocations: {e}"));
@@ -720,7 +810,7 @@ pub async fn row_counts(location: &str) -> Result<Vec<(&'static str, u64)>, Lake
 
 #[cfg(test)]
 mod tests {
-    use super::{lock, Lake};
+    use super::{collect_files, lock, read_file, CellMap, HashSet, Lake, ReadContext, RecordBatch};
     use std::time::{Duration, Instant};
 
     /// The file hash is SHA-256 (the registry's key, which other tools recompute): the FIPS 180-2
@@ -736,6 +826,51 @@ mod tests {
         assert_eq!(n, bytes.len() as u64);
         assert_eq!(sha, super::sha256_hex(&bytes));
         assert_ne!(sha, super::sha256_hex(&bytes[1..]));
+    }
+
+    /// A skillbase log's signal rows leave the decode thread as they are made (memory does not
+    /// grow with the file); only its invocations wait for the file's end (successor links).
+    #[test]
+    fn a_files_final_rows_go_out_before_its_end() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.mcap");
+        let (g, cell) = schema::format::bundled_graph();
+        let d = schema::format::bundled_design("tower", &cell.library).unwrap();
+        let opts = schema::example::ExampleOptions { seed: 3, rate_hz: 20, ..Default::default() };
+        let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        schema::example::write_example(f, &g, &d, &opts).unwrap();
+        let out = std::sync::Mutex::new(Vec::new());
+        let sink = |t: &'static str, b: RecordBatch| out.lock().unwrap().push((t, b.num_rows()));
+        let claimed = std::sync::Mutex::new(HashSet::new());
+        let cell = CellMap::default_cell();
+        let cx = ReadContext { claimed: &claimed, max_rows: 50, cell: &cell, sink: &sink };
+        let size = std::fs::metadata(&path).unwrap().len();
+        let (report, read) = read_file(&path, size, &cx);
+        let read = read.unwrap();
+        let streamed = out.lock().unwrap().clone();
+        let sent = |t: &str| streamed.iter().filter(|s| s.0 == t).map(|s| s.1).sum::<usize>();
+        let held = |t: &str| read.spill.iter().filter(|s| s.0 == t).map(|s| s.1.num_rows()).sum::<usize>();
+        assert!(sent("joint_states") > 0 && sent("wrenches") > 0, "{streamed:?}");
+        assert_eq!(sent("invocations"), 0);
+        for t in ["joint_states", "wrenches", "invocations", "runs"] {
+            assert_eq!(sent(t) + held(t), read.counts.get(t).copied().unwrap_or(0), "{t}: every row once");
+        }
+        // the same bytes again in the batch: claimed, not decoded (its rows would go out twice)
+        let (again, none) = read_file(&path, size, &cx);
+        assert!(none.is_none() && again.sha256 == report.sha256);
+    }
+
+    /// A link back up the tree used to be followed until the path grew too long, each file found
+    /// again at every depth.
+    #[test]
+    fn a_symlink_loop_under_an_ingest_directory_is_walked_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path().join("logs");
+        std::fs::create_dir_all(d.join("sub")).unwrap();
+        std::fs::write(d.join("sub/a.mcap"), b"x").unwrap();
+        std::os::unix::fs::symlink(&d, d.join("sub/loop")).unwrap();
+        std::os::unix::fs::symlink("..", d.join("sub/up")).unwrap();
+        assert_eq!(collect_files(std::slice::from_ref(&d)), vec![d.join("sub/a.mcap")]);
     }
 
     /// A second taker waits for the holder whatever the lock file says: even when it names a

@@ -136,6 +136,106 @@ fn truncated_corrupt_and_duplicate_files_are_handled_and_the_rest_goes_in() {
     assert_eq!(counts(&lake)["runs"], 2);
 }
 
+/// A chunk record whose length field is damaged: set to 2^50 the reader used to try to allocate
+/// it and abort the process; set just past the end of the file it used to read as a cut (the
+/// later chunks silently dropped). With the file's size as the limit and its summary intact,
+/// both are corruption at the chunk's offset, and the other files still go in.
+#[test]
+fn a_damaged_chunk_length_is_corruption_at_its_offset_not_an_abort_or_a_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = example(dir.path(), "tower", 6, None);
+    let damaged = |name: &str, length: &dyn Fn(u64, u64) -> u64| {
+        let mut b = std::fs::read(example(dir.path(), "hanger", 7, None)).unwrap();
+        let chunk = mcap::Summary::read(&b).unwrap().unwrap().chunk_indexes[1].clone();
+        let at = chunk.chunk_start_offset as usize + 1; // the u64 after the opcode
+        let len = length(chunk.chunk_start_offset, b.len() as u64);
+        b[at..at + 8].copy_from_slice(&len.to_le_bytes());
+        let path = dir.path().join(name);
+        std::fs::write(&path, &b).unwrap();
+        (path, chunk.chunk_start_offset)
+    };
+    let (huge, huge_at) = damaged("huge.mcap", &|_, _| 1 << 50);
+    let (past, past_at) = damaged("past-end.mcap", &|start, size| size - start + 100);
+    let lake = dir.path().join("lake").display().to_string();
+    let r = rt().block_on(ingest(&lake, &[huge, good, past], &IngestOptions::default(), &|_| {})).unwrap();
+    let by: BTreeMap<String, FileStatus> = r
+        .iter()
+        .map(|f| (Path::new(&f.path).file_name().unwrap().to_string_lossy().to_string(), f.status.clone()))
+        .collect();
+    assert_eq!(by["tower-6.mcap"], FileStatus::Ingested, "{by:?}");
+    for (name, at) in [("huge.mcap", huge_at), ("past-end.mcap", past_at)] {
+        match &by[name] {
+            FileStatus::Failed(m) => assert!(m.contains(name) && m.contains(&format!("byte {at}")), "{m}"),
+            s => panic!("{name}: {s:?}"),
+        }
+    }
+    assert_eq!(counts(&lake)["runs"], 1);
+}
+
+/// A run whose metadata has no usable start time goes to the partition its rows went to (the
+/// first message's date), counted as malformed; the `runs` row used to land in 1970-01-01 while
+/// the rest of the run went to the message date.
+#[test]
+fn a_run_without_a_start_time_starts_at_its_first_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(example(dir.path(), "tower", 8, None)).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let path = dir.path().join("no-start.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+    for index in &summary.metadata_indexes {
+        let mut md = mcap::read::metadata(&bytes, index).unwrap();
+        if md.name == schema::log::RUN_METADATA {
+            md.metadata.insert("start_time_ns".into(), "soon".into());
+        }
+        w.write_metadata(&md).unwrap();
+    }
+    let mut first = None;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        first.get_or_insert(m.log_time);
+        w.write(&m).unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let lake = dir.path().join("lake").display().to_string();
+    let r = rt().block_on(ingest(&lake, &[path], &IngestOptions::default(), &|_| {})).unwrap();
+    assert_eq!(r[0].status, FileStatus::Ingested, "{r:?}");
+    assert!(r[0].malformed.iter().any(|m| m.contains("start_time_ns \"soon\"")), "{:?}", r[0].malformed);
+    let l = ingest::lake::Lake::open(&lake).unwrap();
+    let dates = rt()
+        .block_on(l.query_strings(
+            &["runs", "joint_states"],
+            "SELECT CAST(r.start_ns AS VARCHAR), r.date, MIN(j.date), MAX(j.date) FROM runs r, joint_states j \
+             GROUP BY r.start_ns, r.date",
+        ))
+        .unwrap();
+    let first = first.unwrap().to_string();
+    assert_eq!(dates[0][0].as_deref(), Some(first.as_str()), "{dates:?}");
+    assert_ne!(dates[0][1].as_deref(), Some("1970-01-01"), "{dates:?}");
+    assert_eq!(dates[0][1], dates[0][2], "{dates:?}");
+    assert_eq!(dates[0][2], dates[0][3], "{dates:?}");
+}
+
+/// A rejected file (corrupt, or a run already ingested) is reported on every rerun but
+/// registered once; each rerun used to add a `files` row for it.
+#[test]
+fn a_rejected_file_is_registered_once_however_often_it_is_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = example(dir.path(), "tower", 9, None);
+    let copy = example_with(dir.path(), "tower", 9, 8 * 1024); // same run, other bytes
+    let garbage = dir.path().join("garbage.mcap");
+    std::fs::write(&garbage, b"definitely not an mcap file").unwrap();
+    let lake = dir.path().join("lake").display().to_string();
+    for round in 0..3 {
+        let r = rt()
+            .block_on(ingest(&lake, &[good.clone(), copy.clone(), garbage.clone()], &IngestOptions::default(), &|_| {}))
+            .unwrap();
+        assert!(matches!(r[1].status, FileStatus::DuplicateRun(_)), "round {round}: {r:?}");
+        assert!(matches!(r[2].status, FileStatus::Failed(_)), "round {round}: {r:?}");
+        assert_eq!(counts(&lake)["files"], 3, "round {round}: one row per file");
+    }
+}
+
 #[test]
 fn foreign_channels_land_in_messages_without_loss() {
     let dir = tempfile::tempdir().unwrap();
@@ -213,7 +313,7 @@ fn rows_of_an_interrupted_batch_are_invisible_and_removed_by_the_next_ingest() {
         cell: &cell,
         sidecar: vec![],
     };
-    let mut d = ingest::decode::decode(f, opts, &mut |_| {});
+    let mut d = ingest::decode::decode(f, opts, &mut |_, _| {});
     for (t, r) in d.rows.iter_mut() {
         if let Some(batch) = r.finish() {
             batches.push((*t, batch));

@@ -26,8 +26,15 @@ fn fixtures() -> Option<(tempfile::TempDir, PathBuf)> {
 }
 
 fn ingest_into(lake: &Path, files: &[PathBuf]) -> Vec<FileReport> {
+    ingest_with(lake, files, IngestOptions::default().max_buffered_rows)
+}
+
+/// Ingests with at most `max_rows` rows buffered: small values make every table flush many times
+/// before a file's end.
+fn ingest_with(lake: &Path, files: &[PathBuf], max_rows: usize) -> Vec<FileReport> {
     let files = ingest::collect_files(files);
-    rt().block_on(ingest(&lake.display().to_string(), &files, &IngestOptions::default(), &|_| {})).unwrap()
+    let opts = IngestOptions { max_buffered_rows: max_rows, ..Default::default() };
+    rt().block_on(ingest(&lake.display().to_string(), &files, &opts, &|_| {})).unwrap()
 }
 
 fn query(lake: &Path, tables: &[&str], sql: &str) -> Vec<RecordBatch> {
@@ -118,6 +125,17 @@ fn every_container_ingests_to_the_same_rows_and_reingesting_adds_nothing() {
             // the sidecar's events are not messages of the bag
             let (g, w) = if *t == "messages" && name == "cell_nosk.bag" { continue } else { (&got[t], &want[t]) };
             assert_eq!(g, w, "{name}: table {t} differs from cell_none.bag's");
+        }
+    }
+    // flushed many times before the file's end: the rows a skill event rewrites wait for the end
+    for name in ["cell_none.bag", "cell_ros2.mcap", "cell_nosk.bag"] {
+        let lake = dir.path().join(format!("lake-small-{name}"));
+        let r = ingest_with(&lake, &[bags.join(name)], 64);
+        assert_eq!(r[0].status, FileStatus::Ingested, "{name}: {r:?}");
+        let got = rows(&lake);
+        for (t, _) in VIEWS {
+            let (g, w) = if *t == "messages" && name == "cell_nosk.bag" { continue } else { (&got[t], &want[t]) };
+            assert_eq!(g, w, "{name} with 64 rows buffered: table {t} differs from cell_none.bag's");
         }
     }
     let again = ingest_into(&reference, &[bags.join("cell_none.bag")]);
@@ -336,4 +354,29 @@ fn skillbase_logs_with_lz4_chunks_ingest_like_the_zstd_original() {
     for t in ["invocations", "conditions", "joint_states", "wrenches"] {
         assert_eq!(ra[t], rb[t], "table {t}");
     }
+}
+
+/// A recording with no skill events at all (no `/skillbase/*` topic in its index, no sidecar):
+/// its rows are final as they are made and go out before the file's end, with the same result.
+#[test]
+fn a_recording_without_skill_events_streams_to_the_same_rows() {
+    let Some((dir, bags)) = fixtures() else { return };
+    let plain = dir.path().join("plain");
+    std::fs::create_dir_all(&plain).unwrap();
+    for name in ["cell_nosk.bag", "cell_ros2.mcap"] {
+        std::fs::copy(bags.join(name), plain.join(name)).unwrap(); // without the sidecar
+    }
+    let (whole, small) = (dir.path().join("lake-whole"), dir.path().join("lake-small"));
+    let a = ingest_into(&whole, std::slice::from_ref(&plain));
+    let b = ingest_with(&small, std::slice::from_ref(&plain), 64);
+    assert!(a.iter().chain(&b).all(|r| r.status == FileStatus::Ingested), "{a:?} {b:?}");
+    // the two recordings share one timeline: rows of equal time come in either file's order
+    let sorted = |lake: &Path| {
+        let mut r = rows(lake);
+        r.values_mut().for_each(|t| t.sort());
+        r
+    };
+    let (a, b) = (sorted(&whole), sorted(&small));
+    assert!(a["joint_states"].len() >= 400 && a["runs"].len() == 2, "{:?}", a["runs"]);
+    assert_eq!(a, b, "streamed rows equal rows held to the file's end");
 }

@@ -80,10 +80,10 @@ pub fn plan(
     opts: &PlannerOptions,
 ) -> Result<(Plan, PlanStats), PlanError> {
     if design.task.steps.is_empty() {
-        return Err(PlanError::Setup(format!("design {} has no steps", design.name)));
+        return Err(PlanError::Setup(problem::SetupError::NoSteps { design: design.name.clone() }));
     }
     let t0 = std::time::Instant::now();
-    let problem = problem::Problem::new(graph, cell, design, cost).map_err(PlanError::Setup)?;
+    let problem = problem::Problem::new(graph, cell, design, cost)?;
     let t1 = std::time::Instant::now();
     let result = search::search(&problem, &opts.search)?;
     let t2 = std::time::Instant::now();

@@ -7,7 +7,7 @@ use nalgebra::Matrix4;
 use schema::cell::Cell;
 use schema::design::{AssemblyStep, Design, Manipulation, SupportPose};
 use schema::graph::{MetaSkill, SkillGraph};
-use schema::lego::{footprint, BrickType, LegoLibrary, Plate, BRICK_HEIGHT};
+use schema::lego::{footprint, LegoLibrary, Plate, BRICK_HEIGHT};
 use schema::plan::{BrickSource, Target};
 use schema::vocab::{meta, skill};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -212,29 +212,60 @@ impl IkCache<'_> {
     }
 }
 
+/// Why a planning problem cannot be built from a graph, cell and design.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SetupError {
+    /// The design has no assembly steps.
+    #[error("design {design} has no steps")]
+    NoSteps {
+        /// The design's name.
+        design: String,
+    },
+    /// A robot of the graph has no kinematic model in the cell.
+    #[error("no kinematic model for robot {robot}")]
+    NoKinematicModel {
+        /// The robot's name.
+        robot: String,
+    },
+    /// The skill graph has no robots.
+    #[error("the skill graph has no robots")]
+    NoRobots,
+    /// The cell has no plate to build on.
+    #[error("the cell has no plate")]
+    NoPlate,
+    /// A brick's type is not in the cell's library.
+    #[error("brick type {brick_type} is not in the library")]
+    UnknownBrickType {
+        /// The type id.
+        brick_type: u32,
+    },
+}
+
 impl<'a> Problem<'a> {
     /// Builds the problem: IK of every pick, place, support and handover pose, stability and
     /// support analysis, and all groundings of every step.
-    pub fn new(graph: &'a SkillGraph, cell: &Cell, design: &'a Design, cost: &dyn CostModel) -> Result<Self, String> {
+    pub fn new(
+        graph: &'a SkillGraph,
+        cell: &Cell,
+        design: &'a Design,
+        cost: &dyn CostModel,
+    ) -> Result<Self, SetupError> {
         let arms: Vec<Arm> = graph
             .robots
             .iter()
             .map(|r| {
                 cell.robot(&r.name)
                     .map(|m| Arm::new(m, &r.home_deg, None))
-                    .ok_or_else(|| format!("no kinematic model for robot {}", r.name))
+                    .ok_or_else(|| SetupError::NoKinematicModel { robot: r.name.clone() })
             })
             .collect::<Result<_, _>>()?;
         if arms.is_empty() {
-            return Err("the skill graph has no robots".into());
+            return Err(SetupError::NoRobots);
         }
-        let assemble =
-            cell.plate("assemble_plate").or_else(|| cell.plates.first()).ok_or("the cell has no plate")?.clone();
+        let assemble = cell.plate("assemble_plate").or_else(|| cell.plates.first()).ok_or(SetupError::NoPlate)?.clone();
         let storage = cell.plate("storage_plate").cloned().unwrap_or_else(|| assemble.clone());
         let lib = &cell.library;
-        let btype = |t: u32| -> Result<&BrickType, String> {
-            lib.get(t).ok_or_else(|| format!("brick type {t} is not in the library"))
-        };
+        let btype = |t: u32| lib.get(t).ok_or(SetupError::UnknownBrickType { brick_type: t });
 
         // pickable bricks
         let mut bricks = vec![];
@@ -365,11 +396,9 @@ impl StepCtx<'_, '_> {
         s: &AssemblyStep,
         occ: &mut HashMap<(i64, i64, i64), u32>,
         ik: &mut IkCache,
-    ) -> Result<StepInfo, String> {
+    ) -> Result<StepInfo, SetupError> {
         let (graph, arms, assemble, lib, bricks) = (self.graph, self.arms, self.assemble, self.lib, self.bricks);
-        let btype = |t: u32| -> Result<&BrickType, String> {
-            lib.get(t).ok_or_else(|| format!("brick type {t} is not in the library"))
-        };
+        let btype = |t: u32| lib.get(t).ok_or(SetupError::UnknownBrickType { brick_type: t });
         let bt = btype(s.brick_type)?;
         let cells = footprint(bt, s.x, s.y, s.ori);
         let target = Target { x: s.x, y: s.y, z: s.z, ori: s.ori };

@@ -53,7 +53,7 @@ pub enum PlanError {
     },
     /// Problem construction failed.
     #[error("no plan: {0}")]
-    Setup(String),
+    Setup(#[from] crate::problem::SetupError),
 }
 
 /// What the search found.

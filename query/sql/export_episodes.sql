@@ -1,5 +1,6 @@
--- export_episodes: the candidate episodes of `skillbase export lerobot` — every ended run
--- (`level = 'run'`), meta invocation (`'meta'`) and atomic invocation (`'atomic'`), with the time
+-- export_episodes: the candidate episodes of `skillbase export lerobot` — every run
+-- (`level = 'run'`; a run cut off before its end has no end_ns and no outcome, and the export
+-- counts and skips it), meta invocation (`'meta'`) and atomic invocation (`'atomic'`), with the time
 -- span the frames cover, the outcome label and what the task string is generated from (skill,
 -- verb, robots, brick, context JSON with `brick_label` and `target`). `--episode` picks a level and
 -- `--where` is a filter over these columns, e.g. `skill = 'Pick' AND design = 'tower'`.
@@ -10,7 +11,6 @@ SELECT
   CAST(NULL AS VARCHAR) AS brick, CAST(NULL AS VARCHAR) AS policy, '{}' AS context,
   r.start_ns, r.end_ns, r.outcome, r.reason AS failure_mode, r.start_ns AS run_start_ns
 FROM runs r
-WHERE r.end_ns IS NOT NULL AND r.outcome IS NOT NULL
 UNION ALL
 SELECT
   i.kind AS level, i.run_id, i.invocation_id, r.design, r.mode,

@@ -289,11 +289,11 @@ async fn fully_visible(ctx: &SessionContext) -> Result<std::collections::BTreeSe
     Ok(clean)
 }
 
-/// True when `sql` only reads: one or more SELECT / WITH / EXPLAIN / SHOW / DESCRIBE / VALUES
-/// statements (checked on DataFusion's parse, not on the text).
+/// True when `sql` only reads: one or more SELECT / WITH / SHOW / DESCRIBE / VALUES statements,
+/// or an EXPLAIN of one (checked on DataFusion's parse, not on the text; `EXPLAIN ANALYZE` runs
+/// its statement, so the statement explained is checked too).
 pub fn is_read_only(ctx: &SessionContext, sql: &str) -> Result<bool, QueryError> {
-    use deltalake::datafusion::sql::parser::{DFParser, Statement as DfStatement};
-    use deltalake::datafusion::sql::sqlparser::ast::Statement;
+    use deltalake::datafusion::sql::parser::DFParser;
     let dialect = ctx.state().config().options().sql_parser.dialect;
     let stmts = DFParser::parse_sql_with_dialect(
         sql,
@@ -301,30 +301,59 @@ pub fn is_read_only(ctx: &SessionContext, sql: &str) -> Result<bool, QueryError>
             .ok_or_else(|| QueryError::Sql(format!("unknown SQL dialect {dialect}")))?,
     )
     .map_err(|e| QueryError::Sql(e.to_string()))?;
-    Ok(stmts.iter().all(|s| match s {
-        DfStatement::Statement(s) => matches!(
-            **s,
+    Ok(stmts.iter().all(reads_only))
+}
+
+/// Whether one parsed statement only reads (an EXPLAIN: whether the statement it explains does).
+fn reads_only(s: &deltalake::datafusion::sql::parser::Statement) -> bool {
+    use deltalake::datafusion::sql::parser::Statement as DfStatement;
+    use deltalake::datafusion::sql::sqlparser::ast::Statement;
+    match s {
+        DfStatement::Statement(s) => match &**s {
+            Statement::Explain { statement, .. } => reads_only(&DfStatement::Statement(statement.clone())),
             Statement::Query(_)
-                | Statement::Explain { .. }
-                | Statement::ShowTables { .. }
-                | Statement::ShowColumns { .. }
-                | Statement::ExplainTable { .. }
-                | Statement::ShowVariable { .. }
-        ),
-        DfStatement::Explain(_) => true,
+            | Statement::ShowTables { .. }
+            | Statement::ShowColumns { .. }
+            | Statement::ExplainTable { .. }
+            | Statement::ShowVariable { .. } => true,
+            _ => false,
+        },
+        DfStatement::Explain(e) => reads_only(&e.statement),
         _ => false,
-    }))
+    }
+}
+
+/// DataFusion's own guard of a read-only session: no DDL, no DML (COPY included), no
+/// statements such as SET, anywhere in the plan (so also under EXPLAIN ANALYZE).
+pub fn read_only_options() -> deltalake::datafusion::execution::context::SQLOptions {
+    deltalake::datafusion::execution::context::SQLOptions::new()
+        .with_allow_ddl(false)
+        .with_allow_dml(false)
+        .with_allow_statements(false)
 }
 
 /// Runs one SQL text (refusing writes unless `allow_write`) and collects its batches.
+///
+/// A read-only run is checked twice: on the parsed statement ([`is_read_only`]) and on the
+/// logical plan with [`read_only_options`].
 pub async fn run_sql(ctx: &SessionContext, sql: &str, allow_write: bool) -> Result<Vec<RecordBatch>, QueryError> {
-    if !allow_write && !is_read_only(ctx, sql)? {
-        return Err(QueryError::ReadOnly(
+    let refused = || {
+        QueryError::ReadOnly(
             "refused: the statement writes (COPY, INSERT, CREATE …); the session is read-only — pass --allow-write"
                 .into(),
-        ));
+        )
+    };
+    if !allow_write && !is_read_only(ctx, sql)? {
+        return Err(refused());
     }
-    let df = ctx.sql(sql).await.map_err(sql_err)?;
+    let df = if allow_write {
+        ctx.sql(sql).await.map_err(sql_err)?
+    } else {
+        ctx.sql_with_options(sql, read_only_options()).await.map_err(|e| match e.find_root() {
+            deltalake::datafusion::error::DataFusionError::Plan(m) if m.contains("not supported") => refused(),
+            _ => sql_err(e),
+        })?
+    };
     df.collect().await.map_err(sql_err)
 }
 

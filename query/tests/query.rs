@@ -218,6 +218,26 @@ fn writes_are_refused_and_bad_sql_names_its_position() {
         }
     }
     assert!(!target.exists(), "nothing written");
+    // EXPLAIN ANALYZE runs its statement: the statement explained is checked, on the parse and
+    // on the plan (DataFusion's SQLOptions), each guard on its own
+    let analyze_copy = format!("EXPLAIN ANALYZE COPY (SELECT 1 AS x) TO '{}'", target.display());
+    for sql in [analyze_copy.clone(), "EXPLAIN ANALYZE INSERT INTO runs SELECT * FROM runs".to_string()] {
+        match rt().block_on(query::run_sql(&ctx, &sql, false)) {
+            Err(QueryError::ReadOnly(m)) => assert!(m.contains("--allow-write"), "{m}"),
+            r => panic!("{sql}: {r:?}"),
+        }
+        assert!(!query::is_read_only(&ctx, &sql).unwrap(), "{sql}");
+        let planned = rt().block_on(ctx.sql_with_options(&sql, query::read_only_options()));
+        assert!(planned.is_err(), "{sql}: the plan guard lets it through");
+    }
+    assert!(!target.exists(), "nothing written by EXPLAIN ANALYZE");
+    assert!(query::is_read_only(&ctx, "EXPLAIN ANALYZE SELECT COUNT(*) FROM runs").unwrap());
+    let explained = rt().block_on(query::run_sql(&ctx, "EXPLAIN ANALYZE SELECT COUNT(*) FROM runs", false)).unwrap();
+    assert!(!explained.is_empty(), "reading queries can still be explained");
+    match rt().block_on(ctx.sql_with_options("SET datafusion.execution.batch_size = 1", query::read_only_options())) {
+        Err(e) => assert!(e.to_string().contains("not supported"), "{e}"),
+        Ok(_) => panic!("SET passed the plan guard"),
+    }
     match rt().block_on(query::run_sql(&ctx, "SELECT run_id FROM runs WHERE WHERE 1", false)) {
         Err(QueryError::Sql(m)) => assert!(m.contains("Line: 1") || m.contains("line 1"), "{m}"),
         r => panic!("{r:?}"),

@@ -26,17 +26,35 @@ fn contact_duration(skill: &str) -> f64 {
     }
 }
 
+/// An AIDF skill plan entry that cannot be converted: the file, the field and what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}: {field}: {problem}")]
+pub struct AidfPlanError {
+    /// The plan file.
+    pub file: String,
+    /// The field, e.g. `actions[3].robot.name`.
+    pub field: String,
+    /// What is wrong with it.
+    pub problem: String,
+}
+
+impl AidfPlanError {
+    fn new(file: &str, field: &str, problem: &str) -> Self {
+        Self { file: file.to_string(), field: field.to_string(), problem: problem.to_string() }
+    }
+}
+
 /// Converts an AIDF skill plan into (design, plan). Errors name the action and field.
 ///
 /// One pass over the AIDF plan's entries in file order, each problem reported with its index.
 #[allow(clippy::too_many_lines)]
-pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Plan), String> {
+pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Plan), AidfPlanError> {
     let actions = v
         .get("actions")
         .and_then(Value::as_array)
-        .ok_or_else(|| format!("{file}: actions: missing or not an array"))?;
+        .ok_or_else(|| AidfPlanError::new(file, "actions", "missing or not an array"))?;
     if actions.is_empty() {
-        return Err(format!("{file}: actions: empty"));
+        return Err(AidfPlanError::new(file, "actions", "empty"));
     }
     let name = v.pointer("/tasks/name").and_then(Value::as_str).unwrap_or("aidf_plan").to_string();
     let dof = |robot: &str| graph.robot(robot).map(|r| r.home_deg.len()).unwrap_or(6);
@@ -45,29 +63,29 @@ pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Pla
     let mut steps: BTreeMap<i64, (PlanStep, AssemblyStep, Option<StorageBrick>)> = BTreeMap::new();
     let mut plan_actions = vec![];
     for (i, a) in actions.iter().enumerate() {
-        let at = |field: &str| format!("{file}: actions[{i}].{field}");
+        let at = |field: &str, problem: &str| AidfPlanError::new(file, &format!("actions[{i}].{field}"), problem);
         let skill = a
             .pointer("/skill/name")
             .and_then(Value::as_str)
             .or_else(|| a.get("skill").and_then(Value::as_str))
-            .ok_or_else(|| at("skill.name: missing"))?
+            .ok_or_else(|| at("skill.name", "missing"))?
             .to_string();
         let meta = a
             .pointer("/meta_skill/name")
             .and_then(Value::as_str)
-            .ok_or_else(|| at("meta_skill.name: missing"))?
+            .ok_or_else(|| at("meta_skill.name", "missing"))?
             .to_string();
         let meta_index =
-            a.pointer("/meta_skill/index").and_then(as_int).ok_or_else(|| at("meta_skill.index: missing"))?;
+            a.pointer("/meta_skill/index").and_then(as_int).ok_or_else(|| at("meta_skill.index", "missing"))?;
         let index_in_meta = a.pointer("/skill/index_in_meta").and_then(as_int).unwrap_or(0).max(0) as usize;
         let mut robot = a.pointer("/robot/name").and_then(Value::as_str).map(String::from);
         if robot.is_none() {
-            let id = a.pointer("/robot/id").and_then(as_int).ok_or_else(|| at("robot: missing"))?;
+            let id = a.pointer("/robot/id").and_then(as_int).ok_or_else(|| at("robot", "missing"))?;
             robot = graph.robots.get(id.max(0) as usize).map(|r| r.name.clone());
         }
-        let robot = robot.ok_or_else(|| at("robot: unknown robot"))?;
+        let robot = robot.ok_or_else(|| at("robot", "unknown robot"))?;
         if graph.robot(&robot).is_none() {
-            return Err(format!("{}: {robot:?} is not a robot of the skill graph", at("robot.name")));
+            return Err(at("robot.name", &format!("{robot:?} is not a robot of the skill graph")));
         }
         let n = dof(&robot);
         let goal: Option<Vec<f64>> = a
@@ -76,7 +94,7 @@ pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Pla
             .map(|q| q.iter().filter_map(as_float).take(n).collect());
         if let Some(q) = &goal {
             if q.len() < n {
-                return Err(format!("{}: {} entries, the robot has {n} joints", at("goal.joint_positions"), q.len()));
+                return Err(at("goal.joint_positions", &format!("{} entries, the robot has {n} joints", q.len())));
             }
         }
         // trajectory: times are relative to the action; robot_id −1 = the action's robot
@@ -85,10 +103,7 @@ pub fn convert(file: &str, v: &Value, graph: &SkillGraph) -> Result<(Design, Pla
             Some(t) => {
                 if let Some(rid) = t.get("robot_id").and_then(as_int) {
                     if rid >= 0 && graph.robots.get(rid as usize).is_some_and(|r| r.name != robot) {
-                        return Err(format!(
-                            "{}: {rid} names another robot than the action's",
-                            at("trajectory.robot_id")
-                        ));
+                        return Err(at("trajectory.robot_id", &format!("{rid} names another robot than the action's")));
                     }
                 }
                 let times: Vec<f64> = t

@@ -226,7 +226,7 @@ pub struct WorldConfig {
 impl WorldConfig {
     /// Simulated wall-clock start of run `run_index` (ns since the epoch): [`RUN_SPACING_NS`] apart.
     pub fn run_start_ns(&self, run_index: u64) -> u64 {
-        self.epoch_ns + run_index * RUN_SPACING_NS
+        self.epoch_ns.saturating_add(run_index.saturating_mul(RUN_SPACING_NS))
     }
 
     /// The bundled default.
@@ -279,7 +279,43 @@ impl WorldConfig {
         if w.signal_rate_hz == 0 || w.signal_rate_hz > 10_000 {
             return Err(bad(format!("signal_rate_hz = {}: must be 1–10000", w.signal_rate_hz)));
         }
+        if w.epoch_ns > MAX_EPOCH_NS {
+            return Err(bad(format!("epoch_ns = {}: must be at most {MAX_EPOCH_NS} (year 2200)", w.epoch_ns)));
+        }
+        let v = serde_json::to_value(&w).map_err(|e| bad(e.to_string()))?;
+        check_ranges(&v, "").map_err(bad)?;
         Ok(w)
+    }
+}
+
+/// The latest simulated epoch accepted (2200-01-01): run times stay far from `i64` nanoseconds' end.
+const MAX_EPOCH_NS: u64 = 7_258_118_400_000_000_000;
+
+/// Every number of a world file is a non-negative quantity; these keys are probabilities too.
+fn is_probability(key: &str) -> bool {
+    ["_tpr", "_fpr", "_check", "p_fail", "base", "collapse_per_step_after_defect"].iter().any(|s| key.ends_with(s))
+}
+
+/// Checks that every number under `v` is non-negative (JSON has no NaN or infinity), and every
+/// probability at most 1; the error names the JSON path.
+fn check_ranges(v: &serde_json::Value, path: &str) -> Result<(), String> {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                check_ranges(x, &p)?;
+            }
+            Ok(())
+        }
+        serde_json::Value::Array(a) => {
+            a.iter().enumerate().try_for_each(|(i, x)| check_ranges(x, &format!("{path}[{i}]")))
+        }
+        serde_json::Value::Number(n) => match n.as_f64() {
+            Some(x) if x < 0.0 => Err(format!("{path} = {x}: must be a number ≥ 0")),
+            Some(x) if x > 1.0 && is_probability(path) => Err(format!("{path} = {x}: a probability, must be 0–1")),
+            _ => Ok(()),
+        },
+        _ => Ok(()),
     }
 }
 
@@ -377,5 +413,27 @@ impl WorldConfig {
     /// The hidden failure probability of one attempt.
     pub fn true_p_fail(&self, x: &FailureInputs) -> f64 {
         self.failure_modes(x).iter().map(|m| m.1).sum::<f64>().clamp(0.0, 0.95)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{WorldConfig, DEFAULT_WORLD};
+
+    /// Out-of-range values used to go in and surface as odd runs (or an overflow of the run
+    /// clock); each is an error naming its JSON path.
+    #[test]
+    fn out_of_range_world_values_are_errors_naming_their_path() {
+        for (from, to, path) in [
+            ("\"perception_tpr\": 0.9", "\"perception_tpr\": 1.5", "detection.perception_tpr"),
+            ("\"repair_s\": 30", "\"repair_s\": -1", "detection.repair_s"),
+            ("\"initial_sigma_mm\": 0.8", "\"initial_sigma_mm\": -0.8", "calibration.initial_sigma_mm"),
+            ("\"epoch_ns\": 1767225600000000000", "\"epoch_ns\": 18446744073709551615", "epoch_ns"),
+        ] {
+            assert!(DEFAULT_WORLD.contains(from), "{from}");
+            let e = WorldConfig::parse("w.json", &DEFAULT_WORLD.replace(from, to)).unwrap_err().to_string();
+            assert!(e.contains("w.json") && e.contains(path), "{e}");
+        }
+        assert!(WorldConfig::parse("w.json", DEFAULT_WORLD).is_ok());
     }
 }

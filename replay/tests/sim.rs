@@ -576,3 +576,30 @@ fn an_alarm_over_an_intact_structure_is_a_false_alarm_that_pauses_and_repairs_no
         "each false alarm paused the cell for the intervention: {paused} s for {looks} looks"
     );
 }
+
+/// A plan file whose indices point nowhere (hand-edited or damaged) is an error naming the entry;
+/// the simulator used to index with them and panic.
+#[test]
+fn a_plan_with_out_of_range_indices_is_an_error_not_a_panic() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    let n = p.actions.len();
+    type Edit = Box<dyn Fn(&mut schema::plan::Plan)>;
+    let edits: Vec<(&str, Edit)> = vec![
+        ("steps[0].actions", Box::new(move |p| p.steps[0].actions.push(n + 7))),
+        ("actions[1]: id", Box::new(|p| p.actions[1].id = 99)),
+        ("actions[0]: step_index", Box::new(|p| p.actions[0].step_index = 4242)),
+        ("tpg.nodes[0]", Box::new(move |p| p.tpg.as_mut().unwrap().nodes[0].action = n)),
+        ("tpg.edges[0]", Box::new(|p| p.tpg.as_mut().unwrap().edges[0].to = 1 << 30)),
+    ];
+    for (what, edit) in edits {
+        let mut bad = p.clone();
+        edit(&mut bad);
+        let spec = RunSpec { seed: 1, run_index: 0, mode: Mode::Tpg };
+        match simulate(Cursor::new(Vec::new()), &g, &d, &bad, &WorldConfig::default_world(), &spec) {
+            Err(replay::SimError::Plan(m)) => assert!(m.contains(what), "{what}: {m}"),
+            other => panic!("{what}: {other:?}"),
+        }
+    }
+}

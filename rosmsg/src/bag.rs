@@ -152,6 +152,50 @@ pub fn read_bag<R: Read>(src: R, mut visit: impl FnMut(BagItem<'_>)) -> BagRepor
     r.report
 }
 
+/// The topics of a closed bag's connections, from its index (the records after the header's
+/// index position), without reading its chunks. `None` when the bag has no index to read (a
+/// `.bag.active`, a cut or damaged file): then only a full read tells. Leaves `src` at offset 0.
+///
+/// ```
+/// let bag = b"#ROSBAG V2.0\n".to_vec();
+/// assert_eq!(rosmsg::bag::indexed_topics(&mut std::io::Cursor::new(bag)), None);
+/// ```
+pub fn indexed_topics<R: Read + std::io::Seek>(src: &mut R) -> Option<Vec<String>> {
+    use std::io::SeekFrom;
+    let topics = (|| {
+        src.seek(SeekFrom::Start(0)).ok()?;
+        let mut r = Bag {
+            src: &mut *src,
+            report: BagReport::default(),
+            conns: HashMap::new(),
+            index_pos: None,
+            scratch: vec![],
+        };
+        let mut magic = [0u8; 13];
+        if !r.fill(&mut magic).ok()? || magic != MAGIC {
+            return None;
+        }
+        let header = r.record().ok()??;
+        if header.op() != Some(op::BAG_HEADER) {
+            return None;
+        }
+        let index_pos = le_u64(header.field("index_pos"), "").ok().filter(|p| *p > 13)?;
+        let conn_count = le_u32(header.field("conn_count"), "").ok()?;
+        r.src.seek(SeekFrom::Start(index_pos)).ok()?;
+        let mut topics = vec![];
+        for _ in 0..conn_count {
+            let rec = r.record().ok()??;
+            if rec.op() != Some(op::CONNECTION) {
+                return None;
+            }
+            topics.push(String::from_utf8_lossy(rec.field("topic").unwrap_or_default()).into_owned());
+        }
+        Some(topics)
+    })();
+    let _ = src.seek(SeekFrom::Start(0));
+    topics
+}
+
 /// Why reading stopped.
 enum Stop {
     /// The file ended inside a record.

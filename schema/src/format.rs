@@ -277,7 +277,7 @@ pub fn validate_graph(file: &str, graph: &mut SkillGraph, diags: &mut Diagnostic
     }
     if !diags.has_errors() {
         if let Err(e) = graph.derive_meta_conditions() {
-            diags.error(file, "meta_skills", "", e);
+            diags.error(file, "meta_skills", "", e.to_string());
         }
     }
 }

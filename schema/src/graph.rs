@@ -198,7 +198,7 @@ impl SkillGraph {
     }
 
     /// Fills in the pre/post of every meta skill that has none, by composing its steps.
-    pub fn derive_meta_conditions(&mut self) -> Result<(), String> {
+    pub fn derive_meta_conditions(&mut self) -> Result<(), MetaConditionsError> {
         let mut problems = vec![];
         for i in 0..self.meta_skills.len() {
             if !self.meta_skills[i].pre.is_empty() || !self.meta_skills[i].post.is_empty() {
@@ -209,13 +209,13 @@ impl SkillGraph {
                     self.meta_skills[i].pre = pre;
                     self.meta_skills[i].post = post;
                 }
-                Err(e) => problems.push(e),
+                Err(e) => problems.push(*e),
             }
         }
         if problems.is_empty() {
             Ok(())
         } else {
-            Err(problems.join("; "))
+            Err(MetaConditionsError { problems })
         }
     }
 
@@ -277,30 +277,83 @@ fn edges_between<'a>(items: impl Iterator<Item = (&'a str, &'a [Condition], &'a 
     edges
 }
 
+/// Why a meta skill's steps do not compose into one pre/post.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ComposeError {
+    /// A step names a skill the graph does not have.
+    #[error("meta skill {meta}: step {step} uses unknown skill {skill}")]
+    UnknownSkill {
+        /// The meta skill.
+        meta: String,
+        /// Index of the step.
+        step: usize,
+        /// The unknown skill name.
+        skill: String,
+    },
+    /// A step uses a role index past the meta skill's roles.
+    #[error("meta skill {meta}: step {step} uses role {role} but only {roles} roles exist")]
+    UnknownRole {
+        /// The meta skill.
+        meta: String,
+        /// Index of the step.
+        step: usize,
+        /// The role index used.
+        role: usize,
+        /// How many roles exist.
+        roles: usize,
+    },
+    /// A step requires a condition that an earlier step made false (or true).
+    #[error(
+        "meta skill {meta}: step {step} ({skill} by {role}) requires {requires} but an earlier step made it {earlier}"
+    )]
+    Contradiction {
+        /// The meta skill.
+        meta: String,
+        /// Index of the step.
+        step: usize,
+        /// The step's skill.
+        skill: String,
+        /// The robot bound to the step.
+        role: String,
+        /// The condition the step requires.
+        requires: String,
+        /// The condition an earlier step left.
+        earlier: String,
+    },
+}
+
+/// Every meta skill whose conditions could not be derived, with the reason.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}", problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+pub struct MetaConditionsError {
+    /// One entry per meta skill that failed.
+    pub problems: Vec<ComposeError>,
+}
+
 /// Composes a meta skill's atomic steps into its pre and post conditions.
 ///
 /// Each atomic step's `robot` variable is bound to its role name and `peer` to the other role.
 /// A step's pre-condition not established by an earlier step becomes a meta pre-condition; one that
 /// an earlier step made false is an inconsistency. The post-conditions are the net effect.
-pub fn compose(graph: &SkillGraph, meta: &MetaSkill) -> Result<(Vec<Condition>, Vec<Condition>), String> {
+pub fn compose(graph: &SkillGraph, meta: &MetaSkill) -> Result<(Vec<Condition>, Vec<Condition>), Box<ComposeError>> {
     let mut pre: Vec<Condition> = vec![];
     // net effect keyed by (predicate, robot args) → literal, in first-touched order
     let mut effect: BTreeMap<(String, Vec<String>), (usize, Condition)> = BTreeMap::new();
     let mut order = 0usize;
     for (k, step) in meta.steps.iter().enumerate() {
-        let skill = graph
-            .skill(&step.skill)
-            .ok_or_else(|| format!("meta skill {}: step {k} uses unknown skill {}", meta.name, step.skill))?;
+        let skill = graph.skill(&step.skill).ok_or_else(|| ComposeError::UnknownSkill {
+            meta: meta.name.clone(),
+            step: k,
+            skill: step.skill.clone(),
+        })?;
         let role = meta
             .roles
             .get(step.role)
-            .ok_or_else(|| {
-                format!(
-                    "meta skill {}: step {k} uses role {} but only {} roles exist",
-                    meta.name,
-                    step.role,
-                    meta.roles.len()
-                )
+            .ok_or_else(|| ComposeError::UnknownRole {
+                meta: meta.name.clone(),
+                step: k,
+                role: step.role,
+                roles: meta.roles.len(),
             })?
             .clone();
         let peer = meta
@@ -322,10 +375,14 @@ pub fn compose(graph: &SkillGraph, meta: &MetaSkill) -> Result<(Vec<Condition>, 
             match effect.get(&c.key()) {
                 Some((_, e)) if e.negated == c.negated => {}
                 Some((_, e)) => {
-                    return Err(format!(
-                        "meta skill {}: step {k} ({} by {role}) requires {c} but an earlier step made it {e}",
-                        meta.name, step.skill
-                    ))
+                    return Err(Box::new(ComposeError::Contradiction {
+                        meta: meta.name.clone(),
+                        step: k,
+                        skill: step.skill.clone(),
+                        role: role.clone(),
+                        requires: c.to_string(),
+                        earlier: e.to_string(),
+                    }))
                 }
                 None => {
                     if !pre.contains(&c) {

@@ -9,7 +9,8 @@
 //! - [`aidf`]: the importer of AIDF configuration trees;
 //! - [`load`]: one entry point that resolves the user's input (own files or an AIDF tree);
 //! - [`log`]: log format v1 (MCAP topics, JSON schemas, payload types);
-//! - [`recorder`]: the crash-safe MCAP writer; [`logread`]: the damage-tolerant reader.
+//! - [`recorder`]: the crash-safe MCAP writer; [`logread`]: the damage-tolerant reader;
+//! - [`durable`]: file writes synced before they are published (registry, exports).
 
 pub mod aidf;
 pub mod cell;
@@ -17,6 +18,7 @@ pub mod cellmap;
 pub mod condition;
 pub mod design;
 pub mod diag;
+pub mod durable;
 pub mod example;
 pub mod format;
 pub mod graph;

@@ -100,6 +100,29 @@ pub struct ReadReport {
 pub struct Declarations {
     schemas: HashMap<u16, (String, String, Vec<u8>)>,
     channels: HashMap<u16, Arc<ChannelInfo>>,
+    /// The file's size, when known: no record can be longer.
+    file_size: Option<u64>,
+    /// Read from the file's summary: the file is complete, so a record running past its end is
+    /// corruption, not a cut.
+    from_summary: bool,
+}
+
+impl Declarations {
+    /// Every channel's topic, when the declarations come from the file's summary (which lists
+    /// all of them); `None` when only a full read can tell.
+    pub fn summary_topics(&self) -> Option<Vec<&str>> {
+        self.from_summary.then(|| self.channels.values().map(|c| c.topic.as_str()).collect())
+    }
+}
+
+/// The declarations of a file's summary section (see [`read_summary_declarations`]), or none
+/// when it has no readable summary; either way with the file's size, which bounds every record
+/// length. Leaves `src` at offset 0.
+pub fn read_declarations<R: Read + Seek>(src: &mut R) -> Declarations {
+    let mut decl = read_summary_declarations(src).unwrap_or_default();
+    decl.file_size = src.seek(SeekFrom::End(0)).ok();
+    let _ = src.seek(SeekFrom::Start(0));
+    decl
 }
 
 /// Reads the schemas and channels of a complete file's summary section, so messages stay
@@ -125,7 +148,7 @@ pub fn read_summary_declarations<R: Read + Seek>(src: &mut R) -> Option<Declarat
         let mut buf = vec![0u8; (footer_at - summary_start) as usize];
         src.seek(SeekFrom::Start(summary_start)).ok()?;
         src.read_exact(&mut buf).ok()?;
-        let mut decl = Declarations::default();
+        let mut decl = Declarations { from_summary: true, ..Declarations::default() };
         let mut dummy = ReadReport::default();
         for framed in framed_records(&buf) {
             let (opcode, body) = match framed {
@@ -155,7 +178,13 @@ pub fn read_log<R: Read>(src: R, visit: impl FnMut(LogItem<'_>)) -> ReadReport {
 /// [`read_summary_declarations`]).
 pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: impl FnMut(LogItem<'_>)) -> ReadReport {
     let mut report = ReadReport::default();
-    let mut reader = LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
+    let mut options = LinearReaderOptions::default().with_emit_chunks(true);
+    if let Some(size) = preloaded.file_size {
+        // a damaged length field cannot make the reader allocate more than the file holds
+        options = options.with_record_length_limit(usize::try_from(size).unwrap_or(usize::MAX));
+    }
+    let mut reader = LinearReader::new_with_options(options);
+    let from_summary = preloaded.from_summary;
     let mut decl = preloaded;
     let mut chunks = ChunkDecoder::default();
     let mut offset: u64 = 8; // after the leading magic
@@ -163,7 +192,17 @@ pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: im
     while let Some(ev) = reader.next_event() {
         match ev {
             Err(e) => {
-                if eof || matches!(e, mcap::McapError::UnexpectedEof) {
+                // a record longer than the whole file runs past its end, as a cut one does
+                let past_end = matches!(e, mcap::McapError::RecordTooLarge { .. } | mcap::McapError::ChunkTooLarge(_));
+                let cut = eof || past_end || matches!(e, mcap::McapError::UnexpectedEof);
+                if cut && from_summary {
+                    report.problems.push(ReadProblem {
+                        offset,
+                        message: "the record's length runs past the end of the file, whose summary says it is \
+                                  complete"
+                            .into(),
+                    });
+                } else if cut {
                     report.truncated = true;
                 } else {
                     let at = if report.bytes < 8 || (offset == 8 && matches!(e, mcap::McapError::BadMagic)) {
@@ -345,7 +384,7 @@ fn handle(
     report: &mut ReadReport,
     visit: &mut impl FnMut(LogItem<'_>),
 ) {
-    let Declarations { schemas, channels } = decl;
+    let Declarations { schemas, channels, .. } = decl;
     match r {
         Record::Schema { header, data } => {
             schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
@@ -454,7 +493,7 @@ impl RunSummary {
 pub fn summarize(path: &Path) -> std::io::Result<RunSummary> {
     let mut f = std::fs::File::open(path)?;
     let file_bytes = f.metadata()?.len();
-    let decl = read_summary_declarations(&mut f).unwrap_or_default();
+    let decl = read_declarations(&mut f);
     let mut s = RunSummary { file_bytes, ..Default::default() };
     let mut order: Vec<u16> = vec![];
     let mut counts: HashMap<u16, ChannelStats> = HashMap::new();

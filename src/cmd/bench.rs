@@ -1,5 +1,6 @@
 //! `skillbase bench …`: benchmarks that report ratios and absolute numbers measured in one run.
 
+use anyhow::Context;
 use clap::{Args, Subcommand};
 use planner::{plan, PlannerOptions, StaticCostModel};
 use schema::load::{self, InputSpec};
@@ -39,7 +40,7 @@ pub enum BenchCommand {
 /// Arguments of `bench export`.
 #[derive(Debug, Args)]
 pub struct BenchExportArgs {
-    /// Working directory (the lake is built once and reused).
+    /// Working directory, new or made by bench before (the lake is built once and reused).
     #[arg(long, default_value = "skillbase-bench/export")]
     pub dir: PathBuf,
     /// Simulated runs in the lake (bundled designs in turn).
@@ -62,7 +63,7 @@ pub struct BenchExportArgs {
 /// Arguments of `bench query`.
 #[derive(Debug, Args)]
 pub struct BenchQueryArgs {
-    /// Working directory (the lake is built once and reused).
+    /// Working directory, new or made by bench before (the lake is built once and reused).
     #[arg(long, default_value = "skillbase-bench/query")]
     pub dir: PathBuf,
     /// Invocations in the lake.
@@ -118,7 +119,8 @@ pub struct BenchIngestArgs {
     /// Which recordings: skillbase's own logs, or a real cell's ROS 1 / ROS 2 recordings.
     #[arg(long, value_enum, default_value_t = LogSet::Skillbase)]
     pub log_set: LogSet,
-    /// Working directory: logs/ (generated once, deterministic, reused), lake/ and python/ (rebuilt).
+    /// Working directory, new or made by bench before: logs/ (generated once, deterministic,
+    /// reused), lake/ and python/ (rebuilt).
     #[arg(long, default_value = "skillbase-bench/ingest")]
     pub dir: PathBuf,
     /// Size of the generated log set in MiB.
@@ -339,6 +341,7 @@ fn bench_ingest(a: BenchIngestArgs) -> anyhow::Result<ExitCode> {
     if cfg!(debug_assertions) {
         eprintln!("warning: this is a debug build; run `cargo run --release -- bench ingest` for meaningful numbers");
     }
+    bench_dir(&a.dir)?;
     let (files, pass): (Vec<PathBuf>, ingest::bench::RawPass) = match a.log_set {
         LogSet::Skillbase => (bench_logs(&a.dir, a.size_mib << 20)?, ingest::bench::raw_decode),
         ros => (ros_logs(&a.dir, &a.python, ros, a.size_mib)?, ingest::bench::raw_decode_ros),
@@ -536,7 +539,7 @@ fn bench_query_lake(a: &BenchQueryArgs, rt: &tokio::runtime::Runtime) -> anyhow:
         "invocation_columns": schema::tables::INVOCATIONS.columns.iter().map(|c| c.name).collect::<Vec<_>>(),
         "compacted": a.layout == BenchLayout::Compacted
     });
-    if reuse_bench_lake(&a.dir, &want) {
+    if reuse_bench_lake(&a.dir, &want)? {
         eprintln!("reusing the bench lake {}", lake.display());
         return Ok(lake);
     }
@@ -572,6 +575,7 @@ fn bench_query(a: BenchQueryArgs) -> anyhow::Result<ExitCode> {
     if cfg!(debug_assertions) {
         eprintln!("warning: this is a debug build; run `cargo run --release -- bench query` for meaningful numbers");
     }
+    bench_dir(&a.dir)?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let lake = bench_query_lake(&a, &rt)?;
     let l = lake.display().to_string();
@@ -783,16 +787,45 @@ fn simulate_bundled_runs(logs: &std::path::Path, n: usize) -> anyhow::Result<Vec
 }
 
 /// True when `dir/manifest.json` says the lake in `dir` was built for `want`; otherwise clears
-/// `dir` for a rebuild.
-fn reuse_bench_lake(dir: &Path, want: &serde_json::Value) -> bool {
+/// `dir` (a bench directory, see [`bench_dir`]) for a rebuild, keeping its marker.
+fn reuse_bench_lake(dir: &Path, want: &serde_json::Value) -> anyhow::Result<bool> {
     let manifest = dir.join("manifest.json");
     if std::fs::read(&manifest).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok()).as_ref()
         == Some(want)
     {
-        return true;
+        return Ok(true);
     }
-    let _ = std::fs::remove_dir_all(dir);
-    false
+    bench_dir(dir)?;
+    for entry in std::fs::read_dir(dir).with_context(|| dir.display().to_string())? {
+        let p = entry?.path();
+        if p.file_name().is_some_and(|n| n == BENCH_MARKER) {
+            continue;
+        }
+        if p.is_dir() {
+            std::fs::remove_dir_all(&p).with_context(|| p.display().to_string())?;
+        } else {
+            std::fs::remove_file(&p).with_context(|| p.display().to_string())?;
+        }
+    }
+    Ok(false)
+}
+
+/// The file that marks a directory `bench` made: it clears and rebuilds only its own.
+const BENCH_MARKER: &str = ".skillbase-bench";
+
+/// Creates the bench directory `dir`, or opens one `bench` made before; refuses a non-empty
+/// directory without the marker, which may hold a user's files.
+fn bench_dir(dir: &Path) -> anyhow::Result<()> {
+    let marker = dir.join(BENCH_MARKER);
+    if dir.is_dir() && !marker.exists() && std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some()) {
+        anyhow::bail!(
+            "{}: not a bench directory (it holds files and no {BENCH_MARKER} marker); bench clears and rebuilds \
+             what is in its --dir, so give it a new or empty directory",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    std::fs::write(&marker, "skillbase bench directory\n").with_context(|| marker.display().to_string())
 }
 
 /// Builds (or finds) the bench export lake: `runs` simulated runs of the bundled designs.
@@ -800,7 +833,7 @@ fn bench_export_lake(a: &BenchExportArgs, rt: &tokio::runtime::Runtime) -> anyho
     let lake = a.dir.join("lake");
     let manifest = a.dir.join("manifest.json");
     let want = serde_json::json!({ "runs": a.runs, "software_version": env!("CARGO_PKG_VERSION") });
-    if reuse_bench_lake(&a.dir, &want) {
+    if reuse_bench_lake(&a.dir, &want)? {
         eprintln!("reusing the bench lake {}", lake.display());
         return Ok(lake);
     }
@@ -817,6 +850,7 @@ fn bench_export(a: BenchExportArgs) -> anyhow::Result<ExitCode> {
     if cfg!(debug_assertions) {
         eprintln!("warning: this is a debug build; run `cargo run --release -- bench export` for meaningful numbers");
     }
+    bench_dir(&a.dir)?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let lake = bench_export_lake(&a, &rt)?.display().to_string();
     let out = a.dir.join("dataset");

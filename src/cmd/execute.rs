@@ -38,7 +38,7 @@ pub fn run(a: ExecuteArgs) -> anyhow::Result<ExitCode> {
     if v.get("schema").and_then(|s| s.as_str()).is_some_and(|s| s != "aidf.skillplan") {
         anyhow::bail!("{file}: schema = {}: expected \"aidf.skillplan\"", v["schema"]);
     }
-    let (design, mut plan) = replay::aidf_plan::convert(&file, &v, &loaded.graph).map_err(|e| anyhow::anyhow!(e))?;
+    let (design, mut plan) = replay::aidf_plan::convert(&file, &v, &loaded.graph)?;
     let mode = a.mode;
     if mode == Mode::Tpg {
         plan.tpg = Some(planner::tpg::build(&plan, &loaded.graph, &loaded.cell.library));

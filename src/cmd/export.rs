@@ -1,5 +1,6 @@
 //! `skillbase export`: training sets from the lake.
 
+use anyhow::Context;
 use clap::{Args, Subcommand};
 use indicatif::ProgressBar;
 use std::path::PathBuf;
@@ -107,7 +108,7 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
         }
         ExportCommand::Lerobot(a) => {
             use datasets::lerobot::{EpisodeLevel, LerobotOptions, RobotSelection};
-            let split = datasets::lerobot::parse_split(&a.split).map_err(anyhow::Error::msg)?;
+            let split = datasets::lerobot::parse_split(&a.split).context("--split")?;
             let opts = LerobotOptions {
                 session: a.select.session(),
                 fps: a.fps,
@@ -156,6 +157,12 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
                 println!(
                     "dropped: {} frames with a stale stream (> {} ms), {} episodes with a gap inside, {} with no fresh frame",
                     r.frames_dropped_stale, a.tolerance_ms, r.episodes_dropped_gap, r.episodes_dropped_empty
+                );
+            }
+            if r.episodes_dropped_unended > 0 {
+                println!(
+                    "skipped: {} episodes that never ended (runs of cut-off recordings: no end, no label)",
+                    r.episodes_dropped_unended
                 );
             }
             Ok(ExitCode::SUCCESS)

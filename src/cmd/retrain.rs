@@ -50,7 +50,7 @@ pub fn run(a: RetrainArgs) -> anyhow::Result<ExitCode> {
                 print_summary(c);
             }
             Ok(match report.decision {
-                Decision::Kept { .. } => ExitCode::from(EXIT_KEPT),
+                Decision::Kept { .. } | Decision::Unscored { .. } => ExitCode::from(EXIT_KEPT),
                 _ => ExitCode::SUCCESS,
             })
         }

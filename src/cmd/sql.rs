@@ -170,7 +170,7 @@ pub fn run_sql(a: SqlArgs) -> anyhow::Result<ExitCode> {
         return match meta_command(&rt, &ctx, sql.trim()) {
             Ok(_) => Ok(ExitCode::SUCCESS),
             Err(e) => {
-                eprintln!("error: {e}");
+                eprintln!("error: {e:#}");
                 Ok(ExitCode::from(2))
             }
         };
@@ -204,7 +204,7 @@ fn meta_command(
     rt: &tokio::runtime::Runtime,
     ctx: &deltalake::datafusion::prelude::SessionContext,
     cmd: &str,
-) -> Result<bool, String> {
+) -> anyhow::Result<bool> {
     let mut parts = cmd.split_whitespace();
     match (parts.next(), parts.next()) {
         (Some("\\q"), _) => Ok(false),
@@ -215,13 +215,13 @@ fn meta_command(
             Ok(true)
         }
         (Some("\\d"), Some(name)) => {
-            let cols = rt.block_on(query::describe(ctx, name)).map_err(|e| e.to_string())?;
+            let cols = rt.block_on(query::describe(ctx, name))?;
             for (c, t, null) in cols {
                 println!("  {c:<22} {t:<40} {}", if null { "null" } else { "not null" });
             }
             Ok(true)
         }
-        _ => Err(format!("unknown command {cmd} (\\d, \\d NAME, \\q)")),
+        _ => anyhow::bail!("unknown command {cmd} (\\d, \\d NAME, \\q)"),
     }
 }
 
@@ -258,7 +258,7 @@ fn shell(rt: &tokio::runtime::Runtime, a: &SqlArgs) -> anyhow::Result<ExitCode> 
             match meta_command(rt, &ctx, trimmed) {
                 Ok(false) => break,
                 Ok(true) => {}
-                Err(e) => eprintln!("error: {e}"),
+                Err(e) => eprintln!("error: {e:#}"),
             }
             continue;
         }
