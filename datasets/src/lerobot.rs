@@ -646,10 +646,10 @@ pub fn parse_split(s: &str) -> Result<Vec<(String, f64)>, SplitError> {
 /// The episodes of the selection that ended, and how many never did.
 async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<(Vec<Episode>, u64), ExportError> {
     let mut df = ctx.sql(query::EXPORT_EPISODES_SQL).await.map_err(qerr("query/sql/export_episodes.sql"))?;
-    df = df.filter(col("level").eq(lit(opts.episode.as_str()))).map_err(qerr("--episode"))?;
+    df = df.filter(col("level").eq(lit(opts.episode.as_str()))).map_err(qerr("episode level"))?;
     if let Some(w) = &opts.where_sql {
-        let e = df.parse_sql_expr(w).map_err(qerr("--where"))?;
-        df = df.filter(e).map_err(qerr("--where"))?;
+        let e = df.parse_sql_expr(w).map_err(qerr("where filter"))?;
+        df = df.filter(e).map_err(qerr("where filter"))?;
     }
     df = df
         .sort(vec![
@@ -660,7 +660,7 @@ async fn candidates(ctx: &SessionContext, opts: &LerobotOptions) -> Result<(Vec<
         ])
         .map_err(qerr("episodes"))?;
     let schema = Arc::new(df.schema().as_arrow().clone());
-    let batches = df.collect().await.map_err(qerr("--where"))?;
+    let batches = df.collect().await.map_err(qerr("where filter"))?;
     let b = concat(&schema, &batches).map_err(|e| ExportError::Query(query::QueryError::Sql(e.to_string())))?;
     let bad = |e: ArrowError| ExportError::Query(query::QueryError::Sql(format!("episodes: {e}")));
     let s = |n: &str| column(&b, n).and_then(|c| utf8(&c)).map_err(bad);
@@ -809,7 +809,7 @@ pub async fn export_lerobot(
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<LerobotReport, ExportError> {
     if opts.fps == 0 {
-        return Err(ExportError::Query(query::QueryError::Option("--fps must be at least 1".into())));
+        return Err(ExportError::Query(query::QueryError::Option("fps must be at least 1".into())));
     }
     let nonempty = out.is_file() || std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(false);
     if nonempty && !opts.force {
@@ -824,7 +824,7 @@ pub async fn export_lerobot(
             Some(j) => vec![j.clone()],
             None => {
                 return Err(ExportError::Query(query::QueryError::Option(format!(
-                    "--robot {r:?}: no joint states of that robot in the lake (robots: {})",
+                    "robot {r:?}: no joint states of that robot in the lake (robots: {})",
                     joints.iter().map(|j| j.0.as_str()).collect::<Vec<_>>().join(", ")
                 ))))
             }

@@ -15,7 +15,7 @@ pub enum ExportError {
     #[error(transparent)]
     Query(#[from] query::QueryError),
     /// The output exists and `force` was not given.
-    #[error("{0}: exists; pass --force to overwrite it")]
+    #[error("{0}: exists (overwriting it needs `force`)")]
     Exists(String),
     /// Writing failed.
     #[error("{path}: {message}")]

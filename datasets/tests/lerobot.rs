@@ -257,7 +257,7 @@ fn lerobot_export_reproduces_the_logged_signals_and_labels() {
     assert_eq!(info["total_episodes"].as_u64().unwrap(), r1.episodes);
     let bad = LerobotOptions { where_sql: Some("no_such_column = 1".into()), force: true, ..Default::default() };
     let e = rt.block_on(export_lerobot(&lake, &out, &bad, &|_, _| {})).unwrap_err().to_string();
-    assert!(e.contains("--where") && e.contains("no_such_column"), "{e}");
+    assert!(e.contains("where filter") && e.contains("no_such_column"), "{e}");
     assert!(out.join("meta/info.json").exists(), "a failed export leaves the previous dataset in place");
 
     // a tolerance below the signal period: stale frames are trimmed or their episodes dropped,

@@ -86,7 +86,7 @@ fn segments_match_the_logged_invocations() {
     assert_eq!(seen, logged.len());
     // an existing file is not overwritten without force, and no partial file is left behind
     let err = rt.block_on(datasets::segments::export_segments(&lake, &out, &opts)).unwrap_err();
-    assert!(err.to_string().contains("--force"), "{err}");
+    assert!(matches!(err, datasets::segments::ExportError::Exists(_)), "{err}");
     let forced = datasets::segments::SegmentsOptions { force: true, ..Default::default() };
     rt.block_on(datasets::segments::export_segments(&lake, &out, &forced)).unwrap();
     let names: Vec<String> =

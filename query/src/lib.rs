@@ -179,10 +179,7 @@ pub async fn open(location: &str, opts: &SessionOptions) -> Result<SessionContex
         Some(std::path::PathBuf::from(location))
     };
     if let Some(p) = local.filter(|p| !p.exists()) {
-        return Err(QueryError::Option(format!(
-            "{}: no lake here (nothing ingested yet? `skillbase ingest RUNS… --lake {location}`)",
-            p.display()
-        )));
+        return Err(QueryError::Option(format!("{}: no lake here (nothing ingested into it yet?)", p.display())));
     }
     let lake = Lake::open(location)?;
     let ctx = SessionContext::new_with_config(session_config()?);
@@ -339,8 +336,7 @@ pub fn read_only_options() -> deltalake::datafusion::execution::context::SQLOpti
 pub async fn run_sql(ctx: &SessionContext, sql: &str, allow_write: bool) -> Result<Vec<RecordBatch>, QueryError> {
     let refused = || {
         QueryError::ReadOnly(
-            "refused: the statement writes (COPY, INSERT, CREATE …); the session is read-only — pass --allow-write"
-                .into(),
+            "refused: the statement writes (COPY, INSERT, CREATE …) and the session is read-only".into(),
         )
     };
     if !allow_write && !is_read_only(ctx, sql)? {

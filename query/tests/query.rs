@@ -213,7 +213,7 @@ fn writes_are_refused_and_bad_sql_names_its_position() {
         "SELECT 1; DROP VIEW transitions".to_string(),
     ] {
         match rt().block_on(query::run_sql(&ctx, &sql, false)) {
-            Err(QueryError::ReadOnly(m)) => assert!(m.contains("--allow-write"), "{m}"),
+            Err(QueryError::ReadOnly(m)) => assert!(m.contains("read-only"), "{m}"),
             r => panic!("{sql}: {r:?}"),
         }
     }
@@ -223,7 +223,7 @@ fn writes_are_refused_and_bad_sql_names_its_position() {
     let analyze_copy = format!("EXPLAIN ANALYZE COPY (SELECT 1 AS x) TO '{}'", target.display());
     for sql in [analyze_copy.clone(), "EXPLAIN ANALYZE INSERT INTO runs SELECT * FROM runs".to_string()] {
         match rt().block_on(query::run_sql(&ctx, &sql, false)) {
-            Err(QueryError::ReadOnly(m)) => assert!(m.contains("--allow-write"), "{m}"),
+            Err(QueryError::ReadOnly(m)) => assert!(m.contains("read-only"), "{m}"),
             r => panic!("{sql}: {r:?}"),
         }
         assert!(!query::is_read_only(&ctx, &sql).unwrap(), "{sql}");

@@ -96,7 +96,7 @@ pub fn load(spec: &InputSpec) -> Result<Loaded, LoadError> {
                     "",
                     "",
                     format!(
-                        "no such design: not a file, no --aidf-root given, and not a bundled design (bundled: {})",
+                        "no such design: not a file, no AIDF tree given to look in, and not a bundled design (bundled: {})",
                         bundled_design_names().join(", ")
                     ),
                 ),

@@ -95,7 +95,7 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
             let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
             let r = rt.block_on(datasets::segments::export_segments(&a.select.lake, &a.out, &opts));
             bar.finish_and_clear();
-            let r = r?;
+            let r = r.map_err(hint)?;
             println!(
                 "{} segments ({} success, {} not) → {} ({} bytes)",
                 r.rows,
@@ -139,7 +139,7 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
             };
             let r = rt.block_on(datasets::lerobot::export_lerobot(&a.select.lake, &a.out, &opts, &progress));
             bar.finish_and_clear();
-            let r = r?;
+            let r = r.map_err(hint)?;
             let splits: Vec<String> = r.splits.iter().map(|(n, c)| format!("{n} {c}")).collect();
             println!(
                 "{} episodes ({}) of {} candidates, {} frames at {} fps, {} tasks → {} ({} data files, {} bytes)",
@@ -167,5 +167,13 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+    }
+}
+
+/// The export error with the flag that gets past it, where there is one.
+fn hint(e: datasets::segments::ExportError) -> anyhow::Error {
+    match e {
+        datasets::segments::ExportError::Exists(p) => anyhow::anyhow!("{p}: exists; pass --force to overwrite it"),
+        other => other.into(),
     }
 }

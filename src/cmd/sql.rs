@@ -150,8 +150,16 @@ fn emit(batches: &[RecordBatch], format: Format, out: &Option<PathBuf>) -> anyho
 
 /// Maps query errors to exit codes: 2 for bad SQL, refused writes and bad options.
 fn fail(e: QueryError) -> anyhow::Result<ExitCode> {
-    eprintln!("error: {e}");
+    eprintln!("error: {}", hint(&e));
     Ok(ExitCode::from(2))
+}
+
+/// The error with the flag that gets past it, where there is one.
+fn hint(e: &QueryError) -> String {
+    match e {
+        QueryError::ReadOnly(m) => format!("{m} (pass --allow-write to run it)"),
+        other => other.to_string(),
+    }
 }
 
 /// Runs `sql`.
@@ -277,7 +285,7 @@ fn shell(rt: &tokio::runtime::Runtime, a: &SqlArgs) -> anyhow::Result<ExitCode> 
                     eprintln!("error: {e}");
                 }
             }
-            Err(e) => eprintln!("error: {e}"),
+            Err(e) => eprintln!("error: {}", hint(&e)),
         }
     }
     if let Some(h) = &history {

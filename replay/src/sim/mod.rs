@@ -429,7 +429,7 @@ impl<'a> Ctx<'a> {
     ) -> Result<Self, SimError> {
         if spec.mode == Mode::Tpg && plan.tpg.is_none() {
             return Err(SimError::Plan(
-                "the plan has no TPG: plan it with `skillbase plan` (which builds one) or use --mode seq".into(),
+                "the plan has no TPG: plan it with the planner (which builds one) or run it in sequential mode".into(),
             ));
         }
         check_indices(plan).map_err(SimError::Plan)?;
