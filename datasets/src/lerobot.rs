@@ -929,10 +929,11 @@ struct Layout<'a> {
     stat_features: &'a [(&'a str, Kind)],
 }
 
-/// Writes the dataset's episodes, split by split, into `root`.
+/// Writes the dataset's episodes, split by split, into `root`: chunk by chunk of runs, the
+/// signals aligned onto each episode's frame grid, then `meta/`.
 ///
-/// Not yet split (issue 42): the per-episode alignment, labels, statistics and file rolling share
-/// the writer's state in locals.
+/// One loop over the episodes: the data-file rolling, frame indices and statistics it carries
+/// from episode to episode keep it long, but it reads top to bottom.
 #[allow(clippy::too_many_lines)]
 async fn write_dataset(
     ctx: &SessionContext,
@@ -981,20 +982,7 @@ async fn write_dataset(
         let split_start = episode_index;
         let mut k = 0;
         while k < eps.len() {
-            // the next chunk: consecutive episodes of at most RUNS_PER_CHUNK runs
-            let mut runs: HashMap<String, i64> = HashMap::new();
-            let mut end = k;
-            while end < eps.len() {
-                let r = &eps[end].run_id;
-                if !runs.contains_key(r) {
-                    if runs.len() == RUNS_PER_CHUNK {
-                        break;
-                    }
-                    let n = runs.len() as i64;
-                    runs.insert(r.clone(), n);
-                }
-                end += 1;
-            }
+            let (runs, end) = next_chunk(eps, k);
             let chunk = &eps[k..end];
             let states = load_stream(ctx, "joint_states", &["position"], &runs, robots, true).await?;
             let wrenches = if opts.wrench {
@@ -1004,24 +992,7 @@ async fn write_dataset(
             };
             let commands = load_stream(ctx, "commands", &["positions"], &runs, robots, false).await?;
             let skills = invocation_skills(ctx, &runs).await?;
-            // the frame grid of every episode of the chunk, per robot
-            let mut grids: Vec<(usize, usize)> = vec![]; // (first slot, frames) per episode
-            let mut queries: Vec<(i64, i64, usize)> = vec![];
-            let mut times: Vec<i64> = vec![];
-            for e in chunk {
-                let n = (((e.end_ns - e.start_ns).max(0) as f64) * fps / 1e9).floor() as usize + 1;
-                let first = times.len();
-                for f in 0..n {
-                    let t = e.start_ns + (f as f64 * 1e9 / fps).round() as i64;
-                    let slot = times.len();
-                    times.push(t);
-                    for r in 0..nrob {
-                        queries.push((runs[&e.run_id] * nrob as i64 + r as i64, t, slot * nrob + r));
-                    }
-                }
-                grids.push((first, n));
-            }
-            queries.sort_unstable();
+            let Grid { grids, queries, times } = frame_grid(chunk, &runs, fps, nrob);
             let n_slots = times.len() * nrob;
             let perr = |e: String| ExportError::Query(query::QueryError::Sql(e));
             let st = align(&queries, n_slots, &states, tol).map_err(perr)?;
@@ -1135,37 +1106,8 @@ async fn write_dataset(
                 for (a, s) in agg.iter_mut().zip(&stats) {
                     a.add(s);
                 }
-                rows.episode_index.append_value(episode_index);
-                rows.tasks.append_value([Some(task)]);
-                rows.length.append_value(len as i64);
-                rows.data_chunk.append_value((file_index / CHUNKS_SIZE) as i64);
-                rows.data_file.append_value((file_index % CHUNKS_SIZE) as i64);
-                rows.from.append_value(global_index);
-                rows.to.append_value(global_index + len as i64);
-                for ((_, _, floats, count), s) in rows.stats.iter_mut().zip(&stats) {
-                    let pick = |st: &DimStats, k: usize| match k {
-                        0 => st.min,
-                        1 => st.max,
-                        2 => st.mean,
-                        3 => st.std,
-                        q => st.q[q - 4],
-                    };
-                    for (k, b) in floats.iter_mut().enumerate() {
-                        b.append_value(s.iter().map(|st| Some(pick(st, k))));
-                    }
-                    count.append_value([Some(s.first().map(|d| d.count as i64).unwrap_or(0))]);
-                }
-                rows.meta_chunk.append_value(0);
-                rows.meta_file.append_value(0);
-                rows.split.append_value(&opts.split[si].0);
-                rows.run_id.append_value(&e.run_id);
-                rows.invocation.append_option(e.invocation_id);
-                rows.level.append_value(&e.level);
-                rows.skill.append_value(&e.skill);
-                rows.outcome.append_value(&e.outcome);
-                rows.failure_mode.append_option(e.failure_mode.as_deref());
-                rows.design.append_value(&e.design);
-                rows.frames_dropped.append_value(dropped as i64);
+                let at = EpisodeAt { index: episode_index, from: global_index, len, file_index, dropped };
+                rows.push(e, &at, task, &stats, &opts.split[si].0);
                 global_index += len as i64;
                 episode_index += 1;
                 frames_in_file += len;
@@ -1191,12 +1133,130 @@ async fn write_dataset(
     }
     report.tasks = tasks.len() as u64;
 
+    write_meta(root, opts, layout, &report, rows, &tasks, &agg)?;
+    report.bytes = dir_bytes(root);
+    Ok(report)
+}
+
+/// The next chunk of a split from episode `k` on: consecutive episodes of at most
+/// [`RUNS_PER_CHUNK`] runs, with each run's index in the chunk; returns the runs and where the
+/// chunk ends.
+fn next_chunk(eps: &[&Episode], k: usize) -> (HashMap<String, i64>, usize) {
+    let mut runs: HashMap<String, i64> = HashMap::new();
+    let mut end = k;
+    while end < eps.len() {
+        let r = &eps[end].run_id;
+        if !runs.contains_key(r) {
+            if runs.len() == RUNS_PER_CHUNK {
+                break;
+            }
+            let n = runs.len() as i64;
+            runs.insert(r.clone(), n);
+        }
+        end += 1;
+    }
+    (runs, end)
+}
+
+/// The frame grid of a chunk's episodes.
+struct Grid {
+    /// Per episode: its first slot and its number of frames.
+    grids: Vec<(usize, usize)>,
+    /// (run × robot group, time, slot × robots + robot), sorted: what [`align`] looks up.
+    queries: Vec<(i64, i64, usize)>,
+    /// Each slot's time (ns).
+    times: Vec<i64>,
+}
+
+/// Every episode's frames at `fps` from its start, one query per frame and robot.
+fn frame_grid(chunk: &[&Episode], runs: &HashMap<String, i64>, fps: f64, nrob: usize) -> Grid {
+    let mut grids: Vec<(usize, usize)> = vec![];
+    let mut queries: Vec<(i64, i64, usize)> = vec![];
+    let mut times: Vec<i64> = vec![];
+    for e in chunk {
+        let n = (((e.end_ns - e.start_ns).max(0) as f64) * fps / 1e9).floor() as usize + 1;
+        let first = times.len();
+        for f in 0..n {
+            let t = e.start_ns + (f as f64 * 1e9 / fps).round() as i64;
+            let slot = times.len();
+            times.push(t);
+            for r in 0..nrob {
+                queries.push((runs[&e.run_id] * nrob as i64 + r as i64, t, slot * nrob + r));
+            }
+        }
+        grids.push((first, n));
+    }
+    queries.sort_unstable();
+    Grid { grids, queries, times }
+}
+
+/// Where an episode landed: its index, its first global frame index, its length, its data file
+/// and the stale frames trimmed from its ends.
+struct EpisodeAt {
+    index: i64,
+    from: i64,
+    len: usize,
+    file_index: usize,
+    dropped: u64,
+}
+
+impl EpisodeRows {
+    /// One episode's row of `meta/episodes`.
+    fn push(&mut self, e: &Episode, at: &EpisodeAt, task: String, stats: &[Vec<DimStats>], split: &str) {
+        let rows = self;
+        let (episode_index, global_index, len, file_index, dropped) =
+            (at.index, at.from, at.len, at.file_index, at.dropped);
+        rows.episode_index.append_value(episode_index);
+        rows.tasks.append_value([Some(task)]);
+        rows.length.append_value(len as i64);
+        rows.data_chunk.append_value((file_index / CHUNKS_SIZE) as i64);
+        rows.data_file.append_value((file_index % CHUNKS_SIZE) as i64);
+        rows.from.append_value(global_index);
+        rows.to.append_value(global_index + len as i64);
+        for ((_, _, floats, count), s) in rows.stats.iter_mut().zip(stats) {
+            let pick = |st: &DimStats, k: usize| match k {
+                0 => st.min,
+                1 => st.max,
+                2 => st.mean,
+                3 => st.std,
+                q => st.q[q - 4],
+            };
+            for (k, b) in floats.iter_mut().enumerate() {
+                b.append_value(s.iter().map(|st| Some(pick(st, k))));
+            }
+            count.append_value([Some(s.first().map(|d| d.count as i64).unwrap_or(0))]);
+        }
+        rows.meta_chunk.append_value(0);
+        rows.meta_file.append_value(0);
+        rows.split.append_value(split);
+        rows.run_id.append_value(&e.run_id);
+        rows.invocation.append_option(e.invocation_id);
+        rows.level.append_value(&e.level);
+        rows.skill.append_value(&e.skill);
+        rows.outcome.append_value(&e.outcome);
+        rows.failure_mode.append_option(e.failure_mode.as_deref());
+        rows.design.append_value(&e.design);
+        rows.frames_dropped.append_value(dropped as i64);
+    }
+}
+
+/// Writes `meta/`: the episodes, the tasks, `stats.json` and `info.json`.
+fn write_meta(
+    root: &Path,
+    opts: &LerobotOptions,
+    layout: &Layout<'_>,
+    report: &LerobotReport,
+    rows: EpisodeRows,
+    tasks: &[String],
+    agg: &[Aggregate],
+) -> Result<(), ExportError> {
+    let (features, stat_features) = (layout.features, layout.stat_features);
     // meta/episodes, meta/tasks, meta/stats.json, meta/info.json
     let ep = rows.finish().map_err(|e| werr(root)(e.to_string()))?;
     write_parquet(&root.join("meta/episodes/chunk-000/file-000.parquet"), &ep)?;
-    write_tasks(&root.join("meta/tasks.parquet"), &tasks)?;
+    write_tasks(&root.join("meta/tasks.parquet"), tasks)?;
     let mut stats = Map::new();
-    for ((name, _), a) in stat_features.iter().zip(&agg) {
+    for ((name, _), a) in stat_features.iter().zip(agg) {
         if a.count > 0 {
             stats.insert(name.to_string(), a.to_json());
         }
@@ -1228,8 +1288,7 @@ async fn write_dataset(
         "features": feats,
     });
     write_json(&root.join("meta/info.json"), &info)?;
-    report.bytes = dir_bytes(root);
-    Ok(report)
+    Ok(())
 }
 
 fn flush(
