@@ -290,8 +290,8 @@ fn assign_spares(p: &Problem, result: &SearchResult, steps: &mut [PlanStep]) {
 /// DetectSupport after the Pick/Place-*/Handover/Support-* actions it selects, and an AnomalyCheck
 /// after a step whose defect would otherwise go unnoticed with probability above the threshold.
 ///
-/// Not yet split (issue 42): actions, checks and step risks are laid out in one pass over the
-/// steps because each check's value depends on the step's risk so far.
+/// Long by design: actions, checks and step risks are laid out in one pass over the steps,
+/// because each check's value depends on the step's risk so far; it reads top to bottom.
 #[allow(clippy::too_many_lines)]
 pub fn assemble(
     p: &Problem,
