@@ -1,5 +1,6 @@
 //! The lake: one Delta table per `schema::tables` table under a root directory or URL.
 
+use crate::crash::{self, Step};
 use deltalake::arrow::array::RecordBatch;
 use deltalake::arrow::error::ArrowError;
 use deltalake::datafusion::prelude::SessionContext;
@@ -239,7 +240,17 @@ impl Lake {
                 None => w.write(b).await.map_err(delta(t.name))?,
             }
         }
+        if crash::fires(Step::Written, t.name) {
+            let adds = w.flush().await.map_err(delta(t.name))?;
+            if let (Some(root), Some(first)) = (&self.local, adds.first()) {
+                crash::tear(&root.join(t.name).join(&first.path));
+            }
+            crash::abort(Step::Written, t.name);
+        }
         w.flush_and_commit(&mut table).await.map_err(delta(t.name))?;
+        if crash::fires(Step::Committed, t.name) {
+            crash::abort(Step::Committed, t.name);
+        }
         Ok(())
     }
 

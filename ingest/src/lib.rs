@@ -17,6 +17,7 @@
 //! payloads that do not parse as their schema are kept in `messages` and reported.
 
 pub mod bench;
+pub mod crash;
 pub mod decode;
 pub mod lake;
 pub mod rows;

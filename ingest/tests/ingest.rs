@@ -419,3 +419,197 @@ fn every_recorded_payload_parses_exactly_as_serde_json_reads_it() {
     }
     assert!(seen["JointStates"] > 100, "{seen:?}");
 }
+
+/// Every visible row of every table as sorted strings (`files` without its batch id and commit
+/// time, which differ between any two ingests).
+fn table_rows(lake: &str) -> BTreeMap<&'static str, Vec<String>> {
+    let l = ingest::lake::Lake::open(lake).unwrap();
+    let mut out = BTreeMap::new();
+    for t in schema::tables::TABLES {
+        let cols: Vec<String> = t
+            .columns
+            .iter()
+            .filter(|c| !(t.name == "files" && matches!(c.name, "batch_id" | "ingested_at")))
+            .map(|c| format!("CAST({} AS VARCHAR)", c.name))
+            .collect();
+        let (names, filter): (&[&str], String) = if t.name == "files" {
+            (&["files"], String::new())
+        } else {
+            (&[t.name, "files"], format!(" WHERE file_sha256 IN ({})", schema::tables::VISIBLE_FILES_SQL))
+        };
+        let sql = format!("SELECT {} FROM {}{filter}", cols.join(", "), t.name);
+        let mut rows: Vec<String> =
+            rt().block_on(l.query_strings(names, &sql)).unwrap().into_iter().map(|r| format!("{r:?}")).collect();
+        rows.sort();
+        out.insert(t.name, rows);
+    }
+    out
+}
+
+/// The environment variable that makes this test's binary the crashing ingest: `LAKE|FILE|FILE…`.
+const CHILD_VAR: &str = "SKILLBASE_TEST_CRASHING_INGEST";
+
+#[test]
+fn a_crash_at_each_commit_step_is_finished_by_the_next_ingest() {
+    let opts = IngestOptions { batch_files: 1, ..Default::default() };
+    if let Ok(spec) = std::env::var(CHILD_VAR) {
+        // the child: ingest until the armed crash point aborts the process
+        let mut parts = spec.split('|');
+        let lake = parts.next().unwrap().to_string();
+        let files: Vec<PathBuf> = parts.map(PathBuf::from).collect();
+        rt().block_on(ingest(&lake, &files, &opts, &|_| {})).unwrap();
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let files: Vec<PathBuf> = [("tower", 61), ("hanger", 62), ("overhang", 63)]
+        .iter()
+        .map(|(d, s)| example(dir.path(), d, *s, None))
+        .collect();
+    let clean = dir.path().join("clean").display().to_string();
+    rt().block_on(ingest(&clean, &files, &opts, &|_| {})).unwrap();
+    let want = table_rows(&clean);
+    assert!(want["invocations"].len() > 10 && want["files"].len() == 3);
+    let points = [
+        "written:invocations",
+        "committed:invocations",
+        "written:joint_states#2",
+        "committed:runs#3",
+        "written:files",
+        "committed:files#2",
+    ];
+    for (k, point) in points.iter().enumerate() {
+        let lake = dir.path().join(format!("lake{k}")).display().to_string();
+        let spec =
+            std::iter::once(lake.clone()).chain(files.iter().map(|f| f.display().to_string())).collect::<Vec<_>>();
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", "a_crash_at_each_commit_step_is_finished_by_the_next_ingest", "--nocapture"])
+            .env(CHILD_VAR, spec.join("|"))
+            .env(ingest::crash::CRASH_AT_VAR, point)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.code().is_none() && stderr.contains("aborting"),
+            "{point}: the ingest did not crash there: {:?}\n{stderr}",
+            out.status
+        );
+        rt().block_on(ingest(&lake, &files, &opts, &|_| {})).unwrap();
+        assert_eq!(table_rows(&lake), want, "{point}: after the rerun");
+    }
+}
+
+/// A tmpfs of a given size mounted on a directory, unmounted on drop; `None` (with a notice)
+/// where this process may not mount (not root, or no mount namespace rights).
+struct SmallFs(PathBuf);
+
+impl SmallFs {
+    fn mount(dir: PathBuf, bytes: u64) -> Option<SmallFs> {
+        std::fs::create_dir_all(&dir).unwrap();
+        let size = format!("size={bytes}");
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &size, "tmpfs"])
+            .arg(&dir)
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !ok {
+            eprintln!("NOTICE: cannot mount a tmpfs on {} (needs root); full-disk test skipped", dir.display());
+            return None;
+        }
+        Some(SmallFs(dir))
+    }
+
+    fn resize(&self, bytes: u64) {
+        let opts = format!("remount,size={bytes}");
+        let out = std::process::Command::new("mount").args(["-o", &opts]).arg(&self.0).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+}
+
+impl Drop for SmallFs {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).output();
+    }
+}
+
+/// Bytes under `dir`, recursively.
+fn du(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            let m = e.metadata().unwrap();
+            if m.is_dir() {
+                du(&e.path())
+            } else {
+                m.len()
+            }
+        })
+        .sum()
+}
+
+#[test]
+fn a_full_disk_fails_the_ingest_clearly_and_the_lake_stays_consistent() {
+    let dir = tempfile::tempdir().unwrap();
+    let files: Vec<PathBuf> = (0..6).map(|s| example(dir.path(), "tower", 70 + s, None)).collect();
+    let opts = IngestOptions { batch_files: 1, ..Default::default() };
+    let clean = dir.path().join("clean");
+    rt().block_on(ingest(clean.to_str().unwrap(), &files, &opts, &|_| {})).unwrap();
+    let want = table_rows(clean.to_str().unwrap());
+    // room for about half of the lake
+    let Some(fs) = SmallFs::mount(dir.path().join("small"), du(&clean) / 2) else { return };
+    let lake = fs.0.join("lake").display().to_string();
+    let err = rt().block_on(ingest(&lake, &files, &opts, &|_| {})).unwrap_err().to_string();
+    eprintln!("the full disk's error: {err}");
+    assert!(err.contains("table ") && err.contains("No space left on device"), "{err}");
+    // what is visible is whole files only: each registered file's runs and invocations are all there
+    let partial = table_rows(&lake);
+    let registered = partial["files"].len();
+    assert!(registered < files.len(), "the disk filled before the end: {registered} files registered");
+    assert_eq!(partial["runs"].len(), registered, "one run per registered file");
+    for (t, rows) in &partial {
+        let clean_rows: std::collections::HashSet<&String> = want[t].iter().collect();
+        assert!(rows.iter().all(|r| clean_rows.contains(r)), "{t}: a visible row a clean ingest does not have");
+    }
+    // with room again, a rerun finishes the job
+    fs.resize(du(&clean) * 4);
+    rt().block_on(ingest(&lake, &files, &opts, &|_| {})).unwrap();
+    assert_eq!(table_rows(&lake), want);
+}
+
+/// The newest commit file of a table's Delta log.
+fn newest_commit(lake: &Path, table: &str) -> PathBuf {
+    let mut logs: Vec<PathBuf> = std::fs::read_dir(lake.join(table).join("_delta_log"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    logs.sort();
+    logs.pop().unwrap()
+}
+
+#[test]
+fn a_damaged_delta_log_or_foreign_columns_are_errors_naming_the_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let files: Vec<PathBuf> = (0..3).map(|s| example(dir.path(), "tower", 80 + s, None)).collect();
+    let opts = IngestOptions { batch_files: 1, ..Default::default() };
+    // a commit file cut to garbage
+    let lake = dir.path().join("cut");
+    rt().block_on(ingest(lake.to_str().unwrap(), &files[..2], &opts, &|_| {})).unwrap();
+    std::fs::write(newest_commit(&lake, "runs"), b"{\"add\": {\"path\": ").unwrap();
+    let err = rt().block_on(ingest(lake.to_str().unwrap(), &files, &opts, &|_| {})).unwrap_err().to_string();
+    assert!(err.contains("table runs"), "{err}");
+    let err = rt().block_on(row_counts(lake.to_str().unwrap())).unwrap_err().to_string();
+    assert!(err.contains("runs"), "{err}");
+    // a table whose columns are not ours
+    let lake = dir.path().join("foreign");
+    rt().block_on(ingest(lake.to_str().unwrap(), &files[..1], &opts, &|_| {})).unwrap();
+    let first = lake.join("runs/_delta_log/00000000000000000000.json");
+    let text = std::fs::read_to_string(&first).unwrap().replace(r#"\"name\":\"run_id\""#, r#"\"name\":\"run_key\""#);
+    std::fs::write(&first, text).unwrap();
+    let err = rt().block_on(ingest(lake.to_str().unwrap(), &files, &opts, &|_| {})).unwrap_err().to_string();
+    assert!(
+        err.contains("table runs") && err.contains("missing: [run_id]") && err.contains("unknown: [run_key]"),
+        "{err}"
+    );
+}

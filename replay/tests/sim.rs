@@ -577,8 +577,8 @@ fn an_alarm_over_an_intact_structure_is_a_false_alarm_that_pauses_and_repairs_no
     );
 }
 
-/// A plan file whose indices point nowhere (hand-edited or damaged) is an error naming the entry;
-/// the simulator used to index with them and panic.
+/// A plan file whose indices point nowhere or whose durations make no sense (hand-edited or
+/// damaged) is an error naming the entry; the simulator used to panic, or run without end.
 #[test]
 fn a_plan_with_out_of_range_indices_is_an_error_not_a_panic() {
     let (g, cell) = bundled_graph();
@@ -592,6 +592,11 @@ fn a_plan_with_out_of_range_indices_is_an_error_not_a_panic() {
         ("actions[0]: step_index", Box::new(|p| p.actions[0].step_index = 4242)),
         ("tpg.nodes[0]", Box::new(move |p| p.tpg.as_mut().unwrap().nodes[0].action = n)),
         ("tpg.edges[0]", Box::new(|p| p.tpg.as_mut().unwrap().edges[0].to = 1 << 30)),
+        // found by the plan_json fuzzer: a 60-ns expected duration under half-second nodes made a
+        // 46-day run and a log of gigabytes
+        ("tpg.nodes of actions[0] add up to", Box::new(|p| p.actions[0].expected_duration_s = 6.0e-8)),
+        ("actions[2].nominal_duration_s: NaN", Box::new(|p| p.actions[2].nominal_duration_s = f64::NAN)),
+        ("tpg.nodes[3].duration_s: 1000000", Box::new(|p| p.tpg.as_mut().unwrap().nodes[3].duration_s = 1e6)),
     ];
     for (what, edit) in edits {
         let mut bad = p.clone();

@@ -157,7 +157,7 @@ pub fn read_summary_declarations<R: Read + Seek>(src: &mut R) -> Option<Declarat
                 Err((at, _)) if buf.len() - at < 9 => break,
                 Err(_) => return None,
             };
-            if let Ok(r) = mcap::parse_record(opcode, body) {
+            if let Ok(r) = parse_record(opcode, body) {
                 if matches!(r, Record::Schema { .. } | Record::Channel(_)) {
                     handle(r, 0, &mut decl, &mut dummy, &mut |_| {});
                 }
@@ -237,7 +237,7 @@ pub fn read_log_with<R: Read>(mut src: R, preloaded: Declarations, mut visit: im
             Ok(LinearReadEvent::Record { opcode, data }) => {
                 let rec_offset = offset;
                 offset += 9 + data.len() as u64;
-                let record = match mcap::parse_record(opcode, data) {
+                let record = match parse_record(opcode, data) {
                     Ok(r) => r,
                     Err(e) => {
                         report.problems.push(ReadProblem {
@@ -302,8 +302,13 @@ impl ChunkDecoder {
         header: &mcap::records::ChunkHeader,
         data: &'a [u8],
     ) -> Result<Vec<Record<'a>>, String> {
-        let size = usize::try_from(header.uncompressed_size)
-            .map_err(|_| format!("uncompressed size {} does not fit in memory", header.uncompressed_size))?;
+        let size =
+            usize::try_from(header.uncompressed_size).ok().filter(|&s| s <= MAX_CHUNK_BYTES).ok_or_else(|| {
+                format!(
+                    "chunk header claims {} bytes uncompressed, over the {MAX_CHUNK_BYTES} a chunk may hold here",
+                    header.uncompressed_size
+                )
+            })?;
         let bytes: &[u8] = match header.compression.as_str() {
             "" => data,
             "zstd" => {
@@ -348,11 +353,98 @@ impl ChunkDecoder {
         framed_records(bytes)
             .map(|framed| {
                 let (pos, opcode, body) = framed.map_err(|(_, e)| e)?;
-                mcap::parse_record(opcode, body).map_err(|e| format!("record at chunk byte {pos}: {e}"))
+                parse_record(opcode, body).map_err(|e| format!("record at chunk byte {pos}: {e}"))
             })
             .collect()
     }
 }
+
+/// `mcap::parse_record`, after checking that every length-prefixed string of the record fits in
+/// it: the `mcap` crate reserves a string's claimed length (up to 4 GiB) before reading it.
+fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    check_strings(opcode, body)?;
+    mcap::parse_record(opcode, body).map_err(|e| e.to_string())
+}
+
+/// One field of a record's layout, as far as its strings.
+#[derive(Clone, Copy)]
+enum Field {
+    /// Fixed-size fields of this many bytes.
+    Fixed(usize),
+    /// A u32-length-prefixed string.
+    Str,
+    /// A u32-byte-length-prefixed map of strings to strings.
+    StrMap,
+    /// A u32-byte-length-prefixed map of integers, entries of this many bytes (the `mcap` crate
+    /// reads whole entries, so a length that is not a multiple of it reads past the map).
+    IntMap(usize),
+}
+
+/// The fields of each record type, up to its last string (MCAP specification, v0).
+fn layout(opcode: u8) -> &'static [Field] {
+    use Field::{Fixed, IntMap, Str, StrMap};
+    match opcode {
+        op::HEADER => &[Str, Str],
+        op::SCHEMA => &[Fixed(2), Str, Str],
+        op::CHANNEL => &[Fixed(4), Str, Str, StrMap],
+        op::CHUNK => &[Fixed(28), Str],
+        op::CHUNK_INDEX => &[Fixed(32), IntMap(10), Fixed(8), Str],
+        op::ATTACHMENT => &[Fixed(16), Str, Str],
+        op::ATTACHMENT_INDEX => &[Fixed(40), Str, Str],
+        op::METADATA => &[Str, StrMap],
+        op::METADATA_INDEX => &[Fixed(16), Str],
+        _ => &[],
+    }
+}
+
+/// Checks the string and map lengths of a record against its size. A record too short for its
+/// fixed fields is left to `mcap::parse_record`, which reports it.
+fn check_strings(opcode: u8, body: &[u8]) -> Result<(), String> {
+    let len_at = |pos: usize| body.get(pos..pos + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    let past_end = |what: &str, pos: usize, len: usize, end: usize| {
+        format!("{what} length {len} at record byte {pos} runs past its end ({end} bytes)")
+    };
+    let mut pos = 0;
+    for field in layout(opcode) {
+        let len = match field {
+            Field::Fixed(n) => {
+                pos += n;
+                continue;
+            }
+            _ => match len_at(pos) {
+                Some(len) => len,
+                None => return Ok(()),
+            },
+        };
+        let end = pos + 4 + len;
+        match field {
+            Field::IntMap(entry) => pos += 4 + len.div_ceil(*entry) * entry,
+            _ if end > body.len() => return Err(past_end("string or map", pos, len, body.len())),
+            Field::StrMap => {
+                let (mut p, mut strings) = (pos + 4, 0);
+                while p < end {
+                    // the map's end cuts neither a length prefix nor the string it counts
+                    let n = len_at(p).filter(|n| p + 4 + n <= end);
+                    let Some(n) = n else {
+                        return Err(past_end("map entry", p, len_at(p).unwrap_or(0), end));
+                    };
+                    p += 4 + n;
+                    strings += 1;
+                }
+                if strings % 2 == 1 {
+                    return Err(format!("map at record byte {pos} ends with a key without a value"));
+                }
+                pos = end;
+            }
+            _ => pos = end,
+        }
+    }
+    Ok(())
+}
+
+/// The largest uncompressed chunk read (1 GiB). Writers use chunks of a few MiB; a damaged
+/// header's claim above this is rejected instead of reserved.
+pub const MAX_CHUNK_BYTES: usize = 1 << 30;
 
 /// The records packed back to back in `bytes` (a chunk's contents or a summary section) as
 /// (offset, opcode, body), each framed by its opcode byte and little-endian u64 length; an error
@@ -551,4 +643,73 @@ pub fn summarize(path: &Path) -> std::io::Result<RunSummary> {
     s.report = report;
     s.channels = order.into_iter().filter_map(|id| counts.remove(&id)).collect();
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{check_strings, parse_record, ChunkDecoder, MAX_CHUNK_BYTES};
+    use mcap::records::op;
+
+    /// A chunk header claiming 0x28000000000000f1 bytes uncompressed (found by the `mcap_log`
+    /// fuzzer) is rejected, not reserved.
+    #[test]
+    fn a_chunk_claiming_more_than_the_limit_is_rejected() {
+        let header = mcap::records::ChunkHeader {
+            message_start_time: 0,
+            message_end_time: 0,
+            uncompressed_size: 0x2800_0000_0000_00f1,
+            uncompressed_crc: 0,
+            compression: "lz4".into(),
+            compressed_size: 4,
+        };
+        let e = ChunkDecoder::default().records(&header, b"\x04\x22\x4d\x18").unwrap_err();
+        assert!(e.contains(&format!("over the {MAX_CHUNK_BYTES}")), "{e}");
+    }
+
+    /// A chunk record whose compression string claims 3.4 GB (found by the `mcap_log` fuzzer:
+    /// `mcap::parse_record` reserved that much before reading it).
+    #[test]
+    fn a_string_longer_than_its_record_is_an_error_before_any_allocation() {
+        let mut body = vec![0u8; 28];
+        body.extend_from_slice(&3_459_951_281u32.to_le_bytes());
+        body.extend_from_slice(b"zstd");
+        let e = parse_record(op::CHUNK, &body).unwrap_err();
+        assert!(e.contains("length 3459951281 at record byte 28 runs past its end (36 bytes)"), "{e}");
+        // a map entry running past its map
+        let mut body = vec![0u8; 4];
+        for s in [&b"/t"[..], b"json"] {
+            body.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            body.extend_from_slice(s);
+        }
+        body.extend_from_slice(&8u32.to_le_bytes());
+        body.extend_from_slice(&100u32.to_le_bytes());
+        body.extend_from_slice(b"abcd");
+        let e = check_strings(op::CHANNEL, &body).unwrap_err();
+        assert!(e.contains("map entry length 100"), "{e}");
+        // a key without its value: the `mcap` crate would read the value past the map
+        let mut body = vec![0u8; 4];
+        for s in [&b"/t"[..], b"json"] {
+            body.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            body.extend_from_slice(s);
+        }
+        body.extend_from_slice(&6u32.to_le_bytes());
+        body.extend_from_slice(&2u32.to_le_bytes());
+        body.extend_from_slice(b"k1");
+        body.extend_from_slice(&u32::MAX.to_le_bytes());
+        let e = check_strings(op::CHANNEL, &body).unwrap_err();
+        assert!(e.contains("key without a value"), "{e}");
+        // a chunk index whose offsets map length is not a whole number of entries: the string
+        // after it is read where the `mcap` crate reads it
+        let mut body = vec![0u8; 32];
+        body.extend_from_slice(&5u32.to_le_bytes());
+        body.extend_from_slice(&[0u8; 10 + 8]);
+        body.extend_from_slice(&1_635_149_288u32.to_le_bytes());
+        let e = check_strings(op::CHUNK_INDEX, &body).unwrap_err();
+        assert!(e.contains("length 1635149288 at record byte 54"), "{e}");
+        // well-formed strings pass
+        let mut ok = vec![0u8; 28];
+        ok.extend_from_slice(&4u32.to_le_bytes());
+        ok.extend_from_slice(b"zstd");
+        assert!(check_strings(op::CHUNK, &ok).is_ok());
+    }
 }

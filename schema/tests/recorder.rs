@@ -225,5 +225,5 @@ fn a_chunk_header_claiming_a_petabyte_is_reported_not_allocated() {
     let at = (victim.chunk_start_offset + 1 + 8 + 16) as usize;
     let mut damaged = bytes.clone();
     damaged[at..at + 8].copy_from_slice(&(1u64 << 50).to_le_bytes());
-    assert_only_chunk_lost(&damaged, victim.chunk_start_offset, "cannot be allocated", total - in_chunk);
+    assert_only_chunk_lost(&damaged, victim.chunk_start_offset, "a chunk may hold here", total - in_chunk);
 }

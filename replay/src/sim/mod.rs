@@ -372,9 +372,9 @@ pub fn simulate_with<W: Write + Seek>(
 }
 
 /// Checks every index a plan file holds (action ids, a step's actions and an action's step, TPG
-/// nodes and edges), so that a hand-edited or damaged plan is an error naming the entry, not a
-/// panic.
-fn check_indices(plan: &Plan) -> Result<(), String> {
+/// nodes and edges) and its durations, so that a hand-edited or damaged plan is an error naming
+/// the entry, not a panic or a run without end.
+fn check_plan(plan: &Plan) -> Result<(), String> {
     let n = plan.actions.len();
     let steps: HashSet<u32> = plan.steps.iter().map(|s| s.step_index).collect();
     for (i, a) in plan.actions.iter().enumerate() {
@@ -400,10 +400,51 @@ fn check_indices(plan: &Plan) -> Result<(), String> {
             ));
         }
     }
-    match tpg.edges.iter().position(|e| e.from >= m || e.to >= m) {
-        Some(k) => Err(format!("tpg.edges[{k}]: a node index is out of range ({m} nodes)")),
-        None => Ok(()),
+    if let Some(k) = tpg.edges.iter().position(|e| e.from >= m || e.to >= m) {
+        return Err(format!("tpg.edges[{k}]: a node index is out of range ({m} nodes)"));
     }
+    check_durations(plan)
+}
+
+/// The longest duration (s) a plan may give one action or TPG node: an hour.
+pub const MAX_ACTION_S: f64 = 3600.0;
+
+/// Checks that every duration of the plan is a number of seconds in `0..=MAX_ACTION_S`, and that
+/// each action's TPG nodes add up to its expected duration (the simulator scales node times by
+/// their action's actual over expected duration: a mismatch stretches the run without bound).
+fn check_durations(plan: &Plan) -> Result<(), String> {
+    let bad = |v: f64| !(v.is_finite() && (0.0..=MAX_ACTION_S).contains(&v));
+    for (i, a) in plan.actions.iter().enumerate() {
+        let fields = [
+            ("expected_duration_s", a.expected_duration_s),
+            ("nominal_duration_s", a.nominal_duration_s),
+            ("expected_pause_s", a.expected_pause_s),
+        ];
+        if let Some((field, v)) = fields.into_iter().find(|(_, v)| bad(*v)) {
+            return Err(format!("actions[{i}].{field}: {v} is not a duration of 0 to {MAX_ACTION_S} s"));
+        }
+    }
+    let Some(tpg) = &plan.tpg else { return Ok(()) };
+    let mut sums = vec![0.0; plan.actions.len()];
+    for (k, n) in tpg.nodes.iter().enumerate() {
+        if bad(n.duration_s) {
+            return Err(format!(
+                "tpg.nodes[{k}].duration_s: {} is not a duration of 0 to {MAX_ACTION_S} s",
+                n.duration_s
+            ));
+        }
+        sums[n.action] += n.duration_s;
+    }
+    let has_nodes: HashSet<usize> = tpg.nodes.iter().map(|n| n.action).collect();
+    for (i, a) in plan.actions.iter().enumerate().filter(|(i, _)| has_nodes.contains(i)) {
+        if (sums[i] - a.expected_duration_s).abs() > 1e-3 + 0.01 * a.expected_duration_s {
+            return Err(format!(
+                "tpg.nodes of actions[{i}] add up to {} s, but its expected_duration_s is {} s",
+                sums[i], a.expected_duration_s
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// What every pass of one run reads: the inputs, the robots in graph order and the storage bricks'
@@ -432,7 +473,7 @@ impl<'a> Ctx<'a> {
                 "the plan has no TPG: plan it with the planner (which builds one) or run it in sequential mode".into(),
             ));
         }
-        check_indices(plan).map_err(SimError::Plan)?;
+        check_plan(plan).map_err(SimError::Plan)?;
         let robots: Vec<String> = graph.robots.iter().map(|r| r.name.clone()).collect();
         if let Some(a) = plan.actions.iter().find(|a| !robots.contains(&a.robot)) {
             return Err(SimError::Plan(format!(
