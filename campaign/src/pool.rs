@@ -68,8 +68,8 @@ pub struct RunJob<'a> {
 }
 
 impl RunJob<'_> {
-    /// Simulates one run into `path`: written as `path.partial` and renamed when complete, so a
-    /// crash never leaves a file that looks finished.
+    /// Simulates one run into `path`: written as `path.partial`, synced, and renamed when
+    /// complete, so neither a crash nor a power cut leaves a file that looks finished.
     pub fn write_log(&self, spec: &RunSpec, path: &Path) -> Result<RunResult, RunError> {
         let mut partial = path.as_os_str().to_owned();
         partial.push(".partial");
@@ -79,8 +79,12 @@ impl RunJob<'_> {
             move |source| RunError::Io { path, source }
         };
         let f = std::fs::File::create(&partial).map_err(io(&partial))?;
-        let r = self.simulate(std::io::BufWriter::new(f), spec)?;
-        std::fs::rename(&partial, path).map_err(io(path))?;
+        let mut w = std::io::BufWriter::new(f);
+        let r = self.simulate(&mut w, spec)?;
+        // on the disk before it gets its name: after a power cut the name never holds a partial log
+        let f = w.into_inner().map_err(|e| io(&partial)(e.into_error()))?;
+        f.sync_data().map_err(io(&partial))?;
+        schema::durable::publish(&partial, path).map_err(io(path))?;
         Ok(r)
     }
 
