@@ -323,7 +323,7 @@ impl Builder<'_> {
         let me = self.structs.len();
         self.structs.push(StructPlan { name: name.to_string(), fields: vec![], min_size: 0 });
         let mut fields = Vec::with_capacity(def.fields.len());
-        let mut min_size = 0;
+        let mut min_size: usize = 0;
         for f in &def.fields {
             let elem = match &f.ty.base {
                 Base::Prim(p) => Elem::Prim(*p),
@@ -338,11 +338,11 @@ impl Builder<'_> {
                 Elem::Str(_) => 4,
                 Elem::Struct(i) => self.structs[i].min_size,
             };
-            min_size += match f.ty.array {
+            min_size = min_size.saturating_add(match f.ty.array {
                 Array::Scalar => one,
                 Array::Fixed(n) => one.saturating_mul(n),
                 Array::Bounded(_) | Array::Unbounded => 4,
-            };
+            });
             fields.push(FieldPlan { name: f.name.clone(), elem, array: f.ty.array });
         }
         self.structs[me].fields = fields;
