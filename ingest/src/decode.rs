@@ -6,7 +6,7 @@ use deltalake::arrow::datatypes::Int64Type;
 use deltalake::arrow::error::ArrowError;
 use schema::log::context as key;
 use schema::log::{
-    self, ChannelKind, InvocationEnd, JointCommand, JointStates, JointStatesRef, Log, Perception, RunEvent,
+    self, ChannelKind, CompressedImage, InvocationEnd, JointCommand, JointStates, JointStatesRef, Log, Perception, RunEvent,
     RunEventKind, Wrench,
 };
 use schema::logread::{read_declarations, read_log_with, ChannelInfo, LogItem};
@@ -449,6 +449,11 @@ impl<'p> FileDecoder<'p> {
             ChannelKind::Log => parsed!(Log)
                 .map(|m| Self::push(&mut self.rows, &mut self.counts, &tables::LOGS, &log_row(&m, k)))
                 .is_some(),
+            ChannelKind::Image => parsed!(CompressedImage)
+                .map(|m| Self::push(&mut self.rows, &mut self.counts, &tables::IMAGES, &image_row(&m, k)))
+                .is_some(),
+            // once per run: kept whole in `messages`
+            ChannelKind::CameraCalibration | ChannelKind::CameraPose => false,
         }
     }
 
@@ -722,6 +727,24 @@ fn perception_row<'a>(m: &'a Perception, k: &Keys<'a>) -> [Val<'a>; 14] {
         Val::F64(m.offset.map(|o| o.z)),
         Val::F64(m.score),
         Val::Bool(m.label),
+        Val::Str(Some(k.sha256)),
+        Val::Str(Some(k.date)),
+    ]
+}
+
+/// A skillbase frame's `images` row (`k.robot` holds the camera: the topic's name slot).
+fn image_row<'a>(m: &'a CompressedImage, k: &Keys<'a>) -> [Val<'a>; 11] {
+    let (w, h) = schema::image::dimensions(&m.data).map_or((None, None), |(w, h)| (Some(w), Some(h)));
+    [
+        Val::Str(Some(k.rid)),
+        Val::Str(Some(k.robot)),
+        Val::Int(m.invocation_id.map(|x| x as i64)),
+        Val::Int(Some(k.ns)),
+        Val::Int(Some(m.timestamp.to_ns() as i64)),
+        Val::Str(Some(&m.format)),
+        Val::Int(w.map(i64::from)),
+        Val::Int(h.map(i64::from)),
+        Val::Bytes(&m.data),
         Val::Str(Some(k.sha256)),
         Val::Str(Some(k.date)),
     ]

@@ -384,7 +384,8 @@ fn compact_and_vacuum_keep_every_row_and_shrink_the_file_count() {
 #[test]
 fn every_recorded_payload_parses_exactly_as_serde_json_reads_it() {
     use schema::log::{
-        ChannelKind, InvocationEnd, InvocationStart, JointCommand, JointStates, Log, Perception, RunEvent, Wrench,
+        CameraCalibration, ChannelKind, CompressedImage, FrameTransform, InvocationEnd, InvocationStart, JointCommand,
+        JointStates, Log, Perception, RunEvent, Wrench,
     };
     use schema::logread::{read_log_with, LogItem};
     fn same<T: serde::de::DeserializeOwned + PartialEq + std::fmt::Debug + serde::Serialize>(data: &[u8]) {
@@ -409,6 +410,9 @@ fn every_recorded_payload_parses_exactly_as_serde_json_reads_it() {
                 ChannelKind::Command => same::<JointCommand>(data),
                 ChannelKind::Perception => same::<Perception>(data),
                 ChannelKind::Log => same::<Log>(data),
+                ChannelKind::Image => same::<CompressedImage>(data),
+                ChannelKind::CameraCalibration => same::<CameraCalibration>(data),
+                ChannelKind::CameraPose => same::<FrameTransform>(data),
             }
             *seen.entry(format!("{kind:?}")).or_default() += 1;
         }

@@ -7,6 +7,7 @@
 //! `schema::recorder`, exactly as a real cell integration would log it.
 
 pub mod aidf_plan;
+pub mod render;
 pub mod sim;
 pub mod verify;
 pub mod world;

@@ -192,6 +192,75 @@ pub struct SignalModel {
     pub tool_offset_noise_mm: f64,
 }
 
+/// Where a camera is mounted.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraMount {
+    /// Fixed in the cell, looking at the structure (a third view).
+    Fixed,
+    /// On the gripper of the robot with this name, looking down.
+    Wrist(String),
+}
+
+/// One camera of the cell (`docs/world-config.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraModel {
+    /// Name: the topic `/camera/{name}/image` and the LeRobot feature `observation.images.{name}`.
+    pub name: String,
+    /// Where it is mounted.
+    pub mount: CameraMount,
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Frames per second.
+    pub rate_hz: f64,
+    /// Horizontal field of view (degrees).
+    pub hfov_deg: f64,
+    /// A fixed camera's distance from the structure's centre (m); absent: near enough that the
+    /// design's bricks fill most of the frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance_m: Option<f64>,
+    /// A fixed camera's direction from the structure's centre, about the plate's z axis from its
+    /// x axis (degrees, 0–360).
+    #[serde(default)]
+    pub azimuth_deg: f64,
+    /// A fixed camera's height angle above the plate (degrees, 0–90).
+    #[serde(default = "default_camera_elevation")]
+    pub elevation_deg: f64,
+}
+
+fn default_camera_elevation() -> f64 {
+    35.0
+}
+
+impl CameraModel {
+    /// Checks the values a renderer needs; the error names the camera and the field.
+    fn check(&self, i: usize) -> Result<(), String> {
+        let at = |f: &str| format!("cameras[{i}] ({:?}).{f}", self.name);
+        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+            return Err(format!("{}: a camera name is letters, digits, '_' and '-'", at("name")));
+        }
+        if !(8..=2048).contains(&self.width) || !(8..=2048).contains(&self.height) {
+            return Err(format!("{}: {}×{} px; each side must be 8–2048", at("width"), self.width, self.height));
+        }
+        if !(self.rate_hz > 0.0 && self.rate_hz <= 120.0) {
+            return Err(format!("{} = {}: must be above 0 and at most 120", at("rate_hz"), self.rate_hz));
+        }
+        if !(10.0..=150.0).contains(&self.hfov_deg) {
+            return Err(format!("{} = {}: must be 10–150", at("hfov_deg"), self.hfov_deg));
+        }
+        if let Some(d) = self.distance_m.filter(|d| !(*d > 0.0 && *d <= 10.0)) {
+            return Err(format!("{} = {d}: must be above 0 and at most 10", at("distance_m")));
+        }
+        if self.azimuth_deg > 360.0 || self.elevation_deg > 90.0 {
+            return Err(format!("{}: azimuth 0–360 and elevation 0–90 degrees", at("azimuth_deg")));
+        }
+        Ok(())
+    }
+}
+
 /// The world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -221,6 +290,9 @@ pub struct WorldConfig {
     pub transit: TransitModel,
     /// Signals.
     pub signals: SignalModel,
+    /// The cell's cameras (none when a world file leaves them out).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<CameraModel>,
 }
 
 impl WorldConfig {
@@ -249,6 +321,11 @@ impl WorldConfig {
             a.cluttered.p_fail = 0.0;
         }
         w
+    }
+
+    /// This world without cameras (`--no-cameras`).
+    pub fn without_cameras(&self) -> WorldConfig {
+        WorldConfig { cameras: vec![], ..self.clone() }
     }
 
     /// Reads the world file at `path`, or the bundled default when `None`.
@@ -284,6 +361,12 @@ impl WorldConfig {
         }
         let v = serde_json::to_value(&w).map_err(|e| bad(e.to_string()))?;
         check_ranges(&v, "").map_err(bad)?;
+        for (i, c) in w.cameras.iter().enumerate() {
+            c.check(i).map_err(bad)?;
+            if w.cameras[..i].iter().any(|o| o.name == c.name) {
+                return Err(bad(format!("cameras[{i}].name = {:?}: two cameras have this name", c.name)));
+            }
+        }
         Ok(w)
     }
 }

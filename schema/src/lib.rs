@@ -22,6 +22,7 @@ pub mod durable;
 pub mod example;
 pub mod format;
 pub mod graph;
+pub mod image;
 pub mod jv;
 pub mod lego;
 pub mod load;

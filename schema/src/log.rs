@@ -53,6 +53,12 @@ pub enum ChannelKind {
     Perception,
     /// Text log lines (Foxglove `Log`).
     Log,
+    /// Frames of one camera (Foxglove `CompressedImage`).
+    Image,
+    /// One camera's intrinsics (Foxglove `CameraCalibration`), once per run.
+    CameraCalibration,
+    /// One camera's pose in the plate frame (Foxglove `FrameTransform`), once per run.
+    CameraPose,
 }
 
 /// One channel definition: topic pattern, schema name and meaning.
@@ -60,7 +66,7 @@ pub enum ChannelKind {
 pub struct ChannelDef {
     /// Channel kind.
     pub kind: ChannelKind,
-    /// Topic; `{robot}` is replaced by the robot name.
+    /// Topic; `{robot}` is replaced by the robot name, `{camera}` by the camera name.
     pub topic: &'static str,
     /// Schema name (jsonschema encoding).
     pub schema_name: &'static str,
@@ -113,16 +119,51 @@ pub const CHANNELS: &[ChannelDef] = &[
         doc: "perception outputs: tool offset estimates, pick/place classifier scores, anomaly scores",
     },
     ChannelDef { kind: ChannelKind::Log, topic: "/log", schema_name: "foxglove.Log", doc: "human-readable log lines" },
+    ChannelDef {
+        kind: ChannelKind::Image,
+        topic: "/camera/{camera}/image",
+        schema_name: "foxglove.CompressedImage",
+        doc: "one camera's frames (PNG), base64 in JSON as Foxglove reads it",
+    },
+    ChannelDef {
+        kind: ChannelKind::CameraCalibration,
+        topic: "/camera/{camera}/calibration",
+        schema_name: "foxglove.CameraCalibration",
+        doc: "the camera's intrinsics (pinhole, no distortion), once per run",
+    },
+    ChannelDef {
+        kind: ChannelKind::CameraPose,
+        topic: "/camera/{camera}/pose",
+        schema_name: "foxglove.FrameTransform",
+        doc: "the camera's pose in the `plate` frame (optical frame: x right, y down, z forward), once per run",
+    },
 ];
+
+/// The two name slots a topic pattern may hold.
+const SLOTS: [&str; 2] = ["{robot}", "{camera}"];
+
+/// A pattern's text before and after its name slot, if it has one.
+fn slot(pattern: &str) -> Option<(&str, &str)> {
+    SLOTS.iter().find_map(|s| pattern.split_once(s))
+}
+
+/// Whether a channel kind's topic names a robot or a camera (one channel per name).
+pub fn is_per_name(kind: ChannelKind) -> bool {
+    slot(channel(kind).topic).is_some()
+}
 
 /// The definition of a channel kind.
 pub fn channel(kind: ChannelKind) -> &'static ChannelDef {
     CHANNELS.iter().find(|c| c.kind == kind).expect("every kind is defined")
 }
 
-/// The concrete topic of a channel kind for a robot (ignored for robot-independent channels).
-pub fn topic(kind: ChannelKind, robot: &str) -> String {
-    channel(kind).topic.replace("{robot}", robot)
+/// The concrete topic of a channel kind for a robot or camera (ignored for channels without a
+/// name slot).
+pub fn topic(kind: ChannelKind, name: &str) -> String {
+    match slot(channel(kind).topic) {
+        Some((pre, post)) => format!("{pre}{name}{post}"),
+        None => channel(kind).topic.to_string(),
+    }
 }
 
 /// Identifies the channel kind of a topic/schema pair read from a file.
@@ -131,7 +172,7 @@ pub fn kind_of(topic: &str, schema_name: &str) -> Option<ChannelKind> {
 }
 
 fn topic_matches(pattern: &str, topic: &str) -> bool {
-    match pattern.split_once("{robot}") {
+    match slot(pattern) {
         None => pattern == topic,
         Some((pre, post)) => {
             topic.len() > pre.len() + post.len()
@@ -142,9 +183,9 @@ fn topic_matches(pattern: &str, topic: &str) -> bool {
     }
 }
 
-/// The robot name embedded in a per-robot topic.
+/// The robot (or camera) name embedded in a per-robot (per-camera) topic.
 pub fn robot_of_topic(kind: ChannelKind, t: &str) -> Option<String> {
-    let (pre, post) = channel(kind).topic.split_once("{robot}")?;
+    let (pre, post) = slot(channel(kind).topic)?;
     t.strip_prefix(pre)?.strip_suffix(post).map(String::from)
 }
 
@@ -703,6 +744,49 @@ pub fn json_schema(kind: ChannelKind) -> Value {
             },
             "required": ["timestamp", "level", "message", "name", "file", "line"]
         }),
+        ChannelKind::Image => json!({
+            "type": "object",
+            "description": "A compressed image (Foxglove CompressedImage)",
+            "properties": {
+                "timestamp": timestamp_schema(),
+                "frame_id": {"type": "string"},
+                "data": {"type": "string", "contentEncoding": "base64"},
+                "format": {"type": "string"},
+                "invocation_id": invocation_id_prop()
+            },
+            "required": ["timestamp", "frame_id", "data", "format"]
+        }),
+        ChannelKind::CameraCalibration => {
+            let nums = |n: usize| json!({"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n});
+            json!({
+                "type": "object",
+                "description": "Camera calibration parameters (Foxglove CameraCalibration)",
+                "properties": {
+                    "timestamp": timestamp_schema(),
+                    "frame_id": {"type": "string"},
+                    "width": {"type": "integer", "minimum": 0},
+                    "height": {"type": "integer", "minimum": 0},
+                    "distortion_model": {"type": "string"},
+                    "D": {"type": "array", "items": {"type": "number"}},
+                    "K": nums(9),
+                    "R": nums(9),
+                    "P": nums(12)
+                },
+                "required": ["timestamp", "frame_id", "width", "height", "distortion_model", "D", "K", "R", "P"]
+            })
+        }
+        ChannelKind::CameraPose => json!({
+            "type": "object",
+            "description": "A transform between two reference frames (Foxglove FrameTransform)",
+            "properties": {
+                "timestamp": timestamp_schema(),
+                "parent_frame_id": {"type": "string"},
+                "child_frame_id": {"type": "string"},
+                "translation": vec3_schema(),
+                "rotation": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}, "required": ["x", "y", "z", "w"]}
+            },
+            "required": ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"]
+        }),
     };
     let o = schema.as_object_mut().expect("an object literal");
     let mut out = Map::new();
@@ -712,6 +796,94 @@ pub fn json_schema(kind: ChannelKind) -> Value {
         out.insert(k, v);
     }
     Value::Object(out)
+}
+
+/// Payload of `/camera/{camera}/image` (Foxglove `CompressedImage` plus a skillbase join key).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompressedImage {
+    /// Exposure time.
+    pub timestamp: Timestamp,
+    /// The camera's optical frame.
+    pub frame_id: String,
+    /// The encoded image (base64 in JSON).
+    #[serde(with = "base64_bytes")]
+    pub data: Vec<u8>,
+    /// `png` or `jpeg`.
+    pub format: String,
+    /// The invocation the frame belongs to: the wrist camera's arm's, or the newest open step's
+    /// for a fixed camera (join key; Foxglove ignores it).
+    #[serde(default)]
+    pub invocation_id: Option<u64>,
+}
+
+/// Payload of `/camera/{camera}/calibration` (Foxglove `CameraCalibration`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[allow(non_snake_case)]
+pub struct CameraCalibration {
+    /// Time the calibration holds from.
+    pub timestamp: Timestamp,
+    /// The camera's optical frame.
+    pub frame_id: String,
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Distortion model (`plumb_bob`).
+    pub distortion_model: String,
+    /// Distortion coefficients (all zero: a pinhole).
+    pub D: Vec<f64>,
+    /// Intrinsic matrix, row-major 3×3.
+    pub K: [f64; 9],
+    /// Rectification matrix, row-major 3×3 (identity).
+    pub R: [f64; 9],
+    /// Projection matrix, row-major 3×4.
+    pub P: [f64; 12],
+}
+
+/// A rotation as a unit quaternion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+    /// w.
+    pub w: f64,
+}
+
+/// Payload of `/camera/{camera}/pose` (Foxglove `FrameTransform`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameTransform {
+    /// Time the transform holds from.
+    pub timestamp: Timestamp,
+    /// Parent frame (`plate`).
+    pub parent_frame_id: String,
+    /// Child frame (the camera's optical frame).
+    pub child_frame_id: String,
+    /// The child's origin in the parent frame (m).
+    pub translation: Vector3,
+    /// The child's orientation in the parent frame.
+    pub rotation: Quaternion,
+}
+
+/// The parent frame of every camera pose: the assembly plate's corner at stud (0, 0), z up.
+pub const PLATE_FRAME: &str = "plate";
+
+/// Bytes as base64 text, as Foxglove's JSON encoding of `bytes` fields has them.
+mod base64_bytes {
+    use base64::Engine;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&base64::engine::general_purpose::STANDARD.encode(v))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        let text = <std::borrow::Cow<'de, str>>::deserialize(d)?;
+        base64::engine::general_purpose::STANDARD.decode(text.as_bytes()).map_err(serde::de::Error::custom)
+    }
 }
 
 /// Keys of the run Metadata record, with their meaning (documented in docs/log-format.md).

@@ -158,7 +158,7 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     fn channel_id(&mut self, kind: ChannelKind, robot: &str) -> Result<u16, RecorderError> {
-        let key = (kind, if log::channel(kind).topic.contains("{robot}") { robot.to_string() } else { String::new() });
+        let key = (kind, if log::is_per_name(kind) { robot.to_string() } else { String::new() });
         if let Some(id) = self.channels.get(&key) {
             return Ok(*id);
         }
@@ -173,7 +173,8 @@ impl<W: Write + Seek> Recorder<W> {
         };
         let mut meta = BTreeMap::new();
         if !key.1.is_empty() {
-            meta.insert("robot".to_string(), key.1.clone());
+            let slot = if log::channel(kind).topic.contains("{camera}") { "camera" } else { "robot" };
+            meta.insert(slot.to_string(), key.1.clone());
         }
         let id = self.writer.add_channel(schema_id, &log::topic(kind, robot), log::MESSAGE_ENCODING, &meta)?;
         self.channels.insert(key, id);
@@ -345,6 +346,33 @@ impl<W: Write + Seek> Recorder<W> {
     /// Writes a perception output of `robot`'s sensors.
     pub fn perception(&mut self, t_ns: u64, robot: &str, msg: &log::Perception) -> Result<(), RecorderError> {
         self.write(ChannelKind::Perception, robot, t_ns, msg)
+    }
+
+    /// Writes one frame of `camera`.
+    pub fn image(&mut self, t_ns: u64, camera: &str, msg: &log::CompressedImage) -> Result<(), RecorderError> {
+        self.write(ChannelKind::Image, camera, t_ns, msg)
+    }
+
+    /// Writes `camera`'s intrinsics and its pose in the plate frame.
+    pub fn camera(
+        &mut self,
+        t_ns: u64,
+        camera: &str,
+        calibration: &log::CameraCalibration,
+        pose: &log::FrameTransform,
+    ) -> Result<(), RecorderError> {
+        self.camera_calibration(t_ns, camera, calibration)?;
+        self.write(ChannelKind::CameraPose, camera, t_ns, pose)
+    }
+
+    /// Writes `camera`'s intrinsics (a camera that moves has no fixed pose).
+    pub fn camera_calibration(
+        &mut self,
+        t_ns: u64,
+        camera: &str,
+        calibration: &log::CameraCalibration,
+    ) -> Result<(), RecorderError> {
+        self.write(ChannelKind::CameraCalibration, camera, t_ns, calibration)
     }
 
     /// Writes a log line.

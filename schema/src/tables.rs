@@ -311,6 +311,26 @@ pub const PERCEPTION: Table = Table {
     ],
 };
 
+/// `images`.
+pub const IMAGES: Table = Table {
+    name: "images",
+    doc: "one row per camera frame: skillbase's `foxglove.CompressedImage` frames and ROS `sensor_msgs/CompressedImage` and `sensor_msgs/Image` messages",
+    partition_by: &["date"],
+    columns: &[
+        RUN,
+        c("camera", Str, false, "camera: the name in `/camera/{camera}/image`, or the ROS topic"),
+        c("invocation_id", I64, true, "the invocation the frame belongs to (a wrist camera's arm's, a fixed camera's newest open step; null for ROS recordings)"),
+        LOG_NS,
+        c("stamp_ns", I64, true, "the frame's own time, ns since the epoch (the payload's `timestamp`, or the ROS header stamp)"),
+        c("format", Str, false, "`png` or `jpeg` (an encoded file), or the raw encoding (`rgb8`, `bgr8`, `mono8`, …)"),
+        c("width", I32, true, "width (px): the raw image's, or read from the encoded file's header"),
+        c("height", I32, true, "height (px), likewise"),
+        c("data", Bytes, false, "the image: the encoded file as recorded, or the raw pixels row by row (`step` bytes per row)"),
+        FILE,
+        DATE,
+    ],
+};
+
 /// `logs`.
 pub const LOGS: Table = Table {
     name: "logs",
@@ -358,7 +378,7 @@ pub const MESSAGES: Table = Table {
 
 /// Every table, data tables first and the registry last (the order of commits).
 pub const TABLES: &[&Table] =
-    &[&RUNS, &INVOCATIONS, &CONDITIONS, &JOINT_STATES, &WRENCHES, &COMMANDS, &PERCEPTION, &LOGS, &MESSAGES, &FILES];
+    &[&RUNS, &INVOCATIONS, &CONDITIONS, &JOINT_STATES, &WRENCHES, &COMMANDS, &PERCEPTION, &IMAGES, &LOGS, &MESSAGES, &FILES];
 
 /// Looks a table up by name.
 pub fn table(name: &str) -> Option<&'static Table> {

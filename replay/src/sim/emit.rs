@@ -1,14 +1,15 @@
 //! The emission pass: the scheduled run written through the recorder, events and signals in
 //! time order.
 
+use super::camera::Cameras;
 use super::outcome::Outcomes;
 use super::{gravity_effort, is_contact, joint_names, normal, Attempt, Ctx, SimError};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use schema::log::context as key;
 use schema::log::{
-    self, ConditionResult, InvocationInfo, InvocationKind, JointCommand, JointState, JointStates, LogLevel, Outcome,
-    Perception, Timestamp, Vector3, Wrench,
+    self, CameraCalibration, CompressedImage, ConditionResult, FrameTransform, InvocationInfo, InvocationKind,
+    JointCommand, JointState, JointStates, LogLevel, Outcome, Perception, Quaternion, Timestamp, Vector3, Wrench,
 };
 use schema::plan::{Plan, PlanStep, STRUCTURE_CHECK};
 use schema::recorder::{Recorder, RecorderError, RecorderOptions, RunAttachments, RunEnd, RunInfo};
@@ -40,6 +41,8 @@ enum Ev {
     End(usize),
     MetaEnd(usize),
     Sample(usize),
+    /// Camera index, run time (s).
+    Frame(usize, f64),
 }
 
 /// Writes the run to `w`; returns the number of messages written.
@@ -57,6 +60,7 @@ pub(super) fn emit<W: Write + Seek>(
             Ev::Start(k) => e.start(t, k)?,
             Ev::End(k) => e.end(t, k)?,
             Ev::Sample(i) => e.sample(t, i)?,
+            Ev::Frame(c, s) => e.frame(t, c, s)?,
         }
     }
     e.rec.end_run(e.ns(opts.makespan_s), opts.end)?;
@@ -81,6 +85,11 @@ struct Emitter<'c, 'a, W: Write + Seek> {
     q_from: Vec<Vec<f64>>,
     homes: Vec<Vec<f64>>,
     sig_rng: ChaCha8Rng,
+    cameras: Cameras<'c>,
+    /// Meta invocations open now, oldest first.
+    open_meta: Vec<u64>,
+    /// Each robot's open atomic invocation.
+    active: Vec<Option<u64>>,
 }
 
 /// The joint goal of an attempt (a spare brick's pick differs from the plan's).
@@ -126,6 +135,11 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
         };
         rec.begin_run(&info, &att)?;
         let (lanes, q_from, homes) = lanes(ctx, &o.attempts);
+        let repair_s = world.detection.repair_s;
+        let logged_end =
+            |a: &Attempt| a.start_s + a.duration_s - if a.alarm.is_some() { repair_s } else { 0.0 };
+        let cameras = Cameras::new(ctx, o, &logged_end);
+        write_calibrations(&mut rec, &cameras, t0)?;
         Ok(Self {
             ctx,
             o,
@@ -140,6 +154,9 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
             q_from,
             homes,
             sig_rng: ctx.stream(0x5167_a15e),
+            cameras,
+            open_meta: vec![],
+            active: vec![None; ctx.robots.len()],
         })
     }
 
@@ -184,6 +201,14 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
         for i in 0..n_samples {
             events.push((self.ns(i as f64 / rate), 4, i, Ev::Sample(i)));
         }
+        for (c, m) in self.cameras.models().enumerate() {
+            // every 1/rate s, and one last frame at the end (what a collapse left)
+            let n = (makespan_s * m.rate_hz).floor() as usize;
+            let times = (0..=n).map(|i| i as f64 / m.rate_hz).filter(|s| *s < makespan_s).chain([makespan_s]);
+            for (i, s) in times.enumerate() {
+                events.push((self.ns(s), 5, c * 1_000_000_000 + i, Ev::Frame(c, s)));
+            }
+        }
         events.sort_by_key(|e| (e.0, e.1, e.2));
         events
     }
@@ -217,6 +242,7 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
         };
         let id = self.rec.begin_invocation(t, info, vec![])?;
         self.meta_id.insert(si, id);
+        self.open_meta.push(id);
         self.messages += 1;
         Ok(())
     }
@@ -236,6 +262,7 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
         let mode = (!ok).then(|| if aborted { "aborted".to_string() } else { "defect".to_string() });
         let placed = ConditionResult { name: format!("placed({})", s.step_index), passed: ok, value: None };
         self.rec.end_invocation(t, self.meta_id[&si], outcome, mode, None, vec![placed])?;
+        self.open_meta.retain(|m| *m != self.meta_id[&si]);
         let msg = if ok {
             format!("step {} placed ({})", s.step_index, self.brick_of(s))
         } else {
@@ -277,6 +304,7 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
         };
         let id = self.rec.begin_invocation(t, info, a.pre.clone())?;
         self.inv_id.insert(k, id);
+        self.active[self.ctx.robot_index(&act.robot)] = Some(id);
         let goal = goal_of(plan, a);
         let command = JointCommand {
             timestamp: Timestamp::from_ns(t),
@@ -360,6 +388,10 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
         }
         self.rec.end_invocation(t, id, a.outcome, a.failure_mode.clone(), a.detected, a.post.clone())?;
         self.messages += 1;
+        let r = self.ctx.robot_index(&act.robot);
+        if self.active[r] == Some(id) {
+            self.active[r] = None;
+        }
         if let Some(check) = &a.deferred {
             let msg = format!(
                 "{check} flagged the last attempt of {} at step {}: no attempts left, going ahead; the step's \
@@ -424,6 +456,27 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
             invocation_id: Some(self.inv_id[&k]),
         };
         self.rec.perception(t, &act.robot, &p)?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    /// One frame of camera `c` at run time `s`, with the invocation it belongs to: the wrist
+    /// camera's arm's, or the newest open step's.
+    fn frame(&mut self, t: u64, c: usize, s: f64) -> Result<(), SimError> {
+        let png = self.cameras.frame(c, s).to_png().map_err(|e| SimError::Frame(e.to_string()))?;
+        let invocation_id = match self.cameras.wrist_robot(c) {
+            Some(r) => self.active[r],
+            None => self.open_meta.last().copied(),
+        };
+        let name = self.cameras.models().nth(c).map(|m| m.name.clone()).unwrap_or_default();
+        let img = CompressedImage {
+            timestamp: Timestamp::from_ns(t),
+            frame_id: format!("{name}_optical"),
+            data: png,
+            format: "png".into(),
+            invocation_id,
+        };
+        self.rec.image(t, &name, &img)?;
         self.messages += 1;
         Ok(())
     }
@@ -523,6 +576,44 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
         self.messages += 2;
         Ok(())
     }
+}
+
+/// Each camera's intrinsics and (for a fixed camera) its pose, at the run's start.
+fn write_calibrations<W: Write + Seek>(rec: &mut Recorder<W>, cams: &Cameras<'_>, t0: u64) -> Result<(), SimError> {
+    for (i, m) in cams.models().enumerate() {
+        let frame_id = format!("{}_optical", m.name);
+        let (w, h) = (m.width, m.height);
+        let cam = cams
+            .fixed_pose(i)
+            .unwrap_or_else(|| crate::render::Camera::looking_at([0.0; 3], [0.0, 0.0, -1.0], w, h, m.hfov_deg));
+        let k = cam.k();
+        let calibration = CameraCalibration {
+            timestamp: Timestamp::from_ns(t0),
+            frame_id: frame_id.clone(),
+            width: w,
+            height: h,
+            distortion_model: "plumb_bob".into(),
+            D: vec![0.0; 5],
+            K: k,
+            R: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            P: [k[0], 0.0, k[2], 0.0, 0.0, k[4], k[5], 0.0, 0.0, 0.0, 1.0, 0.0],
+        };
+        let [x, y, z, qw] = cam.quaternion();
+        let pose = FrameTransform {
+            timestamp: Timestamp::from_ns(t0),
+            parent_frame_id: log::PLATE_FRAME.into(),
+            child_frame_id: frame_id,
+            translation: Vector3 { x: cam.origin[0], y: cam.origin[1], z: cam.origin[2] },
+            rotation: Quaternion { x, y, z, w: qw },
+        };
+        // a wrist camera moves with its arm: its pose is the gripper's, not logged
+        if cams.fixed_pose(i).is_some() {
+            rec.camera(t0, &m.name, &calibration, &pose)?;
+        } else {
+            rec.camera_calibration(t0, &m.name, &calibration)?;
+        }
+    }
+    Ok(())
 }
 
 /// A robot's state at one signal sample.

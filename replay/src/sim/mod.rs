@@ -14,6 +14,7 @@
 //! [`emit`] writes the log. They share the run's read-only [`Ctx`]; the outcome pass hands the
 //! other two its [`outcome::Outcomes`].
 
+mod camera;
 mod emit;
 mod outcome;
 mod schedule;
@@ -129,6 +130,9 @@ pub enum SimError {
     /// The plan cannot be executed as given.
     #[error("{0}")]
     Plan(String),
+    /// A camera frame could not be encoded.
+    #[error("camera frame: {0}")]
+    Frame(String),
 }
 
 #[derive(Debug, Clone)]

@@ -31,6 +31,33 @@ pub(super) struct Outcomes {
     pub repairs: u32,
     /// AnomalyCheck alarms over an intact structure.
     pub false_alarms: u32,
+    /// What changed in the cell's geometry, by the attempt at whose end it happened (the cameras
+    /// draw it).
+    pub scene: Vec<(usize, SceneEvent)>,
+}
+
+/// A change in what the cameras see.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) enum SceneEvent {
+    /// A robot (by index) holds the brick of a step.
+    Grab { robot: usize, step: u32 },
+    /// A robot's gripper is empty.
+    Release { robot: usize },
+    /// A step's brick sits on the structure, with its defect if it has one.
+    Placed { step: u32, defect: Option<Defect> },
+    /// An intervention re-seated these steps' bricks.
+    Repaired { steps: Vec<u32> },
+    /// The structure collapsed.
+    Collapsed,
+}
+
+/// How a defective brick sits.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Defect {
+    /// The failure mode that left it (or `defect` when an earlier attempt of the step did).
+    pub mode: String,
+    /// The arm's uncorrected calibration offset when it placed the brick (mm).
+    pub offset_mm: [f64; 2],
 }
 
 impl Outcomes {
@@ -73,6 +100,7 @@ pub(super) fn run(ctx: &Ctx<'_>, advisor: &mut dyn Advisor) -> Outcomes {
             ended: None,
             repairs: 0,
             false_alarms: 0,
+            scene: vec![],
         },
     };
     for step in &ctx.plan.steps {
@@ -179,6 +207,9 @@ impl<'c, 'a> Pass<'c, 'a> {
         self.out.step_ok.insert(step.step_index, sr.ok);
         if self.state.defects > 0 && self.rng.random::<f64>() < self.ctx.world.failure.collapse_per_step_after_defect {
             self.out.ended = Some(reason::COLLAPSE.into());
+            if let Some(last) = self.out.attempts.len().checked_sub(1) {
+                self.out.scene.push((last, SceneEvent::Collapsed));
+            }
             return ControlFlow::Break(());
         }
         ControlFlow::Continue(())
@@ -280,6 +311,7 @@ impl<'c, 'a> Pass<'c, 'a> {
             m
         });
         self.apply(sr, a, &v, brick.as_deref());
+        self.scene_events(sr, a, &v, res);
         // on the simulated state: a detected failure changed nothing, an undetected one went
         // ahead with a defect (the outcome says which)
         let post = a.skill.map(|s| check_all(&s.post, &bind, &self.state)).unwrap_or_default();
@@ -362,6 +394,7 @@ impl<'c, 'a> Pass<'c, 'a> {
         let fixed: Vec<u32> = alarm?.into_iter().collect();
         self.out.false_alarms += intact as u32;
         if !fixed.is_empty() {
+            self.out.scene.push((self.out.attempts.len(), SceneEvent::Repaired { steps: fixed.clone() }));
             self.out.repairs += 1;
             self.state.defects = 0;
             for s in &fixed {
@@ -436,6 +469,32 @@ impl<'c, 'a> Pass<'c, 'a> {
         let dur = dur.max(0.05);
         self.clock += dur;
         dur
+    }
+
+    /// What the attempt about to be pushed changed in the geometry: the post-conditions it made
+    /// true about grippers and placed bricks (a noticed failure changed nothing).
+    fn scene_events(&mut self, sr: &StepRun<'_>, a: &ActionRun<'_>, v: &Verdict, offset_mm: [f64; 2]) {
+        let undetected = v.failed && (v.detected == Some(false) || v.deferred.is_some());
+        let Some(skill) = a.skill.filter(|_| !v.failed || undetected) else { return };
+        let k = self.out.attempts.len();
+        let robot = |name: &str| self.ctx.robots.iter().position(|r| r == name);
+        for c in &skill.post {
+            let b = a.bind(c, &sr.brick_now, sr.step.step_index);
+            let arg = |i: usize| b.args.get(i).map(String::as_str).unwrap_or("");
+            let ev = match (b.predicate.as_str(), b.negated) {
+                ("holding", false) => robot(arg(0)).map(|r| SceneEvent::Grab { robot: r, step: sr.step.step_index }),
+                ("holding", true) | ("gripper_empty", false) => robot(arg(0)).map(|r| SceneEvent::Release { robot: r }),
+                ("placed", false) => Some(SceneEvent::Placed {
+                    step: sr.step.step_index,
+                    defect: (!sr.ok).then(|| Defect {
+                        mode: v.mode.clone().unwrap_or_else(|| "defect".into()),
+                        offset_mm,
+                    }),
+                }),
+                _ => None,
+            };
+            self.out.scene.extend(ev.map(|e| (k, e)));
+        }
     }
 
     /// A success, or a failure nobody noticed, takes effect on the state; the latter as a defect.
