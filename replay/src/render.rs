@@ -194,7 +194,7 @@ impl Frame {
     /// An empty frame filled with `background`.
     pub fn new(width: u32, height: u32, background: [u8; 3]) -> Frame {
         let n = width as usize * height as usize;
-        Frame { width, height, rgb: background.repeat(n), depth: vec![f64::INFINITY; n] }
+        Frame { width, height, rgb: background.repeat(n), depth: vec![0.0; n] }
     }
 
     /// Draws `b` as seen by `cam`, flat-shaded, hidden surfaces removed.
@@ -261,21 +261,33 @@ impl Frame {
         if x0 > x1 || y0 > y1 {
             return;
         }
-        for y in y0 as u32..=y1 as u32 {
-            for x in x0 as u32..=x1 as u32 {
-                let (px, py) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
-                let e = |a: usize, b: usize| (s[b][0] - s[a][0]) * (py - s[a][1]) - (s[b][1] - s[a][1]) * (px - s[a][0]);
-                let (w0, w1, w2) = (e(1, 2) / area, e(2, 0) / area, e(0, 1) / area);
-                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-                    continue;
+        // edge functions and inverse depth are affine in the pixel position: step them
+        let inv = 1.0 / area;
+        let edge = |a: usize, b: usize| {
+            let (dx, dy) = (s[b][0] - s[a][0], s[b][1] - s[a][1]);
+            [-dy * inv, dx * inv, (dy * s[a][0] - dx * s[a][1]) * inv]
+        };
+        let e = [edge(1, 2), edge(2, 0), edge(0, 1)];
+        let iz = [0, 1, 2].map(|k| e[0][k] * s[0][2] + e[1][k] * s[1][2] + e[2][k] * s[2][2]);
+        let width = self.width as usize;
+        for y in y0 as usize..=y1 as usize {
+            let py = y as f64 + 0.5;
+            let px = x0 + 0.5;
+            let mut w = [0, 1, 2].map(|k| e[k][0] * px + e[k][1] * py + e[k][2]);
+            let mut z = iz[0] * px + iz[1] * py + iz[2];
+            for x in x0 as usize..=x1 as usize {
+                if w[0] >= 0.0 && w[1] >= 0.0 && w[2] >= 0.0 {
+                    // the depth buffer holds 1/z: larger is nearer
+                    let i = y * width + x;
+                    if z > self.depth[i] {
+                        self.depth[i] = z;
+                        self.rgb[3 * i..3 * i + 3].copy_from_slice(&color);
+                    }
                 }
-                // depth: 1/z is linear in screen space
-                let z = 1.0 / (w0 * s[0][2] + w1 * s[1][2] + w2 * s[2][2]);
-                let i = y as usize * self.width as usize + x as usize;
-                if z < self.depth[i] {
-                    self.depth[i] = z;
-                    self.rgb[3 * i..3 * i + 3].copy_from_slice(&color);
+                for k in 0..3 {
+                    w[k] += e[k][0];
                 }
+                z += iz[0];
             }
         }
     }

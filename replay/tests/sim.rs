@@ -84,12 +84,13 @@ fn picture(
     let mut surv = 0.0;
     for seed in 0..runs {
         let mut buf = Cursor::new(Vec::new());
+        // failure statistics over many runs: no pixels needed
         let r = simulate(
             &mut buf,
             g,
             d,
             p,
-            &WorldConfig::default_world(),
+            &WorldConfig::default_world().without_cameras(),
             &RunSpec { seed, run_index: seed as u32 % 5, mode: Mode::Tpg },
         )
         .unwrap();
@@ -199,7 +200,7 @@ fn structure_checks_find_missed_defects_and_the_repairs_save_runs() {
     let (g, cell) = bundled_graph();
     let d = planner::bench::synthetic_block(24, &cell.library);
     // a cell whose wrist checks miss half the failures: defects slip through to the structure
-    let mut world = WorldConfig::default_world();
+    let mut world = WorldConfig::default_world().without_cameras();
     world.detection.perception_tpr = 0.5;
     world.signal_rate_hz = 10;
     let opts = PlannerOptions { verify_threshold: Some(0.0), ..Default::default() };
@@ -445,7 +446,7 @@ fn a_place_checks_last_attempt_alarm_defers_to_the_structure_check() {
     let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &opts).unwrap();
     assert!(p.actions.iter().any(|a| a.skill == "DetectPlace"));
     assert_eq!(p.actions.iter().filter(|a| a.skill == "AnomalyCheck").count(), p.steps.len());
-    let mut world = WorldConfig::default_world();
+    let mut world = WorldConfig::default_world().without_cameras();
     world.detection.perception_fpr = 0.3;
     world.failure.place_down.base = 0.2;
     world.max_retries = 0;

@@ -7,7 +7,6 @@ use campaign::report;
 use campaign::{CampaignOptions, CampaignReport, Observer, RoundStats};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use replay::WorldConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -36,9 +35,8 @@ pub struct DemoArgs {
     /// Seed of the first run.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// World configuration (docs/world-config.md); default: the bundled world.
-    #[arg(long, value_name = "FILE")]
-    pub world: Option<PathBuf>,
+    #[command(flatten)]
+    pub world: super::input::WorldInput,
     /// Signal rate of the simulated logs (Hz; the evaluators do not need more).
     #[arg(long, default_value_t = 20)]
     pub signal_hz: u32,
@@ -87,7 +85,7 @@ impl Observer for Progress {
 pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let runs = a.runs.unwrap_or(if a.quick { 8 } else { 24 }).max(2);
     let rounds = a.rounds.unwrap_or(if a.quick { 1 } else { 2 }).clamp(1, 3);
-    let mut world = WorldConfig::load(a.world.as_deref())?;
+    let mut world = a.world.load()?;
     world.signal_rate_hz = a.signal_hz.clamp(1, 10_000);
     let designs = campaign::designs::load(&a.designs, a.aidf_root.as_ref())?;
     let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);

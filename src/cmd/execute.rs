@@ -2,7 +2,7 @@
 
 use super::input::DesignInput;
 use clap::Args;
-use replay::{simulate, Mode, RunSpec, WorldConfig};
+use replay::{simulate, Mode, RunSpec};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -21,9 +21,8 @@ pub struct ExecuteArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// World configuration; default: the bundled world.
-    #[arg(long, value_name = "FILE")]
-    pub world: Option<PathBuf>,
+    #[command(flatten)]
+    pub world: super::input::WorldInput,
     /// Output MCAP file.
     #[arg(long, default_value = "aidf-run.mcap")]
     pub out: PathBuf,
@@ -43,7 +42,7 @@ pub fn run(a: ExecuteArgs) -> anyhow::Result<ExitCode> {
     if mode == Mode::Tpg {
         plan.tpg = Some(planner::tpg::build(&plan, &loaded.graph, &loaded.cell.library));
     }
-    let world = WorldConfig::load(a.world.as_deref())?;
+    let world = a.world.load()?;
     let f = std::fs::File::create(&a.out).map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
     let r = simulate(
         std::io::BufWriter::new(f),

@@ -43,3 +43,22 @@ pub fn required_design(loaded: &Loaded) -> anyhow::Result<&schema::design::Desig
         )
     })
 }
+
+/// The simulated world: `--world` and `--no-cameras`.
+#[derive(Debug, Clone, Args)]
+pub struct WorldInput {
+    /// World configuration (docs/world-config.md); default: the bundled world.
+    #[arg(long, value_name = "FILE")]
+    pub world: Option<PathBuf>,
+    /// Simulate without the world's cameras (smaller, faster logs; no images to export).
+    #[arg(long)]
+    pub no_cameras: bool,
+}
+
+impl WorldInput {
+    /// Loads the world file (or the bundled world), without its cameras if asked.
+    pub fn load(&self) -> anyhow::Result<replay::world::WorldConfig> {
+        let w = replay::world::WorldConfig::load(self.world.as_deref())?;
+        Ok(if self.no_cameras { w.without_cameras() } else { w })
+    }
+}

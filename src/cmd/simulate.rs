@@ -7,7 +7,7 @@ use clap::Args;
 use evaluators::advice::BanditKind;
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::plan;
-use replay::{Mode, RunSpec, WorldConfig};
+use replay::{Mode, RunSpec};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -29,9 +29,8 @@ pub struct SimulateArgs {
     /// Executor: seq (one robot at a time) or tpg (both arms, TPG order).
     #[arg(long, default_value = "tpg", value_parser = super::word::<Mode>())]
     pub mode: Mode,
-    /// World configuration (docs/world-config.md); default: the bundled world.
-    #[arg(long, value_name = "FILE")]
-    pub world: Option<PathBuf>,
+    #[command(flatten)]
+    pub world: super::input::WorldInput,
     /// Output directory (one MCAP per run).
     #[arg(long, default_value = "skillbase-runs")]
     pub out: PathBuf,
@@ -54,7 +53,7 @@ pub struct SimulateArgs {
 pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
     let loaded = a.input.load()?;
     let design = super::input::required_design(&loaded)?;
-    let world = WorldConfig::load(a.world.as_deref())?;
+    let world = a.world.load()?;
     let ev = a.evaluators.as_deref().map(super::retrain::load_evaluators).transpose()?;
     let bandit = a.bandit;
     let plan = match &a.plan {
