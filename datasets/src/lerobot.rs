@@ -16,11 +16,12 @@
 //!   contiguous episode ranges.
 //! - Everything is written to a temporary directory beside the output and renamed at the end.
 
+use crate::cameras::{self, CameraFeature, ImageStats, ImageStream};
 use crate::language::{instruction, Semantics};
 use crate::segments::ExportError;
 use deltalake::arrow::array::{
-    Array, ArrayRef, AsArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Builder, Int64Array, Int64Builder,
-    ListBuilder, RecordBatch, StringArray, StringBuilder,
+    Array, ArrayRef, AsArray, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Builder, Int64Array,
+    Int64Builder, ListBuilder, RecordBatch, StringArray, StringBuilder, StructArray,
 };
 use deltalake::arrow::compute::{cast, concat_batches};
 use deltalake::arrow::datatypes::{DataType, Field, Float64Type, Int64Type, Schema};
@@ -100,6 +101,10 @@ pub struct LerobotOptions {
     pub robot_type: String,
     /// Replace a non-empty output directory.
     pub force: bool,
+    /// Cameras (the `images` table's `camera`) exported as `observation.images.<camera>`.
+    pub cameras: Vec<String>,
+    /// Maximum age of a camera frame at a frame of the grid, in ms.
+    pub image_tolerance_ms: f64,
 }
 
 impl Default for LerobotOptions {
@@ -115,6 +120,8 @@ impl Default for LerobotOptions {
             wrench: true,
             robot_type: "skillbase_dual_arm".into(),
             force: false,
+            cameras: vec![],
+            image_tolerance_ms: 150.0,
         }
     }
 }
@@ -381,6 +388,8 @@ struct Frames {
     episode_index: Vec<i64>,
     index: Vec<i64>,
     task_index: Vec<i64>,
+    /// Per camera, each frame's PNG (or JPEG) bytes.
+    images: Vec<Vec<Vec<u8>>>,
 }
 
 impl Frames {
@@ -394,6 +403,7 @@ impl Frames {
             Ok(Arc::new(FixedSizeListArray::try_new(item, dim, Arc::new(Float32Array::from(v)), None)?))
         };
         let f = std::mem::take(self);
+        let n = f.timestamp.len();
         let cols: Vec<ArrayRef> = vec![
             fsl(f.state, state_dim)?,
             fsl(f.action, action_dim)?,
@@ -409,8 +419,26 @@ impl Frames {
             Arc::new(Int64Array::from(f.index)),
             Arc::new(Int64Array::from(f.task_index)),
         ];
+        let mut cols = cols;
+        for k in 0..schema.fields().len() - cols.len() {
+            let frames = f.images.get(k).map(Vec::as_slice).unwrap_or_default();
+            cols.push(image_column(frames, n)?);
+        }
         RecordBatch::try_new(schema.clone(), cols)
     }
+}
+
+/// An image feature's column type: what Hugging Face `datasets` stores an `Image` as.
+fn image_type() -> DataType {
+    DataType::Struct(vec![Field::new("bytes", DataType::Binary, true), Field::new("path", DataType::Utf8, true)].into())
+}
+
+/// A camera's frames as an image column (`n` rows; no path, the bytes are the image).
+fn image_column(frames: &[Vec<u8>], n: usize) -> Result<ArrayRef, ArrowError> {
+    let bytes: BinaryArray = (0..n).map(|i| frames.get(i).map(Vec::as_slice)).collect();
+    let paths = StringArray::new_null(n);
+    let DataType::Struct(fields) = image_type() else { unreachable!("a struct type") };
+    Ok(Arc::new(StructArray::try_new(fields, vec![Arc::new(bytes), Arc::new(paths)], None)?))
 }
 
 /// The frame-level features in file order: (name, dtype, kind, dims, names).
@@ -863,6 +891,9 @@ pub async fn export_lerobot(
             Field::new(*name, t, true)
         })
         .collect();
+    let cams = cameras::camera_features(&ctx, &opts.cameras).await?;
+    let mut fields = fields;
+    fields.extend(cams.iter().map(|c| Field::new(format!("observation.images.{}", c.name), image_type(), true)));
     let schema = Arc::new(Schema::new(fields));
     let stat_features: Vec<(&str, Kind)> = features.iter().filter(|f| f.1 != "string").map(|f| (f.0, f.2)).collect();
 
@@ -885,6 +916,7 @@ pub async fn export_lerobot(
         schema: &schema,
         features: &features,
         stat_features: &stat_features,
+        cameras: &cams,
     };
     let result = write_dataset(&ctx, opts, &tmp, &by_split, &layout, progress, episodes.len() as u64).await;
     let mut report = match result {
@@ -927,6 +959,7 @@ struct Layout<'a> {
     schema: &'a Arc<Schema>,
     features: &'a [(&'static str, &'static str, Kind, usize, Value)],
     stat_features: &'a [(&'a str, Kind)],
+    cameras: &'a [CameraFeature],
 }
 
 /// Writes the dataset's episodes, split by split, into `root`: chunk by chunk of runs, the
@@ -944,10 +977,14 @@ async fn write_dataset(
     progress: &(dyn Fn(u64, u64) + Sync),
     total: u64,
 ) -> Result<LerobotReport, ExportError> {
-    let Layout { robots, nrob, sdim, adim, schema, features, stat_features } = *layout;
+    let Layout { robots, nrob, sdim, adim, schema, features, stat_features, cameras } = *layout;
     let fps = opts.fps as f64;
     let tol = Some((opts.tolerance_ms * 1e6).round() as i64);
-    let frame_bytes = 4 * (sdim + adim) + 3 + 8 * 6 + 4 + 16;
+    let itol = Some((opts.image_tolerance_ms * 1e6).round() as i64);
+    // an encoded frame is taken as an eighth of its raw size
+    let image_bytes: usize = cameras.iter().map(|c| (c.width * c.height * 3 / 8) as usize).sum();
+    let frame_bytes = 4 * (sdim + adim) + 3 + 8 * 6 + 4 + 16 + image_bytes;
+    let mut image_stats: Vec<ImageStats> = vec![ImageStats::default(); cameras.len()];
     let frames_per_file = (DATA_FILE_SIZE_MB << 20) / frame_bytes.max(1);
     let mut report = LerobotReport {
         path: root.to_path_buf(),
@@ -994,6 +1031,16 @@ async fn write_dataset(
             let skills = invocation_skills(ctx, &runs).await?;
             let Grid { grids, queries, times } = frame_grid(chunk, &runs, fps, nrob);
             let n_slots = times.len() * nrob;
+            let mut images: Vec<ImageStream> = vec![];
+            for c in cameras {
+                images.push(cameras::load_images(ctx, &c.name, &runs).await?);
+            }
+            let slot_keys: Vec<(i64, i64)> = chunk
+                .iter()
+                .zip(&grids)
+                .flat_map(|(e, (first, n))| (*first..first + n).map(|s| (runs[&e.run_id], times[s])))
+                .collect();
+            let im: Vec<Vec<Option<u32>>> = images.iter().map(|s| asof_backward(&slot_keys, &s.keys, itol)).collect();
             let perr = |e: String| ExportError::Query(query::QueryError::Sql(e));
             let st = align(&queries, n_slots, &states, tol).map_err(perr)?;
             let wr = if opts.wrench { align(&queries, n_slots, &wrenches, tol).map_err(perr)? } else { vec![] };
@@ -1004,7 +1051,7 @@ async fn write_dataset(
                     (0..nrob).all(|r| {
                         let s = (first + f) * nrob + r;
                         st[s].is_some() && (!opts.wrench || wr[s].is_some())
-                    })
+                    }) && im.iter().all(|v| v[first + f].is_some())
                 };
                 let ok: Vec<bool> = (0..n).map(fresh).collect();
                 let (Some(k0), Some(k1)) = (ok.iter().position(|x| *x), ok.iter().rposition(|x| *x)) else {
@@ -1101,6 +1148,21 @@ async fn write_dataset(
                     frames.episode_index.push(episode_index);
                     frames.index.push(global_index + fi as i64);
                     frames.task_index.push(ti);
+                    // up to 8 frames per episode and camera go into the image statistics
+                    let sampled = fi % (len / 8).max(1) == 0;
+                    frames.images.resize_with(cameras.len(), Vec::new);
+                    for (c, cam) in cameras.iter().enumerate() {
+                        let row = im[c][slot].expect("fresh");
+                        if images[c].size(row) != (cam.width, cam.height) {
+                            return Err(cameras::size_changed(cam, images[c].size(row)));
+                        }
+                        let (bytes, px) = images[c].frame(&cam.name, row, sampled)?;
+                        if let Some(px) = px.filter(|_| sampled) {
+                            image_stats[c].add_pixels(&px);
+                        }
+                        image_stats[c].frames += 1;
+                        frames.images[c].push(bytes);
+                    }
                 }
                 let stats = episode_stats(&frames, from, from + len, sdim, adim);
                 for (a, s) in agg.iter_mut().zip(&stats) {
@@ -1133,7 +1195,7 @@ async fn write_dataset(
     }
     report.tasks = tasks.len() as u64;
 
-    write_meta(root, opts, layout, &report, rows, &tasks, &agg)?;
+    write_meta(root, opts, layout, &report, rows, &tasks, (&agg, &image_stats))?;
     report.bytes = dir_bytes(root);
     Ok(report)
 }
@@ -1248,7 +1310,7 @@ fn write_meta(
     report: &LerobotReport,
     rows: EpisodeRows,
     tasks: &[String],
-    agg: &[Aggregate],
+    (agg, image_stats): (&[Aggregate], &[ImageStats]),
 ) -> Result<(), ExportError> {
     let (features, stat_features) = (layout.features, layout.stat_features);
     // meta/episodes, meta/tasks, meta/stats.json, meta/info.json
@@ -1261,6 +1323,11 @@ fn write_meta(
             stats.insert(name.to_string(), a.to_json());
         }
     }
+    for (c, st) in layout.cameras.iter().zip(image_stats) {
+        if st.frames > 0 {
+            stats.insert(format!("observation.images.{}", c.name), st.to_json());
+        }
+    }
     write_json(&root.join("meta/stats.json"), &Value::Object(stats))?;
     let mut splits = Map::new();
     let mut at = 0u64;
@@ -1271,6 +1338,12 @@ fn write_meta(
     let mut feats = Map::new();
     for (name, dtype, _, dims, names) in features {
         feats.insert(name.to_string(), json!({ "dtype": dtype, "shape": [dims], "names": names }));
+    }
+    for c in layout.cameras {
+        feats.insert(
+            format!("observation.images.{}", c.name),
+            json!({ "dtype": "image", "shape": [c.height, c.width, 3], "names": ["height", "width", "channels"] }),
+        );
     }
     let info = json!({
         "codebase_version": CODEBASE_VERSION,

@@ -5,6 +5,7 @@
 //! dataset on a fixed frame grid, with skill outcome labels and [`language`] task strings. Both
 //! write atomically (temporary name, renamed at the end).
 
+mod cameras;
 pub mod language;
 pub mod lerobot;
 pub mod segments;

@@ -323,3 +323,70 @@ fn runs_that_never_ended_are_counted_not_silently_dropped() {
         std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     assert!(!names.iter().any(|n| n.starts_with(".ds.")), "nothing left beside the dataset: {names:?}");
 }
+
+/// The simulated third-view camera goes into the dataset as a LeRobot image feature: the real
+/// `lerobot` package decodes every frame to `3 × 128 × 128`, and sampled frames equal the PNG
+/// frames read independently from the MCAP logs (the check is in `lerobot_cameras.py`).
+#[test]
+fn a_camera_exports_as_an_image_feature_with_the_logged_pixels() {
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = tmp.path().join("runs");
+    std::fs::create_dir_all(&runs).unwrap();
+    let files = common::simulate_runs(&runs, &["tower"], 2, 20, 40);
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let lake = tmp.path().join("lake").display().to_string();
+    rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let out = tmp.path().join("ds");
+    let opts = LerobotOptions {
+        fps: 10,
+        episode: EpisodeLevel::Run,
+        cameras: vec!["third_view".into()],
+        ..Default::default()
+    };
+    let r = rt.block_on(export_lerobot(&lake, &out, &opts, &|_, _| {})).unwrap();
+    assert_eq!((r.episodes, r.episodes_dropped_gap, r.episodes_dropped_empty), (2, 0, 0), "{r:?}");
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    let feature = &info["features"]["observation.images.third_view"];
+    assert_eq!(feature["dtype"], "image");
+    assert_eq!(feature["shape"], serde_json::json!([128, 128, 3]));
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/stats.json")).unwrap()).unwrap();
+    let s = &stats["observation.images.third_view"];
+    assert_eq!(s["count"], serde_json::json!([r.frames]));
+    for c in 0..3 {
+        let (lo, mean, hi) = (
+            s["min"][c][0][0].as_f64().unwrap(),
+            s["mean"][c][0][0].as_f64().unwrap(),
+            s["max"][c][0][0].as_f64().unwrap(),
+        );
+        assert!(0.0 <= lo && lo < mean && mean < hi && hi <= 1.0, "channel {c}: {lo} {mean} {hi}");
+    }
+    let data = read_parquet(&data_files(&out)[0]);
+    let col = data[0].column_by_name("observation.images.third_view").unwrap();
+    let png = col.as_struct().column(0).as_binary::<i32>().value(0);
+    assert_eq!(&png[1..4], b"PNG");
+
+    // a camera the lake has no frames of is an error naming the cameras there are
+    let bad = LerobotOptions { cameras: vec!["wrist".into()], force: true, ..opts.clone() };
+    let e = rt.block_on(export_lerobot(&lake, &out, &bad, &|_, _| {})).unwrap_err().to_string();
+    assert!(e.contains("\"wrist\"") && e.contains("third_view"), "{e}");
+
+    let Some(python) = lerobot_python() else { return };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/lerobot_cameras.py");
+    let o = std::process::Command::new(&python)
+        .arg(&script)
+        .arg(&out)
+        .arg(&runs)
+        .arg("third_view")
+        .env("HF_HUB_OFFLINE", "1")
+        .env("HF_DATASETS_OFFLINE", "1")
+        .env("HF_HOME", tmp.path().join("hf"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["frames"].as_u64().unwrap(), r.frames);
+    assert_eq!(v["shape"], serde_json::json!([3, 128, 128]));
+    assert!(v["checked"].as_u64().unwrap() * 5 >= r.frames, "{v}");
+}

@@ -62,9 +62,9 @@ fn skillbase_payload(kind: ChannelKind, data: &[u8]) {
         ChannelKind::Command => serde_json::from_slice::<JointCommand>(data).is_ok(),
         ChannelKind::Perception => serde_json::from_slice::<Perception>(data).is_ok(),
         ChannelKind::Log => serde_json::from_slice::<Log>(data).is_ok(),
-        ChannelKind::Image => serde_json::from_slice::<CompressedImage>(data)
-            .map(|m| schema::image::dimensions(&m.data))
-            .is_ok(),
+        ChannelKind::Image => {
+            serde_json::from_slice::<CompressedImage>(data).map(|m| schema::image::dimensions(&m.data)).is_ok()
+        }
         ChannelKind::CameraCalibration => serde_json::from_slice::<CameraCalibration>(data).is_ok(),
         ChannelKind::CameraPose => serde_json::from_slice::<FrameTransform>(data).is_ok(),
     };

@@ -6,8 +6,8 @@ use deltalake::arrow::datatypes::Int64Type;
 use deltalake::arrow::error::ArrowError;
 use schema::log::context as key;
 use schema::log::{
-    self, ChannelKind, CompressedImage, InvocationEnd, JointCommand, JointStates, JointStatesRef, Log, Perception, RunEvent,
-    RunEventKind, Wrench,
+    self, ChannelKind, CompressedImage, InvocationEnd, JointCommand, JointStates, JointStatesRef, Log, Perception,
+    RunEvent, RunEventKind, Wrench,
 };
 use schema::logread::{read_declarations, read_log_with, ChannelInfo, LogItem};
 use schema::tables;

@@ -63,6 +63,7 @@ const VIEWS: &[(&str, &str)] = &[
         "SELECT run_id, robot, invocation_id, log_ns, sensor, kind, offset_x, offset_y, offset_z, score, label \
          FROM perception ORDER BY robot, log_ns, sensor",
     ),
+    ("images", "SELECT run_id, camera, log_ns, stamp_ns, format, width, height, encode(data, 'hex') FROM images ORDER BY camera, log_ns"),
     // logger names differ by convention (ROS 1 `/node`, ROS 2 `node.sub`), so they are not compared
     ("logs", "SELECT run_id, log_ns, level, message FROM logs ORDER BY log_ns"),
     ("messages", "SELECT topic, log_ns, decoded IS NOT NULL AS decoded FROM messages ORDER BY topic, log_ns"),
@@ -223,6 +224,44 @@ fn signal_values_are_bit_exact_against_what_rosbags_deserializes() {
                 assert_eq!(got, exp, "{source} {robot} wrench #{i}");
             }
         }
+    }
+}
+
+#[test]
+fn camera_frames_are_byte_exact_against_what_rosbags_deserializes() {
+    let Some((dir, bags)) = fixtures() else { return };
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(bags.join("expected.json")).unwrap()).unwrap();
+    for source in ["cell_none.bag", "cell_rosbag2"] {
+        let lake = dir.path().join(format!("lake-img-{source}"));
+        ingest_into(&lake, &[bags.join(source)]);
+        let l = Lake::open(&lake.display().to_string()).unwrap();
+        let sql = "SELECT camera, log_ns, stamp_ns, format, width, height, encode(data, 'hex') FROM images ORDER BY camera, log_ns";
+        let got = rt().block_on(l.query_strings(&["images"], sql)).unwrap();
+        let mut want: Vec<Vec<Option<String>>> = vec![];
+        for (topic, entries) in expected["sources"][source].as_object().unwrap() {
+            for e in entries.as_array().unwrap().iter().filter(|e| e.get("data_hex").is_some()) {
+                let s = |k: &str| e.get(k).map(|v| v.as_str().map(String::from).unwrap_or_else(|| v.to_string()));
+                // a PNG's size is read from its header: the fixture's are all 8 × 6
+                let (w, h) = if e.get("format").is_some() {
+                    (Some("8".into()), Some("6".into()))
+                } else {
+                    (s("width"), s("height"))
+                };
+                want.push(vec![
+                    Some(topic.clone()),
+                    s("log_time_ns"),
+                    s("header_stamp_ns"),
+                    s("encoding").or(s("format")),
+                    w,
+                    h,
+                    s("data_hex"),
+                ]);
+            }
+        }
+        want.sort();
+        assert_eq!(want.len(), 8, "four cameras at 2 Hz for 1 s");
+        assert_eq!(got, want, "{source}");
     }
 }
 

@@ -122,7 +122,8 @@ impl Camera {
     /// A camera at `eye` looking at `target` with z up, horizontal field of view `hfov_deg`.
     pub fn looking_at(eye: V3, target: V3, width: u32, height: u32, hfov_deg: f64) -> Camera {
         let z = unit(sub(target, eye));
-        let up = if cross(z, [0.0, 0.0, 1.0]).iter().all(|v| v.abs() < 1e-9) { [0.0, 1.0, 0.0] } else { [0.0, 0.0, 1.0] };
+        let up =
+            if cross(z, [0.0, 0.0, 1.0]).iter().all(|v| v.abs() < 1e-9) { [0.0, 1.0, 0.0] } else { [0.0, 0.0, 1.0] };
         let x = unit(cross(z, up));
         let y = cross(z, x);
         let fx = f64::from(width) / 2.0 / (hfov_deg.to_radians() / 2.0).tan();
@@ -248,7 +249,8 @@ impl Frame {
 
     /// Fills one triangle in front of the near plane.
     fn fill(&mut self, cam: &Camera, p: [V3; 3], color: [u8; 3]) {
-        let s: Vec<[f64; 3]> = p.iter().map(|q| [cam.fx * q[0] / q[2] + cam.cx, cam.fy * q[1] / q[2] + cam.cy, 1.0 / q[2]]).collect();
+        let s: Vec<[f64; 3]> =
+            p.iter().map(|q| [cam.fx * q[0] / q[2] + cam.cx, cam.fy * q[1] / q[2] + cam.cy, 1.0 / q[2]]).collect();
         let area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[2][0] - s[0][0]) * (s[1][1] - s[0][1]);
         if area.abs() < 1e-12 {
             return;

@@ -38,6 +38,9 @@ pub enum SignalTable {
     Perception,
     /// `logs` (from `rosgraph_msgs/Log`, `rcl_interfaces/Log`).
     Logs,
+    /// `images` (from `sensor_msgs/CompressedImage` and `sensor_msgs/Image`); a rule's `sensor`
+    /// names the camera (default: the topic).
+    Images,
     /// `messages`, with the decoded value as JSON.
     Messages,
 }
@@ -177,6 +180,7 @@ pub fn well_known(msg_type: &str) -> Option<SignalTable> {
         "geometry_msgs/WrenchStamped" => SignalTable::Wrenches,
         "trajectory_msgs/JointTrajectory" | "control_msgs/FollowJointTrajectoryActionGoal" => SignalTable::Commands,
         "rosgraph_msgs/Log" | "rcl_interfaces/Log" => SignalTable::Logs,
+        "sensor_msgs/CompressedImage" | "sensor_msgs/Image" => SignalTable::Images,
         _ => return None,
     })
 }

@@ -377,8 +377,19 @@ pub const MESSAGES: Table = Table {
 };
 
 /// Every table, data tables first and the registry last (the order of commits).
-pub const TABLES: &[&Table] =
-    &[&RUNS, &INVOCATIONS, &CONDITIONS, &JOINT_STATES, &WRENCHES, &COMMANDS, &PERCEPTION, &IMAGES, &LOGS, &MESSAGES, &FILES];
+pub const TABLES: &[&Table] = &[
+    &RUNS,
+    &INVOCATIONS,
+    &CONDITIONS,
+    &JOINT_STATES,
+    &WRENCHES,
+    &COMMANDS,
+    &PERCEPTION,
+    &IMAGES,
+    &LOGS,
+    &MESSAGES,
+    &FILES,
+];
 
 /// Looks a table up by name.
 pub fn table(name: &str) -> Option<&'static Table> {

@@ -69,6 +69,13 @@ pub struct LerobotArgs {
     /// Replace a non-empty output directory.
     #[arg(long)]
     pub force: bool,
+    /// Cameras to export as observation.images.<camera> (the `camera` of the images table, e.g.
+    /// third_view, or a ROS topic), comma-separated.
+    #[arg(long, value_delimiter = ',', value_name = "NAME,...")]
+    pub cameras: Vec<String>,
+    /// Maximum age (ms) of a camera frame at a frame of the grid; staler frames are dropped.
+    #[arg(long, default_value_t = 150.0)]
+    pub image_tolerance_ms: f64,
 }
 
 /// Arguments of `export segments`.
@@ -124,6 +131,8 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
                 wrench: !a.no_wrench,
                 robot_type: a.robot_type.clone(),
                 force: a.force,
+                cameras: a.cameras.clone(),
+                image_tolerance_ms: a.image_tolerance_ms,
             };
             let bar = ProgressBar::new(0).with_style(
                 indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} episodes ({eta})")

@@ -84,7 +84,20 @@ enum Route {
         name: Vec<usize>,
         msg: Vec<usize>,
     },
+    Image {
+        camera: String,
+        stamp: Option<Vec<usize>>,
+        data: Vec<usize>,
+        /// `CompressedImage.format`, or `Image`'s `encoding`, `width` and `height`.
+        shape: ImageShape,
+    },
     Messages,
+}
+
+/// Where an image message says what its bytes are.
+enum ImageShape {
+    Compressed { format: Vec<usize> },
+    Raw { encoding: Vec<usize>, width: Vec<usize>, height: Vec<usize> },
 }
 
 /// What [`fix_ros_rows`] needs: the run id the rows were written with, and the final one.
@@ -166,9 +179,23 @@ fn route(p: &Plan, c: &ChannelInfo, cell: &schema::cellmap::CellMap) -> Route {
                 msg: p.path(&["msg"])?,
             })
         })(),
+        SignalTable::Images => image_route(p, r.sensor.unwrap_or_else(|| c.topic.clone())),
         SignalTable::Messages => None,
     };
     built.unwrap_or(Route::Messages)
+}
+
+/// A `CompressedImage` (`format`, `data`) or a raw `Image` (`encoding`, `width`, `height`, `data`).
+fn image_route(p: &Plan, camera: String) -> Option<Route> {
+    let shape = match p.path(&["format"]) {
+        Some(format) => ImageShape::Compressed { format },
+        None => ImageShape::Raw {
+            encoding: p.path(&["encoding"])?,
+            width: p.path(&["width"])?,
+            height: p.path(&["height"])?,
+        },
+    };
+    Some(Route::Image { camera, stamp: p.path(&["header", "stamp"]), data: p.path(&["data"])?, shape })
 }
 
 /// A `JointTrajectory`, at the root or as an action goal's `goal.trajectory`.
@@ -362,6 +389,37 @@ impl FileDecoder<'_> {
                     Val::Str(date),
                 ];
                 Self::push(&mut self.rows, &mut self.counts, &tables::LOGS, &row);
+                true
+            }
+            Route::Image { camera, stamp: st, data, shape } => {
+                let Some(Value::Bytes(bytes)) = v.at(data) else { return false };
+                let (format, wh) = match shape {
+                    // the format string is free text (`jpeg`, `rgb8; jpeg compressed bgr8`): the
+                    // file's signature decides, the text stays when it is neither PNG nor JPEG
+                    ImageShape::Compressed { format } => match schema::image::format_of(bytes) {
+                        Some(f) => (f.to_string(), schema::image::dimensions(bytes)),
+                        None => (v.at(format).and_then(Value::as_str).unwrap_or_default().to_string(), None),
+                    },
+                    ImageShape::Raw { encoding, width, height } => {
+                        let dim = |p: &[usize]| v.at(p).and_then(Value::as_i64).and_then(|x| u32::try_from(x).ok());
+                        let enc = v.at(encoding).and_then(Value::as_str).unwrap_or_default().to_string();
+                        (enc, dim(width).zip(dim(height)))
+                    }
+                };
+                let row = [
+                    Val::Str(rid),
+                    Val::Str(Some(camera)),
+                    Val::Int(None),
+                    Val::Int(ns),
+                    Val::Int(stamp(st)),
+                    Val::Str(Some(&format)),
+                    Val::Int(wh.map(|d| i64::from(d.0))),
+                    Val::Int(wh.map(|d| i64::from(d.1))),
+                    Val::Bytes(bytes),
+                    Val::Str(sha),
+                    Val::Str(date),
+                ];
+                Self::push(&mut self.rows, &mut self.counts, &tables::IMAGES, &row);
                 true
             }
         }

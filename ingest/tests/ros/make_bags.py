@@ -45,6 +45,7 @@ import math
 import shutil
 import struct
 import sys
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -442,6 +443,47 @@ def tool_transform(ros: int, r: int, n: int, log_ns: int) -> Msg:
     })
 
 
+# Cameras: (topic, type, encoding, width, height, row padding bytes); each at 2 Hz.
+CAMERAS = [
+    ("/cell_camera/image_raw", "sensor_msgs/msg/Image", "rgb8", 8, 6, 0),
+    ("/cell_camera/image_raw/compressed", "sensor_msgs/msg/CompressedImage", "png", 8, 6, 0),
+    ("/wrist_camera/image_mono", "sensor_msgs/msg/Image", "mono8", 6, 4, 2),
+    ("/side_camera/image_bgr", "sensor_msgs/msg/Image", "bgr8", 4, 4, 0),
+]
+
+
+def pixels(w: int, h: int, channels: int, n: int) -> bytes:
+    """Frame n's pixels, row by row: values are functions of (x, y, channel, n)."""
+    return bytes((x * 37 + y * 53 + c * 71 + n * 11) % 256
+                 for y in range(h) for x in range(w) for c in range(channels))
+
+
+def png_file(w: int, h: int, rgb: bytes) -> bytes:
+    """An 8-bit RGB PNG written with the standard library (zlib) only."""
+    raw = b"".join(b"\x00" + rgb[y * w * 3:(y + 1) * w * 3] for y in range(h))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
+
+
+def camera_msg(ros: int, n: int, t: int, cam: tuple) -> Msg:
+    """Frame n of a camera of CAMERAS, stamped 2 ms before its log time."""
+    _topic, msgtype, enc, w, h, pad = cam
+    hdr = header(ros, n, t - 2_000_000, "camera_optical")
+    if msgtype.endswith("CompressedImage"):
+        return Msg(msgtype, {"header": hdr, "format": enc, "data": list(png_file(w, h, pixels(w, h, 3, n)))})
+    ch = 1 if enc == "mono8" else 3
+    px = pixels(w, h, ch, n)
+    step = w * ch + pad
+    rows = b"".join(px[y * w * ch:(y + 1) * w * ch] + bytes(pad) for y in range(h))
+    return Msg(msgtype, {"header": hdr, "height": h, "width": w, "encoding": enc, "is_bigendian": 0,
+                         "step": step, "data": list(rows)})
+
+
 def build_recording(duration_ns: int) -> tuple[list[Record], list[Invocation]]:
     """All messages of the recording, sorted by log time (ties: stream order, then index)."""
     recs: list[Record] = []
@@ -640,6 +682,12 @@ def build_recording(duration_ns: int) -> tuple[list[Record], list[Invocation]]:
                     {"transforms": [tool_transform(ros, r, n, t) for r in range(len(ROBOTS))]})
                 for ros in (1, 2)]
         add("/tf", t, msgs[0], msgs[1], "/robot_state_publisher", n)
+
+    # ---- cameras, 2 Hz each
+    for k, cam in enumerate(CAMERAS):
+        stream += 1
+        for n, t in enumerate(periodic(duration_ns, 500_000_000, 41_000_017 + 1_000_003 * k)):
+            add(cam[0], t, camera_msg(1, n, t, cam), camera_msg(2, n, t, cam), "/camera_driver", n)
 
     # ---- skill events (std_msgs/String with a JSON document)
     stream += 1
@@ -911,6 +959,8 @@ def plain(obj: Any) -> Any:
         return [plain(v) for v in obj.tolist()]
     if isinstance(obj, (list, tuple)):
         return [plain(v) for v in obj]
+    if isinstance(obj, (bytes, bytearray)):
+        return list(obj)
     if isinstance(obj, (bool, np.bool_)):
         return bool(obj)
     if isinstance(obj, (float, np.floating)):
@@ -1015,6 +1065,14 @@ def expected_entries(msgs: list[tuple[str, int, Any]], ros: int) -> dict[str, li
             entry["data"] = [json_float(v) for v in msg.data.tolist()]  # float32 -> exact f64
         elif kind == "pick_place_classify":
             entry["data"] = bool(msg.data)
+        elif topic in {c[0] for c in CAMERAS}:
+            entry["header_stamp_ns"] = stamp_ns(msg.header.stamp)
+            if hasattr(msg, "encoding"):
+                entry.update(encoding=msg.encoding, width=int(msg.width), height=int(msg.height),
+                             step=int(msg.step))
+            else:
+                entry["format"] = msg.format
+            entry["data_hex"] = bytes(msg.data.tolist()).hex()
         else:
             continue
         out.setdefault(topic, []).append(entry)

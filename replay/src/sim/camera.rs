@@ -220,7 +220,11 @@ impl<'c> Cameras<'c> {
         for r in 0..self.moves.len() {
             let p = self.gripper(r, t);
             if skip_gripper != Some(r) {
-                out.push(Box3::axis_aligned([p[0] - 0.012, p[1] - 0.012, p[2]], [p[0] + 0.012, p[1] + 0.012, p[2] + 0.04], GRIPPER));
+                out.push(Box3::axis_aligned(
+                    [p[0] - 0.012, p[1] - 0.012, p[2]],
+                    [p[0] + 0.012, p[1] + 0.012, p[2] + 0.04],
+                    GRIPPER,
+                ));
                 out.push(link(add(p, [0.0, 0.0, 0.04]), self.shoulders[r]));
             }
             if let Some(step) = self.held[r].and_then(|s| self.steps.get(&s)) {

@@ -136,8 +136,7 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
         rec.begin_run(&info, &att)?;
         let (lanes, q_from, homes) = lanes(ctx, &o.attempts);
         let repair_s = world.detection.repair_s;
-        let logged_end =
-            |a: &Attempt| a.start_s + a.duration_s - if a.alarm.is_some() { repair_s } else { 0.0 };
+        let logged_end = |a: &Attempt| a.start_s + a.duration_s - if a.alarm.is_some() { repair_s } else { 0.0 };
         let cameras = Cameras::new(ctx, o, &logged_end);
         write_calibrations(&mut rec, &cameras, t0)?;
         Ok(Self {

@@ -486,10 +486,8 @@ impl<'c, 'a> Pass<'c, 'a> {
                 ("holding", true) | ("gripper_empty", false) => robot(arg(0)).map(|r| SceneEvent::Release { robot: r }),
                 ("placed", false) => Some(SceneEvent::Placed {
                     step: sr.step.step_index,
-                    defect: (!sr.ok).then(|| Defect {
-                        mode: v.mode.clone().unwrap_or_else(|| "defect".into()),
-                        offset_mm,
-                    }),
+                    defect: (!sr.ok)
+                        .then(|| Defect { mode: v.mode.clone().unwrap_or_else(|| "defect".into()), offset_mm }),
                 }),
                 _ => None,
             };
