@@ -70,7 +70,7 @@ fn sql_stats_retrain_and_lerobot_export_run_on_a_lake_made_only_from_ros_recordi
 
     let Some(lerobot) = testkit::python("SKILLBASE_LEROBOT_PYTHON", "lerobot.datasets.lerobot_dataset") else { return };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/tests/lerobot_open.py");
-    let o = Command::new(lerobot)
+    let o = Command::new(&lerobot)
         .arg(script)
         .arg(&out)
         .env("HF_HUB_OFFLINE", "1")
@@ -81,6 +81,34 @@ fn sql_stats_retrain_and_lerobot_export_run_on_a_lake_made_only_from_ros_recordi
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", ok(&o)));
     assert_eq!(v["episodes"], info["total_episodes"], "{v}");
     assert_eq!(v["frames"], info["total_frames"], "{v}");
+
+    // the recordings' cameras, a raw rgb8 `sensor_msgs/Image` and a PNG `CompressedImage`
+    // (2 Hz: frames up to 0.6 s old count), as two image features lerobot decodes
+    let out = dir.path().join("ds-cameras");
+    let cams = "/cell_camera/image_raw,/cell_camera/image_raw/compressed";
+    let o = dir.path().join("ds-cameras").display().to_string();
+    let args = ["export", "lerobot", "--lake", &lake, "--out", &o, "--episode", "run", "--fps", "10"];
+    let e = ok(&skillbase(&[&args[..], &["--cameras", cams, "--image-tolerance-ms", "600"]].concat()));
+    assert!(e.contains("3 episodes"), "{e}");
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    for cam in cams.split(',') {
+        let f = &info["features"][format!("observation.images.{cam}")];
+        assert_eq!((&f["dtype"], &f["shape"]), (&serde_json::json!("image"), &serde_json::json!([6, 8, 3])), "{cam}");
+    }
+    let o = Command::new(&lerobot)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/tests/lerobot_open.py"))
+        .arg(&out)
+        .env("HF_HUB_OFFLINE", "1")
+        .env("HF_DATASETS_OFFLINE", "1")
+        .env("HF_HOME", dir.path().join("hf"))
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", ok(&o)));
+    assert_eq!(v["frames"], info["total_frames"], "{v}");
+    for cam in cams.split(',') {
+        assert_eq!(v["image_shapes"][format!("observation.images.{cam}")], serde_json::json!([3, 6, 8]), "{v}");
+    }
 }
 
 #[test]

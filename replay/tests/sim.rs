@@ -609,3 +609,54 @@ fn a_plan_with_out_of_range_indices_is_an_error_not_a_panic() {
         }
     }
 }
+
+/// The third-view frames of a run, in log order: (log time, RGB pixels).
+fn frames(log: Vec<u8>) -> Vec<(u64, Vec<u8>)> {
+    let mut out = vec![];
+    schema::logread::read_log(Cursor::new(log), |item| {
+        let schema::logread::LogItem::Message { channel, log_time, data, .. } = item else { return };
+        if channel.topic == "/camera/third_view/image" {
+            let img: schema::log::CompressedImage = serde_json::from_slice(data).unwrap();
+            let mut r = png::Decoder::new(Cursor::new(img.data)).read_info().unwrap();
+            let mut buf = vec![0; r.output_buffer_size().unwrap()];
+            r.next_frame(&mut buf).unwrap();
+            out.push((log_time, buf));
+        }
+    });
+    out
+}
+
+/// A collapse is visible: the frame after it differs from the frame of the same run, at the same
+/// step, in a world where the structure holds; up to the collapse the two runs' frames are equal.
+#[test]
+fn a_collapse_shows_in_the_camera_frames() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    // every place fails unnoticed; the structure falls after the first step (or holds)
+    let mut world = WorldConfig::default_world();
+    world.failure.place_down.base = 0.9;
+    world.detection.perception_tpr = 0.0;
+    world.detection.structure_tpr = 0.0;
+    world.failure.collapse_per_step_after_defect = 1.0;
+    let mut holds = world.clone();
+    holds.failure.collapse_per_step_after_defect = 0.0;
+    let spec = RunSpec { seed: 3, run_index: 0, mode: Mode::Sequential };
+    let run = |w: &WorldConfig| {
+        let mut buf = Cursor::new(Vec::new());
+        let r = simulate(&mut buf, &g, &d, &p, w, &spec).unwrap();
+        (r, frames(buf.into_inner()))
+    };
+    let ((fell, a), (held, b)) = (run(&world), run(&holds));
+    assert_eq!(fell.reason, "collapse", "{fell:?}");
+    assert_ne!(held.reason, "collapse", "{held:?}");
+    // the same frames up to the collapse (the collapse draw is made in both worlds)
+    let (last, before) = (&a[a.len() - 1], &a[a.len() - 2]);
+    let same = b.iter().position(|f| f.0 == before.0).unwrap();
+    assert_eq!(b[same].1, before.1, "before the collapse the frames are equal");
+    // after it: the fallen bricks against the standing structure of the run that held
+    let intact = &b[same + 1];
+    assert!(intact.0 >= last.0, "the intact frame is at or after the collapse");
+    let differ = last.1.chunks(3).zip(intact.1.chunks(3)).filter(|(x, y)| x != y).count();
+    assert!(differ * 100 >= last.1.len() / 3, "only {differ} pixels differ");
+}
