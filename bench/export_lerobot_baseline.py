@@ -4,16 +4,19 @@ Usage: python export_lerobot_baseline.py SKILLBASE_DATASET OUT_DIR MAX_FRAMES
 
 Reads the frames of a skillbase LeRobot export (untimed), then writes the first MAX_FRAMES of
 them (whole episodes) with `LeRobotDataset.create` + `add_frame` + `save_episode` + `finalize`
-(timed) — the path a user's own converter would take. Prints JSON {frames, episodes, seconds}.
+(timed) — the path a user's own converter would take. Image features are decoded to arrays
+(untimed) and written by lerobot as images. Prints JSON {frames, episodes, seconds}.
 """
 
 import glob
+import io
 import json
 import sys
 import time
 
 import numpy as np
 import pyarrow.parquet as pq
+from PIL import Image
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 src, out, max_frames = sys.argv[1], sys.argv[2], int(sys.argv[3])
@@ -41,6 +44,8 @@ for path in sorted(glob.glob(f"{src}/data/*/*.parquet")):
             v = t[k][i]
             if ft["dtype"] == "string":
                 frame[k] = v
+            elif ft["dtype"] == "image":
+                frame[k] = np.asarray(Image.open(io.BytesIO(v["bytes"])).convert("RGB"))
             elif ft["shape"] == (1,):
                 frame[k] = np.array([v], dtype=np.bool_ if ft["dtype"] == "bool" else ft["dtype"])
             else:

@@ -138,6 +138,9 @@ fn is_rgb8_png(data: &[u8]) -> bool {
     schema::image::format_of(data) == Some("png") && data.get(24) == Some(&8) && data.get(25) == Some(&2)
 }
 
+/// One frame as loaded: (run index, log time), format, size, bytes.
+type Loaded = ((i64, i64), String, (u32, u32), Vec<u8>);
+
 /// Loads `camera`'s frames of `runs` (run id → index in the chunk).
 pub(crate) async fn load_images(
     ctx: &SessionContext,
@@ -156,7 +159,7 @@ pub(crate) async fn load_images(
         .select_columns(&["run_id", "log_ns", "format", "width", "height", "data"])
         .map_err(qerr(what.clone()))?;
     let batches = df.collect().await.map_err(qerr(what.clone()))?;
-    let mut rows: Vec<((i64, i64), String, (u32, u32), Vec<u8>)> = vec![];
+    let mut rows: Vec<Loaded> = vec![];
     let bad = arrow_err(&what);
     for b in &batches {
         let (run, t, f) = (
@@ -204,7 +207,7 @@ fn to_png(format: &str, w: u32, h: u32, data: &[u8]) -> Result<(Vec<u8>, Option<
 fn raw_to_rgb(format: &str, w: u32, h: u32, data: &[u8]) -> Result<Vec<u8>, String> {
     let ch = if format == "mono8" { 1 } else { 3 };
     let (w, h) = (w as usize, h as usize);
-    let step = if h == 0 { 0 } else { data.len() / h };
+    let step = data.len().checked_div(h).unwrap_or(0);
     if w == 0 || h == 0 || step < w * ch {
         return Err(format!("a {format} frame of {w}×{h} px has {} bytes", data.len()));
     }
@@ -272,8 +275,8 @@ impl ImageStats {
     /// Adds one sampled frame's RGB pixels.
     pub fn add_pixels(&mut self, rgb: &[u8]) {
         for px in rgb.chunks_exact(3) {
-            for c in 0..3 {
-                self.hist[c][px[c] as usize] += 1;
+            for (hist, v) in self.hist.iter_mut().zip(px) {
+                hist[*v as usize] += 1;
             }
         }
     }

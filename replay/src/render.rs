@@ -90,8 +90,8 @@ impl Box3 {
     /// The corner at signs `(sx, sy, sz)` (each ±1).
     fn corner(&self, s: [f64; 3]) -> V3 {
         let mut p = self.center;
-        for i in 0..3 {
-            p = add(p, scale(self.axes[i], s[i] * self.half[i]));
+        for ((axis, sign), half) in self.axes.iter().zip(s).zip(self.half) {
+            p = add(p, scale(*axis, sign * half));
         }
         p
     }
@@ -155,7 +155,7 @@ impl Camera {
         // columns of the camera-to-world rotation are the camera's axes
         let m = |r: usize, c: usize| self.rot[c][r];
         let tr = m(0, 0) + m(1, 1) + m(2, 2);
-        let q = if tr > 0.0 {
+        if tr > 0.0 {
             let s = (tr + 1.0).sqrt() * 2.0;
             [(m(2, 1) - m(1, 2)) / s, (m(0, 2) - m(2, 0)) / s, (m(1, 0) - m(0, 1)) / s, 0.25 * s]
         } else if m(0, 0) > m(1, 1) && m(0, 0) > m(2, 2) {
@@ -167,8 +167,7 @@ impl Camera {
         } else {
             let s = (1.0 + m(2, 2) - m(0, 0) - m(1, 1)).sqrt() * 2.0;
             [(m(0, 2) + m(2, 0)) / s, (m(1, 2) + m(2, 1)) / s, 0.25 * s, (m(1, 0) - m(0, 1)) / s]
-        };
-        q
+        }
     }
 }
 

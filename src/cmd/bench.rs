@@ -243,42 +243,52 @@ fn bench_simulate(a: BenchSimArgs) -> anyhow::Result<ExitCode> {
     }
     designs.push(planner::bench::synthetic_block(258, &bundled.cell.library));
     let world = replay::WorldConfig::default_world();
+    let bare = world.without_cameras();
     println!(
-        "{:<12} {:<4} {:>5} {:>12} {:>10} {:>12} {:>12}",
-        "design", "mode", "runs", "simulated s", "wall s", "sim/wall", "MB written"
+        "{:<12} {:<4} {:>5} {:>11} {:>13} {:>13} {:>8} {:>10} {:>8} {:>8}",
+        "design", "mode", "runs", "simulated s", "sim/wall", "sim/wall cam", "cam cost", "frames/s", "MB", "MB cam"
     );
     for d in &designs {
         let (p, _) = plan(&bundled.graph, &bundled.cell, d, &StaticCostModel::default(), &PlannerOptions::default())?;
         for mode in [replay::Mode::Sequential, replay::Mode::Tpg] {
-            let (mut sim_s, mut bytes) = (0.0, 0usize);
-            let t = Instant::now();
-            for seed in 0..a.runs {
-                let mut buf = std::io::Cursor::new(Vec::new());
-                let r = replay::simulate(
-                    &mut buf,
-                    &bundled.graph,
-                    d,
-                    &p,
-                    &world,
-                    &replay::RunSpec { seed, run_index: 0, mode },
-                )?;
-                sim_s += r.makespan_s;
-                bytes += buf.get_ref().len();
+            let mut rows = vec![];
+            for w in [&bare, &world] {
+                let (mut sim_s, mut bytes, mut frames) = (0.0, 0usize, 0.0);
+                let t = Instant::now();
+                for seed in 0..a.runs {
+                    let mut buf = std::io::Cursor::new(Vec::new());
+                    let spec = replay::RunSpec { seed, run_index: 0, mode };
+                    let r = replay::simulate(&mut buf, &bundled.graph, d, &p, w, &spec)?;
+                    sim_s += r.makespan_s;
+                    bytes += buf.get_ref().len();
+                    frames += w.cameras.iter().map(|c| (r.makespan_s * c.rate_hz).floor() + 1.0).sum::<f64>();
+                }
+                rows.push((sim_s, t.elapsed().as_secs_f64(), bytes as f64 / 1e6, frames));
             }
-            let wall = t.elapsed().as_secs_f64();
+            let ((sim_s, wall, mb, _), (_, wall_cam, mb_cam, frames)) = (rows[0], rows[1]);
             println!(
-                "{:<12} {:<4} {:>5} {:>12.1} {:>10.3} {:>11.0}x {:>12.1}",
+                "{:<12} {:<4} {:>5} {:>11.1} {:>12.0}x {:>12.0}x {:>7.2}x {:>10.0} {:>8.1} {:>8.1}",
                 d.name,
                 mode.as_str(),
                 a.runs,
                 sim_s,
-                wall,
                 sim_s / wall,
-                bytes as f64 / 1e6
+                sim_s / wall_cam,
+                wall_cam / wall,
+                frames / wall_cam,
+                mb,
+                mb_cam
             );
         }
     }
-    println!("(signals at {} Hz for both arms: joint states and wrenches, plus commands, perception, invocations; one thread)", world.signal_rate_hz);
+    let cams: Vec<String> =
+        world.cameras.iter().map(|c| format!("{} {}×{} at {} Hz", c.name, c.width, c.height, c.rate_hz)).collect();
+    println!(
+        "(signals at {} Hz for both arms: joint states and wrenches, plus commands, perception, invocations; one thread;\n \
+         cam: the bundled world's cameras, {}, PNG frames; cam cost: wall time with cameras / without)",
+        world.signal_rate_hz,
+        cams.join(", ")
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -832,7 +842,8 @@ fn bench_dir(dir: &Path) -> anyhow::Result<()> {
 fn bench_export_lake(a: &BenchExportArgs, rt: &tokio::runtime::Runtime) -> anyhow::Result<PathBuf> {
     let lake = a.dir.join("lake");
     let manifest = a.dir.join("manifest.json");
-    let want = serde_json::json!({ "runs": a.runs, "software_version": env!("CARGO_PKG_VERSION") });
+    let want =
+        serde_json::json!({ "runs": a.runs, "software_version": env!("CARGO_PKG_VERSION"), "cameras": ["third_view"] });
     if reuse_bench_lake(&a.dir, &want)? {
         eprintln!("reusing the bench lake {}", lake.display());
         return Ok(lake);
@@ -853,33 +864,24 @@ fn bench_export(a: BenchExportArgs) -> anyhow::Result<ExitCode> {
     bench_dir(&a.dir)?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let lake = bench_export_lake(&a, &rt)?.display().to_string();
-    let out = a.dir.join("dataset");
-    let opts = datasets::lerobot::LerobotOptions { fps: a.fps, force: true, ..Default::default() };
-    let mut times = vec![];
-    let mut report = None;
-    for k in 0..a.repeat.max(1) {
-        let bar = indicatif::ProgressBar::new_spinner().with_message(format!("export {}/{}", k + 1, a.repeat.max(1)));
-        bar.enable_steady_tick(std::time::Duration::from_millis(120));
-        let t = Instant::now();
-        let r = rt.block_on(datasets::lerobot::export_lerobot(&lake, &out, &opts, &|_, _| {}))?;
-        times.push(t.elapsed().as_secs_f64());
-        bar.finish_and_clear();
-        report = Some(r);
+    println!("{:<50} {:>9} {:>9} {:>12} {:>9}", "path", "frames", "seconds", "frames/s", "MB");
+    let mut ours = vec![];
+    for cameras in [vec![], vec!["third_view".to_string()]] {
+        let out = a.dir.join(if cameras.is_empty() { "dataset" } else { "dataset-cameras" });
+        let opts = datasets::lerobot::LerobotOptions { fps: a.fps, force: true, cameras, ..Default::default() };
+        let (r, s) = time_export(&rt, &lake, &out, &opts, a.repeat)?;
+        let what = if opts.cameras.is_empty() {
+            "(a) skillbase export lerobot (median)"
+        } else {
+            "(a) … --cameras third_view (median)"
+        };
+        println!("{:<50} {:>9} {:>9.2} {:>12.0} {:>9.1}", what, r.frames, s, r.frames as f64 / s, r.bytes as f64 / 1e6);
+        ours.push((out, r.frames as f64 / s));
     }
-    let r = report.expect("one export");
-    let ours_s = median(&mut times);
-    let ours = r.frames as f64 / ours_s;
     println!(
-        "lake: {} runs → {} atomic episodes, {} frames at {} fps (both arms: joints + wrench → state, targets → action), {:.1} MB",
-        a.runs,
-        r.episodes,
-        r.frames,
-        a.fps,
-        r.bytes as f64 / 1e6
+        "(lake: {} runs, atomic episodes at {} fps; both arms: joints + wrench → state, targets → action; camera 128×128 PNG)",
+        a.runs, a.fps
     );
-    println!("{:<44} {:>9} {:>9} {:>12}", "path", "frames", "seconds", "frames/s");
-    println!("{:<44} {:>9} {:>9.2} {:>12.0}", "(a) skillbase export lerobot (median)", r.frames, ours_s, ours);
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/export_lerobot_baseline.py");
     let probe = std::process::Command::new(&a.python).args(["-c", "import lerobot.datasets.lerobot_dataset"]).output();
     if !probe.is_ok_and(|o| o.status.success()) {
         println!(
@@ -888,12 +890,47 @@ fn bench_export(a: BenchExportArgs) -> anyhow::Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
+    for (k, (src, fps_ours)) in ours.iter().enumerate() {
+        let (frames, s) = lerobot_baseline(&a, src)?;
+        let what =
+            if k == 0 { "(b) lerobot create+add_frame+save_episode" } else { "(b) … with the camera's images" };
+        println!("{:<50} {:>9} {:>9.2} {:>12.0}", what, frames, s, frames as f64 / s);
+        println!("    skillbase / lerobot frames per second: {:.1}x (target >= 20x)", fps_ours / (frames as f64 / s));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Exports `repeat` times; the last report and the median seconds.
+fn time_export(
+    rt: &tokio::runtime::Runtime,
+    lake: &str,
+    out: &Path,
+    opts: &datasets::lerobot::LerobotOptions,
+    repeat: usize,
+) -> anyhow::Result<(datasets::lerobot::LerobotReport, f64)> {
+    let mut times = vec![];
+    let mut report = None;
+    for k in 0..repeat.max(1) {
+        let bar = indicatif::ProgressBar::new_spinner().with_message(format!("export {}/{}", k + 1, repeat.max(1)));
+        bar.enable_steady_tick(std::time::Duration::from_millis(120));
+        let t = Instant::now();
+        let r = rt.block_on(datasets::lerobot::export_lerobot(lake, out, opts, &|_, _| {}))?;
+        times.push(t.elapsed().as_secs_f64());
+        bar.finish_and_clear();
+        report = Some(r);
+    }
+    Ok((report.expect("one export"), median(&mut times)))
+}
+
+/// Runs `bench/export_lerobot_baseline.py` on the frames of the export `src`: (frames, seconds).
+fn lerobot_baseline(a: &BenchExportArgs, src: &Path) -> anyhow::Result<(u64, f64)> {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/export_lerobot_baseline.py");
     let py_out = a.dir.join("lerobot-baseline");
     let _ = std::fs::remove_dir_all(&py_out);
-    eprintln!("running the lerobot baseline on up to {} frames…", a.python_frames);
+    eprintln!("running the lerobot baseline on up to {} frames of {}…", a.python_frames, src.display());
     let o = std::process::Command::new(&a.python)
         .arg(&script)
-        .arg(&out)
+        .arg(src)
         .arg(&py_out)
         .arg(a.python_frames.to_string())
         .env("HF_HUB_OFFLINE", "1")
@@ -902,9 +939,5 @@ fn bench_export(a: BenchExportArgs) -> anyhow::Result<ExitCode> {
         anyhow::bail!("{}: {}", script.display(), String::from_utf8_lossy(&o.stderr));
     }
     let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
-    let (py_frames, py_s) = (v["frames"].as_u64().unwrap_or(0), v["seconds"].as_f64().unwrap_or(f64::NAN));
-    let py = py_frames as f64 / py_s;
-    println!("{:<44} {:>9} {:>9.2} {:>12.0}", "(b) lerobot create+add_frame+save_episode", py_frames, py_s, py);
-    println!("skillbase / lerobot frames per second: {:.1}x (target >= 20x)", ours / py);
-    Ok(ExitCode::SUCCESS)
+    Ok((v["frames"].as_u64().unwrap_or(0), v["seconds"].as_f64().unwrap_or(f64::NAN)))
 }

@@ -391,38 +391,51 @@ impl FileDecoder<'_> {
                 Self::push(&mut self.rows, &mut self.counts, &tables::LOGS, &row);
                 true
             }
-            Route::Image { camera, stamp: st, data, shape } => {
-                let Some(Value::Bytes(bytes)) = v.at(data) else { return false };
-                let (format, wh) = match shape {
-                    // the format string is free text (`jpeg`, `rgb8; jpeg compressed bgr8`): the
-                    // file's signature decides, the text stays when it is neither PNG nor JPEG
-                    ImageShape::Compressed { format } => match schema::image::format_of(bytes) {
-                        Some(f) => (f.to_string(), schema::image::dimensions(bytes)),
-                        None => (v.at(format).and_then(Value::as_str).unwrap_or_default().to_string(), None),
-                    },
-                    ImageShape::Raw { encoding, width, height } => {
-                        let dim = |p: &[usize]| v.at(p).and_then(Value::as_i64).and_then(|x| u32::try_from(x).ok());
-                        let enc = v.at(encoding).and_then(Value::as_str).unwrap_or_default().to_string();
-                        (enc, dim(width).zip(dim(height)))
-                    }
-                };
-                let row = [
-                    Val::Str(rid),
-                    Val::Str(Some(camera)),
-                    Val::Int(None),
-                    Val::Int(ns),
-                    Val::Int(stamp(st)),
-                    Val::Str(Some(&format)),
-                    Val::Int(wh.map(|d| i64::from(d.0))),
-                    Val::Int(wh.map(|d| i64::from(d.1))),
-                    Val::Bytes(bytes),
-                    Val::Str(sha),
-                    Val::Str(date),
-                ];
-                Self::push(&mut self.rows, &mut self.counts, &tables::IMAGES, &row);
-                true
-            }
+            Route::Image { camera, stamp: st, data, shape } => self.image_row(camera, stamp(st), data, shape, v, k),
         }
+    }
+
+    /// An image message's `images` row: the bytes as recorded, with the format and size the
+    /// message (or the encoded file's header) gives; false when it has no `data` bytes.
+    fn image_row(
+        &mut self,
+        camera: &str,
+        stamp: Option<i64>,
+        data: &[usize],
+        shape: &ImageShape,
+        v: &Value,
+        k: &Keys,
+    ) -> bool {
+        let (rid, sha, date, ns) = (Some(k.rid), Some(k.sha256), Some(k.date), Some(k.ns));
+        let Some(Value::Bytes(bytes)) = v.at(data) else { return false };
+        let (format, wh) = match shape {
+            // the format string is free text (`jpeg`, `rgb8; jpeg compressed bgr8`): the
+            // file's signature decides, the text stays when it is neither PNG nor JPEG
+            ImageShape::Compressed { format } => match schema::image::format_of(bytes) {
+                Some(f) => (f.to_string(), schema::image::dimensions(bytes)),
+                None => (v.at(format).and_then(Value::as_str).unwrap_or_default().to_string(), None),
+            },
+            ImageShape::Raw { encoding, width, height } => {
+                let dim = |p: &[usize]| v.at(p).and_then(Value::as_i64).and_then(|x| u32::try_from(x).ok());
+                let enc = v.at(encoding).and_then(Value::as_str).unwrap_or_default().to_string();
+                (enc, dim(width).zip(dim(height)))
+            }
+        };
+        let row = [
+            Val::Str(rid),
+            Val::Str(Some(camera)),
+            Val::Int(None),
+            Val::Int(ns),
+            Val::Int(stamp),
+            Val::Str(Some(&format)),
+            Val::Int(wh.map(|d| i64::from(d.0))),
+            Val::Int(wh.map(|d| i64::from(d.1))),
+            Val::Bytes(bytes),
+            Val::Str(sha),
+            Val::Str(date),
+        ];
+        Self::push(&mut self.rows, &mut self.counts, &tables::IMAGES, &row);
+        true
     }
 
     /// After the last message: reports the channels whose type could not be decoded, and gives

@@ -113,7 +113,7 @@ impl<'c> Cameras<'c> {
             held: vec![None; ctx.robots.len()],
             moves,
             shoulders,
-            rng: ctx.stream(0xca3e_7a5),
+            rng: ctx.stream(0x0ca3_e7a5),
         }
     }
 
