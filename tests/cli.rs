@@ -321,7 +321,8 @@ fn inspect_reports_complete_and_truncated_files() {
 fn python_mcap_reader_validates_every_payload() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let run = demo(dir.path(), "hanger");
+    // a simulated run writes every channel, the camera's included
+    let run = testkit::Simulation::new(&["hanger"], 1).files(dir.path()).remove(0);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/check_mcap.py");
     let o = Command::new(&python).arg(&script).arg(&run).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout).to_string();
