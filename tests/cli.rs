@@ -341,7 +341,7 @@ fn python_mcap_reader_validates_every_payload() {
     }
     assert_eq!(v["counts"].as_object().unwrap().len(), ours.channels.len());
     assert_eq!(v["metadata"]["skillbase.run"]["design"], "hanger");
-    assert_eq!(v["attachments"], serde_json::json!(["plan.json", "skill_graph.json", "task.json"]));
+    assert_eq!(v["attachments"], serde_json::json!(["plan.json", "skill_graph.json", "task.json", "world.json"]));
 }
 
 /// Prints a skip notice past the test harness's output capture (so it shows in CI logs).

@@ -27,6 +27,19 @@ fn bags(python: &str, out: &Path, run_id: &str) -> PathBuf {
     out.to_path_buf()
 }
 
+/// What `datasets/tests/lerobot_open.py` reports of the dataset `out`, opened offline by lerobot.
+fn lerobot_open(python: &str, out: &Path, tmp: &Path) -> serde_json::Value {
+    let o = Command::new(python)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/tests/lerobot_open.py"))
+        .arg(out)
+        .env("HF_HUB_OFFLINE", "1")
+        .env("HF_DATASETS_OFFLINE", "1")
+        .env("HF_HOME", tmp.join("hf"))
+        .output()
+        .unwrap();
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", ok(&o)))
+}
+
 #[test]
 fn sql_stats_retrain_and_lerobot_export_run_on_a_lake_made_only_from_ros_recordings() {
     let Some(py) = testkit::python("SKILLBASE_PYTHON", "rosbags, mcap_ros1, mcap_ros2") else { return };
@@ -69,16 +82,7 @@ fn sql_stats_retrain_and_lerobot_export_run_on_a_lake_made_only_from_ros_recordi
     assert_eq!(info["features"]["action"]["shape"], serde_json::json!([12]));
 
     let Some(lerobot) = testkit::python("SKILLBASE_LEROBOT_PYTHON", "lerobot.datasets.lerobot_dataset") else { return };
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/tests/lerobot_open.py");
-    let o = Command::new(&lerobot)
-        .arg(script)
-        .arg(&out)
-        .env("HF_HUB_OFFLINE", "1")
-        .env("HF_DATASETS_OFFLINE", "1")
-        .env("HF_HOME", dir.path().join("hf"))
-        .output()
-        .unwrap();
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", ok(&o)));
+    let v = lerobot_open(&lerobot, &out, dir.path());
     assert_eq!(v["episodes"], info["total_episodes"], "{v}");
     assert_eq!(v["frames"], info["total_frames"], "{v}");
 
@@ -96,15 +100,7 @@ fn sql_stats_retrain_and_lerobot_export_run_on_a_lake_made_only_from_ros_recordi
         let f = &info["features"][format!("observation.images.{cam}")];
         assert_eq!((&f["dtype"], &f["shape"]), (&serde_json::json!("image"), &serde_json::json!([6, 8, 3])), "{cam}");
     }
-    let o = Command::new(&lerobot)
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/tests/lerobot_open.py"))
-        .arg(&out)
-        .env("HF_HUB_OFFLINE", "1")
-        .env("HF_DATASETS_OFFLINE", "1")
-        .env("HF_HOME", dir.path().join("hf"))
-        .output()
-        .unwrap();
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", ok(&o)));
+    let v = lerobot_open(&lerobot, &out, dir.path());
     assert_eq!(v["frames"], info["total_frames"], "{v}");
     for cam in cams.split(',') {
         assert_eq!(v["image_shapes"][format!("observation.images.{cam}")], serde_json::json!([3, 6, 8]), "{v}");

@@ -131,6 +131,20 @@ fn lerobot_python() -> Option<String> {
     testkit::python("SKILLBASE_LEROBOT_PYTHON", "lerobot.datasets.lerobot_dataset")
 }
 
+/// Runs one of this crate's Python checks with lerobot offline; its JSON output.
+fn run_script(python: &str, script: &str, args: &[&std::ffi::OsStr], tmp: &Path) -> serde_json::Value {
+    let o = std::process::Command::new(python)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join(script))
+        .args(args)
+        .env("HF_HUB_OFFLINE", "1")
+        .env("HF_DATASETS_OFFLINE", "1")
+        .env("HF_HOME", tmp.join("hf"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)))
+}
+
 #[test]
 fn lerobot_export_reproduces_the_logged_signals_and_labels() {
     let tmp = tempfile::tempdir().unwrap();
@@ -273,19 +287,7 @@ fn lerobot_export_reproduces_the_logged_signals_and_labels() {
     let r = rt
         .block_on(export_lerobot(&lake, &out, &LerobotOptions { fps, force: true, ..Default::default() }, &|_, _| {}))
         .unwrap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/lerobot_open.py");
-    let o = std::process::Command::new(&python)
-        .arg(&script)
-        .arg(&out)
-        .env("HF_HUB_OFFLINE", "1")
-        .env("HF_DATASETS_OFFLINE", "1")
-        .env("HF_HOME", tmp.path().join("hf"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
-        panic!("{e}: {}", String::from_utf8_lossy(&o.stdout));
-    });
+    let v = run_script(&python, "tests/lerobot_open.py", &[out.as_os_str()], tmp.path());
     assert_eq!(v["frames"].as_u64().unwrap(), r.frames);
     assert_eq!(v["episodes"].as_u64().unwrap(), r.episodes);
     assert_eq!(v["state_shape"], serde_json::json!([state_dim]));
@@ -373,19 +375,8 @@ fn a_camera_exports_as_an_image_feature_with_the_logged_pixels() {
     assert!(e.contains("\"wrist\"") && e.contains("third_view"), "{e}");
 
     let Some(python) = lerobot_python() else { return };
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/lerobot_cameras.py");
-    let o = std::process::Command::new(&python)
-        .arg(&script)
-        .arg(&out)
-        .arg(&runs)
-        .arg("third_view")
-        .env("HF_HUB_OFFLINE", "1")
-        .env("HF_DATASETS_OFFLINE", "1")
-        .env("HF_HOME", tmp.path().join("hf"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let cam = std::ffi::OsStr::new("third_view");
+    let v = run_script(&python, "tests/lerobot_cameras.py", &[out.as_os_str(), runs.as_os_str(), cam], tmp.path());
     assert_eq!(v["frames"].as_u64().unwrap(), r.frames);
     assert_eq!(v["shape"], serde_json::json!([3, 128, 128]));
     assert!(v["checked"].as_u64().unwrap() * 5 >= r.frames, "{v}");
