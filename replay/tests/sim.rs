@@ -7,6 +7,7 @@ use planner::{plan, PlannerOptions, StaticCostModel};
 use replay::{simulate, Mode, RunSpec, WorldConfig};
 use schema::format::{bundled_design, bundled_graph};
 use schema::load::{self, InputSpec};
+use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::path::Path;
 
@@ -659,4 +660,40 @@ fn a_collapse_shows_in_the_camera_frames() {
     assert!(intact.0 >= last.0, "the intact frame is at or after the collapse");
     let differ = last.1.chunks(3).zip(intact.1.chunks(3)).filter(|(x, y)| x != y).count();
     assert!(differ * 100 >= last.1.len() / 3, "only {differ} pixels differ");
+}
+
+/// A wrist camera rides on its arm: its frames come at its own rate, carry that arm's open
+/// invocation while it works, and it has a calibration but no fixed pose; its view changes as the
+/// arm moves.
+#[test]
+fn a_wrist_camera_follows_its_arm() {
+    let (g, cell) = bundled_graph();
+    let d = bundled_design("tower", &cell.library).unwrap();
+    let (p, _) = plan(&g, &cell, &d, &StaticCostModel::default(), &PlannerOptions::default()).unwrap();
+    let mut world = WorldConfig::default_world();
+    let mut wrist = world.cameras[0].clone();
+    wrist.name = "left_wrist".into();
+    wrist.mount = replay::world::CameraMount::Wrist("left_arm".into());
+    wrist.rate_hz = 5.0;
+    wrist.width = 64;
+    wrist.height = 48;
+    world.cameras.push(wrist);
+    let world = WorldConfig::parse("w.json", &serde_json::to_string(&world).unwrap()).unwrap();
+    let mut buf = Cursor::new(Vec::new());
+    let r = simulate(&mut buf, &g, &d, &p, &world, &RunSpec { seed: 2, run_index: 0, mode: Mode::Tpg }).unwrap();
+    let (mut topics, mut with_inv, mut views) = (BTreeMap::new(), 0, std::collections::BTreeSet::new());
+    schema::logread::read_log(Cursor::new(buf.into_inner()), |item| {
+        let schema::logread::LogItem::Message { channel, data, .. } = item else { return };
+        *topics.entry(channel.topic.clone()).or_insert(0u64) += 1;
+        if channel.topic == "/camera/left_wrist/image" {
+            let img: schema::log::CompressedImage = serde_json::from_slice(data).unwrap();
+            with_inv += img.invocation_id.is_some() as u64;
+            views.insert(img.data);
+        }
+    });
+    let frames = (r.makespan_s * 5.0).floor() as u64 + 1;
+    assert!(topics["/camera/left_wrist/image"].abs_diff(frames) <= 1, "{topics:?} vs {frames}");
+    assert_eq!(topics["/camera/left_wrist/calibration"], 1);
+    assert!(!topics.contains_key("/camera/left_wrist/pose"), "{topics:?}");
+    assert!(with_inv > 0 && views.len() > 3, "{with_inv} frames with an invocation, {} distinct views", views.len());
 }
