@@ -281,6 +281,28 @@ impl ImageStats {
         }
     }
 
+    /// Adds another's frames and pixels (histograms add: the merged statistics are exact).
+    pub fn merge(&mut self, o: &ImageStats) {
+        for (h, oh) in self.hist.iter_mut().zip(&o.hist) {
+            for (a, b) in h.iter_mut().zip(oh) {
+                *a += b;
+            }
+        }
+        self.frames += o.frames;
+    }
+
+    /// Per channel, the statistics in the order `min, max, mean, std, q01, q10, q50, q90, q99`.
+    pub fn values(&self) -> [[f64; 3]; 9] {
+        let j = self.to_json();
+        let mut out = [[0.0; 3]; 9];
+        for (k, name) in ["min", "max", "mean", "std", "q01", "q10", "q50", "q90", "q99"].iter().enumerate() {
+            for (c, v) in out[k].iter_mut().enumerate() {
+                *v = j[name][c][0][0].as_f64().unwrap_or(0.0);
+            }
+        }
+        out
+    }
+
     /// The `stats.json` entry.
     pub fn to_json(&self) -> Value {
         let per = |f: &dyn Fn(&[u64; 256]) -> f64| -> Value {

@@ -498,6 +498,10 @@ fn episode_stats(f: &Frames, from: usize, to: usize, sdim: usize, adim: usize) -
 /// order, count).
 type StatColumns = (String, Kind, Vec<ListBuilder<Float64Builder>>, ListBuilder<Int64Builder>);
 
+/// One camera's per-episode image stats columns: its feature name, the float stats in
+/// [`STAT_FLOATS`] order (each `[3, 1, 1]`), count.
+type ImageStatColumns = (String, Vec<ListBuilder<ListBuilder<ListBuilder<Float64Builder>>>>, ListBuilder<Int64Builder>);
+
 /// The episodes-table rows being collected (one parquet file, `meta/episodes/chunk-000/file-000`).
 struct EpisodeRows {
     episode_index: Int64Builder,
@@ -509,6 +513,8 @@ struct EpisodeRows {
     to: Int64Builder,
     /// Per stats feature: min, max, mean, std, count, quantiles.
     stats: Vec<StatColumns>,
+    /// Per camera, likewise.
+    image_stats: Vec<ImageStatColumns>,
     meta_chunk: Int64Builder,
     meta_file: Int64Builder,
     split: StringBuilder,
@@ -525,7 +531,7 @@ struct EpisodeRows {
 const STAT_FLOATS: [&str; 9] = ["min", "max", "mean", "std", "q01", "q10", "q50", "q90", "q99"];
 
 impl EpisodeRows {
-    fn new(stat_features: &[(&str, Kind)]) -> Self {
+    fn new(stat_features: &[(&str, Kind)], cameras: &[CameraFeature]) -> Self {
         EpisodeRows {
             episode_index: Int64Builder::new(),
             tasks: ListBuilder::new(StringBuilder::new()),
@@ -541,6 +547,17 @@ impl EpisodeRows {
                         n.to_string(),
                         *k,
                         (0..STAT_FLOATS.len()).map(|_| ListBuilder::new(Float64Builder::new())).collect(),
+                        ListBuilder::new(Int64Builder::new()),
+                    )
+                })
+                .collect(),
+            image_stats: cameras
+                .iter()
+                .map(|c| {
+                    let nested = || ListBuilder::new(ListBuilder::new(ListBuilder::new(Float64Builder::new())));
+                    (
+                        format!("observation.images.{}", c.name),
+                        (0..STAT_FLOATS.len()).map(|_| nested()).collect(),
                         ListBuilder::new(Int64Builder::new()),
                     )
                 })
@@ -587,6 +604,14 @@ impl EpisodeRows {
                     _ => Ok(a),
                 }?;
                 push(&format!("stats/{name}/{stat}"), a);
+                if *stat == "std" {
+                    push(&format!("stats/{name}/count"), Arc::new(count.finish()));
+                }
+            }
+        }
+        for (name, floats, count) in self.image_stats.iter_mut() {
+            for (k, stat) in STAT_FLOATS.iter().enumerate() {
+                push(&format!("stats/{name}/{stat}"), Arc::new(floats[k].finish()));
                 if *stat == "std" {
                     push(&format!("stats/{name}/count"), Arc::new(count.finish()));
                 }
@@ -1002,7 +1027,7 @@ async fn write_dataset(
     };
     let mut tasks: Vec<String> = vec![];
     let mut task_ix: HashMap<String, i64> = HashMap::new();
-    let mut rows = EpisodeRows::new(stat_features);
+    let mut rows = EpisodeRows::new(stat_features, cameras);
     let mut agg: Vec<Aggregate> = stat_features
         .iter()
         .zip(features.iter().filter(|f| f.1 != "string"))
@@ -1090,6 +1115,7 @@ async fn write_dataset(
                 });
                 let success = e.outcome == "success";
                 let from = frames.len();
+                let mut episode_images: Vec<ImageStats> = vec![ImageStats::default(); cameras.len()];
                 let len = k1 - k0 + 1;
                 for (fi, f) in (k0..=k1).enumerate() {
                     let slot = first + f;
@@ -1158,9 +1184,9 @@ async fn write_dataset(
                         }
                         let (bytes, px) = images[c].frame(&cam.name, row, sampled)?;
                         if let Some(px) = px.filter(|_| sampled) {
-                            image_stats[c].add_pixels(&px);
+                            episode_images[c].add_pixels(&px);
                         }
-                        image_stats[c].frames += 1;
+                        episode_images[c].frames += 1;
                         frames.images[c].push(bytes);
                     }
                 }
@@ -1170,6 +1196,10 @@ async fn write_dataset(
                 }
                 let at = EpisodeAt { index: episode_index, from: global_index, len, file_index, dropped };
                 rows.push(e, &at, task, &stats, &opts.split[si].0);
+                rows.push_images(&episode_images);
+                for (all, ep) in image_stats.iter_mut().zip(&episode_images) {
+                    all.merge(ep);
+                }
                 global_index += len as i64;
                 episode_index += 1;
                 frames_in_file += len;
@@ -1263,6 +1293,17 @@ struct EpisodeAt {
 }
 
 impl EpisodeRows {
+    /// One episode's image statistics, per camera (`[3, 1, 1]` per stat, as lerobot writes them).
+    fn push_images(&mut self, stats: &[ImageStats]) {
+        for ((_, floats, count), st) in self.image_stats.iter_mut().zip(stats) {
+            let v = st.values();
+            for (b, per_channel) in floats.iter_mut().zip(v) {
+                b.append_value(per_channel.iter().map(|x| Some(vec![Some(vec![Some(*x)])])));
+            }
+            count.append_value([Some(st.frames as i64)]);
+        }
+    }
+
     /// One episode's row of `meta/episodes`.
     fn push(&mut self, e: &Episode, at: &EpisodeAt, task: String, stats: &[Vec<DimStats>], split: &str) {
         let rows = self;

@@ -364,6 +364,13 @@ fn a_camera_exports_as_an_image_feature_with_the_logged_pixels() {
         );
         assert!(0.0 <= lo && lo < mean && mean < hi && hi <= 1.0, "channel {c}: {lo} {mean} {hi}");
     }
+    // per-episode image stats as lerobot writes them: [3, 1, 1] per stat, counts adding up
+    let eps = read_parquet(&out.join("meta/episodes/chunk-000/file-000.parquet"));
+    let count = eps[0].column_by_name("stats/observation.images.third_view/count").unwrap().as_list::<i32>();
+    let per_episode: i64 = (0..count.len()).map(|i| count.value(i).as_primitive::<Int64Type>().value(0)).sum();
+    assert_eq!(per_episode as u64, r.frames);
+    let mean = eps[0].column_by_name("stats/observation.images.third_view/mean").unwrap().as_list::<i32>();
+    assert_eq!(mean.value(0).len(), 3, "one [1, 1] per channel");
     let data = read_parquet(&data_files(&out)[0]);
     let col = data[0].column_by_name("observation.images.third_view").unwrap();
     let png = col.as_struct().column(0).as_binary::<i32>().value(0);
