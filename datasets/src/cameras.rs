@@ -3,7 +3,8 @@
 //!
 //! - A PNG in 8-bit RGB is kept byte for byte; any other PNG (grey, alpha, 16-bit, palette) and
 //!   the raw ROS encodings `rgb8`, `bgr8`, `mono8` (rows `step` bytes apart) become 8-bit RGB PNG.
-//! - A JPEG is kept as recorded (LeRobot decodes it); its pixels are not in the statistics.
+//! - A colour JPEG is kept as recorded (LeRobot decodes it), and decoded only for the statistics;
+//!   a grey (or CMYK) JPEG becomes an RGB PNG, as LeRobot would otherwise give it one channel.
 //! - Other formats are an error naming the camera and the format.
 
 use crate::segments::ExportError;
@@ -114,7 +115,7 @@ impl ImageStream {
         if !pixels && self.formats[i] == "png" && is_rgb8_png(data) {
             return Ok((data.clone(), None));
         }
-        to_png(&self.formats[i], w, h, data).map_err(|m| option(format!("camera {camera:?}: {m}")))
+        to_png(&self.formats[i], w, h, data, pixels).map_err(|m| option(format!("camera {camera:?}: {m}")))
     }
 }
 
@@ -186,10 +187,19 @@ pub(crate) async fn load_images(
     Ok(s)
 }
 
-/// One frame as an 8-bit RGB PNG and its pixels (a JPEG is kept, without pixels).
-fn to_png(format: &str, w: u32, h: u32, data: &[u8]) -> Result<(Vec<u8>, Option<Vec<u8>>), String> {
+/// One frame as an 8-bit RGB PNG (or a colour JPEG as recorded) and its pixels (a colour JPEG's
+/// only if `pixels`).
+fn to_png(format: &str, w: u32, h: u32, data: &[u8], pixels: bool) -> Result<(Vec<u8>, Option<Vec<u8>>), String> {
     match format {
-        "jpeg" | "jpg" => Ok((data.to_vec(), None)),
+        "jpeg" | "jpg" => {
+            let colour = jpeg_is_rgb(data)?;
+            if colour && !pixels {
+                return Ok((data.to_vec(), None));
+            }
+            let (rgb, w, h) = decode_jpeg(data)?;
+            let out = if colour { data.to_vec() } else { encode_png(w, h, &rgb)? };
+            Ok((out, Some(rgb)))
+        }
         "png" => {
             let (rgb, w, h, already) = decode_png(data)?;
             let png = if already { data.to_vec() } else { encode_png(w, h, &rgb)? };
@@ -222,6 +232,33 @@ fn raw_to_rgb(format: &str, w: u32, h: u32, data: &[u8]) -> Result<Vec<u8>, Stri
         }
     }
     Ok(out)
+}
+
+/// Whether a JPEG decodes to three channels (its header, without decoding the image).
+fn jpeg_is_rgb(data: &[u8]) -> Result<bool, String> {
+    let mut dec = jpeg_decoder::Decoder::new(data);
+    dec.read_info().map_err(|e| format!("a JPEG frame does not decode: {e}"))?;
+    Ok(dec.info().is_some_and(|i| i.pixel_format == jpeg_decoder::PixelFormat::RGB24))
+}
+
+/// A JPEG's pixels as 8-bit RGB and its size.
+fn decode_jpeg(data: &[u8]) -> Result<(Vec<u8>, u32, u32), String> {
+    let mut dec = jpeg_decoder::Decoder::new(data);
+    let px = dec.decode().map_err(|e| format!("a JPEG frame does not decode: {e}"))?;
+    let info = dec.info().ok_or("a JPEG frame has no header")?;
+    let rgb = match info.pixel_format {
+        jpeg_decoder::PixelFormat::RGB24 => px,
+        jpeg_decoder::PixelFormat::L8 => px.iter().flat_map(|g| [*g; 3]).collect(),
+        jpeg_decoder::PixelFormat::L16 => px.chunks(2).flat_map(|g| [g[0]; 3]).collect(),
+        jpeg_decoder::PixelFormat::CMYK32 => px
+            .chunks(4)
+            .flat_map(|p| {
+                let k = 255 - u16::from(p[3]);
+                [p[0], p[1], p[2]].map(|c| ((255 - u16::from(c)) * k / 255) as u8)
+            })
+            .collect(),
+    };
+    Ok((rgb, u32::from(info.width), u32::from(info.height)))
 }
 
 /// A PNG's pixels as 8-bit RGB, its size, and whether it already was 8-bit RGB.
@@ -350,14 +387,42 @@ mod tests {
     fn raw_frames_become_rgb_png_with_their_row_padding_dropped() {
         // 2 × 2 bgr8 with 2 padding bytes per row
         let bgr = [1, 2, 3, 4, 5, 6, 0, 0, 7, 8, 9, 10, 11, 12, 0, 0];
-        let (png, rgb) = to_png("bgr8", 2, 2, &bgr).unwrap();
+        let (png, rgb) = to_png("bgr8", 2, 2, &bgr, true).unwrap();
         assert_eq!(rgb.unwrap(), vec![3, 2, 1, 6, 5, 4, 9, 8, 7, 12, 11, 10]);
         let (back, w, h, already) = decode_png(&png).unwrap();
         assert_eq!((back, w, h, already), (vec![3, 2, 1, 6, 5, 4, 9, 8, 7, 12, 11, 10], 2, 2, true));
-        let (_, mono) = to_png("mono8", 2, 1, &[9, 200]).unwrap();
+        let (_, mono) = to_png("mono8", 2, 1, &[9, 200], true).unwrap();
         assert_eq!(mono.unwrap(), vec![9, 9, 9, 200, 200, 200]);
-        assert!(to_png("rgb8", 4, 4, &[0; 10]).unwrap_err().contains("4×4"));
-        assert!(to_png("yuv422", 2, 2, &[0; 8]).unwrap_err().contains("yuv422"));
+        assert!(to_png("rgb8", 4, 4, &[0; 10], true).unwrap_err().contains("4×4"));
+        assert!(to_png("yuv422", 2, 2, &[0; 8], true).unwrap_err().contains("yuv422"));
+    }
+
+    /// JPEG frames written by Pillow: a colour one stays as recorded and decodes to (nearly)
+    /// Pillow's pixels; a grey one becomes an RGB PNG of its pixels; garbage is an error.
+    #[test]
+    fn jpeg_frames_decode_for_the_stats_and_grey_ones_become_rgb_png() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+        let want: Value = serde_json::from_slice(&std::fs::read(dir.join("frames-jpeg-pillow.json")).unwrap()).unwrap();
+        let near = |got: &[u8], key: &str| {
+            let w: Vec<u8> = want[key].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u8).collect();
+            assert_eq!(got.len(), w.len(), "{key}");
+            // two IDCTs may round differently by a step or two
+            assert!(got.iter().zip(&w).all(|(a, b)| a.abs_diff(*b) <= 3), "{key}: {got:?} vs {w:?}");
+        };
+        let colour = std::fs::read(dir.join("frame-rgb-8x6.jpg")).unwrap();
+        assert_eq!(schema::image::dimensions(&colour), Some((8, 6)));
+        let (bytes, px) = to_png("jpeg", 8, 6, &colour, false).unwrap();
+        assert_eq!((bytes == colour, px), (true, None), "kept as recorded, not decoded");
+        let (bytes, px) = to_png("jpeg", 8, 6, &colour, true).unwrap();
+        assert!(bytes == colour);
+        near(&px.unwrap(), "rgb_pillow");
+        let grey = std::fs::read(dir.join("frame-grey-8x6.jpg")).unwrap();
+        let (bytes, px) = to_png("jpeg", 8, 6, &grey, false).unwrap();
+        let (back, w, h, rgb8) = decode_png(&bytes).unwrap();
+        assert_eq!((w, h, rgb8), (8, 6, true));
+        assert_eq!(Some(back), px);
+        near(&decode_png(&bytes).unwrap().0, "grey_pillow");
+        assert!(to_png("jpeg", 8, 6, &grey[..20], true).is_err());
     }
 
     #[test]
