@@ -13,6 +13,7 @@ use deltalake::arrow::compute::cast;
 use deltalake::arrow::datatypes::{DataType, Int64Type};
 use deltalake::arrow::error::ArrowError;
 use deltalake::datafusion::prelude::{col, lit, SessionContext};
+use schema::image::{JPEG, PNG};
 use serde_json::{json, Value};
 use std::collections::HashMap;
 
@@ -112,7 +113,7 @@ impl ImageStream {
         let i = i as usize;
         let (w, h) = self.sizes[i];
         let data = &self.data[i];
-        if !pixels && self.formats[i] == "png" && is_rgb8_png(data) {
+        if !pixels && self.formats[i] == PNG && schema::image::is_rgb8_png(data) {
             return Ok((data.clone(), None));
         }
         to_png(&self.formats[i], w, h, data, pixels).map_err(|m| option(format!("camera {camera:?}: {m}")))
@@ -132,11 +133,6 @@ pub(crate) fn size_changed(cam: &CameraFeature, got: (u32, u32)) -> ExportError 
         "camera {:?}: a frame of {}×{} px in a camera whose first frame is {}×{} px (one image feature has one shape)",
         cam.name, got.0, got.1, cam.width, cam.height
     ))
-}
-
-/// Whether a PNG's header says 8-bit RGB (bit depth at byte 24, colour type at byte 25).
-fn is_rgb8_png(data: &[u8]) -> bool {
-    schema::image::format_of(data) == Some("png") && data.get(24) == Some(&8) && data.get(25) == Some(&2)
 }
 
 /// One frame as loaded: (run index, log time), format, size, bytes.
@@ -191,7 +187,7 @@ pub(crate) async fn load_images(
 /// only if `pixels`).
 fn to_png(format: &str, w: u32, h: u32, data: &[u8], pixels: bool) -> Result<(Vec<u8>, Option<Vec<u8>>), String> {
     match format {
-        "jpeg" | "jpg" => {
+        JPEG | "jpg" => {
             let colour = jpeg_is_rgb(data)?;
             if colour && !pixels {
                 return Ok((data.to_vec(), None));
@@ -200,7 +196,7 @@ fn to_png(format: &str, w: u32, h: u32, data: &[u8], pixels: bool) -> Result<(Ve
             let out = if colour { data.to_vec() } else { encode_png(w, h, &rgb)? };
             Ok((out, Some(rgb)))
         }
-        "png" => {
+        PNG => {
             let (rgb, w, h, already) = decode_png(data)?;
             let png = if already { data.to_vec() } else { encode_png(w, h, &rgb)? };
             Ok((png, Some(rgb)))
@@ -282,15 +278,7 @@ fn decode_png(data: &[u8]) -> Result<(Vec<u8>, u32, u32, bool), String> {
 
 /// 8-bit RGB pixels as a PNG file.
 pub(crate) fn encode_png(w: u32, h: u32, rgb: &[u8]) -> Result<Vec<u8>, String> {
-    let mut out = vec![];
-    let mut enc = png::Encoder::new(&mut out, w, h);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.set_compression(png::Compression::Fast);
-    let mut wr = enc.write_header().map_err(|e| e.to_string())?;
-    wr.write_image_data(rgb).map_err(|e| e.to_string())?;
-    wr.finish().map_err(|e| e.to_string())?;
-    Ok(out)
+    schema::image::encode_rgb_png(w, h, rgb).map_err(|e| e.to_string())
 }
 
 /// Per-channel statistics of sampled frames, from 256-bin histograms (exact for 8-bit pixels),
@@ -328,13 +316,12 @@ impl ImageStats {
         self.frames += o.frames;
     }
 
-    /// Per channel, the statistics in the order `min, max, mean, std, q01, q10, q50, q90, q99`.
+    /// Per stat (in [`IMAGE_STATS`] order), each channel's value in 0..1.
     pub fn values(&self) -> [[f64; 3]; 9] {
-        let j = self.to_json();
         let mut out = [[0.0; 3]; 9];
-        for (k, name) in ["min", "max", "mean", "std", "q01", "q10", "q50", "q90", "q99"].iter().enumerate() {
-            for (c, v) in out[k].iter_mut().enumerate() {
-                *v = j[name][c][0][0].as_f64().unwrap_or(0.0);
+        for (c, h) in self.hist.iter().enumerate() {
+            for (k, v) in channel_stats(h).into_iter().enumerate() {
+                out[k][c] = v;
             }
         }
         out
@@ -342,41 +329,37 @@ impl ImageStats {
 
     /// The `stats.json` entry.
     pub fn to_json(&self) -> Value {
-        let per = |f: &dyn Fn(&[u64; 256]) -> f64| -> Value {
-            json!(self.hist.iter().map(|h| json!([[f(h)]])).collect::<Vec<_>>())
-        };
-        let n = |h: &[u64; 256]| h.iter().sum::<u64>().max(1) as f64;
-        let mean = |h: &[u64; 256]| h.iter().enumerate().map(|(v, c)| v as f64 * *c as f64).sum::<f64>() / n(h) / 255.0;
-        let quant = |h: &[u64; 256], p: f64| {
-            let target = p * (n(h) - 1.0);
-            let mut seen = 0u64;
-            for (v, c) in h.iter().enumerate() {
-                seen += c;
-                if seen as f64 > target {
-                    return v as f64 / 255.0;
-                }
-            }
-            1.0
-        };
         let mut o = serde_json::Map::new();
-        o.insert("min".into(), per(&|h| h.iter().position(|c| *c > 0).unwrap_or(0) as f64 / 255.0));
-        o.insert("max".into(), per(&|h| h.iter().rposition(|c| *c > 0).unwrap_or(0) as f64 / 255.0));
-        o.insert("mean".into(), per(&mean));
-        o.insert(
-            "std".into(),
-            per(&|h| {
-                let m = mean(h);
-                let var =
-                    h.iter().enumerate().map(|(v, c)| (v as f64 / 255.0 - m).powi(2) * *c as f64).sum::<f64>() / n(h);
-                var.sqrt()
-            }),
-        );
-        o.insert("count".into(), json!([self.frames]));
-        for (p, name) in [(0.01, "q01"), (0.10, "q10"), (0.50, "q50"), (0.90, "q90"), (0.99, "q99")] {
-            o.insert(name.into(), per(&|h| quant(h, p)));
+        for (name, per_channel) in IMAGE_STATS.iter().zip(self.values()) {
+            o.insert((*name).into(), json!(per_channel.map(|v| [[v]])));
         }
+        o.insert("count".into(), json!([self.frames]));
         Value::Object(o)
     }
+}
+
+/// The statistics of an image feature, in the order [`ImageStats::values`] gives them.
+const IMAGE_STATS: [&str; 9] = ["min", "max", "mean", "std", "q01", "q10", "q50", "q90", "q99"];
+
+/// One channel's statistics from its 8-bit histogram, scaled to 0..1.
+fn channel_stats(h: &[u64; 256]) -> [f64; 9] {
+    let n = h.iter().sum::<u64>().max(1) as f64;
+    let mean = h.iter().enumerate().map(|(v, c)| v as f64 * *c as f64).sum::<f64>() / n / 255.0;
+    let var = h.iter().enumerate().map(|(v, c)| (v as f64 / 255.0 - mean).powi(2) * *c as f64).sum::<f64>() / n;
+    let quant = |p: f64| {
+        let target = p * (n - 1.0);
+        let mut seen = 0u64;
+        for (v, c) in h.iter().enumerate() {
+            seen += c;
+            if seen as f64 > target {
+                return v as f64 / 255.0;
+            }
+        }
+        1.0
+    };
+    let min = h.iter().position(|c| *c > 0).unwrap_or(0) as f64 / 255.0;
+    let max = h.iter().rposition(|c| *c > 0).unwrap_or(0) as f64 / 255.0;
+    [min, max, mean, var.sqrt(), quant(0.01), quant(0.10), quant(0.50), quant(0.90), quant(0.99)]
 }
 
 #[cfg(test)]

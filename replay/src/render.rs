@@ -293,17 +293,9 @@ impl Frame {
         }
     }
 
-    /// The frame as a PNG file (8-bit RGB, fast deflate: deterministic for the same pixels).
+    /// The frame as a PNG file (8-bit RGB; the same pixels give the same bytes).
     pub fn to_png(&self) -> Result<Vec<u8>, png::EncodingError> {
-        let mut out = Vec::with_capacity(self.rgb.len() / 4);
-        let mut enc = png::Encoder::new(&mut out, self.width, self.height);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        enc.set_compression(png::Compression::Fast);
-        let mut w = enc.write_header()?;
-        w.write_image_data(&self.rgb)?;
-        w.finish()?;
-        Ok(out)
+        schema::image::encode_rgb_png(self.width, self.height, &self.rgb)
     }
 }
 

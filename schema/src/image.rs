@@ -11,6 +11,11 @@
 /// The PNG file signature.
 const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
 
+/// The `format` of a PNG frame (`images.format`, `CompressedImage.format`).
+pub const PNG: &str = "png";
+/// The `format` of a JPEG frame.
+pub const JPEG: &str = "jpeg";
+
 /// Width and height (px) of a PNG or JPEG file, from its header; `None` for anything else or a
 /// header cut short.
 pub fn dimensions(data: &[u8]) -> Option<(u32, u32)> {
@@ -26,12 +31,31 @@ pub fn dimensions(data: &[u8]) -> Option<(u32, u32)> {
 /// The format of an encoded image by its signature: `png`, `jpeg`, or `None`.
 pub fn format_of(data: &[u8]) -> Option<&'static str> {
     if data.starts_with(PNG_SIGNATURE) {
-        Some("png")
+        Some(PNG)
     } else if data.starts_with(&[0xff, 0xd8]) {
-        Some("jpeg")
+        Some(JPEG)
     } else {
         None
     }
+}
+
+/// Whether a PNG file's header says 8-bit RGB (bit depth at byte 24, colour type 2 at byte 25).
+pub fn is_rgb8_png(data: &[u8]) -> bool {
+    png(data).is_some() && data.get(24) == Some(&8) && data.get(25) == Some(&2)
+}
+
+/// 8-bit RGB pixels, row by row, as a PNG file (fast deflate: the same pixels give the same
+/// bytes).
+pub fn encode_rgb_png(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, ::png::EncodingError> {
+    let mut out = Vec::with_capacity(rgb.len() / 4);
+    let mut enc = ::png::Encoder::new(&mut out, width, height);
+    enc.set_color(::png::ColorType::Rgb);
+    enc.set_depth(::png::BitDepth::Eight);
+    enc.set_compression(::png::Compression::Fast);
+    let mut w = enc.write_header()?;
+    w.write_image_data(rgb)?;
+    w.finish()?;
+    Ok(out)
 }
 
 fn be32(b: &[u8]) -> Option<u32> {
@@ -80,5 +104,11 @@ mod tests {
         assert_eq!(dimensions(&jpg[..9]), None);
         assert_eq!(dimensions(b"\xff\xd8\xff\xe0\x00\x00"), None);
         assert_eq!(dimensions(b"GIF89a"), None);
+    }
+
+    #[test]
+    fn an_encoded_frame_reads_back_as_8_bit_rgb_of_its_size() {
+        let png = encode_rgb_png(3, 2, &[7; 18]).unwrap();
+        assert_eq!((dimensions(&png), format_of(&png), is_rgb8_png(&png)), (Some((3, 2)), Some(PNG), true));
     }
 }

@@ -472,7 +472,7 @@ impl<'c, 'a, W: Write + Seek> Emitter<'c, 'a, W> {
             timestamp: Timestamp::from_ns(t),
             frame_id: format!("{name}_optical"),
             data: png,
-            format: "png".into(),
+            format: schema::image::PNG.into(),
             invocation_id,
         };
         self.rec.image(t, &name, &img)?;
