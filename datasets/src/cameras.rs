@@ -28,6 +28,11 @@ pub(crate) struct CameraFeature {
     pub height: u32,
 }
 
+/// A camera's feature name in the dataset.
+pub(crate) fn image_key(camera: &str) -> String {
+    format!("observation.images.{camera}")
+}
+
 fn qerr(what: String) -> impl Fn(deltalake::datafusion::error::DataFusionError) -> ExportError {
     move |e| ExportError::Query(query::QueryError::Sql(format!("{what}: {e}")))
 }
@@ -91,7 +96,8 @@ fn arrow_err(what: &str) -> impl Fn(ArrowError) -> ExportError + '_ {
     move |e| ExportError::Query(query::QueryError::Sql(format!("{what}: {e}")))
 }
 
-fn option(message: String) -> ExportError {
+/// An export option that cannot be met, in its own words.
+pub(crate) fn option(message: String) -> ExportError {
     ExportError::Query(query::QueryError::Option(message))
 }
 

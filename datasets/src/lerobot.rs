@@ -16,9 +16,10 @@
 //!   contiguous episode ranges.
 //! - Everything is written to a temporary directory beside the output and renamed at the end.
 
-use crate::cameras::{self, CameraFeature, ImageStats, ImageStream};
+use crate::cameras::{self, image_key, option, CameraFeature, ImageStats, ImageStream};
 use crate::language::{instruction, Semantics};
 use crate::segments::ExportError;
+use crate::video::{self, VideoFile, VideoShape};
 use deltalake::arrow::array::{
     Array, ArrayRef, AsArray, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Builder, Int64Array,
     Int64Builder, ListBuilder, RecordBatch, StringArray, StringBuilder, StructArray,
@@ -105,6 +106,9 @@ pub struct LerobotOptions {
     pub cameras: Vec<String>,
     /// Maximum age of a camera frame at a frame of the grid, in ms.
     pub image_tolerance_ms: f64,
+    /// Store the cameras as MP4 video features (H.264, by `ffmpeg`) instead of PNG bytes in the
+    /// data files.
+    pub video: bool,
 }
 
 impl Default for LerobotOptions {
@@ -122,6 +126,7 @@ impl Default for LerobotOptions {
             force: false,
             cameras: vec![],
             image_tolerance_ms: 150.0,
+            video: false,
         }
     }
 }
@@ -502,6 +507,10 @@ type StatColumns = (String, Kind, Vec<ListBuilder<Float64Builder>>, ListBuilder<
 /// [`STAT_FLOATS`] order (each `[3, 1, 1]`), count.
 type ImageStatColumns = (String, Vec<ListBuilder<ListBuilder<ListBuilder<Float64Builder>>>>, ListBuilder<Int64Builder>);
 
+/// One camera's per-episode video columns: its feature name, the MP4's chunk and file index, and
+/// the episode's first and end timestamps in it (s).
+type VideoColumns = (String, Int64Builder, Int64Builder, Float64Builder, Float64Builder);
+
 /// The episodes-table rows being collected (one parquet file, `meta/episodes/chunk-000/file-000`).
 struct EpisodeRows {
     episode_index: Int64Builder,
@@ -515,6 +524,8 @@ struct EpisodeRows {
     stats: Vec<StatColumns>,
     /// Per camera, likewise.
     image_stats: Vec<ImageStatColumns>,
+    /// Per camera with video: where each episode's frames are.
+    videos: Vec<VideoColumns>,
     meta_chunk: Int64Builder,
     meta_file: Int64Builder,
     split: StringBuilder,
@@ -531,7 +542,7 @@ struct EpisodeRows {
 const STAT_FLOATS: [&str; 9] = ["min", "max", "mean", "std", "q01", "q10", "q50", "q90", "q99"];
 
 impl EpisodeRows {
-    fn new(stat_features: &[(&str, Kind)], cameras: &[CameraFeature]) -> Self {
+    fn new(stat_features: &[(&str, Kind)], cameras: &[CameraFeature], video: bool) -> Self {
         EpisodeRows {
             episode_index: Int64Builder::new(),
             tasks: ListBuilder::new(StringBuilder::new()),
@@ -556,10 +567,18 @@ impl EpisodeRows {
                 .map(|c| {
                     let nested = || ListBuilder::new(ListBuilder::new(ListBuilder::new(Float64Builder::new())));
                     (
-                        format!("observation.images.{}", c.name),
+                        image_key(&c.name),
                         (0..STAT_FLOATS.len()).map(|_| nested()).collect(),
                         ListBuilder::new(Int64Builder::new()),
                     )
+                })
+                .collect(),
+            videos: cameras
+                .iter()
+                .filter(|_| video)
+                .map(|c| {
+                    let (i, f) = (Int64Builder::new, Float64Builder::new);
+                    (image_key(&c.name), i(), i(), f(), f())
                 })
                 .collect(),
             meta_chunk: Int64Builder::new(),
@@ -616,6 +635,12 @@ impl EpisodeRows {
                     push(&format!("stats/{name}/count"), Arc::new(count.finish()));
                 }
             }
+        }
+        for (name, chunk, file, from, to) in self.videos.iter_mut() {
+            push(&format!("videos/{name}/chunk_index"), Arc::new(chunk.finish()));
+            push(&format!("videos/{name}/file_index"), Arc::new(file.finish()));
+            push(&format!("videos/{name}/from_timestamp"), Arc::new(from.finish()));
+            push(&format!("videos/{name}/to_timestamp"), Arc::new(to.finish()));
         }
         push("meta/episodes/chunk_index", Arc::new(self.meta_chunk.finish()));
         push("meta/episodes/file_index", Arc::new(self.meta_file.finish()));
@@ -917,8 +942,15 @@ pub async fn export_lerobot(
         })
         .collect();
     let cams = cameras::camera_features(&ctx, &opts.cameras).await?;
+    let ffmpeg = match (opts.video, cams.is_empty()) {
+        (true, true) => return Err(option("video: no cameras to encode (name them in `cameras`)".into())),
+        (true, false) => Some(video::find_ffmpeg()?),
+        (false, _) => None,
+    };
     let mut fields = fields;
-    fields.extend(cams.iter().map(|c| Field::new(format!("observation.images.{}", c.name), image_type(), true)));
+    if ffmpeg.is_none() {
+        fields.extend(cams.iter().map(|c| Field::new(image_key(&c.name), image_type(), true)));
+    }
     let schema = Arc::new(Schema::new(fields));
     let stat_features: Vec<(&str, Kind)> = features.iter().filter(|f| f.1 != "string").map(|f| (f.0, f.2)).collect();
 
@@ -942,6 +974,7 @@ pub async fn export_lerobot(
         features: &features,
         stat_features: &stat_features,
         cameras: &cams,
+        ffmpeg: ffmpeg.as_deref(),
     };
     let result = write_dataset(&ctx, opts, &tmp, &by_split, &layout, progress, episodes.len() as u64).await;
     let mut report = match result {
@@ -985,6 +1018,8 @@ struct Layout<'a> {
     features: &'a [(&'static str, &'static str, Kind, usize, Value)],
     stat_features: &'a [(&'a str, Kind)],
     cameras: &'a [CameraFeature],
+    /// The ffmpeg that encodes the cameras as videos; none: PNG bytes in the data files.
+    ffmpeg: Option<&'a Path>,
 }
 
 /// Writes the dataset's episodes, split by split, into `root`: chunk by chunk of runs, the
@@ -1002,7 +1037,7 @@ async fn write_dataset(
     progress: &(dyn Fn(u64, u64) + Sync),
     total: u64,
 ) -> Result<LerobotReport, ExportError> {
-    let Layout { robots, nrob, sdim, adim, schema, features, stat_features, cameras } = *layout;
+    let Layout { robots, nrob, sdim, adim, schema, features, stat_features, cameras, ffmpeg } = *layout;
     let fps = opts.fps as f64;
     let tol = Some((opts.tolerance_ms * 1e6).round() as i64);
     let itol = Some((opts.image_tolerance_ms * 1e6).round() as i64);
@@ -1027,7 +1062,9 @@ async fn write_dataset(
     };
     let mut tasks: Vec<String> = vec![];
     let mut task_ix: HashMap<String, i64> = HashMap::new();
-    let mut rows = EpisodeRows::new(stat_features, cameras);
+    let mut rows = EpisodeRows::new(stat_features, cameras, ffmpeg.is_some());
+    // with video: per camera, the MP4 of the data file being filled (started at its first frame)
+    let mut videos: Vec<Option<VideoFile>> = cameras.iter().map(|_| None).collect();
     let mut agg: Vec<Aggregate> = stat_features
         .iter()
         .zip(features.iter().filter(|f| f.1 != "string"))
@@ -1097,6 +1134,7 @@ async fn write_dataset(
                     if let Some(w) = writer.take() {
                         w.close().map_err(|e| werr(&data_path(file_index))(e.to_string()))?;
                     }
+                    finish_videos(&mut videos)?;
                     file_index += 1;
                     frames_in_file = 0;
                 }
@@ -1182,12 +1220,23 @@ async fn write_dataset(
                         if images[c].size(row) != (cam.width, cam.height) {
                             return Err(cameras::size_changed(cam, images[c].size(row)));
                         }
-                        let (bytes, px) = images[c].frame(&cam.name, row, sampled)?;
-                        if let Some(px) = px.filter(|_| sampled) {
-                            episode_images[c].add_pixels(&px);
+                        let (bytes, px) = images[c].frame(&cam.name, row, sampled || ffmpeg.is_some())?;
+                        if let Some(px) = px.as_ref().filter(|_| sampled) {
+                            episode_images[c].add_pixels(px);
                         }
                         episode_images[c].frames += 1;
-                        frames.images[c].push(bytes);
+                        match (ffmpeg, px) {
+                            (Some(exe), Some(px)) => {
+                                let path = root.join(video_path(&cam.name, file_index));
+                                let shape = VideoShape { width: cam.width, height: cam.height, fps: opts.fps };
+                                let v = match &mut videos[c] {
+                                    Some(v) => v,
+                                    none => none.insert(VideoFile::start(exe, &path, shape)?),
+                                };
+                                v.push(&px)?;
+                            }
+                            _ => frames.images[c].push(bytes),
+                        }
                     }
                 }
                 let stats = episode_stats(&frames, from, from + len, sdim, adim);
@@ -1197,6 +1246,9 @@ async fn write_dataset(
                 let at = EpisodeAt { index: episode_index, from: global_index, len, file_index, dropped };
                 rows.push(e, &at, task, &stats, &opts.split[si].0);
                 rows.push_images(&episode_images);
+                if ffmpeg.is_some() {
+                    rows.push_videos(&at, frames_in_file, fps);
+                }
                 for (all, ep) in image_stats.iter_mut().zip(&episode_images) {
                     all.merge(ep);
                 }
@@ -1215,6 +1267,7 @@ async fn write_dataset(
     if let Some(w) = writer.take() {
         w.close().map_err(|e| werr(&data_path(file_index))(e.to_string()))?;
     }
+    finish_videos(&mut videos)?;
     report.data_files = if report.frames > 0 { file_index as u64 + 1 } else { 0 };
     if report.frames == 0 {
         // lerobot needs at least one data file; an empty selection writes an empty one
@@ -1228,6 +1281,27 @@ async fn write_dataset(
     write_meta(root, opts, layout, &report, rows, &tasks, (&agg, &image_stats))?;
     report.bytes = dir_bytes(root);
     Ok(report)
+}
+
+/// A camera's MP4 beside data file `file_index`, relative to the dataset (`info.json`'s
+/// `video_path`).
+fn video_path(camera: &str, file_index: usize) -> String {
+    format!(
+        "videos/{}/chunk-{:03}/file-{:03}.mp4",
+        image_key(camera),
+        file_index / CHUNKS_SIZE,
+        file_index % CHUNKS_SIZE
+    )
+}
+
+/// Ends the cameras' open video files (at a data file's end).
+fn finish_videos(videos: &mut [Option<VideoFile>]) -> Result<(), ExportError> {
+    for v in videos {
+        if let Some(v) = v.take() {
+            v.finish()?;
+        }
+    }
+    Ok(())
 }
 
 /// The next chunk of a split from episode `k` on: consecutive episodes of at most
@@ -1304,6 +1378,16 @@ impl EpisodeRows {
         }
     }
 
+    /// Where one episode's frames are in the cameras' videos: after `before` frames of the file.
+    fn push_videos(&mut self, at: &EpisodeAt, before: usize, fps: f64) {
+        for (_, chunk, file, from, to) in self.videos.iter_mut() {
+            chunk.append_value((at.file_index / CHUNKS_SIZE) as i64);
+            file.append_value((at.file_index % CHUNKS_SIZE) as i64);
+            from.append_value(before as f64 / fps);
+            to.append_value((before + at.len) as f64 / fps);
+        }
+    }
+
     /// One episode's row of `meta/episodes`.
     fn push(&mut self, e: &Episode, at: &EpisodeAt, task: String, stats: &[Vec<DimStats>], split: &str) {
         let rows = self;
@@ -1366,7 +1450,7 @@ fn write_meta(
     }
     for (c, st) in layout.cameras.iter().zip(image_stats) {
         if st.frames > 0 {
-            stats.insert(format!("observation.images.{}", c.name), st.to_json());
+            stats.insert(image_key(&c.name), st.to_json());
         }
     }
     write_json(&root.join("meta/stats.json"), &Value::Object(stats))?;
@@ -1381,11 +1465,24 @@ fn write_meta(
         feats.insert(name.to_string(), json!({ "dtype": dtype, "shape": [dims], "names": names }));
     }
     for c in layout.cameras {
-        feats.insert(
-            format!("observation.images.{}", c.name),
-            json!({ "dtype": "image", "shape": [c.height, c.width, 3], "names": ["height", "width", "channels"] }),
-        );
+        let mut f =
+            json!({ "dtype": "image", "shape": [c.height, c.width, 3], "names": ["height", "width", "channels"] });
+        if layout.ffmpeg.is_some() {
+            f["dtype"] = json!("video");
+            f["info"] = json!({
+                "video.height": c.height,
+                "video.width": c.width,
+                "video.codec": video::CODEC.0,
+                "video.pix_fmt": video::PIX_FMT,
+                "video.is_depth_map": false,
+                "video.fps": opts.fps,
+                "video.channels": 3,
+                "has_audio": false,
+            });
+        }
+        feats.insert(image_key(&c.name), f);
     }
+    let video_path = layout.ffmpeg.map(|_| "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4");
     let info = json!({
         "codebase_version": CODEBASE_VERSION,
         "robot_type": opts.robot_type,
@@ -1398,7 +1495,7 @@ fn write_meta(
         "fps": opts.fps,
         "splits": splits,
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-        "video_path": null,
+        "video_path": video_path,
         "features": feats,
     });
     write_json(&root.join("meta/info.json"), &info)?;

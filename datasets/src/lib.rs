@@ -9,5 +9,6 @@ mod cameras;
 pub mod language;
 pub mod lerobot;
 pub mod segments;
+mod video;
 
 pub use segments::ExportError;

@@ -17,6 +17,9 @@ pub enum ExportError {
     /// The output exists and `force` was not given.
     #[error("{0}: exists (overwriting it needs `force`)")]
     Exists(String),
+    /// A video export found no usable ffmpeg.
+    #[error("ffmpeg: {0}")]
+    Ffmpeg(String),
     /// Writing failed.
     #[error("{path}: {message}")]
     Write {

@@ -10,7 +10,7 @@ mod common;
 
 use datasets::lerobot::{export_lerobot, EpisodeLevel, LerobotOptions, RobotSelection};
 use deltalake::arrow::array::{Array, AsArray, RecordBatch};
-use deltalake::arrow::datatypes::{Float32Type, Int64Type};
+use deltalake::arrow::datatypes::{Float32Type, Float64Type, Int64Type};
 use deltalake::parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use schema::log::{ChannelKind, InvocationEnd, JointCommand, JointStates, Outcome, Wrench};
 use std::collections::BTreeMap;
@@ -387,4 +387,75 @@ fn a_camera_exports_as_an_image_feature_with_the_logged_pixels() {
     assert_eq!(v["frames"].as_u64().unwrap(), r.frames);
     assert_eq!(v["shape"], serde_json::json!([3, 128, 128]));
     assert!(v["checked"].as_u64().unwrap() * 5 >= r.frames, "{v}");
+}
+
+/// Whether `ffmpeg` runs; without it a notice, or a panic where SKILLBASE_REQUIRE_PYTHON asks
+/// for every independent tool (CI installs ffmpeg, see .ci/run).
+fn ffmpeg_present() -> bool {
+    let ok = std::process::Command::new("ffmpeg").arg("-version").output().is_ok_and(|o| o.status.success());
+    assert!(
+        ok || std::env::var("SKILLBASE_REQUIRE_PYTHON").is_err(),
+        "SKILLBASE_REQUIRE_PYTHON is set but ffmpeg does not run"
+    );
+    if !ok {
+        eprintln!("NOTICE: ffmpeg not found; video export test skipped");
+    }
+    ok
+}
+
+/// `video: true` stores the camera as an H.264 video feature: one MP4 per data file, episodes
+/// placed in it by `from_timestamp`, no image column in the data. The real `lerobot` package
+/// decodes every frame to `3 × 128 × 128`, and sampled frames are within a small mean difference
+/// of the PNG frames logged at their times (and nearer to them than to their neighbours).
+#[test]
+fn a_camera_exports_as_a_video_feature_lerobot_decodes() {
+    if !ffmpeg_present() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = tmp.path().join("runs");
+    std::fs::create_dir_all(&runs).unwrap();
+    let files = common::simulate_runs(&runs, &["tower"], 2, 20, 40);
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let lake = tmp.path().join("lake").display().to_string();
+    rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let out = tmp.path().join("ds");
+    let opts = LerobotOptions {
+        fps: 10,
+        episode: EpisodeLevel::Run,
+        cameras: vec!["third_view".into()],
+        video: true,
+        ..Default::default()
+    };
+    let r = rt.block_on(export_lerobot(&lake, &out, &opts, &|_, _| {})).unwrap();
+    assert_eq!(r.episodes, 2, "{r:?}");
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    let key = "observation.images.third_view";
+    assert_eq!(info["features"][key]["dtype"], "video");
+    assert_eq!(info["features"][key]["info"]["video.codec"], "h264");
+    let mp4 = out.join(format!("videos/{key}/chunk-000/file-000.mp4"));
+    let head = std::fs::read(&mp4).unwrap();
+    assert_eq!(&head[4..8], b"ftyp", "an MP4 file");
+    let data = read_parquet(&data_files(&out)[0]);
+    assert!(data[0].column_by_name(key).is_none(), "no image column beside a video");
+    // the episodes follow each other in the file: [0, len0/fps), [len0/fps, (len0+len1)/fps)
+    let eps = read_parquet(&out.join("meta/episodes/chunk-000/file-000.parquet"));
+    let col =
+        |n: &str| eps[0].column_by_name(&format!("videos/{key}/{n}")).unwrap().as_primitive::<Float64Type>().clone();
+    let (from, to) = (col("from_timestamp"), col("to_timestamp"));
+    let len = eps[0].column_by_name("length").unwrap().as_primitive::<Int64Type>().clone();
+    assert_eq!((from.value(0), to.value(0)), (0.0, len.value(0) as f64 / 10.0));
+    assert_eq!((from.value(1), to.value(1)), (to.value(0), to.value(0) + len.value(1) as f64 / 10.0));
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/stats.json")).unwrap()).unwrap();
+    assert_eq!(stats[key]["count"], serde_json::json!([r.frames]));
+
+    let Some(python) = lerobot_python() else { return };
+    let args = [out.as_os_str(), runs.as_os_str(), std::ffi::OsStr::new("third_view"), std::ffi::OsStr::new("5.0")];
+    let v = run_script(&python, "tests/lerobot_cameras.py", &args, tmp.path());
+    assert_eq!(v["frames"].as_u64().unwrap(), r.frames);
+    assert_eq!(v["shape"], serde_json::json!([3, 128, 128]));
+    assert!(v["checked"].as_u64().unwrap() * 5 >= r.frames, "{v}");
+    eprintln!("video frames: worst mean absolute difference {} of 255", v["worst_mean_abs_diff"]);
 }

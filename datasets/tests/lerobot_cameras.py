@@ -1,12 +1,14 @@
 """Checks a skillbase LeRobot export with cameras against the MCAP run logs, independently.
 
-Usage: python lerobot_cameras.py DATASET_DIR RUNS_DIR CAMERA
+Usage: python lerobot_cameras.py DATASET_DIR RUNS_DIR CAMERA [MEAN_ABS_DIFF]
 
 Opens the dataset with the real `lerobot` package (offline), iterates every frame and checks the
 shape and type of `observation.images.CAMERA`. For every 5th frame it then finds, in the MCAP
 file of the frame's run (read with the `mcap` package, decoded with Pillow), the latest frame of
 `/camera/CAMERA/image` at or before the frame's `frame_time_ns`, and checks that lerobot's pixels
-equal that PNG's exactly. Prints JSON: frames, checked, shape. Exits non-zero on any mismatch.
+equal that PNG's: exactly, or (a lossy video feature) within MEAN_ABS_DIFF on average over the
+frame's pixels (0..255), and nearer to it than to the logged frames before and after it. Prints
+JSON: frames, checked, shape, worst mean absolute difference. Exits non-zero on any mismatch.
 """
 
 import base64
@@ -23,6 +25,7 @@ from PIL import Image
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 root, runs_dir, camera = sys.argv[1], pathlib.Path(sys.argv[2]), sys.argv[3]
+tolerance = float(sys.argv[4]) if len(sys.argv) > 4 else 0.0
 key = f"observation.images.{camera}"
 
 # every run's camera frames, from the MCAP files: run id -> (log times, PNG bytes)
@@ -44,6 +47,12 @@ run_of = dict(zip(episodes["episode_index"], episodes["run_id"]))
 ds = LeRobotDataset("skillbase/export", root=root)
 frames = checked = 0
 shape = None
+worst = 0.0
+
+
+def png_pixels(data):
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB")).astype(np.int16)
+
 for i in range(len(ds)):
     item = ds[i]
     img = item[key]
@@ -58,9 +67,23 @@ for i in range(len(ds)):
     k = bisect.bisect_right(times, int(item["frame_time_ns"])) - 1
     if k < 0:
         sys.exit(f"frame {i}: no logged frame at or before {int(item['frame_time_ns'])}")
-    want = np.asarray(Image.open(io.BytesIO(pngs[k])).convert("RGB"))
-    got = (img.numpy() * 255.0).round().astype(np.uint8).transpose(1, 2, 0)
-    if got.shape != want.shape or not np.array_equal(got, want):
-        sys.exit(f"frame {i}: pixels differ from the logged frame at {times[k]} ns")
+    want = png_pixels(pngs[k])
+    got = (img.numpy() * 255.0).round().astype(np.int16).transpose(1, 2, 0)
+    if got.shape != want.shape:
+        sys.exit(f"frame {i}: {got.shape} pixels, the logged frame has {want.shape}")
+    diff = float(np.abs(got - want).mean())
+    worst = max(worst, diff)
+    if diff > tolerance:
+        sys.exit(f"frame {i}: pixels differ from the logged frame at {times[k]} ns by {diff:.2f} on average")
+    # a lossy frame must still be the right one: nearer to it than to a neighbour that differs
+    # from it by more than the tolerance allows
+    for j in (k - 1, k + 1):
+        if tolerance and 0 <= j < len(pngs) and pngs[j] != pngs[k]:
+            neighbour = png_pixels(pngs[j])
+            if float(np.abs(neighbour - want).mean()) <= 2 * tolerance:
+                continue
+            other = float(np.abs(got - neighbour).mean())
+            if other < diff:
+                sys.exit(f"frame {i}: nearer to the logged frame at {times[j]} ns than to {times[k]} ns")
     checked += 1
-print(json.dumps({"frames": frames, "checked": checked, "shape": shape}))
+print(json.dumps({"frames": frames, "checked": checked, "shape": shape, "worst_mean_abs_diff": worst}))

@@ -76,6 +76,10 @@ pub struct LerobotArgs {
     /// Maximum age (ms) of a camera frame at a frame of the grid; staler frames are dropped.
     #[arg(long, default_value_t = 150.0)]
     pub image_tolerance_ms: f64,
+    /// Store the cameras as MP4 videos (H.264; needs ffmpeg on PATH or $SKILLBASE_FFMPEG)
+    /// instead of PNG frames in the data files.
+    #[arg(long, requires = "cameras")]
+    pub video: bool,
 }
 
 /// Arguments of `export segments`.
@@ -133,6 +137,7 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
                 force: a.force,
                 cameras: a.cameras.clone(),
                 image_tolerance_ms: a.image_tolerance_ms,
+                video: a.video,
             };
             let bar = ProgressBar::new(0).with_style(
                 indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} episodes ({eta})")
