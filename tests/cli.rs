@@ -52,7 +52,8 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     let run = |args: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_skillbase")).args(args).current_dir(dir.path()).output().unwrap()
     };
-    let o = run(&["demo", "--quick", "--runs", "4", "--designs", "tower,hanger"]);
+    // 6 runs: enough failed picks in the baseline for a wear trend (the maintenance list below)
+    let o = run(&["demo", "--quick", "--runs", "6", "--designs", "tower,hanger"]);
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     for row in ["tower      before", "tower      after1", "hanger     before", "hanger     after1"] {
@@ -81,20 +82,32 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     assert!(t.contains("round 0: retrain: promoted v1 to current"), "{t}");
     assert!(t.contains("evaluators/v1"), "the improved round plans with v1: {t}");
     assert!(t.contains("per-skill failure probability: estimate"), "{t}");
-    // the improved rounds pooled, with an interval that holds the pooled rate
-    let pooled = t.lines().find(|l| l.trim_start().starts_with("tower") && l.contains("(round after1)")).unwrap();
+    // one improved round is the learning round alone: said to be too few to judge, with an
+    // interval that holds its rate
+    let pooled =
+        t.lines().find(|l| l.trim_start().starts_with("tower") && l.contains("the learning round only")).unwrap();
     let nums: Vec<f64> = pooled
         .split(|c: char| !(c.is_ascii_digit() || c == '.'))
         .filter(|x| !x.is_empty() && *x != ".")
         .filter_map(|x| x.parse().ok())
         .collect();
-    // [s, n, pct, lo, hi, 1 (of after1)]
-    assert_eq!(nums[1], 4.0, "{pooled}");
+    // [s, n, pct, lo, hi]
+    assert_eq!(nums[1], 6.0, "{pooled}");
     assert!((nums[2] - 100.0 * nums[0] / nums[1]).abs() < 0.06, "{pooled}");
     assert!(nums[3] <= nums[2] && nums[2] <= nums[4], "{pooled}");
+    // the loop judged: baseline, learning round and the two reference policies on the same seeds,
+    // each with its throughput
+    for policy in ["baseline", "learning (after1)", "ref: no checks", "ref: every check"] {
+        let row = t.lines().find(|l| l.trim_start().starts_with("tower") && l.contains(policy));
+        let row = row.unwrap_or_else(|| panic!("no judged row {policy:?}: {t}"));
+        assert!(row.contains("/6 = ") && row.contains('×'), "{row}");
+    }
+    assert!(t.contains("too few to judge"), "{t}");
+    assert!(t.contains("world: the bundled world (reset after a failed run: 120 s)"), "{t}");
     assert!(t.contains("cumulative regret"), "{t}");
     let report = std::fs::read_to_string(dir.path().join("skillbase-demo/report.html")).unwrap();
     assert!(report.contains("<svg") && report.contains("Table I analog"), "{report}");
+    assert!(report.contains("Throughput per round") && report.contains("ref: every check"), "{report}");
     // the runs of the improved round name the evaluator version they were planned with
     let o = run(&[
         "sql",
@@ -105,7 +118,7 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
         "csv",
     ]);
     let t = text(&o);
-    assert!(t.contains(",8") && t.contains("evaluators/v1,8"), "{t}");
+    assert!(t.contains(",12") && t.contains("evaluators/v1,12"), "{t}");
     let current = dir.path().join("skillbase-demo/registry/current");
     assert!(current.join("model.json").is_file());
     // the registry plans: fitted cost model, checks inserted
@@ -113,6 +126,10 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     assert!(t.contains("cost model evaluators/v"), "{t}");
+    // beside the chosen checks, the two reference policies' predictions
+    for policy in ["chosen", "no checks", "every check"] {
+        assert!(t.lines().any(|l| l.trim_start().starts_with(policy) && l.contains('%')), "{policy}: {t}");
+    }
     // … and executes with the bandit and the corrector
     let o = run(&[
         "simulate",
@@ -165,6 +182,32 @@ fn demo_closes_the_loop_and_the_registry_drives_plan_simulate_and_retrain() {
     // a second demo clears its own directory and runs again
     let o = run(&["demo", "--quick", "--runs", "2", "--designs", "tower"]);
     assert!(o.status.success(), "{}", text(&o));
+}
+
+/// The block24 deadlock: the baseline logs no structure look, so the looks' false-alarm rate rests
+/// on its prior alone. Priced optimistically until measured, the learning round plans looks
+/// (its overhead is starred: looks planned before any alarm was logged), and a world file the
+/// tests never saw names itself in the output.
+#[test]
+fn the_learning_round_explores_looks_the_baseline_never_measured() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut world = replay::WorldConfig::default_world();
+    world.reset_s = 300.0;
+    std::fs::write(dir.path().join("slow-reset.json"), serde_json::to_string_pretty(&world).unwrap()).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_skillbase"))
+        .args(["demo", "--quick", "--runs", "4", "--designs", "block24", "--no-cameras", "--world", "slow-reset.json"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("world: slow-reset.json (reset after a failed run: 300 s)"), "{t}");
+    let before = t.lines().find(|l| l.starts_with("block24 ") && l.contains("before")).unwrap();
+    assert_eq!(before.split_whitespace().nth(8), Some("0"), "no checks in the baseline: {before}");
+    let after = t.lines().find(|l| l.starts_with("block24 ") && l.contains("after1")).unwrap();
+    let overhead = after.split_whitespace().nth(9).unwrap();
+    assert!(overhead.ends_with("%*"), "looks planned on the prior alone: {after}");
+    assert!(t.contains("AnomalyCheck false alarm"), "{t}");
 }
 
 /// In a cell of worn storage the demo's improved round follows the maintenance rule it prints:

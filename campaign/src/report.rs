@@ -44,26 +44,194 @@ pub fn assumed_pauses(designs: &[&str], stats: &[Vec<RoundStats>]) -> Vec<String
     out
 }
 
-/// The planned success of a round as a table cell ("–" without one).
+/// The planned success of a round as a table cell ("–" without one), marked "!" when it lies
+/// outside the 95% interval of what the round observed ([`predicted_inside`]).
 pub fn planned_cell(s: &RoundStats) -> String {
-    s.planned.map(|p| format!("{:.0}%", 100.0 * p)).unwrap_or_else(|| "–".into())
+    let mark = if predicted_inside(s) == Some(false) { "!" } else { "" };
+    s.planned.map(|p| format!("{:.0}%{mark}", 100.0 * p)).unwrap_or_else(|| "–".into())
 }
 
-/// Per design, its improved rounds' runs pooled: "name: s/n = x% [lo%, hi%] (rounds after1–afterK)".
-pub fn pooled_after(designs: &[&str], stats: &[Vec<RoundStats>]) -> Vec<String> {
+/// What a "!" on a planned success means.
+pub const OUTSIDE_NOTE: &str =
+    "! the planned success lies outside the 95% Wilson interval of the round's observed success";
+
+/// Whether a round's predicted success lies in the 95% Wilson interval of what it observed
+/// (None without a prediction).
+pub fn predicted_inside(s: &RoundStats) -> Option<bool> {
+    let p = s.planned?;
+    let (lo, hi) = query::udf::wilson(f64::from(s.successes), f64::from(s.runs), 0.95)?;
+    Some(lo - 1e-9 <= p && p <= hi + 1e-9)
+}
+
+/// Runs of one policy pooled over rounds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Pooled {
+    /// Runs.
+    pub runs: u32,
+    /// Successful runs.
+    pub successes: u32,
+    /// Cell time, a reset after each failed run (s).
+    pub attempt_s: f64,
+    /// Summed run time (s).
+    pub run_s: f64,
+    /// Summed predicted success over rounds with a prediction, and their count.
+    pub planned: (f64, u32),
+    /// Summed check overhead (fraction) and checks, over the rounds.
+    pub overhead: (f64, usize),
+    /// Rounds pooled.
+    pub rounds: u32,
+}
+
+impl Pooled {
+    /// Adds one round of the chosen policy.
+    pub fn add_round(&mut self, s: &RoundStats) {
+        self.add(s.runs, s.successes, (s.attempt_s, s.makespan_tpg * f64::from(s.runs)), s.planned);
+        self.overhead.0 += s.check_overhead;
+        self.overhead.1 += s.checks;
+    }
+
+    /// Adds one round of a reference policy.
+    pub fn add_reference(&mut self, r: &crate::rounds::PolicyRuns) {
+        self.add(r.runs, r.successes, (r.attempt_s, r.run_s), r.planned);
+        self.overhead.1 += r.checks;
+    }
+
+    fn add(&mut self, runs: u32, successes: u32, (attempt_s, run_s): (f64, f64), planned: Option<f64>) {
+        self.runs += runs;
+        self.successes += successes;
+        self.attempt_s += attempt_s;
+        self.run_s += run_s;
+        if let Some(p) = planned {
+            self.planned.0 += p;
+            self.planned.1 += 1;
+        }
+        self.rounds += 1;
+    }
+
+    /// Success rate.
+    pub fn success(&self) -> f64 {
+        f64::from(self.successes) / f64::from(self.runs.max(1))
+    }
+
+    /// The success rate's 95% Wilson interval.
+    pub fn interval(&self) -> Option<(f64, f64)> {
+        query::udf::wilson(f64::from(self.successes), f64::from(self.runs), 0.95)
+    }
+
+    /// Successful builds per hour.
+    pub fn throughput(&self) -> f64 {
+        crate::rounds::throughput(self.successes, self.attempt_s)
+    }
+
+    /// Mean run time (s).
+    pub fn makespan(&self) -> f64 {
+        self.run_s / f64::from(self.runs.max(1))
+    }
+
+    /// Mean predicted success of the rounds.
+    pub fn planned(&self) -> Option<f64> {
+        (self.planned.1 > 0).then(|| self.planned.0 / f64::from(self.planned.1))
+    }
+
+    /// Mean check overhead of the rounds (fraction).
+    pub fn overhead(&self) -> f64 {
+        self.overhead.0 / f64::from(self.rounds.max(1))
+    }
+}
+
+/// One design's loop, judged: the baseline, the learning round (the first improved round: its
+/// evaluators saw baseline runs only), the improved rounds after it pooled, and the reference
+/// policies pooled over the same rounds.
+#[derive(Debug, Clone)]
+pub struct Judged {
+    /// The design.
+    pub design: String,
+    /// The baseline round.
+    pub baseline: Pooled,
+    /// The learning round (None without improved rounds).
+    pub learning: Option<Pooled>,
+    /// The improved rounds after the learning round, pooled (None with fewer than two improved
+    /// rounds).
+    pub pooled: Option<Pooled>,
+    /// Which rounds `pooled` holds (1-based improved rounds).
+    pub pooled_rounds: (usize, usize),
+    /// The reference policies over the pooled rounds (or the learning round without them).
+    pub references: Vec<(crate::planning::Policy, Pooled)>,
+}
+
+/// Runs the judgement needs pooled per design after the learning round.
+pub const JUDGED_RUNS: u32 = 48;
+
+/// Each design's loop judged (see [`Judged`]).
+pub fn judge(designs: &[&str], stats: &[Vec<RoundStats>]) -> Vec<Judged> {
     designs
         .iter()
         .zip(stats)
-        .filter(|(_, rounds)| rounds.len() > 1)
+        .filter(|(_, rounds)| !rounds.is_empty())
         .map(|(d, rounds)| {
-            let (s, n) = rounds[1..].iter().fold((0u32, 0u32), |(s, n), r| (s + r.successes, n + r.runs));
-            let pct = 100.0 * f64::from(s) / f64::from(n.max(1));
-            let interval = query::udf::wilson(f64::from(s), f64::from(n), 0.95)
-                .map(|(lo, hi)| format!(" [{:.1}%, {:.1}%]", 100.0 * lo, 100.0 * hi))
-                .unwrap_or_default();
-            let k = rounds.len() - 1;
-            let which = if k == 1 { "round after1".to_string() } else { format!("rounds after1–after{k}") };
-            format!("{:<10} {s}/{n} = {pct:.1}%{interval} ({which})", d)
+            let one = |s: &RoundStats| {
+                let mut p = Pooled::default();
+                p.add_round(s);
+                p
+            };
+            let later = rounds.get(2..).unwrap_or_default();
+            let pooled = (!later.is_empty()).then(|| {
+                let mut p = Pooled::default();
+                later.iter().for_each(|s| p.add_round(s));
+                p
+            });
+            let ref_rounds = if later.is_empty() { rounds.get(1..2).unwrap_or_default() } else { later };
+            let references = crate::planning::Policy::REFERENCES
+                .iter()
+                .enumerate()
+                .filter(|_| !ref_rounds.is_empty())
+                .map(|(k, policy)| {
+                    let mut p = Pooled::default();
+                    ref_rounds.iter().filter_map(|s| s.references.get(k)).for_each(|r| p.add_reference(r));
+                    (*policy, p)
+                })
+                .collect();
+            Judged {
+                design: d.to_string(),
+                baseline: one(&rounds[0]),
+                learning: rounds.get(1).map(one),
+                pooled,
+                pooled_rounds: (2, rounds.len().saturating_sub(1)),
+                references,
+            }
+        })
+        .collect()
+}
+
+/// A success rate with its 95% Wilson interval: "s/n = x% [lo%, hi%]".
+pub fn success_cell(p: &Pooled) -> String {
+    let interval =
+        p.interval().map(|(lo, hi)| format!(" [{:.1}%, {:.1}%]", 100.0 * lo, 100.0 * hi)).unwrap_or_default();
+    format!("{}/{} = {:.1}%{interval}", p.successes, p.runs, 100.0 * p.success())
+}
+
+/// Per design, its improved rounds after the learning round pooled: "name: s/n = x% [lo%, hi%]
+/// (rounds after2–afterK)", or the learning round alone, said to be too few to judge.
+pub fn pooled_after(designs: &[&str], stats: &[Vec<RoundStats>]) -> Vec<String> {
+    judge(designs, stats)
+        .iter()
+        .filter_map(|j| match (&j.pooled, &j.learning) {
+            (Some(p), _) => {
+                let (a, b) = j.pooled_rounds;
+                let which = if a == b { format!("round after{a}") } else { format!("rounds after{a}–after{b}") };
+                let few = if p.runs < JUDGED_RUNS {
+                    format!("; fewer than {JUDGED_RUNS} runs: too few to judge")
+                } else {
+                    String::new()
+                };
+                Some(format!("{:<10} {} ({which}{few})", j.design, success_cell(p)))
+            }
+            (None, Some(l)) => Some(format!(
+                "{:<10} {} (the learning round only: too few runs to judge the loop)",
+                j.design,
+                success_cell(l)
+            )),
+            (None, None) => None,
         })
         .collect()
 }
@@ -76,7 +244,9 @@ pub fn html(
     regret: &BTreeMap<u32, (u64, f64)>,
 ) -> String {
     let svg1 = success_plot(designs, stats);
+    let svg_tp = throughput_plot(designs, stats);
     let svg2 = truth_plot(truth);
+    let judged = judged_rows(designs, stats);
     let rows = table_rows(designs, stats);
     let pooled: String = pooled_after(designs, stats).iter().map(|l| format!("<li>{l}</li>")).collect();
     let assumed: String = match assumed_pauses(designs, stats) {
@@ -96,6 +266,9 @@ pub fn html(
          <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}</style></head><body>\
          <h1>skillbase closed-loop demo</h1>\
          <h2>Success rate per round</h2>{svg1}\
+         <h2>Throughput per round (successful builds per hour, a reset after each failed run)</h2>{svg_tp}\
+         <h2>The loop judged: baseline, learning round, the rounds after it pooled, and the reference policies on the same seeds</h2>\
+         <table><tr><th>design</th><th>policy</th><th>runs</th><th>success (95% Wilson)</th><th>planned</th><th>mean run s</th><th>builds/h</th><th>× baseline</th><th>checks</th></tr>{judged}</table>\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
          <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>planned</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>alarms: repairs / false</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th><th>new bricks</th></tr>{rows}</table>\
          {assumed}<p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
@@ -110,23 +283,41 @@ const PAD: f64 = 40.0;
 
 /// Success rate per round, a line per design.
 fn success_plot(designs: &[&str], stats: &[Vec<RoundStats>]) -> String {
+    let ticks = [0.0, 0.5, 0.9, 1.0].map(|t| (t, format!("{:.0}%", 100.0 * t)));
+    round_plot(designs, stats, &|s| s.success_rate(), 1.0, &ticks)
+}
+
+/// Throughput (successful builds per hour) per round, a line per design.
+fn throughput_plot(designs: &[&str], stats: &[Vec<RoundStats>]) -> String {
+    let top = stats.iter().flatten().map(RoundStats::throughput).fold(1.0, f64::max) * 1.1;
+    let ticks = [0.0, 0.25, 0.5, 0.75, 1.0].map(|t| (t * top, format!("{:.0}/h", t * top)));
+    round_plot(designs, stats, &|s| s.throughput(), top, &ticks)
+}
+
+/// A value per round, a line per design, on a scale from 0 to `top` with labelled `ticks`.
+fn round_plot(
+    designs: &[&str],
+    stats: &[Vec<RoundStats>],
+    value: &dyn Fn(&RoundStats) -> f64,
+    top: f64,
+    ticks: &[(f64, String)],
+) -> String {
     let (w, h, pad) = (W, H, PAD);
     let colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
     let rounds = stats.iter().map(|s| s.len()).max().unwrap_or(1).max(2);
     let legend = 90.0; // room right of the success plot for the design names
     let x = |r: usize| pad + (w - 2.0 * pad - legend) * r as f64 / (rounds - 1) as f64;
-    let y = |v: f64| h - pad - (h - 2.0 * pad) * v;
+    let y = |v: f64| h - pad - (h - 2.0 * pad) * v / top.max(1e-9);
     let mut svg1 = format!("<svg width='{w}' height='{h}' xmlns='http://www.w3.org/2000/svg'>");
     svg1 += &format!("<line x1='{pad}' y1='{}' x2='{}' y2='{}' stroke='black'/>", y(0.0), w - pad - legend, y(0.0));
-    svg1 += &format!("<line x1='{pad}' y1='{}' x2='{pad}' y2='{}' stroke='black'/>", y(0.0), y(1.0));
-    for t in [0.0, 0.5, 0.9, 1.0] {
+    svg1 += &format!("<line x1='{pad}' y1='{}' x2='{pad}' y2='{}' stroke='black'/>", y(0.0), y(top));
+    for (t, label) in ticks {
         svg1 += &format!(
-            "<text x='4' y='{}' font-size='10'>{:.0}%</text><line x1='{pad}' x2='{}' y1='{}' y2='{}' stroke='#ddd'/>",
-            y(t) + 3.0,
-            t * 100.0,
+            "<text x='4' y='{}' font-size='10'>{label}</text><line x1='{pad}' x2='{}' y1='{}' y2='{}' stroke='#ddd'/>",
+            y(*t) + 3.0,
             w - pad - legend,
-            y(t),
-            y(t)
+            y(*t),
+            y(*t)
         );
     }
     for r in 0..rounds {
@@ -139,11 +330,7 @@ fn success_plot(designs: &[&str], stats: &[Vec<RoundStats>]) -> String {
     }
     for (k, (d, s)) in designs.iter().zip(stats).enumerate() {
         let c = colors[k % colors.len()];
-        let pts: Vec<String> = s
-            .iter()
-            .enumerate()
-            .map(|(r, st)| format!("{:.1},{:.1}", x(r), y(f64::from(st.successes) / f64::from(st.runs.max(1)))))
-            .collect();
+        let pts: Vec<String> = s.iter().enumerate().map(|(r, st)| format!("{:.1},{:.1}", x(r), y(value(st)))).collect();
         svg1 += &format!("<polyline fill='none' stroke='{c}' stroke-width='2' points='{}'/>", pts.join(" "));
         svg1 += &format!(
             "<text x='{}' y='{}' font-size='11' fill='{c}'>{}</text>",
@@ -185,6 +372,44 @@ fn truth_plot(truth: &[TruthRow]) -> String {
     }
     svg2 += "</svg>";
     svg2
+}
+
+/// The judged loop's rows (see [`judge`]).
+fn judged_rows(designs: &[&str], stats: &[Vec<RoundStats>]) -> String {
+    let mut rows = String::new();
+    for j in judge(designs, stats) {
+        for (label, p) in judged_lines(&j) {
+            rows += &format!(
+                "<tr><td>{}</td><td>{label}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.2}×</td><td>{}</td></tr>",
+                j.design,
+                p.runs,
+                success_cell(&p),
+                p.planned().map(|x| format!("{:.0}%", 100.0 * x)).unwrap_or_else(|| "–".into()),
+                p.makespan(),
+                p.throughput(),
+                p.throughput() / j.baseline.throughput().max(1e-9),
+                p.overhead.1 / (p.rounds.max(1) as usize),
+            );
+        }
+    }
+    rows
+}
+
+/// A judged design's lines: (label, pooled runs) for the baseline, the learning round, the pooled
+/// rounds and the references.
+pub fn judged_lines(j: &Judged) -> Vec<(String, Pooled)> {
+    let mut out = vec![("baseline".to_string(), j.baseline)];
+    if let Some(l) = j.learning {
+        out.push(("learning (after1)".into(), l));
+    }
+    if let Some(p) = j.pooled {
+        let (a, b) = j.pooled_rounds;
+        out.push((if a == b { format!("after{a}") } else { format!("pooled after{a}–{b}") }, p));
+    }
+    for (policy, p) in &j.references {
+        out.push((format!("ref: {}", policy.name()), *p));
+    }
+    out
 }
 
 /// The Table I analog's rows.

@@ -11,6 +11,7 @@
 use crate::advisor::Advising;
 use crate::designs::DesignCtx;
 use crate::error::{io, CampaignError};
+use crate::planning::Policy;
 use crate::pool::{run_indexed, RunJob};
 use crate::truth::{self, RateRow, TruthRow};
 use deltalake::arrow::record_batch::RecordBatch;
@@ -40,7 +41,8 @@ pub struct CampaignOptions {
     pub seed: u64,
     /// The simulated cell.
     pub world: WorldConfig,
-    /// Cap on the makespan the improved plans' checks may add (fraction); `None`: the default.
+    /// Cap on the makespan the improved plans' checks may add (fraction); `None`: no cap, the
+    /// checks are chosen for throughput.
     pub verify_budget: Option<f64>,
     /// Parallel simulation workers.
     pub jobs: usize,
@@ -102,12 +104,62 @@ pub struct RoundStats {
     pub evaluator: String,
     /// Bricks replaced by new ones before this round or during it (the maintenance rule).
     pub replaced: usize,
+    /// The runs' simulated time, each failed run with the world's reset after it (s).
+    pub attempt_s: f64,
+    /// The plan's predicted throughput (successful builds per hour,
+    /// [`schema::plan::Plan::planned_throughput`]).
+    pub planned_throughput: Option<f64>,
+    /// The reference check policies on the same seeds and cell (improved rounds only), in
+    /// [`Policy::REFERENCES`] order.
+    pub references: Vec<PolicyRuns>,
 }
 
 impl RoundStats {
     /// Success rate (0 without runs).
     pub fn success_rate(&self) -> f64 {
         f64::from(self.successes) / f64::from(self.runs.max(1))
+    }
+
+    /// Measured throughput: successful builds per hour of cell time, resets included.
+    pub fn throughput(&self) -> f64 {
+        throughput(self.successes, self.attempt_s)
+    }
+}
+
+/// Successful builds per hour of `attempt_s` seconds of cell time.
+pub fn throughput(successes: u32, attempt_s: f64) -> f64 {
+    if attempt_s > 0.0 {
+        f64::from(successes) * 3600.0 / attempt_s
+    } else {
+        0.0
+    }
+}
+
+/// One reference policy's runs in a round (outcomes only, not logged or learned from).
+#[derive(Debug, Clone)]
+pub struct PolicyRuns {
+    /// The policy.
+    pub policy: Policy,
+    /// Runs.
+    pub runs: u32,
+    /// Successful runs.
+    pub successes: u32,
+    /// Simulated time with a reset after each failed run (s).
+    pub attempt_s: f64,
+    /// Summed simulated run time (s).
+    pub run_s: f64,
+    /// Its plan's predicted success.
+    pub planned: Option<f64>,
+    /// Its plan's predicted throughput (builds per hour).
+    pub planned_throughput: Option<f64>,
+    /// Checks its plan holds.
+    pub checks: usize,
+}
+
+impl PolicyRuns {
+    /// Measured throughput (successful builds per hour).
+    pub fn throughput(&self) -> f64 {
+        throughput(self.successes, self.attempt_s)
     }
 }
 
@@ -177,7 +229,9 @@ pub async fn run(
     prepare_dir(&opts.out)?;
     let lake = opts.out.join("lake").display().to_string();
     let registry = opts.out.join("registry");
-    obs.started(u64::from(opts.runs) * designs.len() as u64 * u64::from(opts.rounds + 1));
+    // each improved round also runs the reference policies
+    let per_design = u64::from(opts.rounds + 1) + Policy::REFERENCES.len() as u64 * u64::from(opts.rounds);
+    obs.started(u64::from(opts.runs) * designs.len() as u64 * per_design);
     let mut st = LoopState {
         stats: vec![vec![]; designs.len()],
         run_round: HashMap::new(),
@@ -212,7 +266,7 @@ fn design_round(
     obs: &dyn Observer,
 ) -> Result<(RoundStats, Vec<PathBuf>), CampaignError> {
     let ev = st.ev.as_ref();
-    let (plan, mut s) = plan_round(d, ev, opts)?;
+    let (plan, mut s) = plan_round(d, ev, opts, Policy::Chosen)?;
     let world = round_world(opts, ev, &st.replaced, round);
     let job = RunJob {
         graph: &d.loaded.graph,
@@ -225,12 +279,18 @@ fn design_round(
         },
     };
     let results = simulate_round(&job, opts.seed, round, opts.runs, opts.jobs, dir, obs)?;
+    if ev.is_some() {
+        for p in Policy::REFERENCES {
+            s.references.push(reference_round(d, &job, p, round, opts, obs)?);
+        }
+    }
     let swapped = swapped_bricks(&world, d, opts.runs, &mut st.replaced);
     s.pause_s = world.detection.repair_s;
     s.replaced = st.new_bricks.remove(&d.design.name).unwrap_or(0) + swapped;
     let mut files = vec![];
     for (r, seq_makespan, path) in results {
         add_run(&mut s, &r, seq_makespan);
+        s.attempt_s += attempt_s(&r, &opts.world);
         st.run_round.insert(r.run_id.clone(), round);
         files.push(path);
     }
@@ -241,17 +301,68 @@ fn design_round(
     Ok((s, files))
 }
 
-/// The round's plan (with the evaluators if there are any) and the stats known before running it.
+/// A run's cell time: its simulated duration, and the reset after it if it failed.
+fn attempt_s(r: &RunResult, world: &WorldConfig) -> f64 {
+    let failed = r.outcome != schema::log::Outcome::Success;
+    r.makespan_s + if failed { world.reset_s } else { 0.0 }
+}
+
+/// One reference policy's plan run on the round's seeds and cell, outcomes only.
+fn reference_round(
+    d: &DesignCtx,
+    job: &RunJob,
+    policy: Policy,
+    round: u32,
+    opts: &CampaignOptions,
+    obs: &dyn Observer,
+) -> Result<PolicyRuns, CampaignError> {
+    let ev = match job.advising {
+        Advising::Evaluators { ev, .. } => Some(ev),
+        Advising::None => None,
+    };
+    let (plan, s) = plan_round(d, ev, opts, policy)?;
+    let job = RunJob { plan: &plan, ..*job };
+    obs.status(&format!("round {round}: {} ({})", d.name, policy.name()));
+    let one = |k: u32| {
+        let seed = opts.seed + u64::from(round) * ROUND_SEED_STRIDE + u64::from(k);
+        let r = job.outcome_only(&RunSpec { seed, run_index: k, mode: Mode::Tpg });
+        obs.run_done();
+        r
+    };
+    let mut out = PolicyRuns {
+        policy,
+        runs: 0,
+        successes: 0,
+        attempt_s: 0.0,
+        run_s: 0.0,
+        planned: s.planned,
+        planned_throughput: s.planned_throughput,
+        checks: s.checks,
+    };
+    for (k, r) in run_indexed(opts.runs, opts.jobs, one).into_iter().enumerate() {
+        let r = r.map_err(|source| CampaignError::Run { design: d.design.name.clone(), run: k as u32, source })?;
+        out.runs += 1;
+        out.successes += u32::from(r.outcome == schema::log::Outcome::Success);
+        out.attempt_s += attempt_s(&r, &opts.world);
+        out.run_s += r.makespan_s;
+    }
+    Ok(out)
+}
+
+/// The round's plan (with the evaluators if there are any) under a check policy, and the stats
+/// known before running it.
 fn plan_round(
     d: &DesignCtx,
     ev: Option<&Evaluators>,
     opts: &CampaignOptions,
+    policy: Policy,
 ) -> Result<(Plan, RoundStats), CampaignError> {
     let costs = crate::planning::Costs::new(ev);
-    let mut popts = crate::planning::planner_options(ev);
+    let mut popts = crate::planning::planner_options(ev, opts.world.reset_s);
     if let (Some(_), Some(b)) = (ev, opts.verify_budget) {
         popts.verify_budget = Some(b);
     }
+    let popts = policy.options(&popts);
     let plan_err = |source| CampaignError::Plan { design: d.name.clone(), source };
     let (plan, _) =
         planner::plan(&d.loaded.graph, &d.loaded.cell, &d.design, costs.model(), &popts).map_err(plan_err)?;
@@ -273,6 +384,7 @@ fn plan_round(
         bare_makespan,
         pause_assumed: looks && ev.is_some_and(|e| e.intervention_s.is_none()),
         planned: plan.planned_success(),
+        planned_throughput: plan.planned_throughput(popts.reset_s),
         evaluator: plan.cost_model.clone(),
         ..Default::default()
     };

@@ -83,6 +83,22 @@ pub fn checks_vs_world(world: &WorldConfig, ev: &Evaluators) -> Vec<RateRow> {
             evidence: None,
         });
     }
+    let (n, k) = ev.structure_false_alarms;
+    rows.push(RateRow {
+        label: "AnomalyCheck false alarm".into(),
+        estimate: ev.p_structure_false_alarm(),
+        truth: d.structure_fpr,
+        evidence: Some(format!("({k} alarms in {n} checks over an intact structure{})", interval_note(n, k))),
+    });
+    for check in planner::assemble::PER_ACTION_CHECKS {
+        let (n, k) = ev.false_alarms.get(check).copied().unwrap_or((0, 0));
+        rows.push(RateRow {
+            label: format!("{check} false alarm"),
+            estimate: ev.p_false_alarm(check),
+            truth: d.perception_fpr,
+            evidence: Some(format!("({k} retries of {n} verified successes{})", interval_note(n, k))),
+        });
+    }
     let (n, k) = ev.collapse;
     rows.push(RateRow {
         label: "collapse per step".into(),
@@ -91,6 +107,11 @@ pub fn checks_vs_world(world: &WorldConfig, ev: &Evaluators) -> Vec<RateRow> {
         evidence: Some(format!("({k} collapses in {n} step ends with an unnoticed defect)")),
     });
     rows
+}
+
+/// The 95% Wilson interval of `k` in `n`, as a note (", 95% [lo, hi]"; empty without data).
+fn interval_note(n: u64, k: u64) -> String {
+    query::udf::wilson(k as f64, n as f64, 0.95).map(|(lo, hi)| format!(", 95% [{lo:.3}, {hi:.3}]")).unwrap_or_default()
 }
 
 /// Per round: (transits, cumulative regret) of the logged transit algorithm choices.

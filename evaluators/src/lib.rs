@@ -13,6 +13,7 @@ pub mod bandit;
 pub mod classifier;
 pub mod data;
 pub mod durations;
+pub mod explore;
 pub mod failure;
 pub mod kalman;
 pub mod metrics;

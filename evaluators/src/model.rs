@@ -724,7 +724,7 @@ fn false_alarm_mean((n, k): (u64, u64), prior: f64) -> f64 {
 /// Pseudo-checks of each false-alarm prior: of the pooled rate and of the structure check's,
 /// whose prior mean is `planner::assemble::CHECK_FALSE_ALARM`, and of each per-action check's
 /// rate, whose prior mean is the pooled rate.
-const FALSE_ALARM_PRIOR_N: f64 = 10.0;
+pub const FALSE_ALARM_PRIOR_N: f64 = 10.0;
 
 /// False alarms per perception check and the attempt limit, from the logged retries: the next
 /// attempt of the same action (run, step, skill, robot) after a verified success means the check

@@ -1,12 +1,12 @@
 //! The check search: which perception checks a plan holds. Checks whose false alarms abort more
 //! runs than they save go; under a makespan budget the least valuable per second go first, then
 //! skipped checks that became worth something come back, and a local search over adding,
-//! dropping and swapping single checks keeps the selection the cost model expects to succeed
-//! most often.
+//! dropping and swapping single checks keeps the selection that scores best on the
+//! [`Objective`]: the expected successful builds per hour, or the probability of success.
 
 use crate::assemble::{self, CheckInfo, CheckKey, Checked, Verify};
 use crate::problem::Problem;
-use crate::{CostModel, PlannerOptions};
+use crate::{CostModel, Objective, PlannerOptions};
 use schema::plan::Plan;
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -17,12 +17,16 @@ pub(crate) type Built = (Plan, Vec<CheckInfo>);
 pub(crate) type Build<'a> = dyn Fn(Option<&Verify>) -> Built + 'a;
 
 /// The plan with the checks `opts` asks for: above `verify_threshold`, not harmful, within
-/// `verify_budget`.
+/// `verify_budget`, chosen for the [`Objective`] (all of them for [`Objective::EveryCheck`]).
+/// The local search runs under a budget, and for throughput also without one.
 pub(crate) fn select(build: &Build, problem: &Problem, cost: &dyn CostModel, opts: &PlannerOptions) -> Plan {
     let later = Later { steps: problem.steps.iter().map(|s| s.index).collect(), collapse: cost.collapse_per_step() };
     let mut verify =
         opts.verify_threshold.map(|threshold| Verify { threshold, looks: opts.structure_looks, ..Default::default() });
     let (mut plan, mut checks) = build(verify.as_ref());
+    if opts.objective == Objective::EveryCheck {
+        return plan;
+    }
     if let Some(v) = verify.as_mut() {
         // a per-action check in a step its structure check closes adds only what that one
         // misses; where that is less than the aborts its false alarms cause, it goes (dropping
@@ -38,10 +42,13 @@ pub(crate) fn select(build: &Build, problem: &Problem, cost: &dyn CostModel, opt
         }
     }
     let limit = opts.verify_budget.map(|budget| makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9);
-    // every check the budget may choose from: those a plan without skips holds, those that are
+    let search = limit.is_some() || opts.objective == Objective::Throughput;
+    let limit = limit.unwrap_or(f64::INFINITY);
+    let score = |p: &Plan| opts.objective.score(p, opts.reset_s);
+    // every check the search may choose from: those a plan without skips holds, those that are
     // left out as harmful only while a structure check closes their step, and every look
-    let candidates: BTreeSet<CheckKey> = match (&verify, limit) {
-        (Some(v), Some(_)) => {
+    let candidates: BTreeSet<CheckKey> = match (&verify, search) {
+        (Some(v), true) => {
             let mut all = Verify { skip: BTreeSet::new(), ..v.clone() };
             let mut keys: BTreeSet<CheckKey> = build(Some(&all)).1.iter().map(|c| c.key).collect();
             all.skip = problem.steps.iter().map(|s| (s.index, Checked::Look(0))).collect();
@@ -53,7 +60,7 @@ pub(crate) fn select(build: &Build, problem: &Problem, cost: &dyn CostModel, opt
         }
         _ => BTreeSet::new(),
     };
-    if let (Some(v), Some(limit)) = (verify.as_mut(), limit) {
+    if let (Some(v), true) = (verify.as_mut(), search) {
         // Dropping a step's per-action checks raises what its structure check is worth, so a
         // structure check can appear while the plan is cut to the budget: repeat with the checks
         // the plan then holds until it fits (each pass removes checks, so this ends).
@@ -65,14 +72,15 @@ pub(crate) fn select(build: &Build, problem: &Problem, cost: &dyn CostModel, opt
         refill(&build, v, &mut plan, checks, limit, &later);
         // the cut is greedy, and a check's value depends on the others (a structure check makes
         // its step's per-action checks redundant and finds earlier steps' defects): search its
-        // neighbourhood, and that of the plan without checks, for the selection the cost model
-        // expects to succeed most often, and keep the better of the two
+        // neighbourhood, and that of the plan without checks, for the selection that scores best,
+        // and keep the better of the two
         let mut builds = 0;
-        improve(&build, v, &mut plan, &candidates, limit, &mut builds);
+        let search = Search { candidates: &candidates, limit, score: &score };
+        improve(&build, v, &mut plan, &search, &mut builds);
         let mut w = Verify { skip: v.skip.union(&candidates).copied().collect(), ..v.clone() };
         let mut from_none = build(Some(&w)).0;
-        improve(&build, &mut w, &mut from_none, &candidates, limit, &mut builds);
-        if beats(&from_none, &plan) {
+        improve(&build, &mut w, &mut from_none, &search, &mut builds);
+        if beats(&from_none, &plan, &score) {
             plan = from_none;
         }
     }
@@ -171,32 +179,36 @@ fn refill(build: &Build, v: &mut Verify, plan: &mut Plan, mut checks: Vec<CheckI
     }
 }
 
-/// Whether plan `a` is better than `b`: likelier to succeed ([`Plan::planned_success`]), or as
-/// likely and shorter.
-fn beats(a: &Plan, b: &Plan) -> bool {
-    let (sa, sb) = (a.planned_success().unwrap_or(0.0), b.planned_success().unwrap_or(0.0));
-    sa > sb + 1e-9 || (sa > sb - 1e-12 && makespan(a) < makespan(b) - 1e-6)
+/// Whether plan `a` is better than `b`: a higher `score` (the [`Objective`]'s), or as high and
+/// shorter.
+fn beats(a: &Plan, b: &Plan, score: &dyn Fn(&Plan) -> f64) -> bool {
+    let (sa, sb) = (score(a), score(b));
+    let eps = 1e-9 * sb.abs().max(1.0);
+    sa > sb + eps || (sa > sb - eps * 1e-3 && makespan(a) < makespan(b) - 1e-6)
+}
+
+/// What the local search chooses from and for: the candidate check keys, the makespan limit
+/// (infinite without a budget) and the objective's score.
+struct Search<'a> {
+    candidates: &'a BTreeSet<CheckKey>,
+    limit: f64,
+    score: &'a dyn Fn(&Plan) -> f64,
 }
 
 /// Most plans [`improve`] builds (it stops at a local optimum long before on the bundled and
 /// AIDF designs; this bounds its time on a design with hundreds of candidate checks).
 const MAX_IMPROVE_BUILDS: usize = 3000;
 
-/// Local search over the check selection under the makespan `limit`: from `plan` (built with
-/// `v`), repeatedly take the best move among `candidates` (check keys) that raises the plan's
-/// [`Plan::planned_success`] (Π (1 − p_unplaced), the cost model's probability that every step
-/// ends placed: it counts what each check catches, the aborts its false alarms add and the
-/// collapses before a later structure check finds a defect) and still fits: adding or dropping
-/// one check, or, where no such move is left, swapping a held check for one that improves the
-/// plan but does not fit on its own. Ends at a selection no such move improves.
-fn improve(
-    build: &Build,
-    v: &mut Verify,
-    plan: &mut Plan,
-    candidates: &BTreeSet<CheckKey>,
-    limit: f64,
-    builds: &mut usize,
-) {
+/// Local search over the check selection under the makespan limit: from `plan` (built with
+/// `v`), repeatedly take the best move among the candidates (check keys) that raises the plan's
+/// score and still fits. The score is built on [`Plan::planned_success`] (Π (1 − p_unplaced), the
+/// cost model's probability that every step ends placed: it counts what each check catches, the
+/// aborts its false alarms add and the collapses before a later structure check finds a
+/// defect), per expected hour for throughput. A move adds or drops one check, or, where no such
+/// move is left, swaps a held check for one that improves the plan but does not fit on its own.
+/// Ends at a selection no such move improves.
+fn improve(build: &Build, v: &mut Verify, plan: &mut Plan, search: &Search, builds: &mut usize) {
+    let Search { candidates, limit, score } = *search;
     // one key per check: a candidate the plan does not hold is skipped, so that adding a step's
     // first look does not bring back further looks or per-action checks nobody chose
     let pin = |v: &mut Verify, held: &[CheckInfo]| {
@@ -211,8 +223,8 @@ fn improve(
         // it would raise success but does not fit
         let keep = |w: Verify, built: Built, best: &mut Option<(Verify, Built)>| {
             let fits = makespan(&built.0) <= limit;
-            let raises = built.0.planned_success().unwrap_or(0.0) > now.planned_success().unwrap_or(0.0) + 1e-9;
-            if fits && beats(&built.0, now) && best.as_ref().is_none_or(|b| beats(&built.0, &b.1 .0)) {
+            let raises = score(&built.0) > score(now) + 1e-9 * score(now).abs().max(1.0);
+            if fits && beats(&built.0, now, score) && best.as_ref().is_none_or(|b| beats(&built.0, &b.1 .0, score)) {
                 *best = Some((w, built));
             }
             raises && !fits

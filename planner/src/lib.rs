@@ -29,7 +29,7 @@ use schema::graph::SkillGraph;
 use schema::plan::Plan;
 
 /// Planner settings.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct PlannerOptions {
     /// Search settings (λ, heuristic weight, budget).
     pub search: SearchOptions,
@@ -54,6 +54,54 @@ pub struct PlannerOptions {
     /// above `verify_threshold`, and stays if it saves runs (a later structure check would not
     /// find the defect before the structure collapses) and fits `verify_budget`.
     pub structure_looks: u32,
+    /// What the check selection maximises.
+    pub objective: Objective,
+    /// Time to reset the cell after a failed attempt (s), for [`Objective::Throughput`].
+    pub reset_s: f64,
+}
+
+/// The reset time (s) a planner without a better figure assumes: an operator clears the plate and
+/// restocks in about two minutes.
+pub const DEFAULT_RESET_S: f64 = 120.0;
+
+impl Default for PlannerOptions {
+    fn default() -> Self {
+        PlannerOptions {
+            search: SearchOptions::default(),
+            verify_threshold: None,
+            verify_budget: None,
+            spares: false,
+            structure_looks: 0,
+            objective: Objective::default(),
+            reset_s: DEFAULT_RESET_S,
+        }
+    }
+}
+
+/// What the check selection maximises (with `verify_threshold` set). skillbase's commands plan
+/// for [`Objective::Throughput`] with evaluators (`campaign::planning`); the library's default
+/// is [`Objective::Success`], which without a budget only drops harmful checks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Objective {
+    /// Successful builds per hour ([`schema::plan::Plan::planned_throughput`]): a check stays
+    /// only if what it saves is worth its time, the reset after a failure included.
+    Throughput,
+    /// The probability of success ([`schema::plan::Plan::planned_success`]), within
+    /// `verify_budget`; shorter wins a tie.
+    #[default]
+    Success,
+    /// No selection: every check above `verify_threshold` (a reference policy for comparisons).
+    EveryCheck,
+}
+
+impl Objective {
+    /// The objective's score of a plan (higher is better).
+    pub fn score(self, plan: &Plan, reset_s: f64) -> f64 {
+        match self {
+            Objective::Throughput => plan.planned_throughput(reset_s).unwrap_or(0.0),
+            Objective::Success | Objective::EveryCheck => plan.planned_success().unwrap_or(0.0),
+        }
+    }
 }
 
 /// What planning cost.

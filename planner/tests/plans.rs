@@ -899,3 +899,48 @@ fn a_budget_keeps_the_checks_that_make_the_plan_likeliest_to_succeed() {
         assert!(two >= &(one - 1e-9), "budget {b}: {two} with two looks vs {one} with one");
     }
 }
+
+/// For throughput the checks earn their place by successful builds per hour: the chosen plan's
+/// predicted throughput is at least that of no checks and of every check, and a long reset
+/// (failures cost more) buys more checks than a short one.
+#[test]
+fn the_throughput_objective_beats_both_reference_policies_on_its_own_model() {
+    let (g, cell) = bundled_graph();
+    let o = |objective: planner::Objective, reset_s: f64| PlannerOptions {
+        verify_threshold: Some(0.0),
+        structure_looks: 2,
+        objective,
+        reset_s,
+        ..Default::default()
+    };
+    let n = |p: &schema::plan::Plan| p.actions.iter().filter(|a| a.inserted).count();
+    for design in ["tower", "hanger"] {
+        let d = bundled_design(design, &cell.library).unwrap();
+        let (none, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &PlannerOptions::default()).unwrap();
+        let (every, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(planner::Objective::EveryCheck, 120.0)).unwrap();
+        let (chosen, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(planner::Objective::Throughput, 120.0)).unwrap();
+        let tp = |p: &schema::plan::Plan| p.planned_throughput(120.0).unwrap();
+        // the attempt's expected time: the makespan when nothing fails, the first step's end and
+        // the reset when the first step surely fails
+        let mut sure = none.clone();
+        sure.steps.iter_mut().for_each(|s| s.p_unplaced = Some(0.0));
+        assert!((sure.expected_attempt_s(120.0).unwrap() - sure.tpg.as_ref().unwrap().makespan_s).abs() < 1e-9);
+        sure.steps[0].p_unplaced = Some(1.0);
+        let first_end = sure.step_ends_s().unwrap()[0];
+        assert!(first_end > 0.0 && first_end < sure.tpg.as_ref().unwrap().makespan_s);
+        assert!((sure.expected_attempt_s(120.0).unwrap() - (first_end + 120.0)).abs() < 1e-9);
+        assert_eq!(sure.planned_throughput(120.0), Some(0.0));
+        assert!(tp(&chosen) >= tp(&none) - 1e-9, "{design}: {} vs no checks {}", tp(&chosen), tp(&none));
+        assert!(tp(&chosen) >= tp(&every) - 1e-9, "{design}: {} vs every check {}", tp(&chosen), tp(&every));
+        assert!(n(&every) > n(&chosen) && n(&chosen) > 0, "{design}: {} of {} checks", n(&chosen), n(&every));
+        // a failure that costs nothing to reset buys fewer checks than one that costs an hour
+        let (quick, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(planner::Objective::Throughput, 0.0)).unwrap();
+        let (slow, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(planner::Objective::Throughput, 3600.0)).unwrap();
+        assert!(
+            slow.planned_success().unwrap() >= quick.planned_success().unwrap() - 1e-9,
+            "{design}: {} vs {}",
+            slow.planned_success().unwrap(),
+            quick.planned_success().unwrap()
+        );
+    }
+}

@@ -293,6 +293,18 @@ pub struct WorldConfig {
     /// The cell's cameras (none when a world file leaves them out).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cameras: Vec<CameraModel>,
+    /// Time to reset the cell after a failed attempt (s): clear the plate and restock the
+    /// storage. Throughput counts it once per failed run; the simulator itself never waits.
+    #[serde(default = "default_reset_s")]
+    pub reset_s: f64,
+}
+
+/// The reset time assumed when a world file gives none (s): an operator clears the plate and
+/// refills the storage in about two minutes (the paper gives no figure).
+pub const DEFAULT_RESET_S: f64 = 120.0;
+
+fn default_reset_s() -> f64 {
+    DEFAULT_RESET_S
 }
 
 impl WorldConfig {

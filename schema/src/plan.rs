@@ -275,4 +275,43 @@ impl Plan {
     pub fn planned_success(&self) -> Option<f64> {
         self.steps.iter().map(|s| s.p_unplaced.map(|p| 1.0 - p.clamp(0.0, 1.0))).product()
     }
+
+    /// The TPG time (s) at which each step's last action ends, in step order (None without a TPG).
+    pub fn step_ends_s(&self) -> Option<Vec<f64>> {
+        let tpg = self.tpg.as_ref()?;
+        let mut end_of_action = vec![0.0f64; self.actions.len()];
+        for (n, start) in tpg.nodes.iter().zip(&tpg.start_s) {
+            if let Some(e) = end_of_action.get_mut(n.action) {
+                *e = e.max(start + n.duration_s);
+            }
+        }
+        let ends = self
+            .steps
+            .iter()
+            .map(|s| s.actions.iter().filter_map(|a| end_of_action.get(*a)).fold(0.0f64, |m, e| m.max(*e)));
+        Some(ends.collect())
+    }
+
+    /// The plan's expected throughput, successful builds per hour, with `reset_s` to clear the
+    /// plate and restock after a failed attempt: P(success) / E[time per attempt]. A success
+    /// takes the makespan; a failure at step k ends the attempt when step k ends (its
+    /// `p_unplaced`, the steps before it placed), then the reset. None without the predictions.
+    pub fn planned_throughput(&self, reset_s: f64) -> Option<f64> {
+        let attempt = self.expected_attempt_s(reset_s)?;
+        Some(self.planned_success()? * 3600.0 / attempt.max(1e-9))
+    }
+
+    /// Expected time of one attempt (s) under the plan's own predictions, the reset after a
+    /// failure included (see [`Plan::planned_throughput`]).
+    pub fn expected_attempt_s(&self, reset_s: f64) -> Option<f64> {
+        let makespan = self.tpg.as_ref()?.makespan_s;
+        let ends = self.step_ends_s()?;
+        let (mut alive, mut t) = (1.0, 0.0);
+        for (s, end) in self.steps.iter().zip(ends) {
+            let p = s.p_unplaced?.clamp(0.0, 1.0);
+            t += alive * p * (end + reset_s.max(0.0));
+            alive *= 1.0 - p;
+        }
+        Some(t + alive * makespan)
+    }
 }

@@ -26,10 +26,11 @@ pub struct DemoArgs {
     /// Runs per design per round (default 24; 8 with --quick).
     #[arg(long)]
     pub runs: Option<u32>,
-    /// Improved rounds after the baseline (default 2; 1 with --quick).
+    /// Improved rounds after the baseline (default 3: a learning round, then two whose 48 runs
+    /// per design judge the loop; 1 with --quick; at most 10).
     #[arg(long)]
     pub rounds: Option<u32>,
-    /// A one-minute version: fewer runs and rounds.
+    /// A one-minute version: fewer runs and rounds (its numbers are too few to judge the loop).
     #[arg(long)]
     pub quick: bool,
     /// Seed of the first run.
@@ -40,8 +41,8 @@ pub struct DemoArgs {
     /// Signal rate of the simulated logs (Hz; the evaluators do not need more).
     #[arg(long, default_value_t = 20)]
     pub signal_hz: u32,
-    /// Cap on the makespan the improved plans' perception checks may add (fraction; default 0.15;
-    /// a large value such as 10 puts a check wherever an unnoticed failure is likelier than 0.2%).
+    /// Cap on the makespan the improved plans' perception checks may add (fraction; default: none,
+    /// the checks are chosen for the most successful builds per hour).
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
     /// Parallel simulation workers (default: the number of cores).
@@ -84,17 +85,21 @@ impl Observer for Progress {
 /// Runs the demo.
 pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let runs = a.runs.unwrap_or(if a.quick { 8 } else { 24 }).max(2);
-    let rounds = a.rounds.unwrap_or(if a.quick { 1 } else { 2 }).clamp(1, 3);
+    let rounds = a.rounds.unwrap_or(if a.quick { 1 } else { 3 }).clamp(1, 10);
     let mut world = a.world.load()?;
     world.signal_rate_hz = a.signal_hz.clamp(1, 10_000);
     let designs = campaign::designs::load(&a.designs, a.aidf_root.as_ref())?;
     let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let names: Vec<&str> = designs.iter().map(|d| d.name.as_str()).collect();
+    let world_name =
+        a.world.world.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "the bundled world".into());
     let header = format!(
-        "skillbase demo: {} designs ({}), {runs} runs each per round, baseline + {rounds} improved round(s) → {}",
+        "skillbase demo: {} designs ({}), {runs} runs each per round, baseline + {rounds} improved round(s) → {}\n\
+         world: {world_name} (reset after a failed run: {:.0} s)",
         designs.len(),
         names.join(", "),
-        a.out.display()
+        a.out.display(),
+        world.reset_s
     );
     let bar = ProgressBar::new(0);
     bar.set_style(
@@ -114,9 +119,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     };
     let progress = Progress { bar, header };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let reset_s = opts.world.reset_s;
     let found = rt.block_on(campaign::run(&designs, &opts, &progress))?;
     progress.bar.finish_and_clear();
     print_table(&names, &found.stats);
+    print_judged(&names, &found.stats, reset_s);
     print_findings(&found)?;
     Ok(ExitCode::SUCCESS)
 }
@@ -158,6 +165,42 @@ fn print_findings(f: &CampaignReport) -> anyhow::Result<()> {
         f.lake
     );
     Ok(())
+}
+
+/// Prints the loop judged per design: baseline, learning round, the rounds after it pooled, and
+/// the reference policies on the same seeds.
+fn print_judged(designs: &[&str], stats: &[Vec<RoundStats>], reset_s: f64) {
+    println!(
+        "\nthe loop judged (after1 is the learning round; builds/h = successful builds per hour of cell time, \
+         {reset_s:.0} s reset after each failed run; references: the same seeds and cell, outcomes only):"
+    );
+    println!(
+        "  {:<10} {:<20} {:>5} {:<30} {:>8} {:>10} {:>9} {:>11} {:>7}",
+        "design", "policy", "runs", "success [95% Wilson]", "planned", "mean run s", "builds/h", "× baseline", "checks"
+    );
+    for j in report::judge(designs, stats) {
+        for (label, p) in report::judged_lines(&j) {
+            println!(
+                "  {:<10} {:<20} {:>5} {:<30} {:>8} {:>10.1} {:>9.1} {:>10.2}× {:>7}",
+                j.design,
+                label,
+                p.runs,
+                report::success_cell(&p),
+                p.planned().map(|x| format!("{:.0}%", 100.0 * x)).unwrap_or_else(|| "–".into()),
+                p.makespan(),
+                p.throughput(),
+                p.throughput() / j.baseline.throughput().max(1e-9),
+                p.overhead.1 / (p.rounds.max(1) as usize),
+            );
+        }
+        if j.pooled.is_none_or(|p| p.runs < report::JUDGED_RUNS) {
+            println!(
+                "  {:<10} (fewer than {} runs after the learning round: too few to judge)",
+                j.design,
+                report::JUDGED_RUNS
+            );
+        }
+    }
 }
 
 /// Prints the Table I analog, the measured cost of assumed pauses and the pooled success.
@@ -203,6 +246,9 @@ fn print_table(designs: &[&str], stats: &[Vec<RoundStats>]) {
             );
         }
     }
+    if stats.iter().flatten().any(|s| report::predicted_inside(s) == Some(false)) {
+        println!("{}", report::OUTSIDE_NOTE);
+    }
     let assumed = report::assumed_pauses(designs, stats);
     if !assumed.is_empty() {
         println!("* {}; measured:", report::assumed_note());
@@ -210,7 +256,7 @@ fn print_table(designs: &[&str], stats: &[Vec<RoundStats>]) {
             println!("  {line}");
         }
     }
-    println!("\nsuccess after improvement, the improved rounds pooled (95% Wilson interval; a round of a few dozen runs is noisy):");
+    println!("\nsuccess after the learning round, the improved rounds pooled (95% Wilson interval; a round of a few dozen runs is noisy):");
     for line in report::pooled_after(designs, stats) {
         println!("  {line}");
     }

@@ -32,10 +32,18 @@ pub struct PlanArgs {
     /// unless the evaluators expect the check's false alarms to abort more runs than it saves.
     #[arg(long, value_name = "P")]
     pub verify_threshold: Option<f64>,
-    /// Most makespan the inserted checks may add, as a fraction (default with --evaluators: 0.15;
-    /// without: no limit): the checks that fit and make the plan likeliest to succeed stay.
+    /// Most makespan the inserted checks may add, as a fraction: a hard cap on top of the
+    /// objective (default: none; 0.15 with --objective success and --evaluators).
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
+    /// What the checks are chosen for: the most successful builds per hour (`throughput`, the
+    /// default), or the likeliest success within the budget (`success`).
+    #[arg(long, value_enum, default_value_t = ObjectiveArg::Throughput)]
+    pub objective: ObjectiveArg,
+    /// Time to reset the cell after a failed attempt (s; clear the plate, restock), which the
+    /// throughput objective charges to every failure.
+    #[arg(long, value_name = "S", default_value_t = planner::DEFAULT_RESET_S)]
+    pub reset_s: f64,
     /// Most structure checks (AnomalyCheck looks, each from another side view) after a step
     /// (default with --evaluators: 2; without: 1): a further look goes in where what the looks
     /// before it miss would lose the run and the budget allows.
@@ -56,6 +64,15 @@ pub struct PlanArgs {
     pub bricks_per_assignment: Option<usize>,
 }
 
+/// `--objective`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ObjectiveArg {
+    /// Successful builds per hour.
+    Throughput,
+    /// The probability of success (within the budget).
+    Success,
+}
+
 /// Runs `plan`.
 pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
     let loaded = a.input.load()?;
@@ -74,7 +91,15 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
             ..Default::default()
         },
         verify_threshold: a.verify_threshold.or(ev.as_ref().map(|_| campaign::planning::DEFAULT_VERIFY_THRESHOLD)),
-        verify_budget: a.verify_budget.or(ev.as_ref().map(|_| campaign::planning::DEFAULT_VERIFY_BUDGET)),
+        verify_budget: match a.objective {
+            ObjectiveArg::Throughput => a.verify_budget,
+            ObjectiveArg::Success => a.verify_budget.or(ev.as_ref().map(|_| campaign::planning::DEFAULT_VERIFY_BUDGET)),
+        },
+        objective: match a.objective {
+            ObjectiveArg::Throughput => planner::Objective::Throughput,
+            ObjectiveArg::Success => planner::Objective::Success,
+        },
+        reset_s: a.reset_s,
         spares: ev.is_some(),
         structure_looks: a.structure_looks.unwrap_or(if ev.is_some() {
             campaign::planning::DEFAULT_STRUCTURE_LOOKS
@@ -151,6 +176,9 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
     for n in &plan.notes[..plan.notes.len().saturating_sub(1)] {
         println!("note: {n}");
     }
+    if opts.verify_threshold.is_some() {
+        print_policies(&plan, &loaded, design, cost, &opts)?;
+    }
     if a.tpg {
         let cp = planner::tpg::critical_path(tpg);
         let mut by_step: Vec<(u32, String, f64)> = vec![];
@@ -187,4 +215,43 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
         write(p, serde_json::to_string_pretty(&planner::aidf_export::export(&plan, &loaded.graph, design))?)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Prints the chosen plan's predicted success, makespan, check overhead and throughput beside
+/// the two reference policies' (no checks, every check).
+fn print_policies(
+    chosen: &schema::plan::Plan,
+    loaded: &schema::load::Loaded,
+    design: &schema::design::Design,
+    cost: &dyn planner::CostModel,
+    opts: &PlannerOptions,
+) -> anyhow::Result<()> {
+    use campaign::planning::Policy;
+    let mut rows = vec![(Policy::Chosen, chosen.clone())];
+    for p in Policy::REFERENCES {
+        let (other, _) = plan(&loaded.graph, &loaded.cell, design, cost, &p.options(opts))?;
+        rows.push((p, other));
+    }
+    let makespan = |p: &schema::plan::Plan| p.tpg.as_ref().map(|t| t.makespan_s).unwrap_or(0.0);
+    let bare = makespan(&rows[1].1);
+    println!(
+        "check policies (predicted; throughput = successful builds per hour, {:.0} s reset after a failure):",
+        opts.reset_s
+    );
+    println!(
+        "  {:<12} {:>7} {:>9} {:>10} {:>9} {:>10}",
+        "policy", "checks", "success", "makespan s", "overhead", "builds/h"
+    );
+    for (p, plan) in &rows {
+        println!(
+            "  {:<12} {:>7} {:>8.1}% {:>10.1} {:>8.1}% {:>10.2}",
+            p.name(),
+            plan.actions.iter().filter(|x| x.inserted).count(),
+            100.0 * plan.planned_success().unwrap_or(0.0),
+            makespan(plan),
+            100.0 * (makespan(plan) / bare.max(1e-9) - 1.0),
+            plan.planned_throughput(opts.reset_s).unwrap_or(0.0)
+        );
+    }
+    Ok(())
 }

@@ -73,7 +73,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
                 &loaded.cell,
                 design,
                 costs.model(),
-                &campaign::planning::planner_options(ev.as_ref()),
+                &campaign::planning::planner_options(ev.as_ref(), world.reset_s),
             ) {
                 Ok((p, _)) => p,
                 Err(e) => {
