@@ -203,6 +203,15 @@ pub fn judge(designs: &[&str], stats: &[Vec<RoundStats>]) -> Vec<Judged> {
         .collect()
 }
 
+/// Throughput against the baseline's ("1.23×"; "–" when the baseline built nothing).
+pub fn ratio_cell(p: &Pooled, baseline: &Pooled) -> String {
+    if baseline.throughput() > 0.0 {
+        format!("{:.2}×", p.throughput() / baseline.throughput())
+    } else {
+        "–".into()
+    }
+}
+
 /// A success rate with its 95% Wilson interval: "s/n = x% [lo%, hi%]".
 pub fn success_cell(p: &Pooled) -> String {
     let interval =
@@ -380,14 +389,14 @@ fn judged_rows(designs: &[&str], stats: &[Vec<RoundStats>]) -> String {
     for j in judge(designs, stats) {
         for (label, p) in judged_lines(&j) {
             rows += &format!(
-                "<tr><td>{}</td><td>{label}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.2}×</td><td>{}</td></tr>",
+                "<tr><td>{}</td><td>{label}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{}</td></tr>",
                 j.design,
                 p.runs,
                 success_cell(&p),
                 p.planned().map(|x| format!("{:.0}%", 100.0 * x)).unwrap_or_else(|| "–".into()),
                 p.makespan(),
                 p.throughput(),
-                p.throughput() / j.baseline.throughput().max(1e-9),
+                ratio_cell(&p, &j.baseline),
                 p.overhead.1 / (p.rounds.max(1) as usize),
             );
         }

@@ -156,6 +156,8 @@ pub struct LerobotReport {
     pub episodes_dropped_unended: u64,
     /// Data files written.
     pub data_files: u64,
+    /// Video files written (with `video`: one per camera and data file).
+    pub video_files: u64,
     /// Bytes written.
     pub bytes: u64,
 }
@@ -1058,6 +1060,7 @@ async fn write_dataset(
         episodes_dropped_empty: 0,
         episodes_dropped_unended: 0,
         data_files: 0,
+        video_files: 0,
         bytes: 0,
     };
     let mut tasks: Vec<String> = vec![];
@@ -1134,7 +1137,7 @@ async fn write_dataset(
                     if let Some(w) = writer.take() {
                         w.close().map_err(|e| werr(&data_path(file_index))(e.to_string()))?;
                     }
-                    finish_videos(&mut videos)?;
+                    report.video_files += finish_videos(&mut videos)?;
                     file_index += 1;
                     frames_in_file = 0;
                 }
@@ -1267,7 +1270,7 @@ async fn write_dataset(
     if let Some(w) = writer.take() {
         w.close().map_err(|e| werr(&data_path(file_index))(e.to_string()))?;
     }
-    finish_videos(&mut videos)?;
+    report.video_files += finish_videos(&mut videos)?;
     report.data_files = if report.frames > 0 { file_index as u64 + 1 } else { 0 };
     if report.frames == 0 {
         // lerobot needs at least one data file; an empty selection writes an empty one
@@ -1294,14 +1297,16 @@ fn video_path(camera: &str, file_index: usize) -> String {
     )
 }
 
-/// Ends the cameras' open video files (at a data file's end).
-fn finish_videos(videos: &mut [Option<VideoFile>]) -> Result<(), ExportError> {
+/// Ends the cameras' open video files (at a data file's end); returns how many there were.
+fn finish_videos(videos: &mut [Option<VideoFile>]) -> Result<u64, ExportError> {
+    let mut n = 0;
     for v in videos {
         if let Some(v) = v.take() {
             v.finish()?;
+            n += 1;
         }
     }
-    Ok(())
+    Ok(n)
 }
 
 /// The next chunk of a split from episode `k` on: consecutive episodes of at most

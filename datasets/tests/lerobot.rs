@@ -428,7 +428,7 @@ fn a_camera_exports_as_a_video_feature_lerobot_decodes() {
         ..Default::default()
     };
     let r = rt.block_on(export_lerobot(&lake, &out, &opts, &|_, _| {})).unwrap();
-    assert_eq!(r.episodes, 2, "{r:?}");
+    assert_eq!((r.episodes, r.data_files, r.video_files), (2, 1, 1), "{r:?}");
     let info: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
     let key = "observation.images.third_view";

@@ -5,9 +5,15 @@
 //! planned, no alarm logged, the prior never updated (the block24 structure looks were the case).
 //!
 //! [`Exploring`] wraps the fitted [`Evaluators`] as the planner's cost model. While a check has
-//! fewer than [`EXPLORE_UNTIL`] logged verdicts of a kind, that rate is the optimistic end of its
-//! posterior's 90% interval (the false-alarm rate's lower end, the recall's upper end); from then
-//! on it is the posterior mean, as without exploration, and the data decide.
+//! fewer than [`EXPLORE_UNTIL`] logged verdicts over intact actions or structures, its false-alarm
+//! rate is the low end of its posterior's 90% interval; from then on it is the posterior mean, as
+//! without exploration, and the data decide.
+//!
+//! Only the false-alarm rate explores. It is what makes a check look costly, so a pessimistic
+//! prior there locks the check out. A recall prior that is too low only undervalues a check the
+//! planner may still run, and a check it runs measures its recall as failures come. An optimistic
+//! recall, on the other hand, stays optimistic for many rounds (failures are rare) and inflates
+//! every predicted success of a plan with checks.
 //!
 //! ```
 //! use evaluators::explore::Exploring;
@@ -19,12 +25,11 @@
 //! assert!(explore.structure_false_alarm() < ev.p_structure_false_alarm());
 //! ```
 
-use crate::model::{Evaluators, FALSE_ALARM_PRIOR_N, RECALL_PRIOR_N};
+use crate::model::{Evaluators, FALSE_ALARM_PRIOR_N};
 use planner::{CostModel, SkillContext};
 
-/// Logged verdicts (checks over intact actions or structures for a false-alarm rate, over failures
-/// or defects for a recall) from which a check's rate is its posterior mean, not an optimistic
-/// bound.
+/// Logged verdicts over intact actions or structures from which a check's false-alarm rate is
+/// its posterior mean, not an optimistic bound.
 pub const EXPLORE_UNTIL: u64 = 20;
 
 /// Two-sided level of the interval whose optimistic end prices an unmeasured rate.
@@ -48,14 +53,6 @@ impl Exploring<'_> {
             return mean;
         }
         interval(counts, FALSE_ALARM_PRIOR_N, mean).0.min(mean)
-    }
-
-    /// The recall to plan with: the optimistic (high) end until measured.
-    fn recall_of(&self, counts: (u64, u64), mean: f64) -> f64 {
-        if counts.0 >= EXPLORE_UNTIL {
-            return mean;
-        }
-        interval(counts, RECALL_PRIOR_N, mean).1.max(mean)
     }
 }
 
@@ -91,12 +88,7 @@ impl CostModel for Exploring<'_> {
     }
 
     fn check_recall(&self, check: &str) -> f64 {
-        let counts = if check == schema::plan::STRUCTURE_CHECK {
-            self.0.structure_recall
-        } else {
-            self.0.verified_failures(check)
-        };
-        self.recall_of(counts, self.0.p_recall(check))
+        self.0.check_recall(check)
     }
 
     fn intervention_s(&self) -> f64 {
@@ -133,9 +125,10 @@ mod tests {
     }
 
     #[test]
-    fn an_unmeasured_recall_is_priced_high() {
+    fn recall_does_not_explore() {
         let ev = fitted_on_nothing();
-        let r = Exploring(&ev).check_recall(schema::plan::STRUCTURE_CHECK);
-        assert!(r > ev.p_recall(schema::plan::STRUCTURE_CHECK) && r <= 1.0, "{r}");
+        let check = schema::plan::STRUCTURE_CHECK;
+        assert_eq!(Exploring(&ev).check_recall(check), ev.check_recall(check));
+        assert!(Exploring(&ev).false_alarm("DetectPlace") < ev.false_alarm("DetectPlace"));
     }
 }

@@ -181,7 +181,7 @@ fn print_judged(designs: &[&str], stats: &[Vec<RoundStats>], reset_s: f64) {
     for j in report::judge(designs, stats) {
         for (label, p) in report::judged_lines(&j) {
             println!(
-                "  {:<10} {:<20} {:>5} {:<30} {:>8} {:>10.1} {:>9.1} {:>10.2}× {:>7}",
+                "  {:<10} {:<20} {:>5} {:<30} {:>8} {:>10.1} {:>9.1} {:>11} {:>7}",
                 j.design,
                 label,
                 p.runs,
@@ -189,7 +189,7 @@ fn print_judged(designs: &[&str], stats: &[Vec<RoundStats>], reset_s: f64) {
                 p.planned().map(|x| format!("{:.0}%", 100.0 * x)).unwrap_or_else(|| "–".into()),
                 p.makespan(),
                 p.throughput(),
-                p.throughput() / j.baseline.throughput().max(1e-9),
+                report::ratio_cell(&p, &j.baseline),
                 p.overhead.1 / (p.rounds.max(1) as usize),
             );
         }

@@ -156,7 +156,7 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
             let r = r.map_err(hint)?;
             let splits: Vec<String> = r.splits.iter().map(|(n, c)| format!("{n} {c}")).collect();
             println!(
-                "{} episodes ({}) of {} candidates, {} frames at {} fps, {} tasks → {} ({} data files, {} bytes)",
+                "{} episodes ({}) of {} candidates, {} frames at {} fps, {} tasks → {} ({} data files{}, {} bytes)",
                 r.episodes,
                 splits.join(", "),
                 r.candidates,
@@ -165,6 +165,7 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
                 r.tasks,
                 r.path.display(),
                 r.data_files,
+                if r.video_files > 0 { format!(", {} video files", r.video_files) } else { String::new() },
                 r.bytes
             );
             if r.frames_dropped_stale > 0 || r.episodes_dropped_gap > 0 || r.episodes_dropped_empty > 0 {
