@@ -93,6 +93,7 @@ impl Pooled {
     /// Adds one round of a reference policy.
     pub fn add_reference(&mut self, r: &crate::rounds::PolicyRuns) {
         self.add(r.runs, r.successes, (r.attempt_s, r.run_s), r.planned);
+        self.overhead.0 += r.check_overhead;
         self.overhead.1 += r.checks;
     }
 
@@ -277,7 +278,7 @@ pub fn html(
          <h2>Success rate per round</h2>{svg1}\
          <h2>Throughput per round (successful builds per hour, a reset after each failed run)</h2>{svg_tp}\
          <h2>The loop judged: baseline, learning round, the rounds after it pooled, and the reference policies on the same seeds</h2>\
-         <table><tr><th>design</th><th>policy</th><th>runs</th><th>success (95% Wilson)</th><th>planned</th><th>mean run s</th><th>builds/h</th><th>× baseline</th><th>checks</th></tr>{judged}</table>\
+         <table><tr><th>design</th><th>policy</th><th>runs</th><th>success (95% Wilson)</th><th>planned</th><th>mean run s</th><th>builds/h</th><th>× baseline</th><th>checks</th><th>check overhead</th></tr>{judged}</table>\
          <h2>Per-skill failure probability: estimate (95% interval) vs hidden truth</h2>{svg2}\
          <h2>Table I analog</h2><table><tr><th>design</th><th>round</th><th>runs</th><th>success</th><th>planned</th><th>survival</th><th>seq s</th><th>TPG s</th><th>checks</th><th>check overhead</th><th>alarms: repairs / false</th><th>misaligned / places</th><th>lost: aborted / collapsed / defects</th><th>new bricks</th></tr>{rows}</table>\
          {assumed}<p>Success after improvement, the improved rounds pooled (95% Wilson interval):</p><ul>{pooled}</ul>\
@@ -389,7 +390,7 @@ fn judged_rows(designs: &[&str], stats: &[Vec<RoundStats>]) -> String {
     for j in judge(designs, stats) {
         for (label, p) in judged_lines(&j) {
             rows += &format!(
-                "<tr><td>{}</td><td>{label}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{}</td></tr>",
+                "<tr><td>{}</td><td>{label}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{:.1}%</td></tr>",
                 j.design,
                 p.runs,
                 success_cell(&p),
@@ -398,6 +399,7 @@ fn judged_rows(designs: &[&str], stats: &[Vec<RoundStats>]) -> String {
                 p.throughput(),
                 ratio_cell(&p, &j.baseline),
                 p.overhead.1 / (p.rounds.max(1) as usize),
+                100.0 * p.overhead(),
             );
         }
     }

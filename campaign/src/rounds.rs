@@ -44,6 +44,9 @@ pub struct CampaignOptions {
     /// Cap on the makespan the improved plans' checks may add (fraction); `None`: no cap, the
     /// checks are chosen for throughput.
     pub verify_budget: Option<f64>,
+    /// A floor on the improved plans' predicted success (the most builds per hour among plans
+    /// that reach it); `None`: no floor.
+    pub min_success: Option<f64>,
     /// Parallel simulation workers.
     pub jobs: usize,
     /// Replace bricks whose predicted next pick fails likelier than this.
@@ -154,6 +157,8 @@ pub struct PolicyRuns {
     pub planned_throughput: Option<f64>,
     /// Checks its plan holds.
     pub checks: usize,
+    /// Makespan its checks add to the plan (fraction).
+    pub check_overhead: f64,
 }
 
 impl PolicyRuns {
@@ -338,6 +343,7 @@ fn reference_round(
         planned: s.planned,
         planned_throughput: s.planned_throughput,
         checks: s.checks,
+        check_overhead: s.check_overhead,
     };
     for (k, r) in run_indexed(opts.runs, opts.jobs, one).into_iter().enumerate() {
         let r = r.map_err(|source| CampaignError::Run { design: d.design.name.clone(), run: k as u32, source })?;
@@ -362,6 +368,7 @@ fn plan_round(
     if let (Some(_), Some(b)) = (ev, opts.verify_budget) {
         popts.verify_budget = Some(b);
     }
+    popts.min_success = opts.min_success;
     let popts = policy.options(&popts);
     let plan_err = |source| CampaignError::Plan { design: d.name.clone(), source };
     let (plan, _) =

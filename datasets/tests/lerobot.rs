@@ -326,11 +326,16 @@ fn runs_that_never_ended_are_counted_not_silently_dropped() {
     assert!(!names.iter().any(|n| n.starts_with(".ds.")), "nothing left beside the dataset: {names:?}");
 }
 
-/// The simulated third-view camera goes into the dataset as a LeRobot image feature: the real
-/// `lerobot` package decodes every frame to `3 × 128 × 128`, and sampled frames equal the PNG
-/// frames read independently from the MCAP logs (the check is in `lerobot_cameras.py`).
-#[test]
-fn a_camera_exports_as_an_image_feature_with_the_logged_pixels() {
+/// Two simulated tower runs with the bundled third-view camera, ingested: the logs' directory,
+/// a runtime and the lake.
+struct CameraLake {
+    tmp: tempfile::TempDir,
+    runs: PathBuf,
+    rt: tokio::runtime::Runtime,
+    lake: String,
+}
+
+fn camera_lake() -> CameraLake {
     let tmp = tempfile::tempdir().unwrap();
     let runs = tmp.path().join("runs");
     std::fs::create_dir_all(&runs).unwrap();
@@ -338,6 +343,15 @@ fn a_camera_exports_as_an_image_feature_with_the_logged_pixels() {
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
     let lake = tmp.path().join("lake").display().to_string();
     rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    CameraLake { tmp, runs, rt, lake }
+}
+
+/// The simulated third-view camera goes into the dataset as a LeRobot image feature: the real
+/// `lerobot` package decodes every frame to `3 × 128 × 128`, and sampled frames equal the PNG
+/// frames read independently from the MCAP logs (the check is in `lerobot_cameras.py`).
+#[test]
+fn a_camera_exports_as_an_image_feature_with_the_logged_pixels() {
+    let CameraLake { tmp, runs, rt, lake } = camera_lake();
     let out = tmp.path().join("ds");
     let opts = LerobotOptions {
         fps: 10,
@@ -412,13 +426,7 @@ fn a_camera_exports_as_a_video_feature_lerobot_decodes() {
     if !ffmpeg_present() {
         return;
     }
-    let tmp = tempfile::tempdir().unwrap();
-    let runs = tmp.path().join("runs");
-    std::fs::create_dir_all(&runs).unwrap();
-    let files = common::simulate_runs(&runs, &["tower"], 2, 20, 40);
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
-    let lake = tmp.path().join("lake").display().to_string();
-    rt.block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let CameraLake { tmp, runs, rt, lake } = camera_lake();
     let out = tmp.path().join("ds");
     let opts = LerobotOptions {
         fps: 10,

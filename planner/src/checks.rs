@@ -44,7 +44,7 @@ pub(crate) fn select(build: &Build, problem: &Problem, cost: &dyn CostModel, opt
     let limit = opts.verify_budget.map(|budget| makespan(&build(None).0) * (1.0 + budget.max(0.0)) + 1e-9);
     let search = limit.is_some() || opts.objective == Objective::Throughput;
     let limit = limit.unwrap_or(f64::INFINITY);
-    let score = |p: &Plan| opts.objective.score(p, opts.reset_s);
+    let score = |p: &Plan| opts.score(p);
     // every check the search may choose from: those a plan without skips holds, those that are
     // left out as harmful only while a structure check closes their step, and every look
     let candidates: BTreeSet<CheckKey> = match (&verify, search) {

@@ -58,6 +58,9 @@ pub struct PlannerOptions {
     pub objective: Objective,
     /// Time to reset the cell after a failed attempt (s), for [`Objective::Throughput`].
     pub reset_s: f64,
+    /// A floor on the predicted success for [`Objective::Throughput`]: a plan under it loses to
+    /// every plan that reaches it, and of two under it the likelier wins (None: no floor).
+    pub min_success: Option<f64>,
 }
 
 /// The reset time (s) a planner without a better figure assumes: an operator clears the plate and
@@ -74,6 +77,19 @@ impl Default for PlannerOptions {
             structure_looks: 0,
             objective: Objective::default(),
             reset_s: DEFAULT_RESET_S,
+            min_success: None,
+        }
+    }
+}
+
+impl PlannerOptions {
+    /// A plan's score under these options (higher is better): the objective's, with the success
+    /// floor for throughput (a plan under it scores its shortfall, negative).
+    pub fn score(&self, plan: &Plan) -> f64 {
+        let success = plan.planned_success().unwrap_or(0.0);
+        match (self.objective, self.min_success) {
+            (Objective::Throughput, Some(floor)) if success < floor => success - floor,
+            (objective, _) => objective.score(plan, self.reset_s),
         }
     }
 }

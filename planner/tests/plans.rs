@@ -933,6 +933,14 @@ fn the_throughput_objective_beats_both_reference_policies_on_its_own_model() {
         assert!(tp(&chosen) >= tp(&none) - 1e-9, "{design}: {} vs no checks {}", tp(&chosen), tp(&none));
         assert!(tp(&chosen) >= tp(&every) - 1e-9, "{design}: {} vs every check {}", tp(&chosen), tp(&every));
         assert!(n(&every) > n(&chosen) && n(&chosen) > 0, "{design}: {} of {} checks", n(&chosen), n(&every));
+        // a success floor between the chosen plan's prediction and every check's buys success
+        let (sc, se) = (chosen.planned_success().unwrap(), every.planned_success().unwrap());
+        if se > sc + 1e-6 {
+            let floor =
+                PlannerOptions { min_success: Some((sc + se) / 2.0), ..o(planner::Objective::Throughput, 120.0) };
+            let (floored, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &floor).unwrap();
+            assert!(floored.planned_success().unwrap() >= (sc + se) / 2.0, "{design}: {sc} {se}");
+        }
         // a failure that costs nothing to reset buys fewer checks than one that costs an hour
         let (quick, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(planner::Objective::Throughput, 0.0)).unwrap();
         let (slow, _) = plan(&g, &cell, &d, &FragileRiskyPicks, &o(planner::Objective::Throughput, 3600.0)).unwrap();

@@ -45,6 +45,10 @@ pub struct DemoArgs {
     /// the checks are chosen for the most successful builds per hour).
     #[arg(long, value_name = "FRACTION")]
     pub verify_budget: Option<f64>,
+    /// Plan the improved rounds for the most builds per hour among plans predicted to succeed at
+    /// least this often (default: no floor).
+    #[arg(long, value_name = "P")]
+    pub min_success: Option<f64>,
     /// Parallel simulation workers (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -84,6 +88,9 @@ impl Observer for Progress {
 
 /// Runs the demo.
 pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
+    if let Some(p) = a.min_success.filter(|p| !(0.0..=1.0).contains(p)) {
+        anyhow::bail!("--min-success {p}: a probability, 0–1");
+    }
     let runs = a.runs.unwrap_or(if a.quick { 8 } else { 24 }).max(2);
     let rounds = a.rounds.unwrap_or(if a.quick { 1 } else { 3 }).clamp(1, 10);
     let mut world = a.world.load()?;
@@ -113,6 +120,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         seed: a.seed,
         world,
         verify_budget: a.verify_budget,
+        min_success: a.min_success,
         jobs,
         replace_above: a.replace_above,
         replace: !a.no_replace,
@@ -175,13 +183,22 @@ fn print_judged(designs: &[&str], stats: &[Vec<RoundStats>], reset_s: f64) {
          {reset_s:.0} s reset after each failed run; references: the same seeds and cell, outcomes only):"
     );
     println!(
-        "  {:<10} {:<20} {:>5} {:<30} {:>8} {:>10} {:>9} {:>11} {:>7}",
-        "design", "policy", "runs", "success [95% Wilson]", "planned", "mean run s", "builds/h", "× baseline", "checks"
+        "  {:<10} {:<20} {:>5} {:<30} {:>8} {:>10} {:>9} {:>11} {:>7} {:>9}",
+        "design",
+        "policy",
+        "runs",
+        "success [95% Wilson]",
+        "planned",
+        "mean run s",
+        "builds/h",
+        "× baseline",
+        "checks",
+        "overhead"
     );
     for j in report::judge(designs, stats) {
         for (label, p) in report::judged_lines(&j) {
             println!(
-                "  {:<10} {:<20} {:>5} {:<30} {:>8} {:>10.1} {:>9.1} {:>11} {:>7}",
+                "  {:<10} {:<20} {:>5} {:<30} {:>8} {:>10.1} {:>9.1} {:>11} {:>7} {:>8.1}%",
                 j.design,
                 label,
                 p.runs,
@@ -191,6 +208,7 @@ fn print_judged(designs: &[&str], stats: &[Vec<RoundStats>], reset_s: f64) {
                 p.throughput(),
                 report::ratio_cell(&p, &j.baseline),
                 p.overhead.1 / (p.rounds.max(1) as usize),
+                100.0 * p.overhead(),
             );
         }
         if j.pooled.is_none_or(|p| p.runs < report::JUDGED_RUNS) {

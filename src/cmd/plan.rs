@@ -44,6 +44,10 @@ pub struct PlanArgs {
     /// throughput objective charges to every failure.
     #[arg(long, value_name = "S", default_value_t = planner::DEFAULT_RESET_S)]
     pub reset_s: f64,
+    /// With the throughput objective: the most builds per hour among plans predicted to succeed
+    /// at least this often (where none does, the likeliest).
+    #[arg(long, value_name = "P")]
+    pub min_success: Option<f64>,
     /// Most structure checks (AnomalyCheck looks, each from another side view) after a step
     /// (default with --evaluators: 2; without: 1): a further look goes in where what the looks
     /// before it miss would lose the run and the budget allows.
@@ -75,6 +79,9 @@ pub enum ObjectiveArg {
 
 /// Runs `plan`.
 pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
+    if let Some(p) = a.min_success.filter(|p| !(0.0..=1.0).contains(p)) {
+        anyhow::bail!("--min-success {p}: a probability, 0–1");
+    }
     let loaded = a.input.load()?;
     let design = super::input::required_design(&loaded)?;
     let ev = a.evaluators.as_deref().map(super::retrain::load_evaluators).transpose()?;
@@ -100,6 +107,7 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
             ObjectiveArg::Success => planner::Objective::Success,
         },
         reset_s: a.reset_s,
+        min_success: a.min_success,
         spares: ev.is_some(),
         structure_looks: a.structure_looks.unwrap_or(if ev.is_some() {
             campaign::planning::DEFAULT_STRUCTURE_LOOKS
