@@ -39,7 +39,8 @@ pub enum Policy {
     Chosen,
     /// No perception checks at all.
     NoChecks,
-    /// Every check the planner can place: after every Pick, Place and Handover, and
+    /// Every check the planner can place: after every Pick, Place and Handover (but those whose
+    /// false alarms would abort more runs than their catches save), and
     /// [`DEFAULT_STRUCTURE_LOOKS`] looks after every step.
     EveryCheck,
 }

@@ -515,6 +515,20 @@ impl WorldConfig {
 mod tests {
     use super::{WorldConfig, DEFAULT_WORLD};
 
+    /// The harsher worlds the closed loop's notes are measured on stay loadable.
+    #[test]
+    fn the_bench_worlds_load() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../bench/worlds");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            let w = WorldConfig::load(Some(&p)).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert!(w.cameras.is_empty() && w.reset_s > 0.0, "{}", p.display());
+            n += 1;
+        }
+        assert_eq!(n, 2);
+    }
+
     /// Out-of-range values used to go in and surface as odd runs (or an overflow of the run
     /// clock); each is an error naming its JSON path.
     #[test]
