@@ -291,6 +291,9 @@ fn validate_accepts_every_shared_aidf_file_and_root() {
     args.push(aidf.join("skillgraph.json").display().to_string());
     let o = skillbase(&args.iter().map(String::as_str).collect::<Vec<_>>());
     assert!(o.status.success(), "{}", text(&o));
+    // the flat copy itself works as --aidf-root too
+    let o = skillbase(&["graph", "show", "--aidf-root", aidf.to_str().unwrap(), "--design", "fish_high"]);
+    assert!(o.status.success(), "{}", text(&o));
     // the same files laid out as an AIDF checkout, validated through --aidf-root
     let tmp = tempfile::tempdir().unwrap();
     let lego = tmp.path().join("config/lego_tasks");

@@ -246,9 +246,12 @@ pub struct AidfTree {
 }
 
 impl AidfTree {
-    /// The tree of an AIDF checkout at `root`.
+    /// The tree of an AIDF checkout at `root`: `root/config/lego_tasks/skillgraph.json`, or a flat
+    /// copy with `skillgraph.json` in `root` itself.
     pub fn from_root(root: &Path) -> Self {
-        AidfTree { root: root.to_path_buf(), lego_tasks: root.join("config").join("lego_tasks") }
+        let nested = root.join("config").join("lego_tasks");
+        let flat = !nested.join("skillgraph.json").is_file() && root.join("skillgraph.json").is_file();
+        AidfTree { root: root.to_path_buf(), lego_tasks: if flat { root.to_path_buf() } else { nested } }
     }
 
     /// The tree containing the given `skillgraph.json`: its root is inferred from a
