@@ -53,6 +53,8 @@ pub struct CampaignOptions {
     pub replace_above: f64,
     /// Replace worn bricks at all (false: the cell keeps the bricks it started with).
     pub replace: bool,
+    /// Apply the evaluators' calibration corrector when executing the improved rounds.
+    pub corrector: bool,
 }
 
 /// What a campaign tells its caller while it runs.
@@ -279,7 +281,7 @@ fn design_round(
         plan: &plan,
         world: &world,
         advising: match ev {
-            Some(ev) => Advising::Evaluators { ev, bandit: BanditKind::Thompson, corrector: true },
+            Some(ev) => Advising::Evaluators { ev, bandit: BanditKind::Thompson, corrector: opts.corrector },
             None => Advising::None,
         },
     };

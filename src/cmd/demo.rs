@@ -62,6 +62,10 @@ pub struct DemoArgs {
     /// Replace no bricks (the cell keeps the bricks it started with).
     #[arg(long)]
     pub no_replace: bool,
+    /// Execute the improved rounds without the evaluators' calibration corrector (to see what it
+    /// adds).
+    #[arg(long)]
+    pub no_corrector: bool,
 }
 
 /// The progress bar, and lines printed above it.
@@ -124,6 +128,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         jobs,
         replace_above: a.replace_above,
         replace: !a.no_replace,
+        corrector: !a.no_corrector,
     };
     let progress = Progress { bar, header };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
