@@ -453,3 +453,79 @@ fn table_rows(designs: &[&str], stats: &[Vec<RoundStats>]) -> String {
     }
     rows
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planning::Policy;
+    use crate::rounds::PolicyRuns;
+
+    fn round(successes: u32, attempt_s: f64, refs: &[(u32, f64)]) -> RoundStats {
+        let references = Policy::REFERENCES
+            .iter()
+            .zip(refs)
+            .map(|(p, (s, t))| PolicyRuns {
+                policy: *p,
+                runs: 24,
+                successes: *s,
+                attempt_s: *t,
+                run_s: *t,
+                planned: Some(0.5),
+                planned_throughput: None,
+                checks: 3,
+                check_overhead: 0.1,
+            })
+            .collect();
+        RoundStats {
+            runs: 24,
+            successes,
+            attempt_s,
+            makespan_tpg: 10.0,
+            planned: Some(0.9),
+            references,
+            ..Default::default()
+        }
+    }
+
+    /// The learning round stands alone; the rounds after it pool, and so do the references over
+    /// the same rounds; throughput is successes per hour of the pooled cell time.
+    #[test]
+    fn the_rounds_after_the_learning_round_are_pooled_with_their_references() {
+        let stats = vec![vec![
+            round(12, 3600.0, &[]),
+            round(20, 3600.0, &[(1, 100.0), (2, 100.0)]),
+            round(23, 1800.0, &[(10, 3600.0), (24, 7200.0)]),
+            round(24, 1800.0, &[(14, 3600.0), (24, 7200.0)]),
+        ]];
+        let j = &judge(&["d"], &stats)[0];
+        assert_eq!(j.baseline.successes, 12);
+        assert_eq!(j.learning.map(|l| l.successes), Some(20));
+        let p = j.pooled.expect("two rounds after the learning round");
+        assert_eq!((p.runs, p.successes, p.rounds), (48, 47, 2));
+        assert!((p.throughput() - 47.0).abs() < 1e-9, "47 builds in 3600 s");
+        assert_eq!(j.pooled_rounds, (2, 3));
+        let (policy, none) = j.references[0];
+        assert_eq!((policy, none.runs, none.successes), (Policy::NoChecks, 48, 24));
+        assert!((none.throughput() - 12.0).abs() < 1e-9);
+        assert_eq!(j.references[1].1.successes, 48);
+        assert_eq!(ratio_cell(&p, &j.baseline), "3.92×");
+        assert!(success_cell(&p).starts_with("47/48 = 97.9% ["), "{}", success_cell(&p));
+        // one improved round: the learning round alone, said to be too few to judge
+        let short = vec![stats[0][..2].to_vec()];
+        assert!(judge(&["d"], &short)[0].pooled.is_none());
+        assert!(pooled_after(&["d"], &short)[0].contains("the learning round only"));
+        // a baseline that built nothing has no ratio
+        let zero = Pooled { runs: 24, attempt_s: 100.0, ..Default::default() };
+        assert_eq!(ratio_cell(&p, &zero), "–");
+    }
+
+    #[test]
+    fn a_prediction_outside_the_rounds_interval_is_marked() {
+        let mut s = round(12, 3600.0, &[]);
+        assert_eq!(predicted_inside(&s), Some(false), "0.9 planned, 12/24 observed");
+        assert!(planned_cell(&s).ends_with('!'));
+        s.successes = 22;
+        assert_eq!(predicted_inside(&s), Some(true));
+        assert_eq!(planned_cell(&s), "90%");
+    }
+}
