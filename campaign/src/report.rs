@@ -184,11 +184,11 @@ pub fn judge(designs: &[&str], stats: &[Vec<RoundStats>]) -> Vec<Judged> {
             let ref_rounds = if later.is_empty() { rounds.get(1..2).unwrap_or_default() } else { later };
             let references = crate::planning::Policy::REFERENCES
                 .iter()
-                .enumerate()
                 .filter(|_| !ref_rounds.is_empty())
-                .map(|(k, policy)| {
+                .map(|policy| {
                     let mut p = Pooled::default();
-                    ref_rounds.iter().filter_map(|s| s.references.get(k)).for_each(|r| p.add_reference(r));
+                    let runs = ref_rounds.iter().flat_map(|s| &s.references).filter(|r| r.policy == *policy);
+                    runs.for_each(|r| p.add_reference(r));
                     (*policy, p)
                 })
                 .collect();
@@ -471,7 +471,6 @@ mod tests {
                 attempt_s: *t,
                 run_s: *t,
                 planned: Some(0.5),
-                planned_throughput: None,
                 checks: 3,
                 check_overhead: 0.1,
             })

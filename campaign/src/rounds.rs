@@ -111,9 +111,6 @@ pub struct RoundStats {
     pub replaced: usize,
     /// The runs' simulated time, each failed run with the world's reset after it (s).
     pub attempt_s: f64,
-    /// The plan's predicted throughput (successful builds per hour,
-    /// [`schema::plan::Plan::planned_throughput`]).
-    pub planned_throughput: Option<f64>,
     /// The reference check policies on the same seeds and cell (improved rounds only), in
     /// [`Policy::REFERENCES`] order.
     pub references: Vec<PolicyRuns>,
@@ -155,19 +152,10 @@ pub struct PolicyRuns {
     pub run_s: f64,
     /// Its plan's predicted success.
     pub planned: Option<f64>,
-    /// Its plan's predicted throughput (builds per hour).
-    pub planned_throughput: Option<f64>,
     /// Checks its plan holds.
     pub checks: usize,
     /// Makespan its checks add to the plan (fraction).
     pub check_overhead: f64,
-}
-
-impl PolicyRuns {
-    /// Measured throughput (successful builds per hour).
-    pub fn throughput(&self) -> f64 {
-        throughput(self.successes, self.attempt_s)
-    }
 }
 
 /// What a campaign found.
@@ -343,7 +331,6 @@ fn reference_round(
         attempt_s: 0.0,
         run_s: 0.0,
         planned: s.planned,
-        planned_throughput: s.planned_throughput,
         checks: s.checks,
         check_overhead: s.check_overhead,
     };
@@ -393,7 +380,6 @@ fn plan_round(
         bare_makespan,
         pause_assumed: looks && ev.is_some_and(|e| e.intervention_s.is_none()),
         planned: plan.planned_success(),
-        planned_throughput: plan.planned_throughput(popts.reset_s),
         evaluator: plan.cost_model.clone(),
         ..Default::default()
     };

@@ -63,9 +63,7 @@ pub struct PlannerOptions {
     pub min_success: Option<f64>,
 }
 
-/// The reset time (s) a planner without a better figure assumes: an operator clears the plate and
-/// restocks in about two minutes.
-pub const DEFAULT_RESET_S: f64 = 120.0;
+pub use schema::plan::DEFAULT_RESET_S;
 
 impl Default for PlannerOptions {
     fn default() -> Self {

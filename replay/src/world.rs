@@ -299,12 +299,9 @@ pub struct WorldConfig {
     pub reset_s: f64,
 }
 
-/// The reset time assumed when a world file gives none (s): an operator clears the plate and
-/// refills the storage in about two minutes (the paper gives no figure).
-pub const DEFAULT_RESET_S: f64 = 120.0;
-
+/// A world file without `reset_s` gets the assumed reset ([`schema::plan::DEFAULT_RESET_S`]).
 fn default_reset_s() -> f64 {
-    DEFAULT_RESET_S
+    schema::plan::DEFAULT_RESET_S
 }
 
 impl WorldConfig {

@@ -264,6 +264,10 @@ pub struct Plan {
     pub notes: Vec<String>,
 }
 
+/// The reset time (s) assumed without a better figure (the paper gives none): an operator clears
+/// the plate and restocks in about two minutes. The planner's default and a world file's.
+pub const DEFAULT_RESET_S: f64 = 120.0;
+
 impl Plan {
     /// Sum of all action durations (sequential execution).
     pub fn sequential_s(&self) -> f64 {
