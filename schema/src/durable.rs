@@ -35,6 +35,11 @@ fn parent(path: &Path) -> &Path {
     }
 }
 
+/// Syncs the directory that holds `path`: a file just created there keeps its name after a crash.
+pub fn sync_parent(path: &Path) -> io::Result<()> {
+    sync_dir(parent(path))
+}
+
 /// Syncs every file and directory under `dir` (a tree about to be published by a rename).
 pub fn sync_tree(dir: &Path) -> io::Result<()> {
     for entry in std::fs::read_dir(dir)? {

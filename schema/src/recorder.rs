@@ -3,7 +3,9 @@
 //! `begin_run` → `begin_invocation` → signals → `end_invocation` → … → `end_run`. Crash safety:
 //! the recorder finishes the current chunk and flushes the file after every invocation end (and
 //! whenever a chunk reaches its size target), so a file cut off at any byte still yields, with
-//! a streaming reader, every invocation whose end event lies in a completed chunk.
+//! a streaming reader, every invocation whose end event lies in a completed chunk. A recorder
+//! made by [`Recorder::create`] also syncs the file to the disk at each of those flushes
+//! (`fdatasync`), so a power cut keeps them too.
 
 use crate::log::{
     self, ChannelKind, ConditionResult, InvocationEnd, InvocationInfo, InvocationStart, Outcome, RunEvent,
@@ -15,7 +17,7 @@ use serde::Serialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::{BufWriter, Seek, Write};
+use std::io::{Seek, Write};
 use std::path::Path;
 
 /// Errors while recording.
@@ -49,11 +51,14 @@ pub struct RecorderOptions {
     pub compression_level: u32,
     /// Finish the chunk and flush after every invocation end (crash safety; default true).
     pub flush_on_invocation_end: bool,
+    /// With [`Recorder::create`]: sync the file to the disk at every flush (power-cut safety;
+    /// default true). A recorder on another writer cannot sync.
+    pub sync: bool,
 }
 
 impl Default for RecorderOptions {
     fn default() -> Self {
-        RecorderOptions { chunk_size: 1024 * 1024, compression_level: 0, flush_on_invocation_end: true }
+        RecorderOptions { chunk_size: 1024 * 1024, compression_level: 0, flush_on_invocation_end: true, sync: true }
     }
 }
 
@@ -123,13 +128,28 @@ pub struct Recorder<W: Write + Seek> {
     next_invocation: u64,
     open: BTreeMap<u64, Open>,
     ended: bool,
+    /// The file to sync after each flush, and its path (for errors).
+    sync: Option<(File, String)>,
+    syncs: u64,
 }
 
-impl Recorder<BufWriter<File>> {
-    /// Creates (truncates) `path` and starts an MCAP file there.
+impl Recorder<File> {
+    /// Creates (truncates) `path` and starts an MCAP file there. With `opts.sync`, the new name
+    /// and every later flush are synced to the disk. The file is written unbuffered (the MCAP
+    /// writer buffers each chunk itself), so whatever it wrote is in the kernel when it syncs.
     pub fn create(path: &Path, opts: RecorderOptions) -> Result<Self, RecorderError> {
-        let f = File::create(path).map_err(|source| RecorderError::Io { path: path.display().to_string(), source })?;
-        Recorder::new(BufWriter::new(f), opts)
+        let name = path.display().to_string();
+        let io = |source| RecorderError::Io { path: name.clone(), source };
+        let f = File::create(path).map_err(io)?;
+        let sync = if opts.sync {
+            crate::durable::sync_parent(path).map_err(io)?;
+            Some((f.try_clone().map_err(io)?, name.clone()))
+        } else {
+            None
+        };
+        let mut rec = Recorder::new(f, opts)?;
+        rec.sync = sync;
+        Ok(rec)
     }
 }
 
@@ -154,7 +174,28 @@ impl<W: Write + Seek> Recorder<W> {
             next_invocation: 1,
             open: BTreeMap::new(),
             ended: false,
+            sync: None,
+            syncs: 0,
         })
+    }
+
+    /// Finishes the chunk, flushes the writer and, with a file to sync, syncs its data.
+    fn flush(&mut self) -> Result<(), RecorderError> {
+        self.writer.flush()?;
+        self.sync_file()
+    }
+
+    fn sync_file(&mut self) -> Result<(), RecorderError> {
+        if let Some((f, path)) = &self.sync {
+            f.sync_data().map_err(|source| RecorderError::Io { path: path.clone(), source })?;
+            self.syncs += 1;
+        }
+        Ok(())
+    }
+
+    /// How many times the file was synced to the disk (0 for a recorder that cannot sync).
+    pub fn syncs(&self) -> u64 {
+        self.syncs
     }
 
     fn channel_id(&mut self, kind: ChannelKind, robot: &str) -> Result<u16, RecorderError> {
@@ -253,8 +294,7 @@ impl<W: Write + Seek> Recorder<W> {
             metadata: BTreeMap::new(),
         };
         self.write(ChannelKind::Run, "", info.start_time_ns, &ev)?;
-        self.writer.flush()?;
-        Ok(())
+        self.flush()
     }
 
     /// The run id given to `begin_run`.
@@ -323,7 +363,7 @@ impl<W: Write + Seek> Recorder<W> {
         };
         self.write(ChannelKind::InvocationEnd, "", t_ns, &ev)?;
         if self.opts.flush_on_invocation_end {
-            self.writer.flush()?;
+            self.flush()?;
         }
         Ok(())
     }
@@ -418,7 +458,7 @@ impl<W: Write + Seek> Recorder<W> {
         self.writer.write_metadata(&Metadata { name: log::RUN_END_METADATA.to_string(), metadata: md })?;
         self.ended = true;
         self.writer.finish()?;
-        Ok(())
+        self.sync_file()
     }
 
     /// Finishes the file and returns the underlying writer (after `end_run`).

@@ -227,3 +227,58 @@ fn a_chunk_header_claiming_a_petabyte_is_reported_not_allocated() {
     damaged[at..at + 8].copy_from_slice(&(1u64 << 50).to_le_bytes());
     assert_only_chunk_lost(&damaged, victim.chunk_start_offset, "a chunk may hold here", total - in_chunk);
 }
+
+/// A recorder made by `Recorder::create` syncs the file at every invocation end, and its file is
+/// whole on the disk when `end_run` returns (before it used a `BufWriter`, whose last bytes, the
+/// summary and footer, waited for the drop, and no flush reached the disk).
+#[test]
+fn a_created_recorder_syncs_each_invocation_end_and_its_file_is_whole_at_end_run() {
+    use schema::log::{InvocationInfo, InvocationKind, Outcome};
+    use schema::recorder::{Recorder, RunEnd, RunInfo};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    let mut rec = Recorder::create(&path, RecorderOptions::default()).unwrap();
+    let info = RunInfo { run_id: "r1".into(), robots: vec!["left_arm".into()], ..Default::default() };
+    rec.begin_run(&info, &Default::default()).unwrap();
+    let after_begin = rec.syncs();
+    assert!(after_begin >= 1, "the run start is synced");
+    for k in 0..3u64 {
+        let inv = InvocationInfo {
+            run_id: String::new(),
+            invocation_id: 0,
+            parent_id: None,
+            step_index: Some(1),
+            kind: InvocationKind::Atomic,
+            skill: "Pick".into(),
+            verb: "pick".into(),
+            meta_skill: None,
+            robots: vec!["left_arm".into()],
+            object: None,
+            brick: None,
+            policy: None,
+            params: Default::default(),
+            predicted_p_fail: None,
+            context: Default::default(),
+        };
+        let id = rec.begin_invocation(10 + k * 10, inv, vec![]).unwrap();
+        rec.end_invocation(15 + k * 10, id, Outcome::Success, None, None, vec![]).unwrap();
+        assert_eq!(rec.syncs(), after_begin + k + 1, "invocation end {k} synced");
+    }
+    let end = RunEnd { outcome: Outcome::Success, survival_length: 1, steps_total: 1, reason: "done".into() };
+    rec.end_run(100, &end).unwrap();
+    assert_eq!(rec.syncs(), after_begin + 4, "and the finished file");
+    // read while the recorder is still alive: nothing waits in a buffer
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("the summary is on the disk");
+    assert_eq!(summary.stats.unwrap().message_count, 8);
+    drop(rec);
+    assert_eq!(std::fs::read(&path).unwrap(), bytes, "dropping it writes nothing more");
+
+    // without sync, nothing is synced, and the file is still whole at end_run
+    let path = dir.path().join("unsynced.mcap");
+    let mut rec = Recorder::create(&path, RecorderOptions { sync: false, ..Default::default() }).unwrap();
+    rec.begin_run(&info, &Default::default()).unwrap();
+    rec.end_run(1, &end).unwrap();
+    assert_eq!(rec.syncs(), 0);
+    assert!(mcap::Summary::read(&std::fs::read(&path).unwrap()).unwrap().is_some());
+}
