@@ -127,6 +127,12 @@ fn check_columns(t: &Table, table: &DeltaTable) -> Result<(), LakeError> {
 /// Parquet files of one append roll over at this size (bytes).
 pub const TARGET_FILE_BYTES: u64 = 128 * 1024 * 1024;
 
+/// Commits between two checkpoints that ingest writes. Opening a table replays every JSON
+/// commit since its last checkpoint, and delta-rs reads them all at once, each with its own
+/// JSON decoder: at Delta's default of 100, an ingest's peak memory was these decoders (ten
+/// tables opened for each write, tens of commits each).
+pub const CHECKPOINT_EVERY: u64 = 10;
+
 /// Size of one table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TableStats {
@@ -247,7 +253,10 @@ impl Lake {
             }
             crash::abort(Step::Written, t.name);
         }
-        w.flush_and_commit(&mut table).await.map_err(delta(t.name))?;
+        let version = w.flush_and_commit(&mut table).await.map_err(delta(t.name))?;
+        if version % CHECKPOINT_EVERY == 0 {
+            deltalake::checkpoints::create_checkpoint(&table, None).await.map_err(delta(t.name))?;
+        }
         if crash::fires(Step::Committed, t.name) {
             crash::abort(Step::Committed, t.name);
         }
