@@ -83,11 +83,9 @@ pub struct Costs<'a> {
 }
 
 impl<'a> Costs<'a> {
-    /// The evaluators' cost model for plans run with their calibration corrector or not
-    /// (`corrector`), or the static one without evaluators.
-    pub fn new(ev: Option<&'a Evaluators>, corrector: bool) -> Costs<'a> {
-        let ev = ev.map(|ev| evaluators::explore::Exploring { ev, corrector });
-        Costs { ev, fallback: StaticCostModel::default() }
+    /// The evaluators' cost model, or the static one without evaluators.
+    pub fn new(ev: Option<&'a Evaluators>) -> Costs<'a> {
+        Costs { ev: ev.map(evaluators::explore::Exploring), fallback: StaticCostModel::default() }
     }
 
     /// The cost model as the planner takes it.

@@ -352,7 +352,7 @@ fn plan_round(
     opts: &CampaignOptions,
     policy: Policy,
 ) -> Result<(Plan, RoundStats), CampaignError> {
-    let costs = crate::planning::Costs::new(ev, opts.corrector);
+    let costs = crate::planning::Costs::new(ev);
     let mut popts = crate::planning::planner_options(ev, opts.world.reset_s);
     if let (Some(_), Some(b)) = (ev, opts.verify_budget) {
         popts.verify_budget = Some(b);

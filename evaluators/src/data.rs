@@ -69,9 +69,6 @@ pub struct Invocation {
     /// A structure check's verdict: true when it raised an alarm (None for other skills, or when
     /// no reading was logged).
     pub alarm: Option<bool>,
-    /// The executor applied a calibration correction to this invocation (context
-    /// `correction_mm` logged and not zero).
-    pub corrected: bool,
     /// Simulator ground truth, when the log carries it: the uncorrected calibration offset left
     /// at this invocation (mm). For evaluating against the truth only; no model reads it.
     pub sim_residual_offset_mm: Option<f64>,
@@ -233,13 +230,6 @@ impl Columns {
     }
 }
 
-/// Whether the invocation's context logs a non-zero applied correction.
-fn corrected(ctx: &Value) -> bool {
-    ctx.get(key::CORRECTION_MM)
-        .and_then(Value::as_array)
-        .is_some_and(|a| a.iter().any(|v| v.as_f64().is_some_and(|x| x != 0.0)))
-}
-
 fn residual(ctx: &Value) -> Option<f64> {
     let v = |k: &str, i: usize| ctx.get(k).and_then(|a| a.get(i)).and_then(Value::as_f64);
     let (x, y) = (v(key::CALIBRATION_OFFSET_MM, 0)?, v(key::CALIBRATION_OFFSET_MM, 1)?);
@@ -350,7 +340,6 @@ fn invocations(c: &Columns) -> Result<Vec<Invocation>, DataError> {
             verified: cb(key::VERIFIED),
             detected: detected[i],
             alarm: alarm[i],
-            corrected: corrected(&ctx_json),
             sim_residual_offset_mm: residual(&ctx_json),
         });
     }

@@ -4,9 +4,7 @@
 //! Without this, a prior that makes a check look too costly locks it out for good: no check
 //! planned, no alarm logged, the prior never updated (the block24 structure looks were the case).
 //!
-//! [`Exploring`] wraps the fitted [`Evaluators`] as the planner's cost model, for an executor
-//! that applies their calibration corrector or not (failure probabilities are shifted for it,
-//! [`crate::failure::Shift`]). While a check has
+//! [`Exploring`] wraps the fitted [`Evaluators`] as the planner's cost model. While a check has
 //! fewer than [`EXPLORE_UNTIL`] logged verdicts over intact actions or structures, its false-alarm
 //! rate is the low end of its posterior's 90% interval; from then on it is the posterior mean, as
 //! without exploration, and the data decide.
@@ -22,7 +20,7 @@
 //! use planner::CostModel;
 //! let none = evaluators::data::TrainingData::default();
 //! let ev = evaluators::model::Evaluators::fit(&none, &none, 0.5, "doc");
-//! let explore = Exploring { ev: &ev, corrector: true };
+//! let explore = Exploring(&ev);
 //! // nothing logged yet: the structure check's false alarms are priced below the prior mean
 //! assert!(explore.structure_false_alarm() < ev.p_structure_false_alarm());
 //! ```
@@ -39,12 +37,7 @@ pub const EXPLORE_LEVEL: f64 = 0.90;
 
 /// The fitted evaluators as a cost model that explores unmeasured checks (see the module docs).
 #[derive(Debug, Clone, Copy)]
-pub struct Exploring<'a> {
-    /// The fitted evaluators.
-    pub ev: &'a Evaluators,
-    /// The plans run with the evaluators' calibration corrector.
-    pub corrector: bool,
-}
+pub struct Exploring<'a>(pub &'a Evaluators);
 
 /// A rate's interval ends from `k` of `n` logged verdicts and a prior of `prior_n` pseudo-verdicts
 /// at `mean` (Wilson's interval on the pooled counts).
@@ -66,44 +59,44 @@ impl Exploring<'_> {
 impl CostModel for Exploring<'_> {
     /// The evaluators' own name: runs planned with it log the registry version as before.
     fn name(&self) -> String {
-        self.ev.name()
+        self.0.name()
     }
 
     fn duration_s(&self, ctx: &SkillContext) -> f64 {
-        self.ev.duration_s(ctx)
+        self.0.duration_s(ctx)
     }
 
     fn p_fail(&self, ctx: &SkillContext) -> f64 {
-        self.ev.p_fail_planned(ctx, Some(self.corrector))
+        self.0.p_fail(ctx)
     }
 
     fn p_undetected(&self, ctx: &SkillContext) -> f64 {
-        self.p_fail(ctx) * (1.0 - self.ev.p_detect(ctx.skill, ctx.policy))
+        self.0.p_undetected(ctx)
     }
 
     fn false_alarm(&self, check: &str) -> f64 {
-        let counts = self.ev.false_alarms.get(check).copied().unwrap_or((0, 0));
-        self.false_alarm_of(counts, self.ev.p_false_alarm(check))
+        let counts = self.0.false_alarms.get(check).copied().unwrap_or((0, 0));
+        self.false_alarm_of(counts, self.0.p_false_alarm(check))
     }
 
     fn max_attempts(&self) -> Option<u32> {
-        self.ev.max_attempts()
+        self.0.max_attempts()
     }
 
     fn collapse_per_step(&self) -> f64 {
-        self.ev.collapse_per_step()
+        self.0.collapse_per_step()
     }
 
     fn check_recall(&self, check: &str) -> f64 {
-        self.ev.check_recall(check)
+        self.0.check_recall(check)
     }
 
     fn intervention_s(&self) -> f64 {
-        self.ev.intervention_s()
+        self.0.intervention_s()
     }
 
     fn structure_false_alarm(&self) -> f64 {
-        self.false_alarm_of(self.ev.structure_false_alarms, self.ev.p_structure_false_alarm())
+        self.false_alarm_of(self.0.structure_false_alarms, self.0.p_structure_false_alarm())
     }
 }
 
@@ -119,27 +112,23 @@ mod tests {
     #[test]
     fn an_unmeasured_rate_is_optimistic_and_a_measured_one_is_the_posterior_mean() {
         let mut ev = fitted_on_nothing();
-        let e = Exploring { ev: &ev, corrector: true };
+        let e = Exploring(&ev);
         let (fa, mean) = (e.structure_false_alarm(), ev.p_structure_false_alarm());
         assert!(fa < mean / 3.0 && fa >= 0.0, "{fa} vs {mean}");
         // a few verdicts narrow the interval; enough of them end the exploration
         ev.structure_false_alarms = (5, 0);
-        let few = Exploring { ev: &ev, corrector: true }.structure_false_alarm();
+        let few = Exploring(&ev).structure_false_alarm();
         assert!(few < ev.p_structure_false_alarm(), "{few}");
         ev.structure_false_alarms = (EXPLORE_UNTIL, 1);
-        assert_eq!(Exploring { ev: &ev, corrector: true }.structure_false_alarm(), ev.p_structure_false_alarm());
-        assert_eq!(
-            Exploring { ev: &ev, corrector: true }.collapse_per_step(),
-            ev.collapse_per_step(),
-            "only check rates explore"
-        );
+        assert_eq!(Exploring(&ev).structure_false_alarm(), ev.p_structure_false_alarm());
+        assert_eq!(Exploring(&ev).collapse_per_step(), ev.collapse_per_step(), "only check rates explore");
     }
 
     #[test]
     fn recall_does_not_explore() {
         let ev = fitted_on_nothing();
         let check = schema::plan::STRUCTURE_CHECK;
-        assert_eq!(Exploring { ev: &ev, corrector: true }.check_recall(check), ev.check_recall(check));
-        assert!(Exploring { ev: &ev, corrector: true }.false_alarm("DetectPlace") < ev.false_alarm("DetectPlace"));
+        assert_eq!(Exploring(&ev).check_recall(check), ev.check_recall(check));
+        assert!(Exploring(&ev).false_alarm("DetectPlace") < ev.false_alarm("DetectPlace"));
     }
 }

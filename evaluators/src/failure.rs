@@ -7,13 +7,6 @@
 //! of moments over the skill's leaf contexts: the between-context variance of the failure rate
 //! beyond the binomial noise); the skill level shrinks toward the pooled rate of all skills
 //! (its interval's prior failure pseudo-count at least Jeffreys' 0.5).
-//!
-//! The calibration corrector changes a place's failure rate in every context at once. So it is
-//! not a level of the tree: per skill, a [`Shift`] adds the mean residual (failures minus the
-//! tree's prediction) of the corrected invocations to a corrected prediction, and that of the
-//! uncorrected ones to an uncorrected prediction. In a context where a share w of the data was
-//! corrected, the tree predicts the mix w·p_c + (1 − w)·p_u, and the corrected residual is
-//! (1 − w)·(p_c − p_u): the sum is p_c. Before any corrected run, the shift is zero.
 
 use crate::data::Invocation;
 use schema::vocab::skill;
@@ -36,14 +29,6 @@ const KAPPA_ROOT: f64 = 2.0;
 /// keeps the empirical-Bayes prior: raising it too moved the planner's checks toward rarely seen
 /// skills and lost slightly more demo runs (28 design × world cells: 2692 → 2675 points).
 const ALPHA_ROOT_MIN: f64 = 0.5;
-
-/// Pseudo-invocations at a zero residual that shrink each [`Shift`]: a skill's correction
-/// effect is a few tenths of a point per place, so it takes a few hundred invocations to show.
-const SHIFT_PRIOR_N: f64 = 100.0;
-
-/// Least share of the tree's prediction a shifted prediction keeps (the shift is one number per
-/// skill; a context far below the skill's mean must not be shifted to zero).
-const SHIFT_FLOOR: f64 = 0.25;
 
 /// The interval of a skill-level node (or of the pooled prior): its posterior with the prior's
 /// failure pseudo-count raised to at least [`ALPHA_ROOT_MIN`].
@@ -161,19 +146,6 @@ pub struct Estimate {
     pub level: i32,
 }
 
-/// One skill's shift of the failure probability with and without the calibration corrector.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Shift {
-    /// Corrected invocations.
-    pub n_corrected: u64,
-    /// Added to a corrected prediction.
-    pub corrected: f64,
-    /// Uncorrected invocations.
-    pub n_uncorrected: u64,
-    /// Added to an uncorrected prediction.
-    pub uncorrected: f64,
-}
-
 /// The fitted model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FailureModel {
@@ -183,9 +155,6 @@ pub struct FailureModel {
     pub kappa: BTreeMap<String, f64>,
     /// Every node with data, by key.
     pub nodes: BTreeMap<String, Node>,
-    /// The corrector's shift per skill key (none in registries written before it).
-    #[serde(default)]
-    pub shift: BTreeMap<String, Shift>,
 }
 
 impl FailureModel {
@@ -233,40 +202,7 @@ impl FailureModel {
                 );
             }
         }
-        let mut m = FailureModel { pooled, kappa, nodes, shift: BTreeMap::new() };
-        m.shift = m.fit_shifts(invs);
-        m
-    }
-
-    /// Per skill key, the shrunk mean residual of its corrected and of its uncorrected invocations.
-    fn fit_shifts(&self, invs: &[Invocation]) -> BTreeMap<String, Shift> {
-        // (n, failures − predicted) per skill key, corrected and not
-        let mut sums: BTreeMap<String, [(u64, f64); 2]> = BTreeMap::new();
-        for inv in invs {
-            let key = skill_key(&inv.skill, &inv.policy);
-            let p = self.estimate(&FailureContext::of(inv, &key)).p;
-            let s = &mut sums.entry(key).or_default()[inv.corrected as usize];
-            s.0 += 1;
-            s.1 += inv.failed as u8 as f64 - p;
-        }
-        let mean = |(n, r): (u64, f64)| r / (n as f64 + SHIFT_PRIOR_N);
-        sums.into_iter()
-            .map(|(k, [u, c])| {
-                (k, Shift { n_corrected: c.0, corrected: mean(c), n_uncorrected: u.0, uncorrected: mean(u) })
-            })
-            .collect()
-    }
-
-    /// The tree's prediction `p` for skill key `skill`, shifted for a run with (`Some(true)`) or
-    /// without (`Some(false)`) the corrector; `None` keeps the tree's mix.
-    pub fn shifted(&self, p: f64, skill: &str, corrected: Option<bool>) -> f64 {
-        let s = self.shift.get(skill).copied().unwrap_or_default();
-        let d = match corrected {
-            Some(true) => s.corrected,
-            Some(false) => s.uncorrected,
-            None => 0.0,
-        };
-        (p + d).max(p * SHIFT_FLOOR)
+        FailureModel { pooled, kappa, nodes }
     }
 
     /// The estimate for a context: the deepest node with data.
@@ -362,31 +298,8 @@ pub(crate) mod tests {
             verified: false,
             detected: None,
             alarm: None,
-            corrected: false,
             sim_residual_offset_mm: None,
         }
-    }
-
-    #[test]
-    fn the_corrector_shift_separates_corrected_places_from_uncorrected_ones() {
-        // 2000 uncorrected places at 6% and 2000 corrected at 2%, in one context
-        let mut v = vec![];
-        for k in 0..2000 {
-            v.push(inv("Place-Down", "left_arm", 1, k % 50 < 3));
-            v.push(Invocation { corrected: true, ..inv("Place-Down", "left_arm", 1, k % 50 == 0) });
-        }
-        let m = FailureModel::fit(&v);
-        let p = m.estimate(&FailureContext::of(&v[0], "Place-Down")).p;
-        assert!((p - 0.04).abs() < 0.005, "the tree predicts the mix: {p}");
-        let (c, u) = (m.shifted(p, "Place-Down", Some(true)), m.shifted(p, "Place-Down", Some(false)));
-        assert!((c - 0.02).abs() < 0.004 && (u - 0.06).abs() < 0.004, "corrected {c}, uncorrected {u}");
-        assert_eq!(m.shifted(p, "Place-Down", None), p);
-        // a skill never corrected keeps the tree's estimate either way
-        let picks: Vec<Invocation> = (0..1000).map(|k| inv("Pick", "left_arm", 1, k % 25 == 0)).collect();
-        let m = FailureModel::fit(&picks);
-        let p = m.estimate(&FailureContext::of(&picks[0], "Pick")).p;
-        assert!((m.shifted(p, "Pick", Some(true)) - p).abs() < 1e-12);
-        assert!((m.shifted(p, "Pick", Some(false)) - p).abs() < 1e-3);
     }
 
     #[test]

@@ -178,8 +178,6 @@ pub struct Query<'a> {
     pub brick_uses: Option<f64>,
     /// Inserted perception check.
     pub inserted: bool,
-    /// Executed with the calibration corrector (`None`: not known, the fitted mix of both).
-    pub corrected: Option<bool>,
 }
 
 impl<'a> Query<'a> {
@@ -197,7 +195,6 @@ impl<'a> Query<'a> {
             near_structure: i.near_structure,
             brick_uses: Some(i.brick_uses as f64),
             inserted: i.inserted,
-            corrected: Some(i.corrected),
         }
     }
 }
@@ -322,7 +319,7 @@ impl Evaluators {
             supported: q.supported,
             near_structure: q.near_structure,
         });
-        let mut p = self.failure.shifted(est.p, &key, q.corrected);
+        let mut p = est.p;
         if q.skill == skill::PICK && !q.inserted {
             let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.design, q.brick));
             p += self.wear.pick_p_at(q.design, q.brick, uses) - self.wear.mean_pick_p();
@@ -330,21 +327,20 @@ impl Evaluators {
         p.clamp(1e-4, 0.95)
     }
 
-    /// Failure probability from the logistic classifier (the Beta-Binomial when it is absent),
-    /// with the corrector's shift of the Beta-Binomial model (the classifier has no such feature).
+    /// Failure probability from the logistic classifier (the Beta-Binomial when it is absent).
     pub fn p_logistic(&self, q: &Query) -> f64 {
         let Some(c) = &self.classifier else { return self.p_beta_binomial(q) };
         let key = skill_key(q.skill, q.policy);
         let uses = q.brick_uses.unwrap_or_else(|| self.wear.next_uses(q.design, q.brick));
-        let p = c.p_fail(&Features {
+        c.p_fail(&Features {
             skill: &key,
             robot: q.robot,
             layer: q.layer,
             supported: q.supported,
             near_structure: q.near_structure,
             brick_uses: uses,
-        });
-        self.failure.shifted(p, &key, q.corrected).clamp(1e-4, 0.95)
+        })
+        .clamp(1e-4, 0.95)
     }
 
     /// Failure probability from the serving model.
@@ -434,17 +430,6 @@ impl Evaluators {
         self.thompson.greedy(&ctx).unwrap_or_else(|| default.to_string())
     }
 
-    /// Failure probability of a planned skill executed with (`Some(true)`) or without the
-    /// calibration corrector (`None`: not known).
-    pub fn p_fail_planned(&self, ctx: &SkillContext, corrected: Option<bool>) -> f64 {
-        let policy = if ctx.skill == skill::TRANSIT {
-            self.transit_policy(ctx.near_structure, ctx.layer, ctx.policy)
-        } else {
-            ctx.policy.to_string()
-        };
-        self.p_fail_of(&Query { corrected, ..self.query(ctx, &policy) })
-    }
-
     fn query<'a>(&self, ctx: &'a SkillContext, policy: &'a str) -> Query<'a> {
         Query {
             design: ctx.design,
@@ -458,7 +443,6 @@ impl Evaluators {
             near_structure: ctx.near_structure,
             brick_uses: None,
             inserted: ctx.goal == "inspect",
-            corrected: None,
         }
     }
 }
@@ -499,7 +483,12 @@ impl CostModel for Evaluators {
     }
 
     fn p_fail(&self, ctx: &SkillContext) -> f64 {
-        self.p_fail_planned(ctx, None)
+        let policy = if ctx.skill == skill::TRANSIT {
+            self.transit_policy(ctx.near_structure, ctx.layer, ctx.policy)
+        } else {
+            ctx.policy.to_string()
+        };
+        self.p_fail_of(&self.query(ctx, &policy))
     }
 
     fn p_undetected(&self, ctx: &SkillContext) -> f64 {

@@ -401,7 +401,7 @@ pub mod context {
     pub const VERIFIED: &str = "verified";
     /// Simulated runs: the arm's true calibration offset `[x, y]` (mm).
     pub const CALIBRATION_OFFSET_MM: &str = "calibration_offset_mm";
-    /// The calibration correction `[x, y]` the executor applied (mm; non-zero: a corrected invocation).
+    /// Simulated runs: the correction `[x, y]` applied (mm).
     pub const CORRECTION_MM: &str = "correction_mm";
 }
 

@@ -57,10 +57,6 @@ pub struct PlanArgs {
     /// fitted durations and failure probabilities, brick wear, perception checks where risky.
     #[arg(long, value_name = "DIR")]
     pub evaluators: Option<PathBuf>,
-    /// With --evaluators: plan for an executor that does not apply their calibration corrector
-    /// (places are then predicted to fail as the uncorrected runs did).
-    #[arg(long)]
-    pub no_corrector: bool,
     /// Heuristic weight (1 = A*).
     #[arg(long, default_value_t = 1.0)]
     pub weight: f64,
@@ -119,7 +115,7 @@ pub fn run(a: PlanArgs) -> anyhow::Result<ExitCode> {
             1
         }),
     };
-    let costs = campaign::planning::Costs::new(ev.as_ref(), !a.no_corrector);
+    let costs = campaign::planning::Costs::new(ev.as_ref());
     let cost = costs.model();
     let t0 = std::time::Instant::now();
     let (plan, stats) = match plan(&loaded.graph, &loaded.cell, design, cost, &opts) {

@@ -101,16 +101,6 @@ pub fn print_summary(c: &Evaluators) {
     for (k, n, f, p, lo, hi) in c.failure.skills() {
         println!("  {k:<22} {p:>7.4} [{lo:.4}, {hi:.4}]  {f} / {n}");
     }
-    let shifts: Vec<_> = c.failure.shift.iter().filter(|(_, s)| s.n_corrected > 0).collect();
-    if !shifts.is_empty() {
-        println!("corrector shift of the failure probability (added; corrected runs / uncorrected runs):");
-        for (k, s) in shifts {
-            println!(
-                "  {k:<22} {:+.4} ({} invocations) / {:+.4} ({} invocations)",
-                s.corrected, s.n_corrected, s.uncorrected, s.n_uncorrected
-            );
-        }
-    }
     println!("bandit (reward = success − {:.2} · duration/nominal):", c.thompson.kappa);
     for (ctx, arm, n, s, r, rew) in c.thompson.table() {
         println!("  {ctx:<10} {arm:<12} pulls {n:>6}  success {s:.3}  duration ×{r:.2}  reward {rew:.3}");

@@ -67,7 +67,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
             plan
         }
         None => {
-            let costs = campaign::planning::Costs::new(ev.as_ref(), !a.no_corrector);
+            let costs = campaign::planning::Costs::new(ev.as_ref());
             match plan(
                 &loaded.graph,
                 &loaded.cell,
