@@ -133,6 +133,9 @@ pub const TARGET_FILE_BYTES: u64 = 128 * 1024 * 1024;
 /// tables opened for each write, tens of commits each).
 pub const CHECKPOINT_EVERY: u64 = 10;
 
+/// Held while a checkpoint is written (see [`Lake::append`]).
+static CHECKPOINTS: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 /// Size of one table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TableStats {
@@ -255,6 +258,9 @@ impl Lake {
         }
         let version = w.flush_and_commit(&mut table).await.map_err(delta(t.name))?;
         if version % CHECKPOINT_EVERY == 0 {
+            // one at a time: the tables commit in step, and ten checkpoints written together
+            // (each a snapshot of its table in memory) raised the peak they were to lower
+            let _one = CHECKPOINTS.lock().await;
             deltalake::checkpoints::create_checkpoint(&table, None).await.map_err(delta(t.name))?;
         }
         if crash::fires(Step::Committed, t.name) {
