@@ -129,8 +129,8 @@ pub const TARGET_FILE_BYTES: u64 = 128 * 1024 * 1024;
 
 /// Commits between two checkpoints that ingest writes. Opening a table replays every JSON
 /// commit since its last checkpoint, and delta-rs reads them all at once, each with its own
-/// JSON decoder: at Delta's default of 100, an ingest's peak memory was these decoders (ten
-/// tables opened for each write, tens of commits each).
+/// JSON decoder: at Delta's default of 100, an ingest with many small writes spent its time and
+/// its peak memory there (ten tables opened for each write, tens of commits each).
 pub const CHECKPOINT_EVERY: u64 = 10;
 
 /// Held while a checkpoint is written (see [`Lake::append`]).
@@ -258,8 +258,8 @@ impl Lake {
         }
         let version = w.flush_and_commit(&mut table).await.map_err(delta(t.name))?;
         if version % CHECKPOINT_EVERY == 0 {
-            // one at a time: the tables commit in step, and ten checkpoints written together
-            // (each a snapshot of its table in memory) raised the peak they were to lower
+            // one at a time: the tables commit in step, and each checkpoint holds a snapshot
+            // of its table in memory while it is written
             let _one = CHECKPOINTS.lock().await;
             deltalake::checkpoints::create_checkpoint(&table, None).await.map_err(delta(t.name))?;
         }
