@@ -323,3 +323,51 @@ fn rows_of_unregistered_files_stay_invisible() {
     assert_eq!(count(&ctx, "skill_outcomes"), recorded);
     assert_eq!(count(&ctx, "outcomes"), recorded, "outcomes hides the orphans like invocations");
 }
+
+/// Opening a session reads no table data: which tables hold only visible rows is decided from
+/// the `files` registry and the Delta log's row counts (DataFusion answers the check's
+/// `COUNT(*)` from the log's per-file statistics). With every data file of the signal tables
+/// gone, a session still opens, its views still skip the visibility join, and only a query that
+/// reads those tables fails.
+#[test]
+fn opening_a_session_reads_the_delta_log_not_the_tables_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = simulate(tmp.path(), 2);
+    let lake = tmp.path().join("lake").display().to_string();
+    let files: Vec<PathBuf> = runs.iter().map(|r| r.0.clone()).collect();
+    rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let before = rows(&open(&lake, &SessionOptions::default()), "SELECT COUNT(*) FROM runs");
+    let mut removed = 0;
+    for t in ["joint_states", "wrenches"] {
+        for e in walk(&tmp.path().join("lake").join(t)) {
+            let in_log = e.components().any(|c| c.as_os_str() == "_delta_log");
+            if !in_log && e.extension().is_some_and(|x| x == "parquet") {
+                std::fs::remove_file(&e).unwrap();
+                removed += 1;
+            }
+        }
+    }
+    assert!(removed >= 2, "the signal tables had data files");
+    let ctx = open(&lake, &SessionOptions::default());
+    assert_eq!(rows(&ctx, "SELECT COUNT(*) FROM runs"), before);
+    let plan = rows(&ctx, "EXPLAIN SELECT * FROM joint_states");
+    let text: String = plan.iter().flatten().flatten().map(String::as_str).collect();
+    assert!(text.contains("TableScan: lake_joint_states"), "{text}");
+    assert!(!text.contains("TableScan: files"), "a fully visible table needs no join with files: {text}");
+    let scan = rt().block_on(query::run_sql(&ctx, "SELECT SUM(fx) FROM wrenches", false));
+    assert!(scan.is_err(), "the data files are really gone");
+}
+
+/// Every file under `dir`.
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = vec![];
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
