@@ -41,6 +41,15 @@ fn simulate_design(
         .collect()
 }
 
+/// `n` simulated hanger runs in `dir`, ingested into `dir/lake`; returns the runs and the lake.
+fn ingested(dir: &Path, n: u32) -> (Vec<(PathBuf, String, Outcome, u32)>, String) {
+    let runs = simulate(dir, n);
+    let lake = dir.join("lake").display().to_string();
+    let files: Vec<PathBuf> = runs.iter().map(|r| r.0.clone()).collect();
+    rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    (runs, lake)
+}
+
 fn ends(path: &Path) -> Vec<InvocationEnd> {
     let mut out = vec![];
     read_log(std::fs::File::open(path).unwrap(), |item| {
@@ -279,10 +288,7 @@ fn stats_transitions_puts_the_hidden_riskiest_transition_on_top() {
 #[test]
 fn rows_of_unregistered_files_stay_invisible() {
     let tmp = tempfile::tempdir().unwrap();
-    let runs = simulate(tmp.path(), 3);
-    let lake = tmp.path().join("lake").display().to_string();
-    let files: Vec<PathBuf> = runs.iter().map(|r| r.0.clone()).collect();
-    rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let (runs, lake) = ingested(tmp.path(), 3);
     let recorded: usize = runs.iter().map(|r| ends(&r.0).len()).sum();
     let count = |ctx: &Ctx, t: &str| num(&rows(ctx, &format!("SELECT COUNT(*) FROM {t}"))[0], 0) as usize;
     let ctx = open(&lake, &SessionOptions::default());
@@ -332,10 +338,7 @@ fn rows_of_unregistered_files_stay_invisible() {
 #[test]
 fn opening_a_session_reads_the_delta_log_not_the_tables_data() {
     let tmp = tempfile::tempdir().unwrap();
-    let runs = simulate(tmp.path(), 2);
-    let lake = tmp.path().join("lake").display().to_string();
-    let files: Vec<PathBuf> = runs.iter().map(|r| r.0.clone()).collect();
-    rt().block_on(ingest::ingest(&lake, &files, &ingest::IngestOptions::default(), &|_| {})).unwrap();
+    let (_, lake) = ingested(tmp.path(), 2);
     let before = rows(&open(&lake, &SessionOptions::default()), "SELECT COUNT(*) FROM runs");
     let mut removed = 0;
     for t in ["joint_states", "wrenches"] {
