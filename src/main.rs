@@ -17,28 +17,27 @@ const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
 /// Keeps peak memory down: transparent huge pages off for this process (mimalloc is also built
 /// with `no_thp`; with them memory was faulted in 2 MiB at a time and ~15% of ingest's time went
-/// to zeroing pages), and freed memory returned to the OS after 50 ms instead of mimalloc's
-/// default 1 s, during which a flushed Parquet write's buffers stay resident next to the next
-/// batch. Measured on `skillbase bench ingest`'s log set (peak RSS, wall time), with the tables
-/// written concurrently: 200 ms 480–510 MiB 14.4–15.3 s, 100 ms 426–518 MiB 15.4–15.7 s (over
-/// the 512 MiB budget once), 50 ms 421–457 MiB 15.5–16.2 s; before that 10 ms gave 390 MiB but
-/// 17.2 s, re-faulting pages with 25% of the CPU time in the kernel. `MIMALLOC_PURGE_DELAY` in
-/// the environment still wins.
-fn tune_memory() {
+/// to zeroing pages), and freed memory returned to the OS soon (mimalloc's default keeps it 1 s):
+/// at once for ingest, whose Parquet writers free and take large buffers all the time (the
+/// difference between 300 and 230 MiB peak RSS), after 50 ms for the rest, whose queries reuse
+/// what they free. `MIMALLOC_PURGE_DELAY` in the environment still wins (`bench/NOTES.md` has
+/// the measurements).
+fn tune_memory(command: &cmd::Command) {
     #[cfg(target_os = "linux")]
     // SAFETY: prctl(PR_SET_THP_DISABLE) takes integer arguments and only sets a process flag.
     unsafe {
         libc::prctl(libc::PR_SET_THP_DISABLE, 1, 0, 0, 0);
     }
+    let ingest = matches!(command, cmd::Command::Ingest(_) | cmd::Command::Bench(cmd::bench::BenchCommand::Ingest(_)));
     if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
         // SAFETY: sets a plain integer option; mimalloc reads it on its next purge.
-        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 50) };
+        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, if ingest { 0 } else { 50 }) };
     }
 }
 
 fn main() -> ExitCode {
-    tune_memory();
     let cli = cmd::Cli::parse();
+    tune_memory(&cli.command);
     match cmd::run(cli) {
         Ok(code) => code,
         Err(e) => {

@@ -221,52 +221,28 @@ impl Lake {
         Ok(table)
     }
 
-    /// Appends batches to a table in one Delta commit (zstd Parquet with page statistics). The
-    /// batches stream through delta-rs' `RecordBatchWriter` (one file per date partition, rolled
-    /// at [`TARGET_FILE_BYTES`]) instead of a DataFusion write plan: the same files and commit,
-    /// without planning and buffering a write per call.
+    /// Appends batches to a table in one Delta commit (zstd Parquet with page statistics); see
+    /// [`Appender`], which this is a shorthand for.
     pub async fn append(&self, t: &Table, batches: Vec<RecordBatch>) -> Result<(), LakeError> {
         if batches.iter().all(|b| b.num_rows() == 0) {
             return Ok(());
         }
-        let mut table = self.table(t).await?;
-        let mut w = RecordBatchWriter::for_table(&table)
+        let mut a = self.appender(t).await?;
+        for b in batches {
+            a.write(b).await?;
+        }
+        a.commit().await
+    }
+
+    /// Starts an append to `t`: batches written to the [`Appender`] stream into Parquet files
+    /// at once, and [`Appender::commit`] makes them part of the table in one Delta commit.
+    pub async fn appender<'t>(&self, t: &'t Table) -> Result<Appender<'t>, LakeError> {
+        let table = self.table(t).await?;
+        let writer = RecordBatchWriter::for_table(&table)
             .map_err(delta(t.name))?
             .with_writer_properties(writer_properties(t))
             .with_target_file_size(TARGET_FILE_BYTES);
-        for b in batches {
-            if b.num_rows() == 0 {
-                continue;
-            }
-            match single_partition(t, &b) {
-                // the usual case (a batch of one run's rows): written as it is, where `write`
-                // would sort it by partition and copy every column (`take`) to split it
-                Some(values) => {
-                    w.write_partition(b, &values, deltalake::writer::WriteMode::Default)
-                        .await
-                        .map_err(delta(t.name))?;
-                }
-                None => w.write(b).await.map_err(delta(t.name))?,
-            }
-        }
-        if crash::fires(Step::Written, t.name) {
-            let adds = w.flush().await.map_err(delta(t.name))?;
-            if let (Some(root), Some(first)) = (&self.local, adds.first()) {
-                crash::tear(&root.join(t.name).join(&first.path));
-            }
-            crash::abort(Step::Written, t.name);
-        }
-        let version = w.flush_and_commit(&mut table).await.map_err(delta(t.name))?;
-        if version % CHECKPOINT_EVERY == 0 {
-            // one at a time: the tables commit in step, and each checkpoint holds a snapshot
-            // of its table in memory while it is written
-            let _one = CHECKPOINTS.lock().await;
-            deltalake::checkpoints::create_checkpoint(&table, None).await.map_err(delta(t.name))?;
-        }
-        if crash::fires(Step::Committed, t.name) {
-            crash::abort(Step::Committed, t.name);
-        }
-        Ok(())
+        Ok(Appender { lake: self.clone(), t, table, writer, open: vec![], closed: vec![], rows: 0 })
     }
 
     /// A DataFusion session with the named tables registered under their names.
@@ -379,6 +355,112 @@ impl Lake {
     }
 }
 
+/// An append to one table in progress (see [`Lake::appender`]).
+///
+/// Each batch is encoded into Parquet as it is written (delta-rs' `RecordBatchWriter`: one file
+/// per date partition, rolled at [`TARGET_FILE_BYTES`]), so an append holds a row group per
+/// open file, not its batches. At most [`OPEN_PARTITIONS`] files are open at once: rows of a
+/// further date close the open files first. Nothing is visible before [`Appender::commit`];
+/// the files of an append that is never committed are unreferenced (vacuum deletes them).
+pub struct Appender<'t> {
+    lake: Lake,
+    t: &'t Table,
+    table: DeltaTable,
+    writer: RecordBatchWriter,
+    /// The partitions with an open file (`None`: rows spanning partitions).
+    open: Vec<Option<String>>,
+    /// The files closed so far.
+    closed: Vec<deltalake::kernel::Add>,
+    rows: u64,
+}
+
+/// Files an [`Appender`] keeps open at once. Every open file holds a row group being encoded
+/// and a zstd context per column (~0.25 MB per column even when the file is small), and a batch
+/// of logs often spans many dates: with all of them open, those buffers were most of ingest's
+/// memory. Logs in date order close each date's file once, when they are past it.
+pub const OPEN_PARTITIONS: usize = 1;
+
+impl Appender<'_> {
+    /// Encodes `b` into the append's Parquet files.
+    pub async fn write(&mut self, b: RecordBatch) -> Result<(), LakeError> {
+        if b.num_rows() == 0 {
+            return Ok(());
+        }
+        self.rows += b.num_rows() as u64;
+        let name = self.t.name;
+        let values = single_partition(self.t, &b);
+        let key = values.as_ref().map(|v| v.values().map(|x| x.to_string()).collect::<Vec<_>>().join("/"));
+        if !self.open.contains(&key) {
+            if self.open.len() >= OPEN_PARTITIONS {
+                self.closed.extend(self.writer.flush().await.map_err(delta(name))?);
+                self.open.clear();
+            }
+            self.open.push(key);
+        }
+        match values {
+            // the usual case (a batch of one run's rows): written as it is, where `write`
+            // would sort it by partition and copy every column (`take`) to split it
+            Some(values) => {
+                self.writer
+                    .write_partition(b, &values, deltalake::writer::WriteMode::Default)
+                    .await
+                    .map_err(delta(name))?;
+            }
+            None => self.writer.write(b).await.map_err(delta(name))?,
+        }
+        Ok(())
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Finishes the files and commits them in one Delta commit (nothing to do for an append
+    /// of no rows); every [`CHECKPOINT_EVERY`] versions, writes a checkpoint.
+    pub async fn commit(mut self) -> Result<(), LakeError> {
+        use deltalake::kernel::transaction::CommitBuilder;
+        use deltalake::protocol::DeltaOperation;
+        let name = self.t.name;
+        if self.rows == 0 {
+            return Ok(());
+        }
+        let mut adds = std::mem::take(&mut self.closed);
+        adds.extend(self.writer.flush().await.map_err(delta(name))?);
+        if crash::fires(Step::Written, name) {
+            if let (Some(root), Some(first)) = (&self.lake.local, adds.first()) {
+                crash::tear(&root.join(name).join(&first.path));
+            }
+            crash::abort(Step::Written, name);
+        }
+        // the table as it is now: other appends may have committed since this one started
+        let table = &mut self.table;
+        table.update_state().await.map_err(delta(name))?;
+        let partition_by =
+            (!self.t.partition_by.is_empty()).then(|| self.t.partition_by.iter().map(|c| c.to_string()).collect());
+        let operation = DeltaOperation::Write { mode: SaveMode::Append, partition_by, predicate: None };
+        let actions = adds.into_iter().map(deltalake::kernel::Action::Add).collect();
+        let snapshot = table.snapshot().map_err(delta(name))?;
+        let done = CommitBuilder::default()
+            .with_actions(actions)
+            .build(Some(snapshot), table.log_store(), operation)
+            .await
+            .map_err(delta(name))?;
+        let version = done.version();
+        table.state = Some(done.snapshot());
+        if version % CHECKPOINT_EVERY == 0 {
+            // one at a time: the tables commit in step, and each checkpoint holds a snapshot
+            // of its table in memory while it is written
+            let _one = CHECKPOINTS.lock().await;
+            deltalake::checkpoints::create_checkpoint(table, None).await.map_err(delta(name))?;
+        }
+        if crash::fires(Step::Committed, name) {
+            crash::abort(Step::Committed, name);
+        }
+        Ok(())
+    }
+}
+
 /// One column of query results as strings (every type cast to Utf8; null stays None). A column
 /// whose type has no string form (a struct, a map) is an error naming the column: skipping it
 /// would shift the rows of every other column.
@@ -414,6 +496,53 @@ mod tests {
     use deltalake::arrow::array::{ArrayRef, Int64Array, RecordBatch, StringArray, StructArray};
     use deltalake::arrow::datatypes::{DataType, Field};
     use std::sync::Arc;
+
+    /// A log line of `date` in the `logs` table's columns.
+    fn log_line(date: &str, k: i64) -> RecordBatch {
+        let mut rows = crate::rows::Rows::new(&schema::tables::LOGS);
+        use crate::rows::Val;
+        let msg = format!("line {k}");
+        rows.push(&[
+            Val::Str(Some("r")),
+            Val::Int(Some(k)),
+            Val::Int(Some(2)),
+            Val::Str(Some("n")),
+            Val::Str(Some(&msg)),
+            Val::Str(Some("sha")),
+            Val::Str(Some(date)),
+        ]);
+        rows.finish().unwrap()
+    }
+
+    /// An append is one commit however many dates its rows span, and it keeps one date's file
+    /// open at a time: rows in date order make one file per date, and a date seen again after
+    /// another opens a new file (the memory bound) without losing or repeating a row.
+    #[test]
+    fn an_append_is_one_commit_with_one_open_file_per_date_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let lake = super::Lake::open(&dir.path().display().to_string()).unwrap();
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let t = &schema::tables::LOGS;
+        let dates = ["2026-01-01", "2026-01-01", "2026-01-02", "2026-01-02", "2026-01-03", "2026-01-01"];
+        rt.block_on(async {
+            let before = lake.table(t).await.unwrap().version();
+            let mut a = lake.appender(t).await.unwrap();
+            for (k, d) in dates.iter().enumerate() {
+                a.write(log_line(d, k as i64)).await.unwrap();
+            }
+            assert_eq!(a.rows(), 6);
+            a.commit().await.unwrap();
+            assert_eq!(lake.table(t).await.unwrap().version(), before.map(|v| v + 1));
+            let stats = lake.stats(t).await.unwrap();
+            assert_eq!(stats.files, 4, "one file per run of a date: 01, 02, 03, 01 again");
+            let rows = lake.query_strings(&["logs"], "SELECT date, log_ns FROM logs ORDER BY log_ns").await.unwrap();
+            let got: Vec<(String, String)> =
+                rows.into_iter().map(|r| (r[0].clone().unwrap(), r[1].clone().unwrap())).collect();
+            let want: Vec<(String, String)> =
+                dates.iter().enumerate().map(|(k, d)| (d.to_string(), k.to_string())).collect();
+            assert_eq!(got, want);
+        });
+    }
 
     /// A column with no string form used to be skipped: with it first, every row vanished; with
     /// it later, reading the rows indexed past its end. Now it is an error naming the column.

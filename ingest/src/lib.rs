@@ -101,7 +101,8 @@ pub struct Progress {
 pub struct IngestOptions {
     /// Files per batch (one commit per table per batch).
     pub batch_files: usize,
-    /// Rows buffered before they are written out (bounds memory).
+    /// Rows of a table a decode thread collects before it hands them to the table's writer
+    /// (bounds memory per file; commits and files do not depend on it).
     pub max_buffered_rows: usize,
     /// Files decoded in parallel.
     pub threads: usize,
@@ -113,7 +114,7 @@ impl Default for IngestOptions {
     fn default() -> Self {
         IngestOptions {
             batch_files: 64,
-            max_buffered_rows: 200_000,
+            max_buffered_rows: 16_384,
             threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(4),
             cell: std::sync::Arc::new(schema::cellmap::CellMap::default_cell()),
         }
@@ -332,23 +333,20 @@ pub async fn ingest(
         let from = k * opts.batch_files.max(1);
         sizes[from..from + chunks[k].len()].to_vec()
     };
-    // The previous write runs while the next files are decoded: at most one write task (which
-    // may end with its batch's commit) and one buffer filling, so memory stays bounded.
-    let mut writes = Writes { lake: lake.clone(), inflight: None };
+    // A batch's rows stream into its tables' files as they are decoded; its commit runs while
+    // the next batch's files are decoded.
+    let mut commits = Commits { lake: lake.clone(), inflight: None };
     let settings = DecodeSettings { max_rows: opts.max_buffered_rows, cell: opts.cell.clone() };
     let mut next_decoder = chunks.first().map(|c| Decoder::start(c, chunk_sizes(0), &done, workers, settings.clone()));
     for k in 0..chunks.len() {
-        let mut pending = Pending::default();
+        let mut rows = BatchRows::new(&lake);
         let mut batch_reports: Vec<FileReport> = vec![];
         let mut decoder = next_decoder.take().expect("each batch's decoder is started before it");
         while let Some(event) = decoder.next().await {
             let (mut report, read) = match event {
                 DecodeEvent::File(f) => *f,
                 DecodeEvent::Rows(t, b) => {
-                    pending.push(t, b);
-                    if pending.rows >= opts.max_buffered_rows {
-                        writes.start(pending.take(), None).await?;
-                    }
+                    rows.push(t, b).await?;
                     continue;
                 }
             };
@@ -387,7 +385,7 @@ pub async fn ingest(
                     }
                     done.insert(sha);
                     for (t, b) in read.spill {
-                        pending.push(t, b);
+                        rows.push(t, b).await?;
                     }
                 }
             }
@@ -395,9 +393,6 @@ pub async fn ingest(
             prog.files_done += 1;
             prog.bytes_done += size;
             progress(&prog);
-            if pending.rows >= opts.max_buffered_rows {
-                writes.start(pending.take(), None).await?;
-            }
         }
         // the next batch's files start decoding while this one's last rows are written
         if let Some(c) = chunks.get(k + 1) {
@@ -405,10 +400,10 @@ pub async fn ingest(
         }
         // the commit point: register the batch's files, after all of its rows are written
         let registry = registry_rows(&batch_reports, &batch_id, &known);
-        writes.start(pending.take(), registry).await?;
+        commits.start(rows, registry).await?;
         reports.extend(batch_reports);
     }
-    writes.finish().await?;
+    commits.finish().await?;
     // the replaced truncated copies' rows, and what rejected files wrote before their verdict
     let rejected = |r: &FileReport| matches!(r.status, FileStatus::Failed(_) | FileStatus::DuplicateRun(_));
     if reports.iter().any(|r| r.supersedes.is_some() || rejected(r)) {
@@ -417,44 +412,98 @@ pub async fn ingest(
     Ok(reports)
 }
 
-/// Rows waiting to be written, per table.
-#[derive(Default)]
-struct Pending {
-    tables: BTreeMap<&'static str, Vec<RecordBatch>>,
-    rows: usize,
+/// Batches queued for one table's writer; the ingest waits when they are full.
+const QUEUED_BATCHES: usize = 2;
+
+/// A batch of files' rows on their way into the lake: a task per table streams them into
+/// Parquet as they come ([`lake::Appender`]), so rows never wait in memory for a write, and
+/// each table gets one commit per batch. Dropped before [`BatchRows::close`] (the ingest
+/// failed), the tasks stop and commit nothing.
+struct BatchRows {
+    lake: Lake,
+    tables: BTreeMap<&'static str, TableSink>,
 }
 
-impl Pending {
-    fn push(&mut self, t: &'static str, b: RecordBatch) {
-        self.rows += b.num_rows();
-        self.tables.entry(t).or_default().push(b);
-    }
+/// One table's writer task and the channel that feeds it.
+struct TableSink {
+    tx: tokio::sync::mpsc::Sender<RecordBatch>,
+    task: tokio::task::JoinHandle<Result<(), LakeError>>,
+}
 
-    fn take(&mut self) -> BTreeMap<&'static str, Vec<RecordBatch>> {
-        self.rows = 0;
-        std::mem::take(&mut self.tables)
+impl TableSink {
+    fn start(lake: &Lake, t: &'static str) -> TableSink {
+        let (tx, mut rx) = tokio::sync::mpsc::channel::<RecordBatch>(QUEUED_BATCHES);
+        let lake = lake.clone();
+        let task = tokio::spawn(async move {
+            let mut append = lake.appender(tables::table(t).expect("known table")).await?;
+            while let Some(b) = rx.recv().await {
+                append.write(b).await?;
+            }
+            append.commit().await
+        });
+        TableSink { tx, task }
     }
 }
 
-/// The lake writes of an ingest: one task at a time, so that decoding goes on while it runs
-/// and memory stays bounded.
-struct Writes {
+impl BatchRows {
+    fn new(lake: &Lake) -> BatchRows {
+        BatchRows { lake: lake.clone(), tables: BTreeMap::new() }
+    }
+
+    /// Hands `b` to its table's writer (started on the table's first rows), waiting while its
+    /// queue is full.
+    async fn push(&mut self, t: &'static str, b: RecordBatch) -> Result<(), LakeError> {
+        let lake = &self.lake;
+        let sink = self.tables.entry(t).or_insert_with(|| TableSink::start(lake, t));
+        if sink.tx.send(b).await.is_ok() {
+            return Ok(());
+        }
+        // the writer stopped early: its error says why
+        let sink = self.tables.remove(t).expect("the sink just used");
+        join(sink.task).await?;
+        Err(LakeError::Location(format!("table {t}: its writer stopped")))
+    }
+
+    /// Ends the batch's rows: every table's writer commits what it wrote. The future resolves
+    /// when all have (the first error, if any).
+    fn close(mut self) -> impl std::future::Future<Output = Result<(), LakeError>> {
+        let tasks: Vec<_> = std::mem::take(&mut self.tables).into_values().map(|s| s.task).collect();
+        async move {
+            let mut first = Ok(());
+            for h in tasks {
+                let r = join(h).await;
+                if first.is_ok() {
+                    first = r;
+                }
+            }
+            first
+        }
+    }
+}
+
+impl Drop for BatchRows {
+    fn drop(&mut self) {
+        for s in self.tables.values() {
+            s.task.abort();
+        }
+    }
+}
+
+/// The commits of an ingest, one batch at a time: a batch's tables and then its registry rows
+/// (its commit point) are committed while the next batch's files are decoded.
+struct Commits {
     lake: Lake,
     inflight: Option<tokio::task::JoinHandle<Result<(), LakeError>>>,
 }
 
-impl Writes {
-    /// Waits for the previous write, then starts writing `pending` and, after it, `registry` (a
-    /// batch's commit point).
-    async fn start(
-        &mut self,
-        pending: BTreeMap<&'static str, Vec<RecordBatch>>,
-        registry: Option<RecordBatch>,
-    ) -> Result<(), LakeError> {
+impl Commits {
+    /// Waits for the previous batch's commit, then commits `rows` and, after them, `registry`.
+    async fn start(&mut self, rows: BatchRows, registry: Option<RecordBatch>) -> Result<(), LakeError> {
         self.finish().await?;
         let l = self.lake.clone();
+        let tables = rows.close();
         self.inflight = Some(tokio::spawn(async move {
-            write_pending(&l, pending).await?;
+            tables.await?;
             if let Some(b) = registry {
                 l.append(&FILES, vec![b]).await?;
             }
@@ -463,7 +512,7 @@ impl Writes {
         Ok(())
     }
 
-    /// Waits for the write in flight.
+    /// Waits for the commit in flight.
     async fn finish(&mut self) -> Result<(), LakeError> {
         match self.inflight.take() {
             Some(h) => join(h).await,
@@ -639,8 +688,10 @@ impl Decoder {
     }
 }
 
-/// Files up to this size are read into memory once for both the hash and the decode.
-const READ_WHOLE_MAX: u64 = 16 << 20;
+/// Files up to this size are read into memory once for both the hash and the decode; larger
+/// ones are read twice, the second time mostly from the page cache (two decode threads each
+/// holding a whole 16 MiB file were ~30 MB of ingest's peak).
+const READ_WHOLE_MAX: u64 = 4 << 20;
 
 /// A file's bytes, in memory or on disk.
 trait ReadSeek: Read + std::io::Seek {}
@@ -730,27 +781,6 @@ fn read_file(path: &Path, size: u64, cx: &ReadContext<'_>) -> (FileReport, Optio
     report.run_id = d.run_id.clone();
     report.malformed = d.malformed;
     (report, Some(ReadFile { verdict: d.verdict, run_id: d.run_id, counts: d.counts, spill }))
-}
-
-/// Appends each table's batches, the tables concurrently: they are separate Delta logs, and
-/// Parquet encoding is CPU work, so each table gets its own task (a table that fails leaves rows
-/// no registry entry names; the next ingest's orphan cleanup deletes them, as after a kill).
-async fn write_pending(lake: &Lake, pending: BTreeMap<&'static str, Vec<RecordBatch>>) -> Result<(), LakeError> {
-    let tasks: Vec<_> = pending
-        .into_iter()
-        .map(|(t, batches)| {
-            let lake = lake.clone();
-            tokio::spawn(async move { lake.append(tables::table(t).expect("known table"), batches).await })
-        })
-        .collect();
-    let mut first = Ok(());
-    for h in tasks {
-        let r = join(h).await;
-        if first.is_ok() {
-            first = r;
-        }
-    }
-    first
 }
 
 /// Default target Parquet file size of `compact`, in MiB.

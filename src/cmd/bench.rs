@@ -134,8 +134,8 @@ pub struct BenchIngestArgs {
     /// mix of designs (it is slow; MB/s are compared).
     #[arg(long)]
     pub python_files: Option<usize>,
-    /// `ingest --buffer-rows` for (b): rows buffered before a write (less: lower peak RSS, more
-    /// and smaller Parquet files).
+    /// `ingest --buffer-rows` for (b): rows of a table a decode thread collects before it hands
+    /// them to the table's writer (less: lower peak RSS).
     #[arg(long, default_value_t = ingest::IngestOptions::default().max_buffered_rows)]
     pub buffer_rows: usize,
 }

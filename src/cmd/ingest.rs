@@ -23,8 +23,9 @@ pub struct IngestArgs {
     /// Files decoded in parallel (default: the machine's cores, at most 4).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Rows buffered before they are written out (more: fewer, larger commits and more memory).
-    #[arg(long, default_value_t = 200_000)]
+    /// Rows of a table a decode thread collects before it hands them to the table's writer
+    /// (more: more memory; commits and files do not depend on it).
+    #[arg(long, default_value_t = ingest::IngestOptions::default().max_buffered_rows)]
     pub buffer_rows: usize,
     /// Cell map of ROS recordings: which topics are which robot's and go to which table
     /// (JSON; default: the paper's dual-arm cell, see docs/real-cell.md).
