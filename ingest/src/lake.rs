@@ -375,10 +375,10 @@ pub struct Appender<'t> {
 }
 
 /// Files an [`Appender`] keeps open at once. Every open file holds a row group being encoded
-/// and two zstd contexts per column (parquet makes a decompression context for writing
-/// too; ~0.2 MB a column even when the file is small), and a batch
-/// of logs often spans many dates: with all of them open, those buffers were most of ingest's
-/// memory. Logs in date order close each date's file once, when they are past it.
+/// and two zstd contexts per column (parquet makes a decompression context for writing too;
+/// ~0.2 MB a column even when the file is small), and a batch of logs often spans many dates:
+/// with all of them open, those buffers were most of ingest's memory. Logs in date order close
+/// each date's file once, when they are past it.
 pub const OPEN_PARTITIONS: usize = 1;
 
 impl Appender<'_> {
