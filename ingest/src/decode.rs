@@ -16,7 +16,6 @@ use std::io::{Read, Seek};
 use std::sync::Arc;
 
 mod ros;
-pub use ros::fix_ros_rows;
 use schema::cellmap::CellMap;
 
 /// How a file ended up.
@@ -61,8 +60,6 @@ pub struct Decoded {
     pub malformed: Vec<String>,
     /// Rows per table.
     pub counts: BTreeMap<&'static str, usize>,
-    /// For ROS recordings, what [`fix_ros_rows`] completes once the file is read.
-    pub ros: Option<ros::RowFix>,
 }
 
 fn date_of(ns: u64) -> String {
@@ -136,37 +133,22 @@ pub struct DecodeOptions<'a> {
     pub sidecar: Vec<SidecarEvent>,
 }
 
-/// What the rows flushed before a file's end may do.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Flushed {
-    /// Final as they are, except `invocations` (linked to their successors at the file's end):
-    /// they may be written out at once.
-    Final,
-    /// Held to the file's end: skill events may still come that rewrite their run id and
-    /// invocation (a ROS recording with `/skillbase/*` topics or a sidecar, or one whose topics
-    /// are not known before a full read).
-    Held,
-}
-
 /// Decodes `src` (a file's bytes, seekable: an MCAP file or a ROS 1 bag) into rows; `flush` is
-/// called with the tables whose builders grew past `max_rows`, and says what those rows may do.
+/// called with the tables whose builders grew past `max_rows`. Flushed rows are final, except
+/// `invocations` (linked to their successors at the file's end).
+///
+/// A ROS recording that may carry skill events (`/skillbase/*` topics) is read twice: once for
+/// its events, then for its signals, so each signal row gets its run id and invocation as it is
+/// made.
 pub fn decode<R: Read + Seek>(
     mut src: R,
     opts: DecodeOptions,
-    flush: &mut dyn FnMut(&mut BTreeMap<&'static str, Rows>, Flushed),
+    flush: &mut dyn FnMut(&mut BTreeMap<&'static str, Rows>),
 ) -> Decoded {
     let mut head = [0u8; 13];
     let is_bag = src.read_exact(&mut head).is_ok() && rosmsg::bag::is_bag(&head);
     let _ = src.seek(std::io::SeekFrom::Start(0));
     let decl = (!is_bag).then(|| read_declarations(&mut src));
-    let topics: Option<Vec<String>> = match &decl {
-        None => rosmsg::bag::indexed_topics(&mut src),
-        Some(d) => d.summary_topics().map(|t| t.into_iter().map(String::from).collect()),
-    };
-    // skill events rewrite ROS rows at the file's end; skillbase's own rows carry their ids
-    let events_possible =
-        !opts.sidecar.is_empty() || topics.is_none_or(|t| t.iter().any(|t| ros::event_kind(t).is_some()));
-    let ros_held = if events_possible { Flushed::Held } else { Flushed::Final };
     let mut d = FileDecoder::new(&opts);
     if is_bag || !opts.sidecar.is_empty() {
         d.ros = Some(ros::RosFile::new(opts.path, opts.sha256));
@@ -174,14 +156,27 @@ pub fn decode<R: Read + Seek>(
     for ev in &opts.sidecar {
         d.sidecar(ev);
     }
+    let events_first = match &decl {
+        None => rosmsg::bag::indexed_topics(&mut src).is_none_or(|t| t.iter().any(|t| ros::event_kind(t).is_some())),
+        Some(decl) => decl.summary_channels().is_none_or(|c| c.iter().any(|c| ros::is_ros_event(c))),
+    };
+    if events_first {
+        let _ = src.seek(std::io::SeekFrom::Start(0));
+        d.read_events(&mut src, decl.clone());
+        let _ = src.seek(std::io::SeekFrom::Start(0));
+    }
+    d.seal_lanes();
     let max_rows = opts.max_rows;
     let verdict = if is_bag {
         let report = rosmsg::bag::read_bag(std::io::BufReader::with_capacity(1 << 20, src), |item| {
             let rosmsg::bag::BagItem::Message { conn, time_ns, data } = item;
+            if events_first && ros::event_kind(&conn.topic).is_some() {
+                return;
+            }
             let channel = d.bag_channel(conn);
             d.message(&channel, time_ns, time_ns, 0, data);
             if d.rows.values().any(|r| r.len >= max_rows) {
-                flush(&mut d.rows, ros_held);
+                flush(&mut d.rows);
             }
         });
         Verdict::of(report.problems.first().map(|p| (p.offset, &p.message)), report.truncated, report.valid_until)
@@ -193,10 +188,11 @@ pub fn decode<R: Read + Seek>(
                 d.run_cache = None;
             }
             LogItem::Metadata { .. } | LogItem::Attachment { .. } => {}
+            LogItem::Message { channel, .. } if events_first && ros::is_ros_event(channel) => {}
             LogItem::Message { channel, log_time, publish_time, sequence, data } => {
                 d.message(channel, log_time, publish_time, sequence, data);
                 if d.rows.values().any(|r| r.len >= max_rows) {
-                    flush(&mut d.rows, if d.ros.is_some() { ros_held } else { Flushed::Final });
+                    flush(&mut d.rows);
                 }
             }
         });
@@ -204,15 +200,7 @@ pub fn decode<R: Read + Seek>(
     };
     d.finish_ros();
     d.run_row(&verdict);
-    let ros = d.ros.take().map(|r| r.fix(d.run_md.get("run_id").cloned().unwrap_or_default()));
-    Decoded {
-        verdict,
-        run_id: d.run_md.get("run_id").cloned(),
-        rows: d.rows,
-        malformed: d.malformed,
-        counts: d.counts,
-        ros,
-    }
+    Decoded { verdict, run_id: d.run_md.get("run_id").cloned(), rows: d.rows, malformed: d.malformed, counts: d.counts }
 }
 
 /// One line of a sidecar file: a skill event as it would have been published on its topic.
@@ -248,6 +236,8 @@ struct FileDecoder<'p> {
     ros: Option<ros::RosFile>,
     /// Channels made up for a bag's connections.
     bag_channels: HashMap<u32, Arc<ChannelInfo>>,
+    /// Each robot's atomic invocations as (start, end, id): what ROS signal rows are assigned to.
+    lanes: BTreeMap<String, Vec<(i64, i64, i64)>>,
 }
 
 /// The row keys every signal row of one message shares.
@@ -280,6 +270,7 @@ impl<'p> FileDecoder<'p> {
             scratch: Default::default(),
             ros: None,
             bag_channels: HashMap::new(),
+            lanes: BTreeMap::new(),
         }
     }
 
@@ -460,6 +451,12 @@ impl<'p> FileDecoder<'p> {
     /// An ended invocation: its `invocations` row and its `conditions` rows.
     fn invocation(&mut self, ev: &InvocationEnd, k: &Keys) {
         let i = &ev.info;
+        if matches!(i.kind, log::InvocationKind::Atomic) {
+            for r in &i.robots {
+                let iv = (ev.start_ns as i64, ev.end_ns as i64, i.invocation_id as i64);
+                self.lanes.entry(r.clone()).or_default().push(iv);
+            }
+        }
         let ctx = |name: &str| i.context.get(name);
         let (rid, sha256, date) = (Some(k.rid), Some(k.sha256), Some(k.date));
         Self::push(
@@ -910,7 +907,7 @@ mod tests {
         let cell = schema::cellmap::CellMap::default_cell();
         let opts =
             super::DecodeOptions { path: "t.mcap", sha256: "sha", max_rows: 1 << 20, cell: &cell, sidecar: vec![] };
-        let mut d = super::decode(std::io::Cursor::new(bytes), opts, &mut |_, _| {});
+        let mut d = super::decode(std::io::Cursor::new(bytes), opts, &mut |_| {});
         assert_eq!(d.malformed.len(), 1, "the payload with a numeric name: {:?}", d.malformed);
         assert!(d.malformed[0].contains("invalid type"), "{:?}", d.malformed);
         let b = d.rows.get_mut("joint_states").unwrap().finish().unwrap();

@@ -709,8 +709,8 @@ struct ReadContext<'a> {
 
 /// Hashes and (unless already ingested or claimed) decodes one file; runs on a decode thread.
 ///
-/// Rows that are final before the file's end ([`decode::Flushed::Final`]) go to `sink` as they
-/// are made, so memory does not grow with the file; the rest come back with the file.
+/// Rows flushed before the file's end go to `sink` as they are made, so memory does not grow
+/// with the file; `invocations` and the last rows of each table come back with the file.
 fn read_file(path: &Path, size: u64, cx: &ReadContext<'_>) -> (FileReport, Option<ReadFile>) {
     let name = path.display().to_string();
     let mut report = FileReport::new(name.clone(), size, FileStatus::Skipped);
@@ -747,10 +747,10 @@ fn read_file(path: &Path, size: u64, cx: &ReadContext<'_>) -> (FileReport, Optio
         },
     };
     let mut spill: Vec<(&'static str, RecordBatch)> = vec![];
-    let mut flush = |rows: &mut BTreeMap<&'static str, Rows>, how: decode::Flushed| {
+    let mut flush = |rows: &mut BTreeMap<&'static str, Rows>| {
         for (t, r) in rows.iter_mut() {
             if let Some(b) = r.finish() {
-                if how == decode::Flushed::Final && *t != tables::INVOCATIONS.name {
+                if *t != tables::INVOCATIONS.name {
                     (cx.sink)(t, b);
                 } else {
                     spill.push((t, b));
@@ -767,12 +767,8 @@ fn read_file(path: &Path, size: u64, cx: &ReadContext<'_>) -> (FileReport, Optio
     };
     let opts = decode::DecodeOptions { path: &name, sha256: &sha, max_rows: cx.max_rows, cell: cx.cell, sidecar };
     let mut d = decode::decode(src, opts, &mut flush);
-    flush(&mut d.rows, decode::Flushed::Held);
-    if let Some(fix) = &d.ros {
-        if let Err(e) = decode::fix_ros_rows(&mut spill, fix) {
-            report.status = FileStatus::Failed(format!("{name}: assigning signals to invocations: {e}"));
-            return (report, None);
-        }
+    for (t, r) in d.rows.iter_mut() {
+        spill.extend(r.finish().map(|b| (*t, b)));
     }
     if let Err(e) = decode::link_successors(&mut spill) {
         report.status = FileStatus::Failed(format!("{name}: linking invocations to their successors: {e}"));

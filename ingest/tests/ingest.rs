@@ -313,7 +313,7 @@ fn rows_of_an_interrupted_batch_are_invisible_and_removed_by_the_next_ingest() {
         cell: &cell,
         sidecar: vec![],
     };
-    let mut d = ingest::decode::decode(f, opts, &mut |_, _| {});
+    let mut d = ingest::decode::decode(f, opts, &mut |_| {});
     for (t, r) in d.rows.iter_mut() {
         if let Some(batch) = r.finish() {
             batches.push((*t, batch));

@@ -128,7 +128,7 @@ fn every_container_ingests_to_the_same_rows_and_reingesting_adds_nothing() {
             assert_eq!(g, w, "{name}: table {t} differs from cell_none.bag's");
         }
     }
-    // flushed many times before the file's end: the rows a skill event rewrites wait for the end
+    // flushed many times before the file's end: rows stream out, already final
     for name in ["cell_none.bag", "cell_ros2.mcap", "cell_nosk.bag"] {
         let lake = dir.path().join(format!("lake-small-{name}"));
         let r = ingest_with(&lake, &[bags.join(name)], 64);
@@ -392,6 +392,34 @@ fn skillbase_logs_with_lz4_chunks_ingest_like_the_zstd_original() {
     let (ra, rb) = (rows(&dir.path().join("a")), rows(&dir.path().join("b")));
     for t in ["invocations", "conditions", "joint_states", "wrenches"] {
         assert_eq!(ra[t], rb[t], "table {t}");
+    }
+}
+
+/// Skill events are read before the signals, so the rows a recording flushes before its end are
+/// final: the run event's id (not the one derived from the file) and each signal's invocation.
+#[test]
+fn rows_flushed_before_a_recordings_end_carry_their_run_and_invocation() {
+    let Some((_dir, bags)) = fixtures() else { return };
+    let cell = schema::cellmap::CellMap::default_cell();
+    for name in ["cell_none.bag", "cell_ros2.mcap", "cell.bag.active"] {
+        let f = std::fs::File::open(bags.join(name)).unwrap();
+        let sha256 = "0123456789abcdef";
+        let opts = ingest::decode::DecodeOptions { path: name, sha256, max_rows: 32, cell: &cell, sidecar: vec![] };
+        let mut early: Vec<RecordBatch> = vec![];
+        let d = ingest::decode::decode(f, opts, &mut |rows| {
+            early.extend(rows.get_mut("joint_states").and_then(|r| r.finish()));
+        });
+        let run = d.run_id.clone().unwrap();
+        assert!(!run.ends_with("-0123456789ab"), "{name}: the run event names the run, got {run}");
+        assert!(early.len() > 2, "{name}: joint states flushed {} times before the end", early.len());
+        let (mut assigned, mut rows) = (0, 0);
+        for b in &early {
+            let ids = b.column(b.schema().index_of("invocation_id").unwrap()).clone();
+            assert!(strs(b.column(b.schema().index_of("run_id").unwrap())).iter().all(|r| *r == run), "{name}");
+            assigned += ids.len() - ids.null_count();
+            rows += ids.len();
+        }
+        assert!(assigned > 0 && assigned < rows, "{name}: {assigned} of {rows} early rows inside an invocation");
     }
 }
 

@@ -113,6 +113,12 @@ impl Declarations {
     pub fn summary_topics(&self) -> Option<Vec<&str>> {
         self.from_summary.then(|| self.channels.values().map(|c| c.topic.as_str()).collect())
     }
+
+    /// Every channel, when the declarations come from the file's summary; `None` when only a
+    /// full read can tell.
+    pub fn summary_channels(&self) -> Option<Vec<&ChannelInfo>> {
+        self.from_summary.then(|| self.channels.values().map(|c| c.as_ref()).collect())
+    }
 }
 
 /// The declarations of a file's summary section (see [`read_summary_declarations`]), or none

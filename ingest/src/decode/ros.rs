@@ -3,20 +3,23 @@
 
 use super::{FileDecoder, Keys};
 use crate::rows::Val;
-use deltalake::arrow::array::{Array, AsArray, Int64Array, RecordBatch, StringArray};
-use deltalake::arrow::datatypes::Int64Type;
-use deltalake::arrow::error::ArrowError;
 use rosmsg::grammar::Dialect;
 use rosmsg::{Encoding, Plan, Value};
 use schema::cellmap::SignalTable;
 use schema::log::{self, ChannelKind};
-use schema::logread::ChannelInfo;
+use schema::logread::{read_log_with, ChannelInfo, Declarations, LogItem};
 use schema::tables;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
+use std::io::Read;
 use std::sync::Arc;
 
 /// Messages bigger than this keep only their raw payload in `messages` (images, point clouds).
 const JSON_MAX_BYTES: usize = 256 << 10;
+
+/// Whether `c` is a ROS-encoded skill-event channel.
+pub fn is_ros_event(c: &ChannelInfo) -> bool {
+    event_kind(&c.topic).is_some() && Encoding::of_mcap(&c.message_encoding).is_some()
+}
 
 /// The skill-event kind a topic carries (`/skillbase/run`, `/skillbase/invocation/start|end`).
 pub fn event_kind(topic: &str) -> Option<ChannelKind> {
@@ -100,22 +103,11 @@ enum ImageShape {
     Raw { encoding: Vec<usize>, width: Vec<usize>, height: Vec<usize> },
 }
 
-/// What [`fix_ros_rows`] needs: the run id the rows were written with, and the final one.
-#[derive(Debug, Clone)]
-pub struct RowFix {
-    derived_run_id: String,
-    final_run_id: String,
-}
-
 impl RosFile {
     pub(super) fn new(path: &str, sha256: &str) -> RosFile {
         let name = std::path::Path::new(path).file_name().and_then(|n| n.to_str()).unwrap_or("ros");
         let stem = name.split('.').next().unwrap_or(name);
         RosFile { derived_run_id: format!("{stem}-{}", &sha256[..sha256.len().min(12)]), channels: HashMap::new() }
-    }
-
-    pub(super) fn fix(self, final_run_id: String) -> RowFix {
-        RowFix { derived_run_id: self.derived_run_id, final_run_id }
     }
 }
 
@@ -229,7 +221,61 @@ fn log_level(ros1: bool, level: i64) -> i64 {
     }
 }
 
+/// A skill event read ahead of the signals: its channel, log and publish time, sequence and
+/// payload.
+type Event = (Arc<ChannelInfo>, u64, u64, u32, Vec<u8>);
+
 impl FileDecoder<'_> {
+    /// Reads only the skill events of a ROS recording (a bag when `decl` is `None`), run events
+    /// first, so that every signal row read after them gets its run id and invocation as it is
+    /// made. Also notes the time of the file's first message. Problems are reported by the
+    /// full read that follows.
+    pub(super) fn read_events<R: Read>(&mut self, src: R, decl: Option<Declarations>) {
+        let mut events: Vec<Event> = vec![];
+        let mut first = None;
+        let src = std::io::BufReader::with_capacity(1 << 20, src);
+        match decl {
+            None => {
+                rosmsg::bag::read_bag(src, |item| {
+                    let rosmsg::bag::BagItem::Message { conn, time_ns, data } = item;
+                    first.get_or_insert(time_ns);
+                    if event_kind(&conn.topic).is_some() {
+                        events.push((self.bag_channel(conn), time_ns, time_ns, 0, data.to_vec()));
+                    }
+                });
+            }
+            Some(decl) => {
+                read_log_with(src, decl, |item| {
+                    if let LogItem::Message { channel, log_time, publish_time, sequence, data } = item {
+                        first.get_or_insert(log_time);
+                        if is_ros_event(channel) {
+                            events.push((channel.clone(), log_time, publish_time, sequence, data.to_vec()));
+                        }
+                    }
+                });
+            }
+        }
+        if let Some(f) = first {
+            self.first_ns.get_or_insert(f);
+        }
+        events.sort_by_key(|e| event_kind(&e.0.topic) != Some(ChannelKind::Run));
+        for (channel, log_time, publish_time, sequence, data) in events {
+            self.message(&channel, log_time, publish_time, sequence, &data);
+        }
+    }
+
+    /// Sorts each robot's atomic invocations by start, once every event is read.
+    pub(super) fn seal_lanes(&mut self) {
+        for l in self.lanes.values_mut() {
+            l.sort_unstable();
+        }
+    }
+
+    /// The atomic invocation active on `robot` at `ns` (start inclusive, end exclusive).
+    fn invocation_at(&self, robot: &str, ns: i64) -> Option<i64> {
+        self.lanes.get(robot).and_then(|l| active(l, ns))
+    }
+
     /// A ROS message into its table, as a skill event, or (decoded as JSON when it decodes)
     /// into `messages`.
     pub(super) fn ros_message(
@@ -290,7 +336,7 @@ impl FileDecoder<'_> {
                 let row = [
                     Val::Str(rid),
                     Val::Str(Some(robot)),
-                    Val::Int(None),
+                    Val::Int(self.invocation_at(robot, k.ns)),
                     Val::Int(ns),
                     Val::Int(stamp(st)),
                     Val::StrRefs(&names),
@@ -308,7 +354,7 @@ impl FileDecoder<'_> {
                 let row = [
                     Val::Str(rid),
                     Val::Str(Some(robot)),
-                    Val::Int(None),
+                    Val::Int(self.invocation_at(robot, k.ns)),
                     Val::Int(ns),
                     Val::Int(stamp(st)),
                     Val::F64(Some(f[0])),
@@ -330,7 +376,7 @@ impl FileDecoder<'_> {
                 let row = [
                     Val::Str(rid),
                     Val::Str(Some(robot)),
-                    Val::Int(None),
+                    Val::Int(self.invocation_at(robot, k.ns)),
                     Val::Int(ns),
                     Val::Int(stamp(st)),
                     Val::Str(Some("trajectory")),
@@ -359,7 +405,7 @@ impl FileDecoder<'_> {
                 let row = [
                     Val::Str(rid),
                     Val::Str(Some(robot)),
-                    Val::Int(None),
+                    Val::Int(self.invocation_at(robot, k.ns)),
                     Val::Int(ns),
                     Val::Int(None),
                     Val::Str(Some(sensor)),
@@ -455,75 +501,6 @@ impl FileDecoder<'_> {
             self.run_md.insert("start_time_ns".into(), start.to_string());
         }
     }
-}
-
-/// Completes one ROS file's batches: rows written before the run start event get its run id,
-/// and every signal row gets the `invocation_id` of the atomic invocation active on its robot
-/// at its log time (start inclusive, end exclusive).
-pub fn fix_ros_rows(batches: &mut [(&'static str, RecordBatch)], fix: &RowFix) -> Result<(), ArrowError> {
-    let lanes = intervals(batches);
-    for (t, b) in batches.iter_mut() {
-        let Some(table) = tables::table(t) else { continue };
-        let mut cols = b.columns().to_vec();
-        if fix.derived_run_id != fix.final_run_id {
-            if let Some(i) = table.index("run_id") {
-                let ids = cols[i].as_string::<i32>();
-                let fixed: StringArray = ids
-                    .iter()
-                    .map(|s| if s == Some(fix.derived_run_id.as_str()) { Some(fix.final_run_id.as_str()) } else { s })
-                    .collect();
-                cols[i] = Arc::new(fixed);
-            }
-        }
-        let signal = [&tables::JOINT_STATES, &tables::WRENCHES, &tables::COMMANDS, &tables::PERCEPTION];
-        if signal.iter().any(|s| s.name == *t) {
-            let at = |n: &str| table.index(n).expect("signal tables have robot, invocation_id and log_ns");
-            let (robot, inv, ns) = (at("robot"), at("invocation_id"), at("log_ns"));
-            let robots = cols[robot].as_string::<i32>();
-            let old = cols[inv].as_primitive::<Int64Type>();
-            let times = cols[ns].as_primitive::<Int64Type>();
-            let ids: Int64Array = (0..b.num_rows())
-                .map(|r| {
-                    if old.is_valid(r) {
-                        return Some(old.value(r));
-                    }
-                    lanes.get(robots.value(r)).and_then(|l| active(l, times.value(r)))
-                })
-                .collect();
-            cols[inv] = Arc::new(ids);
-        }
-        *b = RecordBatch::try_new(b.schema(), cols)?;
-    }
-    Ok(())
-}
-
-/// Each robot's atomic invocations as (start, end, id), sorted by start.
-fn intervals(batches: &[(&'static str, RecordBatch)]) -> BTreeMap<String, Vec<(i64, i64, i64)>> {
-    let mut lanes: BTreeMap<String, Vec<(i64, i64, i64)>> = BTreeMap::new();
-    for (t, b) in batches {
-        if *t != tables::INVOCATIONS.name {
-            continue;
-        }
-        let col = |n: &str| b.column(tables::INVOCATIONS.index(n).expect("invocations column"));
-        let (kind, robots, start, end, id) =
-            (col("kind"), col("robots"), col("start_ns"), col("end_ns"), col("invocation_id"));
-        let (kind, robots) = (kind.as_string::<i32>(), robots.as_list::<i32>());
-        let (start, end, id) =
-            (start.as_primitive::<Int64Type>(), end.as_primitive::<Int64Type>(), id.as_primitive::<Int64Type>());
-        for r in 0..b.num_rows() {
-            if kind.value(r) != "atomic" {
-                continue;
-            }
-            let names = robots.value(r);
-            for robot in names.as_string::<i32>().iter().flatten() {
-                lanes.entry(robot.to_string()).or_default().push((start.value(r), end.value(r), id.value(r)));
-            }
-        }
-    }
-    for l in lanes.values_mut() {
-        l.sort_unstable();
-    }
-    lanes
 }
 
 /// The id of the interval of `lane` that holds `t` (the latest started, if several do).
