@@ -236,8 +236,8 @@ struct FileDecoder<'p> {
     ros: Option<ros::RosFile>,
     /// Channels made up for a bag's connections.
     bag_channels: HashMap<u32, Arc<ChannelInfo>>,
-    /// Each robot's atomic invocations as (start, end, id): what ROS signal rows are assigned to.
-    lanes: BTreeMap<String, Vec<(i64, i64, i64)>>,
+    /// Each robot's atomic invocations: what ROS signal rows are assigned to.
+    lanes: BTreeMap<String, ros::Lane>,
 }
 
 /// The row keys every signal row of one message shares.

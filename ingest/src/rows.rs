@@ -132,7 +132,8 @@ impl Rows {
         self.len += 1;
     }
 
-    /// Takes the accumulated rows as a record batch (None when empty).
+    /// Takes the accumulated rows as a record batch (None when empty); the builders start again
+    /// at the batch's size.
     pub fn finish(&mut self) -> Option<RecordBatch> {
         if self.len == 0 {
             return None;
@@ -156,6 +157,8 @@ impl Rows {
             .collect();
         self.len = 0;
         LAST.with(|l| l.borrow_mut().insert(self.table.name, arrays.iter().map(size_of).collect()));
+        // Arrow's builders restart empty; the next batch starts at this one's size instead.
+        self.cols = Rows::new(self.table).cols;
         Some(
             RecordBatch::try_new(Arc::new(self.table.arrow_schema()), arrays)
                 .expect("builders follow the table schema"),

@@ -267,13 +267,13 @@ impl FileDecoder<'_> {
     /// Sorts each robot's atomic invocations by start, once every event is read.
     pub(super) fn seal_lanes(&mut self) {
         for l in self.lanes.values_mut() {
-            l.sort_unstable();
+            l.seal();
         }
     }
 
     /// The atomic invocation active on `robot` at `ns` (start inclusive, end exclusive).
     fn invocation_at(&self, robot: &str, ns: i64) -> Option<i64> {
-        self.lanes.get(robot).and_then(|l| active(l, ns))
+        self.lanes.get(robot).and_then(|l| l.active(ns))
     }
 
     /// A ROS message into its table, as a skill event, or (decoded as JSON when it decodes)
@@ -503,10 +503,40 @@ impl FileDecoder<'_> {
     }
 }
 
-/// The id of the interval of `lane` that holds `t` (the latest started, if several do).
-fn active(lane: &[(i64, i64, i64)], t: i64) -> Option<i64> {
-    let n = lane.partition_point(|iv| iv.0 <= t);
-    lane[..n].iter().rev().find(|iv| t < iv.1).map(|iv| iv.2)
+/// One robot's atomic invocations as (start, end, id), sorted by start once sealed.
+#[derive(Debug, Default)]
+pub(super) struct Lane {
+    /// The invocations.
+    ivs: Vec<(i64, i64, i64)>,
+    /// The latest end among `ivs[..=i]`: a lookup stops where no earlier invocation reaches.
+    reach: Vec<i64>,
+}
+
+impl Lane {
+    /// Adds an invocation (before [`Lane::seal`]).
+    pub(super) fn push(&mut self, iv: (i64, i64, i64)) {
+        self.ivs.push(iv);
+    }
+
+    /// Sorts the invocations and computes their reach.
+    fn seal(&mut self) {
+        self.ivs.sort_unstable();
+        let mut end = i64::MIN;
+        self.reach = self
+            .ivs
+            .iter()
+            .map(|iv| {
+                end = end.max(iv.1);
+                end
+            })
+            .collect();
+    }
+
+    /// The id of the invocation that holds `t` (the latest started, if several do).
+    fn active(&self, t: i64) -> Option<i64> {
+        let n = self.ivs.partition_point(|iv| iv.0 <= t);
+        (0..n).rev().take_while(|&i| self.reach[i] > t).find(|&i| t < self.ivs[i].1).map(|i| self.ivs[i].2)
+    }
 }
 
 #[cfg(test)]
@@ -515,9 +545,24 @@ mod tests {
 
     #[test]
     fn the_active_interval_is_start_inclusive_end_exclusive() {
-        let lane = [(10, 20, 1), (20, 30, 2), (40, 50, 3)];
-        let got: Vec<_> = [9, 10, 19, 20, 30, 35, 45, 50].iter().map(|&t| active(&lane, t)).collect();
+        let mut lane = Lane::default();
+        for iv in [(40, 50, 3), (10, 20, 1), (20, 30, 2)] {
+            lane.push(iv);
+        }
+        lane.seal();
+        let got: Vec<_> = [9, 10, 19, 20, 30, 35, 45, 50].iter().map(|&t| lane.active(t)).collect();
         assert_eq!(got, [None, Some(1), Some(1), Some(2), None, None, Some(3), None]);
+    }
+
+    #[test]
+    fn a_long_invocation_holds_the_times_between_shorter_later_ones() {
+        let mut lane = Lane::default();
+        for iv in [(0, 100, 1), (10, 20, 2), (30, 40, 3)] {
+            lane.push(iv);
+        }
+        lane.seal();
+        let got: Vec<_> = [15, 25, 35, 45, 100].iter().map(|&t| lane.active(t)).collect();
+        assert_eq!(got, [Some(2), Some(1), Some(3), Some(1), None]);
     }
 
     #[test]
