@@ -18,6 +18,8 @@
 //! | [`ros_bag`] | `rosmsg::bag` (records, chunks, index) | a `.bag` file |
 //! | [`config`] | skill graph, design, world, cell map, AIDF files | selector byte + JSON |
 //! | [`plan_json`] | a `--plan` file, then one simulated run of it | plan JSON |
+//! | [`ingest_rows`] | ingest's decode of a recording into Arrow rows of every table | an MCAP file or a `.bag` |
+//! | [`sql`] | the read-only SQL entry: both guards, then DataFusion's planning | SQL text |
 
 use rosmsg::grammar::Dialect;
 use rosmsg::{Encoding, Plan};
@@ -203,6 +205,85 @@ pub fn plan_json(data: &[u8]) {
     world.signal_rate_hz = 1;
     let spec = replay::RunSpec { seed: 1, run_index: 0, mode: replay::Mode::Tpg };
     let _ = replay::simulate(Cursor::new(Vec::new()), &graph, &design, &plan, &world, &spec);
+}
+
+/// Decodes `data` (an MCAP file or a ROS 1 bag) into rows of every table as ingest does: events
+/// first for a ROS recording, rows flushed every 64 per table, then the file's invocations
+/// linked to their successors. Nothing is written to a lake.
+pub fn ingest_rows(data: &[u8]) {
+    let cell = schema::cellmap::CellMap::default_cell();
+    let opts =
+        ingest::decode::DecodeOptions { path: "fuzz", sha256: "fuzz", max_rows: 64, cell: &cell, sidecar: vec![] };
+    let mut held = vec![];
+    let mut flush = |rows: &mut std::collections::BTreeMap<&'static str, ingest::rows::Rows>| {
+        for (t, r) in rows.iter_mut() {
+            held.extend(r.finish().map(|b| (*t, b)));
+        }
+    };
+    let mut d = ingest::decode::decode(Cursor::new(data), opts, &mut flush);
+    flush(&mut d.rows);
+    held.retain(|(t, _)| *t == schema::tables::INVOCATIONS.name);
+    let _ = ingest::decode::link_successors(&mut held);
+}
+
+/// A session over a small lake (one simulated run), made once per process.
+struct SqlSession {
+    rt: tokio::runtime::Runtime,
+    ctx: deltalake::datafusion::prelude::SessionContext,
+    _dir: tempfile::TempDir,
+}
+
+/// The session [`sql`] plans against.
+fn sql_session() -> &'static SqlSession {
+    static SESSION: std::sync::OnceLock<SqlSession> = std::sync::OnceLock::new();
+    SESSION.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("a temporary directory");
+        let log = dir.path().join("run.mcap");
+        let (graph, cell) = schema::format::bundled_graph();
+        let design = schema::format::bundled_design("tower", &cell.library).expect("the bundled tower design");
+        let opts = schema::example::ExampleOptions { seed: 1, rate_hz: 2, ..Default::default() };
+        let f = std::fs::File::create(&log).expect("the log file");
+        schema::example::write_example(std::io::BufWriter::new(f), &graph, &design, &opts).expect("a simulated log");
+        let lake = dir.path().join("lake").display().to_string();
+        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().expect("a runtime");
+        let ctx = rt.block_on(async {
+            ingest::ingest(&lake, &[log], &ingest::IngestOptions::default(), &|_| {}).await.expect("ingest");
+            query::open(&lake, &query::SessionOptions::default()).await.expect("a session")
+        });
+        SqlSession { rt, ctx, _dir: dir }
+    })
+}
+
+/// Whether a logical plan writes or changes the session anywhere (COPY, INSERT, DDL, SET …).
+fn writes(plan: &datafusion_plan::LogicalPlan) -> bool {
+    use datafusion_plan::{LogicalPlan, TreeNode};
+    plan.exists(|n| {
+        Ok(matches!(n, LogicalPlan::Dml(_) | LogicalPlan::Copy(_) | LogicalPlan::Ddl(_) | LogicalPlan::Statement(_)))
+    })
+    .unwrap_or(true)
+}
+
+/// The DataFusion plan types [`writes`] walks.
+mod datafusion_plan {
+    pub use deltalake::datafusion::common::tree_node::TreeNode;
+    pub use deltalake::datafusion::logical_expr::LogicalPlan;
+}
+
+/// Takes `data` as SQL text given to `skillbase sql` without `--allow-write`: the statement
+/// check, then DataFusion's read-only planning, then the physical plan (not run: a fuzzed query
+/// may be unbounded). Panics if a statement both guards accept plans a write.
+pub fn sql(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    let s = sql_session();
+    if !matches!(query::is_read_only(&s.ctx, text), Ok(true)) {
+        return;
+    }
+    s.rt.block_on(async {
+        if let Ok(df) = s.ctx.sql_with_options(text, query::read_only_options()).await {
+            assert!(!writes(df.logical_plan()), "read-only SQL planned a write: {text:?}");
+            let _ = df.create_physical_plan().await;
+        }
+    });
 }
 
 /// The committed inputs of `target`: `corpus/<target>/` and `regressions/<target>/`, sorted.

@@ -54,12 +54,16 @@ const TARGETS: &[(&str, Entry)] = &[
     ("ros_bag", skillbase_fuzz::ros_bag),
     ("config", skillbase_fuzz::config),
     ("plan_json", skillbase_fuzz::plan_json),
+    ("ingest_rows", skillbase_fuzz::ingest_rows),
+    ("sql", skillbase_fuzz::sql),
 ];
 
 #[test]
 fn every_corpus_file_replays_through_its_target_without_a_panic_or_a_huge_allocation() {
     let mut failed = vec![];
     for (target, entry) in TARGETS {
+        // A target's one-time setup (the SQL target's lake) is not an input's allocation.
+        entry(b"");
         let files = skillbase_fuzz::committed_inputs(target);
         assert!(files.len() >= 3, "{target}: only {} corpus files; the corpus is missing", files.len());
         for p in files {

@@ -59,6 +59,51 @@ fn write_seeds() {
     write_run_logs();
     write_configs();
     write_ros_recordings();
+    write_ingest_rows_seeds();
+    write_sql_seeds();
+}
+
+/// `ingest_rows` starts from the recordings the other two readers start from.
+fn write_ingest_rows_seeds() {
+    for target in ["mcap_log", "ros_bag"] {
+        for e in std::fs::read_dir(corpus(target)).unwrap() {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            if name.starts_with("seed-") {
+                std::fs::copy(&p, corpus("ingest_rows").join(format!("{name}-{target}"))).unwrap();
+            }
+        }
+    }
+}
+
+/// Hand-written statements that `skillbase sql` must refuse or plan, with the shipped views,
+/// analyses and training queries.
+const STATEMENTS: &[&str] = &[
+    "EXPLAIN ANALYZE COPY (SELECT 1 AS x) TO '/tmp/skillbase-fuzz-leak.csv'",
+    "EXPLAIN ANALYZE INSERT INTO runs SELECT * FROM runs",
+    "EXPLAIN SELECT skill, count(*) FROM invocations GROUP BY skill",
+    "SHOW TABLES",
+    "DESCRIBE runs",
+    "VALUES (1, 'a'), (2, NULL)",
+    "SET datafusion.execution.batch_size = 1",
+    "CREATE VIEW v AS SELECT 1",
+    "WITH t AS (SELECT run_id, unnest(robots) AS r FROM invocations) SELECT r, count(*) FROM t GROUP BY r",
+    "SELECT skill, wilson_lower(sum(CASE WHEN outcome = 'failure' THEN 1 ELSE 0 END), count(*), 1.96) FROM invocations GROUP BY skill",
+    "SELECT beta_mean(1, 1, 3, 10), beta_lower(1, 1, 3, 10, 0.95), beta_upper(1, 1, 3, 10, 0.95), wilson_upper(3, 10, 1.96)",
+    "SELECT j.robot, avg(j.position[1]) FROM joint_states j JOIN invocations i ON j.run_id = i.run_id AND j.invocation_id = i.invocation_id WHERE i.skill = 'Pick' GROUP BY 1",
+    "SELECT * FROM runs r LEFT JOIN files f ON r.file_sha256 = f.sha256 ORDER BY r.start_ns DESC LIMIT 5 OFFSET 1",
+    "SELECT date_trunc('hour', to_timestamp_nanos(log_ns)), max(fz) FROM wrenches GROUP BY 1 HAVING max(fz) > 10",
+    "SELECT name, passed FROM conditions WHERE phase = 'post' UNION ALL SELECT 'x', true",
+];
+
+/// The SQL texts: the shipped queries, then [`STATEMENTS`].
+fn write_sql_seeds() {
+    let shipped = query::VIEWS.iter().chain(query::ANALYSES).chain(query::TRAINING).map(|(_, sql)| *sql);
+    let texts =
+        shipped.chain([query::EXPORT_SEGMENTS_SQL, query::EXPORT_EPISODES_SQL]).chain(STATEMENTS.iter().copied());
+    for (k, text) in texts.enumerate() {
+        std::fs::write(corpus("sql").join(format!("seed-{k}")), text).unwrap();
+    }
 }
 
 /// Tiny ROS recordings in every container (`fuzz/tiny_recordings.py`, written by rosbags and
