@@ -543,25 +543,23 @@ impl Lane {
 mod tests {
     use super::*;
 
+    /// The invocation each of `times` falls in, on a lane of `ivs` (in any order).
+    fn active_at(ivs: &[(i64, i64, i64)], times: &[i64]) -> Vec<Option<i64>> {
+        let mut lane = Lane::default();
+        ivs.iter().for_each(|&iv| lane.push(iv));
+        lane.seal();
+        times.iter().map(|&t| lane.active(t)).collect()
+    }
+
     #[test]
     fn the_active_interval_is_start_inclusive_end_exclusive() {
-        let mut lane = Lane::default();
-        for iv in [(40, 50, 3), (10, 20, 1), (20, 30, 2)] {
-            lane.push(iv);
-        }
-        lane.seal();
-        let got: Vec<_> = [9, 10, 19, 20, 30, 35, 45, 50].iter().map(|&t| lane.active(t)).collect();
+        let got = active_at(&[(40, 50, 3), (10, 20, 1), (20, 30, 2)], &[9, 10, 19, 20, 30, 35, 45, 50]);
         assert_eq!(got, [None, Some(1), Some(1), Some(2), None, None, Some(3), None]);
     }
 
     #[test]
     fn a_long_invocation_holds_the_times_between_shorter_later_ones() {
-        let mut lane = Lane::default();
-        for iv in [(0, 100, 1), (10, 20, 2), (30, 40, 3)] {
-            lane.push(iv);
-        }
-        lane.seal();
-        let got: Vec<_> = [15, 25, 35, 45, 100].iter().map(|&t| lane.active(t)).collect();
+        let got = active_at(&[(0, 100, 1), (10, 20, 2), (30, 40, 3)], &[15, 25, 35, 45, 100]);
         assert_eq!(got, [Some(2), Some(1), Some(3), Some(1), None]);
     }
 
