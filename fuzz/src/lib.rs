@@ -255,18 +255,13 @@ fn sql_session() -> &'static SqlSession {
 }
 
 /// Whether a logical plan writes or changes the session anywhere (COPY, INSERT, DDL, SET …).
-fn writes(plan: &datafusion_plan::LogicalPlan) -> bool {
-    use datafusion_plan::{LogicalPlan, TreeNode};
+fn writes(plan: &deltalake::datafusion::logical_expr::LogicalPlan) -> bool {
+    use deltalake::datafusion::common::tree_node::TreeNode;
+    use deltalake::datafusion::logical_expr::LogicalPlan;
     plan.exists(|n| {
         Ok(matches!(n, LogicalPlan::Dml(_) | LogicalPlan::Copy(_) | LogicalPlan::Ddl(_) | LogicalPlan::Statement(_)))
     })
     .unwrap_or(true)
-}
-
-/// The DataFusion plan types [`writes`] walks.
-mod datafusion_plan {
-    pub use deltalake::datafusion::common::tree_node::TreeNode;
-    pub use deltalake::datafusion::logical_expr::LogicalPlan;
 }
 
 /// Takes `data` as SQL text given to `skillbase sql` without `--allow-write`: the statement
